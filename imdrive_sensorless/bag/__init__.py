@@ -1,0 +1,1 @@
+"""MCAP / rosbag2 reading and writing: knows CDR and schemas, not the physics."""

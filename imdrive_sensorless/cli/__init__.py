@@ -1,0 +1,1 @@
+"""Command-line entry points (simulate, replay, identify, record, bench)."""

@@ -1,0 +1,1 @@
+"""Thin rclpy adapters over the core: messages <-> core calls, parameters, QoS, diagnostics."""

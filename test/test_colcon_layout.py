@@ -1,0 +1,88 @@
+"""
+``colcon build`` of this package into a temporary workspace: the ament install layout.
+
+Also starts one installed executable, as ``ros2 run`` would after ``source install/setup.bash``,
+and sees its node on the ROS graph.
+"""
+
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = 'imdrive_sensorless'
+IGNORE = shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log', '__pycache__',
+                                '*.egg-info', 'demo_out', '.pytest_cache', 'results.json')
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    ws = tmp_path_factory.mktemp('colcon_ws')
+    shutil.copytree(ROOT, ws / 'src' / PKG, ignore=IGNORE)
+    colcon = Path(sys.executable).with_name('colcon')
+    res = subprocess.run([str(colcon), 'build'],
+                         cwd=ws, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    return ws
+
+
+def test_installed_layout(workspace):
+    prefix = workspace / 'install' / PKG
+    for exe in ('plant_node', 'estimator_node', 'controller_node'):
+        path = prefix / 'lib' / PKG / exe
+        assert path.is_file() and os.access(path, os.X_OK), exe
+    assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PKG).is_file()
+    assert (prefix / 'share' / PKG / 'package.xml').is_file()
+    shipped = sorted(p.name for p in (ROOT / 'config').glob('*.yaml'))
+    installed = sorted(p.name for p in (prefix / 'share' / PKG / 'config').glob('*.yaml'))
+    assert shipped and installed == shipped
+
+
+def _installed_env(workspace):
+    prefix = workspace / 'install' / PKG
+    site = next(prefix.glob('lib/python3*/site-packages'))
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([str(site), env.get('PYTHONPATH', '')]).rstrip(os.pathsep)
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join([str(prefix), env.get('AMENT_PREFIX_PATH', '')])
+    return env, site
+
+
+@pytest.mark.ros
+def test_installed_executable_joins_the_graph(workspace):
+    import rclpy
+    env, site = _installed_env(workspace)
+    where = subprocess.run([sys.executable, '-c', 'import imdrive_sensorless as m; '
+                            'print(m.__file__)'], env=env, cwd=workspace, capture_output=True,
+                           text=True)
+    assert where.stdout.strip().startswith(str(site)), where.stdout + where.stderr
+    exe = workspace / 'install' / PKG / 'lib' / PKG / 'plant_node'
+    proc = subprocess.Popen([str(exe)], env=env, cwd=workspace, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node('layout_probe', context=ctx)
+        deadline = time.monotonic() + 30.0
+        seen = False
+        while time.monotonic() < deadline and not seen:
+            seen = 'plant' in node.get_node_names()
+            if proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, _ = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+    assert seen, out
+    assert proc.returncode == 0, out
