@@ -1,0 +1,145 @@
+"""
+Two-level voltage-source inverter, average model, and the amplitude-invariant Clarke transform.
+
+Average model over one period: the applied voltage vector is the reference limited to the
+inscribed circle of the hexagon (``V_dc / sqrt(3)`` in the amplitude-invariant frame, the paper's
+``0.866 V_bus`` in its non-normalised frame), plus the dead-time and device-drop error voltage
+``-(V_dc t_d f_sw + V_drop) sign(i_x)`` of each phase (the sign is smoothed over a small current
+band so the average model does not chatter). An optional one-sample computation delay applies the
+voltage computed at sample k over period k+1, as on a DSP. The over-current trip latches and turns
+the inverter off; off is modelled as the zero voltage vector.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from .params import require_positive
+
+__all__ = ['InverterConfig', 'Inverter', 'clarke', 'inverse_clarke', 'A_PHASOR']
+
+A_PHASOR = complex(-0.5, math.sqrt(3.0) / 2.0)       # a = exp(j 2 pi / 3)
+_SQRT3 = math.sqrt(3.0)
+
+
+def clarke(x_a: float, x_b: float, x_c: float) -> complex:
+    """Amplitude-invariant Clarke transform ``(2/3)(x_a + a x_b + a^2 x_c)``."""
+    return complex((2.0 * x_a - x_b - x_c) / 3.0, (x_b - x_c) / _SQRT3)
+
+
+def inverse_clarke(x_ab: complex) -> tuple[float, float, float]:
+    """Phase quantities of a space vector (zero-sequence free)."""
+    x_a = x_ab.real
+    x_b = -0.5 * x_ab.real + 0.5 * _SQRT3 * x_ab.imag
+    return x_a, x_b, -x_a - x_b
+
+
+@dataclass(frozen=True)
+class InverterConfig:
+    """
+    Inverter settings.
+
+    Parameters
+    ----------
+    V_dc : float
+        DC-bus voltage (V).
+    dead_time_s : float
+        Dead time per switching event (s); 0 disables the dead-time error.
+    switching_frequency_hz : float
+        PWM frequency (Hz), used with the dead time.
+    device_drop_v : float
+        Forward drop of a conducting device (V).
+    current_band_a : float
+        Phase-current band over which the error voltage changes sign linearly (A).
+    delay_samples : int
+        0: voltage computed at k applied over period k; 1: applied over period k+1.
+    trip_current_a : float
+        Over-current trip level on the stator-current vector magnitude (A, peak).
+
+    """
+
+    V_dc: float = 325.0
+    dead_time_s: float = 0.0
+    switching_frequency_hz: float = 12000.0
+    device_drop_v: float = 0.0
+    current_band_a: float = 0.05
+    delay_samples: int = 0
+    trip_current_a: float = 20.0
+
+    def __post_init__(self) -> None:
+        require_positive('InverterConfig', V_dc=self.V_dc,
+                         switching_frequency_hz=self.switching_frequency_hz,
+                         current_band_a=self.current_band_a, trip_current_a=self.trip_current_a)
+        for name in ('dead_time_s', 'device_drop_v'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'InverterConfig.{name} must be finite and >= 0, got {value!r}')
+        if self.dead_time_s * self.switching_frequency_hz >= 0.5:
+            raise ValueError(f'InverterConfig.dead_time_s={self.dead_time_s!r} is not small '
+                             f'against the PWM period 1/{self.switching_frequency_hz!r} s')
+        if self.delay_samples not in (0, 1):
+            raise ValueError(f'InverterConfig.delay_samples must be 0 or 1, got '
+                             f'{self.delay_samples!r}')
+
+    @property
+    def u_max(self) -> float:
+        """Largest voltage vector in the linear range, ``V_dc / sqrt(3)`` (V)."""
+        return self.V_dc / _SQRT3
+
+    @property
+    def error_voltage(self) -> float:
+        """Per-phase dead-time plus device-drop error amplitude (V)."""
+        return self.V_dc * self.dead_time_s * self.switching_frequency_hz + self.device_drop_v
+
+
+class Inverter:
+    """Inverter state: the delayed command, the trip latch and the last applied voltage."""
+
+    def __init__(self, config: InverterConfig) -> None:
+        self.config = config
+        self._pending = 0j
+        self.tripped = False
+        self.enabled = True
+        self.u_applied = 0j
+        self.trip_count = 0
+
+    def reset(self) -> None:
+        """Clear the delay line and the trip latch."""
+        self._pending = 0j
+        self.tripped = False
+        self.u_applied = 0j
+
+    def apply(self, u_ref: complex, i_s: complex) -> complex:
+        """
+        Return the voltage vector (V) applied over the coming period.
+
+        ``u_ref`` is the controller's command (V, alpha-beta), ``i_s`` the present stator
+        current (A), which sets the polarity of the dead-time error.
+        """
+        cfg = self.config
+        if cfg.delay_samples:
+            u_ref, self._pending = self._pending, u_ref
+        if self.tripped or not self.enabled or u_ref != u_ref:          # NaN command: off
+            self.u_applied = 0j
+            return 0j
+        mag = abs(u_ref)
+        if mag > cfg.u_max:
+            u_ref = u_ref * (cfg.u_max / mag)
+        e = cfg.error_voltage
+        if e > 0.0:
+            band = cfg.current_band_a
+            i_a, i_b, i_c = inverse_clarke(i_s)
+            s_a = max(-1.0, min(1.0, i_a / band))
+            s_b = max(-1.0, min(1.0, i_b / band))
+            s_c = max(-1.0, min(1.0, i_c / band))
+            u_ref = u_ref - e * clarke(s_a, s_b, s_c)
+        self.u_applied = u_ref
+        return u_ref
+
+    def check_trip(self, i_s: complex) -> bool:
+        """Latch the trip when ``|i_s|`` exceeds the trip level; return the latch."""
+        if not self.tripped and abs(i_s) > self.config.trip_current_a:
+            self.tripped = True
+            self.trip_count += 1
+        return self.tripped

@@ -1,0 +1,361 @@
+"""
+Induction-motor model, eqs. (1)-(5), stationary alpha-beta frame, and its discretisation.
+
+Continuous model (complex space vectors ``i = i_sa + j i_sb``, ``psi = psi_ra + j psi_rb``,
+electrical speed ``w_el = n_p w_mech``)::
+
+    sigma_L_s di/dt + (L_m/L_r) dpsi/dt = -R_s i + u                       (1)-(2)
+    dpsi/dt = (L_m/T_r) i - (1/T_r) psi + j w_el psi                         (3)-(4)
+    J dw_mech/dt = -f_v w_mech + k_t Im(conj(psi) i) - T_L                   (5)
+
+For a frozen speed the electrical part is linear, ``d[i, psi]/dt = A(w_el) [i, psi] + b u``, a
+2x2 complex system whose matrix exponential has a closed form (Sylvester's formula over the two
+eigenvalues). The discrete step with the voltage held over the period (zero-order hold) is
+therefore *exact* at the speed used; the speed used is the midpoint prediction of the step and the
+mechanics are integrated with the trapezoidal rule on the torque at both ends (second order).
+``zoh_coefficients`` is written with arithmetic operators only, so the same code serves Python
+complex scalars (single plant, fast) and numpy arrays (batched plants).
+"""
+
+from __future__ import annotations
+
+import cmath
+from dataclasses import dataclass
+import math
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .params import MotorParams, require_positive
+
+__all__ = ['Saturation', 'ThermalDrift', 'ElectricalCoefficients', 'electrical_matrix',
+           'zoh_coefficients', 'continuous_rhs', 'torque', 'MotorState', 'InductionMotor']
+
+
+@dataclass(frozen=True)
+class Saturation:
+    """
+    Main-flux saturation of the plant, ``L_m(psi) = L_m0 / (1 + (|psi_r| / psi_ref)^S)``.
+
+    Applied quasi-statically: ``L_m`` is evaluated from the rotor flux at the start of each step,
+    leakage inductances held (eqs. (13)-(14)). Plant-only; the estimator never sees it.
+
+    Parameters
+    ----------
+    psi_ref_wb : float
+        Flux at which ``L_m`` is halved (Wb).
+    exponent : float
+        Sharpness ``S`` (-).
+
+    """
+
+    psi_ref_wb: float = 1.0
+    exponent: float = 6.0
+
+    def __post_init__(self) -> None:
+        require_positive('Saturation', psi_ref_wb=self.psi_ref_wb, exponent=self.exponent)
+
+    def L_m(self, L_m0: float, psi_abs: float) -> float:
+        """Saturated mutual inductance (H) at rotor-flux magnitude ``psi_abs`` (Wb)."""
+        return L_m0 / (1.0 + (psi_abs / self.psi_ref_wb) ** self.exponent)
+
+
+@dataclass(frozen=True)
+class ThermalDrift:
+    """
+    Temperature drift of the resistances as linear ramps of scale factors.
+
+    ``R_s(t) = R_s0 * (1 + (R_s_scale_final - 1) * min(t / ramp_time_s, 1))``, and likewise
+    ``R_r``. A warm copper winding is about 1.3x its cold resistance (100 K rise).
+    """
+
+    R_s_scale_final: float = 1.0
+    R_r_scale_final: float = 1.0
+    ramp_time_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        require_positive('ThermalDrift', R_s_scale_final=self.R_s_scale_final,
+                         R_r_scale_final=self.R_r_scale_final, ramp_time_s=self.ramp_time_s)
+
+    def scales(self, t_s: float) -> tuple[float, float]:
+        """Return the ``(R_s, R_r)`` scale factors at time ``t_s`` (s)."""
+        frac = min(max(t_s / self.ramp_time_s, 0.0), 1.0)
+        return (1.0 + (self.R_s_scale_final - 1.0) * frac,
+                1.0 + (self.R_r_scale_final - 1.0) * frac)
+
+
+@dataclass(frozen=True)
+class ElectricalCoefficients:
+    """Speed-independent part of ``A(w_el) = [[a, b0 + b1 w], [c, d0 + j w]]``, ``b = [g, 0]``."""
+
+    a: float
+    b0: float
+    b1: complex
+    c: float
+    d0: float
+    g: float
+
+    @classmethod
+    def from_params(cls, R_s: float, L_s: float, L_r: float, L_m: float,
+                    R_r: float) -> ElectricalCoefficients:
+        """Coefficients from T-model values (R in ohm, L in H)."""
+        sigma_L_s = L_s - L_m * L_m / L_r
+        T_r = L_r / R_r
+        k_r = L_m / L_r
+        return cls(a=-(R_s + k_r * L_m / T_r) / sigma_L_s, b0=k_r / (T_r * sigma_L_s),
+                   b1=-1j * k_r / sigma_L_s, c=L_m / T_r, d0=-1.0 / T_r, g=1.0 / sigma_L_s)
+
+
+def electrical_matrix(coef: ElectricalCoefficients, w_el: float) -> NDArray[np.complex128]:
+    """Return the 2x2 complex matrix ``A(w_el)`` (1/s) of the electrical subsystem."""
+    return np.array([[coef.a, coef.b0 + coef.b1 * w_el], [coef.c, coef.d0 + 1j * w_el]])
+
+
+def zoh_coefficients(a, b, c, d, g, T_s: float, exp: Callable, sqrt: Callable):
+    """
+    Exact zero-order-hold discretisation of ``dx/dt = [[a, b], [c, d]] x + [g, 0] u``.
+
+    Returns ``(p11, p12, p21, p22, q1, q2)`` with ``x+ = P x + q u``, ``P = exp(A T_s)``,
+    ``q = A^-1 (P - I) [g, 0]``. Sylvester's formula over the eigenvalues
+    ``m +- delta``: ``P = e^(m T) [cosh(delta T) I + sinh(delta T)/delta (A - m I)]``.
+    Works elementwise on complex scalars (``cmath.exp``, ``cmath.sqrt``) or arrays
+    (``np.exp``, ``np.sqrt``). The eigenvalues of a motor are distinct (``delta != 0``).
+    """
+    m = 0.5 * (a + d)
+    h = 0.5 * (a - d)
+    delta = sqrt(h * h + b * c)
+    e_p = exp(delta * T_s)
+    e_m = 1.0 / e_p
+    em = exp(m * T_s)
+    ch = 0.5 * em * (e_p + e_m)
+    shd = 0.5 * em * (e_p - e_m) / delta
+    p11 = ch + shd * h
+    p22 = ch - shd * h
+    p12 = shd * b
+    p21 = shd * c
+    det = a * d - b * c
+    # q = A^-1 (P - I) [g, 0]^T, A^-1 = [[d, -b], [-c, a]] / det
+    q1 = (d * (p11 - 1.0) - b * p21) * (g / det)
+    q2 = (a * p21 - c * (p11 - 1.0)) * (g / det)
+    return p11, p12, p21, p22, q1, q2
+
+
+def speed_profile(w0: float, f0: float, fh: float, f1: float, T_s: float):
+    """
+    Speed over a step whose acceleration is the parabola through ``f0, fh, f1``.
+
+    ``f0, fh, f1`` are the accelerations (rad/s^2) at the start, middle and end of the step.
+    Returns ``(w_half, w_end, mean over first half, mean over second half)``; Simpson-exact.
+    """
+    beta = (4.0 * fh - 3.0 * f0 - f1) / T_s
+    gamma = 2.0 * (f0 - 2.0 * fh + f1) / (T_s * T_s)
+    H = 0.5 * T_s
+    # integral of (w - w0) over [0, s]: f0 s^2/2 + beta s^3/6 + gamma s^4/12
+    int_h = H * H * (0.5 * f0 + H * (beta / 6.0 + H * gamma / 12.0))
+    int_1 = T_s * T_s * (0.5 * f0 + T_s * (beta / 6.0 + T_s * gamma / 12.0))
+    w_h = w0 + H * (f0 + H * (0.5 * beta + H * gamma / 3.0))
+    w1 = w0 + T_s * (f0 + T_s * (0.5 * beta + T_s * gamma / 3.0))
+    return w_h, w1, w0 + int_h / H, w0 + (int_1 - int_h) / H
+
+
+def electrical_step(coef: ElectricalCoefficients, n_p, i0, psi0, u, w_mean, dw, H: float,
+                    exp: Callable = cmath.exp, sqrt: Callable = cmath.sqrt):
+    """
+    Advance the electrical state over ``H`` (s) with ``u`` held.
+
+    ``w_mean`` is the mean mechanical speed over the step and ``dw`` its change. The matrix is
+    ``A(w_mean)`` plus the fourth-order Magnus term of a linearly varying speed,
+    ``(H/12) n_p dw [A1, A0]`` with ``A1 = dA/dw_el``; the discretisation of that matrix is
+    exact (:func:`zoh_coefficients`).
+    """
+    w_el = n_p * w_mean
+    kappa = H / 12.0 * n_p * dw
+    b1c = coef.b1 * coef.c
+    a = coef.a + kappa * b1c
+    b = coef.b0 + coef.b1 * w_el + kappa * (coef.b1 * (coef.d0 - coef.a) - 1j * coef.b0)
+    c = coef.c + kappa * 1j * coef.c
+    d = coef.d0 + 1j * w_el - kappa * b1c
+    p11, p12, p21, p22, q1, q2 = zoh_coefficients(a, b, c, d, coef.g, H, exp, sqrt)
+    return p11 * i0 + p12 * psi0 + q1 * u, p21 * i0 + p22 * psi0 + q2 * u
+
+
+def torque(params: MotorParams, i_s: complex, psi_r: complex) -> float:
+    """Electromagnetic torque ``k_t Im(conj(psi_r) i_s)`` (N m), eq. (5)."""
+    return params.k_t * (psi_r.real * i_s.imag - psi_r.imag * i_s.real)
+
+
+def continuous_rhs(params: MotorParams, x: NDArray, u_s_ab: NDArray, T_L: float,
+                   w_mech_fixed: float | None = None) -> NDArray:
+    """
+    Right-hand side of eqs. (1)-(5), real state ``[i_sa, i_sb, psi_ra, psi_rb, w_mech]``.
+
+    The reference model for validation (``scipy.integrate.solve_ivp``), written from the
+    equations independently of the discrete step. With ``w_mech_fixed`` the speed is imposed.
+    """
+    i_a, i_b, psi_a, psi_b, w_mech = x
+    if w_mech_fixed is not None:
+        w_mech = w_mech_fixed
+    p = params
+    w_el = p.n_p * w_mech
+    dpsi_a = p.L_m / p.T_r * i_a - psi_a / p.T_r - w_el * psi_b
+    dpsi_b = p.L_m / p.T_r * i_b - psi_b / p.T_r + w_el * psi_a
+    k_r = p.L_m / p.L_r
+    di_a = (-p.R_s * i_a + u_s_ab[0] - k_r * dpsi_a) / p.sigma_L_s
+    di_b = (-p.R_s * i_b + u_s_ab[1] - k_r * dpsi_b) / p.sigma_L_s
+    T_e = p.k_t * (psi_a * i_b - psi_b * i_a)
+    dw = 0.0 if w_mech_fixed is not None else (T_e - p.f_v * w_mech - T_L) / p.J
+    return np.array([di_a, di_b, dpsi_a, dpsi_b, dw])
+
+
+@dataclass
+class MotorState:
+    """Plant state: stator current, rotor flux (complex, alpha-beta), speed and angle."""
+
+    i_s: complex = 0j
+    psi_r: complex = 0j
+    w_mech: float = 0.0
+    theta_mech: float = 0.0
+
+    def as_array(self) -> NDArray[np.float64]:
+        """Return ``[i_sa, i_sb, psi_ra, psi_rb, w_mech, theta_mech]``."""
+        return np.array([self.i_s.real, self.i_s.imag, self.psi_r.real, self.psi_r.imag,
+                         self.w_mech, self.theta_mech])
+
+
+class InductionMotor:
+    """
+    Discrete-time induction motor (single machine, Python scalars for speed).
+
+    Parameters
+    ----------
+    params : MotorParams
+        True plant parameters.
+    T_s : float
+        Step (s), the control period; the voltage is held over it.
+    saturation, thermal : optional
+        Plant-only effects; ``None`` (default) disables them.
+
+    """
+
+    def __init__(self, params: MotorParams, T_s: float, *, saturation: Saturation | None = None,
+                 thermal: ThermalDrift | None = None, iterations: int = 2) -> None:
+        require_positive('InductionMotor', T_s=T_s)
+        if iterations not in (1, 2, 3):
+            raise ValueError(f'InductionMotor.iterations must be 1, 2 or 3, got {iterations!r}')
+        self.iterations = iterations
+        self.params = params
+        self.T_s = float(T_s)
+        self.saturation = saturation
+        self.thermal = thermal
+        self.state = MotorState()
+        self._acc_prev = (0.0, 0.0, 0.0)
+        self._has_prev = False
+        self._coef = ElectricalCoefficients.from_params(
+            params.R_s, params.L_s, params.L_r, params.L_m, params.R_r)
+        self.T_e = 0.0
+
+    def reset(self, state: MotorState | None = None) -> None:
+        """Set the state (default: at rest, demagnetised)."""
+        self.state = state if state is not None else MotorState()
+        self._acc_prev = (0.0, 0.0, 0.0)
+        self._has_prev = False
+        self.T_e = torque(self.params, self.state.i_s, self.state.psi_r)
+
+    def _coefficients(self, t_s: float) -> tuple[ElectricalCoefficients, float]:
+        """Electrical coefficients and ``k_t`` at time ``t_s`` and the present flux."""
+        p = self.params
+        if self.saturation is None and self.thermal is None:
+            return self._coef, p.k_t
+        R_s, R_r, L_m = p.R_s, p.R_r, p.L_m
+        if self.thermal is not None:
+            k_s, k_r = self.thermal.scales(t_s)
+            R_s, R_r = R_s * k_s, R_r * k_r
+        if self.saturation is not None:
+            L_m = self.saturation.L_m(L_m, abs(self.state.psi_r))
+        L_s, L_r = p.L_sigma_s + L_m, p.L_sigma_r + L_m
+        coef = ElectricalCoefficients.from_params(R_s, L_s, L_r, L_m, R_r)
+        return coef, 1.5 * p.n_p * L_m / L_r
+
+    def step(self, u_s_ab: complex, T_L: float | Callable[[float], float] = 0.0, *,
+             t_s: float = 0.0, w_mech_fixed: float | None = None) -> MotorState:
+        """
+        Advance one period with ``u_s_ab`` (V, complex) held; return the new state.
+
+        ``T_L`` is the load torque (N m, positive opposes positive speed) or a function of the
+        mechanical speed (evaluated at the mean speed of the step). ``w_mech_fixed`` imposes
+        the speed (dynamometer mode). ``t_s`` is the time at the start of the step (thermal
+        drift).
+        """
+        st = self.state
+        p = self.params
+        coef, k_t = self._coefficients(t_s)
+        if w_mech_fixed is None:
+            load = T_L if callable(T_L) else (lambda _w, tl=float(T_L): tl)
+            i1, psi1, w1, dtheta, T_e1, self._acc_prev = advance(
+                coef, p.n_p, p.J, p.f_v, k_t, self.T_s, st.i_s, st.psi_r, st.w_mech, u_s_ab,
+                load, self._acc_prev, self._has_prev, self.iterations, cmath.exp, cmath.sqrt)
+            self._has_prev = True
+        else:
+            w = float(w_mech_fixed)
+            i1, psi1 = electrical_step(coef, p.n_p, st.i_s, st.psi_r, u_s_ab, w, 0.0, self.T_s)
+            w1, dtheta = w, w * self.T_s
+            T_e1 = k_t * (psi1.real * i1.imag - psi1.imag * i1.real)
+            self._has_prev = False
+        theta1 = st.theta_mech + dtheta
+        if theta1 > math.pi or theta1 < -math.pi:
+            theta1 = theta1 - TWO_PI * round(theta1 / TWO_PI)
+        st.i_s, st.psi_r, st.w_mech, st.theta_mech = i1, psi1, w1, theta1
+        self.T_e = T_e1
+        return st
+
+
+TWO_PI = 2.0 * math.pi
+
+
+def advance(coef, n_p, J, f_v, k_t, T_s: float, i0, psi0, w0, u, load: Callable,
+            acc_prev, has_prev: bool, passes: int, exp: Callable, sqrt: Callable):
+    """
+    One step of eqs. (1)-(5) with the voltage held; scalar or elementwise on arrays.
+
+    Electrical part: exact for the matrix at the mean speed of the step plus the Magnus term for
+    its speed change (:func:`electrical_step`). Mechanics: the acceleration is the
+    parabola through its values at the start, middle and end of the step (Simpson), predicted
+    from the previous step's parabola and corrected ``passes`` times. Friction and load torque
+    (``load(w)``, N m) are held at the mean speed of the step.
+
+    Returns ``(i1, psi1, w1, dtheta, T_e1, acc)`` with ``acc`` the three accelerations to pass
+    as ``acc_prev`` next step.
+    """
+    T_e0 = k_t * (psi0.real * i0.imag - psi0.imag * i0.real)
+    f0 = (T_e0 - f_v * w0 - load(w0)) / J
+    if has_prev:                                      # predictor: last step's parabola
+        pa, pb, pc = acc_prev
+        fh = f0 + (pa - 3.0 * pb + 3.0 * pc) - pc
+        f1 = f0 + (3.0 * pa - 8.0 * pb + 6.0 * pc) - pc
+    else:                                             # first step: constant acceleration
+        fh = f1 = f0
+    a0, c0, g = coef.a, coef.c, coef.g
+    for _ in range(passes):
+        w_h, w1, wa, wb = speed_profile(w0, f0, fh, f1, T_s)
+        i1, psi1 = electrical_step(coef, n_p, i0, psi0, u, 0.5 * (wa + wb), w1 - w0, T_s,
+                                   exp, sqrt)
+        # midpoint state by cubic Hermite interpolation (O(T_s^4)) from the end states and
+        # their derivatives A(w) x + b u: it feeds Simpson's rule on the torque
+        we0 = n_p * w0
+        we1 = n_p * w1
+        di0 = a0 * i0 + (coef.b0 + coef.b1 * we0) * psi0 + g * u
+        dpsi0 = c0 * i0 + (coef.d0 + 1j * we0) * psi0
+        di1 = a0 * i1 + (coef.b0 + coef.b1 * we1) * psi1 + g * u
+        dpsi1 = c0 * i1 + (coef.d0 + 1j * we1) * psi1
+        i_h = 0.5 * (i0 + i1) + 0.125 * T_s * (di0 - di1)
+        psi_h = 0.5 * (psi0 + psi1) + 0.125 * T_s * (dpsi0 - dpsi1)
+        T_eh = k_t * (psi_h.real * i_h.imag - psi_h.imag * i_h.real)
+        T_e1 = k_t * (psi1.real * i1.imag - psi1.imag * i1.real)
+        w_bar = 0.5 * (wa + wb)
+        drag = f_v * w_bar + load(w_bar)              # friction and load held over the step
+        f0 = (T_e0 - drag) / J
+        fh = (T_eh - drag) / J
+        f1 = (T_e1 - drag) / J
+    w_h, w1, wa, wb = speed_profile(w0, f0, fh, f1, T_s)
+    return i1, psi1, w1, 0.5 * T_s * (wa + wb), T_e1, (f0, fh, f1)

@@ -1,0 +1,119 @@
+"""The composed plant: determinism, trip, config errors; batched plants equal single plants."""
+
+import math
+
+from imdrive_sensorless.core.batch_plant import BatchPlant
+from imdrive_sensorless.core.inverter import InverterConfig
+from imdrive_sensorless.core.load import LoadProfile
+from imdrive_sensorless.core.motor import Saturation
+from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W
+from imdrive_sensorless.core.plant import DrivePlant, PlantConfig, rated_voltage_vector
+from imdrive_sensorless.core.sensors import CurrentSensorConfig
+import numpy as np
+import pytest
+
+
+FIELDS = ('i_a_meas', 'i_b_meas', 'encoder_speed', 'encoder_angle', 'w_mech', 'theta_mech',
+          'T_e', 'T_L')
+
+
+def _vf(k, T_s=1 / 12000):
+    frac = min(1.0, k / 1200)
+    return rated_voltage_vector(50 * frac, k * T_s, 250 * frac + 10)
+
+
+def _run(plant, n):
+    out = []
+    for k in range(n):
+        s = plant.step(_vf(k))
+        out.append([getattr(s, f) for f in FIELDS] + [s.i_s.real, s.psi_r.imag])
+    return np.array(out, dtype=float)
+
+
+def test_same_seed_same_run_other_seed_other_noise():
+    cfg = PlantConfig(sensors=CurrentSensorConfig(noise_std_a=0.05))
+    a = _run(DrivePlant(cfg, np.random.default_rng(5)), 600)
+    b = _run(DrivePlant(cfg, np.random.default_rng(5)), 600)
+    c = _run(DrivePlant(cfg, np.random.default_rng(6)), 600)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a[:, 0], c[:, 0])
+    assert np.array_equal(a[:, 4], c[:, 4])              # the truth does not depend on noise
+
+
+def _batch_configs():
+    return [
+        PlantConfig(),
+        PlantConfig(motor=detune(SUBSTITUTE_750W, R_s=0.3, L_m=-0.2),
+                    load=LoadProfile(steps=((0.03, 3.0),), mode='brake'),
+                    sensors=CurrentSensorConfig(noise_std_a=0.02, offset_a=(0.05, 0.0),
+                                                gain_error=(0.01, -0.01))),
+        PlantConfig(inverter=InverterConfig(dead_time_s=2e-6, device_drop_v=1.0,
+                                            delay_samples=1),
+                    load=LoadProfile(steps=((0.02, -2.0), (0.06, 1.0)), viscous_n_m_s=0.01),
+                    sensors=CurrentSensorConfig(noise_std_a=0.05, adc_bits=0)),
+        PlantConfig(inverter=InverterConfig(trip_current_a=3.0)),
+    ]
+
+
+def test_batched_plants_equal_single_plants():
+    cfgs = _batch_configs()
+    n = 1500
+    singles = [_run(DrivePlant(c, np.random.default_rng(i)), n) for i, c in enumerate(cfgs)]
+    bp = BatchPlant(cfgs, [np.random.default_rng(i) for i in range(len(cfgs))])
+    rows = []
+    for k in range(n):
+        s = bp.step(np.full(len(cfgs), _vf(k)))
+        rows.append(np.stack([getattr(s, f) for f in FIELDS] + [s.i_s.real, s.psi_r.imag], 1))
+    batch = np.array(rows)
+    for i, single in enumerate(singles):
+        scale = np.maximum(np.max(np.abs(single), axis=0), 1.0)
+        assert np.all(np.abs(batch[:, i, :] - single) <= 1e-11 * scale), i
+    assert bp.sample.tripped[3] and not bp.sample.tripped[0]
+
+
+def test_batch_rejects_mixed_settings():
+    with pytest.raises(ValueError, match='T_s'):
+        BatchPlant([PlantConfig(), PlantConfig(T_s=1e-4)], [np.random.default_rng()] * 2)
+    with pytest.raises(ValueError, match='saturation'):
+        BatchPlant([PlantConfig(saturation=Saturation())], [np.random.default_rng()])
+    bp = BatchPlant([PlantConfig()], [np.random.default_rng()])
+    with pytest.raises(ValueError, match='voltage vectors'):
+        bp.step(np.zeros(3, complex))
+
+
+def test_over_current_trip_turns_the_drive_off():
+    cfg = PlantConfig(inverter=InverterConfig(trip_current_a=5.0))
+    plant = DrivePlant(cfg, np.random.default_rng(0))
+    for k in range(400):
+        s = plant.step(150 + 0j)                          # DC into a stator: current rises
+    assert s.tripped and s.u_applied == 0
+    assert abs(s.i_s) < 5.0                               # decays once the inverter is off
+    plant.reset()
+    assert not plant.step(10 + 0j).tripped
+
+
+def test_load_and_delay_reach_the_motor():
+    cfg = PlantConfig(load=LoadProfile(steps=((0.0, 2.0),)),
+                      inverter=InverterConfig(delay_samples=1))
+    plant = DrivePlant(cfg, np.random.default_rng(0))
+    s = plant.step(50 + 0j)
+    assert s.u_applied == 0 and s.T_L == 2.0
+    s = plant.step(60 + 0j)
+    assert s.u_applied == 50
+    assert plant.sample.w_mech < 0                        # a held rotor pushed back by the load
+
+
+def test_config_from_mapping_names_bad_keys():
+    cfg = PlantConfig.from_mapping({'inverter': {'V_dc': 300.0},
+                                    'sensors': {'offset_a': [0.1, 0.0]},
+                                    'load': {'steps': [[2.0, 5.0]]}})
+    assert cfg.inverter.V_dc == 300.0 and cfg.sensors.offset_a == (0.1, 0.0)
+    with pytest.raises(ValueError, match='plant.inverter: unknown key'):
+        PlantConfig.from_mapping({'inverter': {'Vdc': 300.0}})
+    with pytest.raises(ValueError, match='plant.sensors:.*noise_std_a'):
+        PlantConfig.from_mapping({'sensors': {'noise_std_a': -1}})
+    with pytest.raises(ValueError, match='unknown key'):
+        PlantConfig.from_mapping({'motr': {}})
+    with pytest.raises(ValueError, match='T_s'):
+        PlantConfig(T_s=0.5)
+    assert math.isclose(PlantConfig().T_s, 1 / 12000)
