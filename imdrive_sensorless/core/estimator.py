@@ -1,0 +1,295 @@
+"""
+The sensorless estimator: flux filter (DKF or RDKF) + speed adaptation (TLS EXIN or RLS).
+
+Timing (package convention, :mod:`.plant`): ``step(u_k, i_{k+1})`` takes the voltage applied
+over period ``k`` and the current measured at its end, and returns the estimate at ``k+1``.
+Inside a step, eqs. (33)-(34) (or (21)-(22)) move the flux and current estimates to ``k+1`` with
+``F_k`` at the present speed estimate; then the speed law uses ``psi^(k)``, ``psi^(k+1)`` and
+``i^(k)`` (regression (17)-(18)) to give the speed used at ``k+1``.
+
+Health, common to every estimator kind: a sample with a NaN/inf or absurd current (``|i| >
+i_max_a``) or voltage is rejected (prediction only, counted, flagged in the estimate); the
+covariance is checked positive definite; divergence (flux collapse after it was established,
+speed at its clip, NIS persistently above its band) is flagged, optionally with an automatic
+reset.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .descriptor import complex_to_real, DescriptorModel, uncertainty_bounds
+from .estimator_config import EstimatorConfig
+from .flux_filter import flux_filter_init, flux_filter_step, FluxFilterConstants, lambda_fixed
+from .kalman import DescriptorKF
+from .speed import rls_update, tls_exin_update
+
+__all__ = ['Estimate', 'EstimateSeries', 'EstimatorHealth', 'SensorlessEstimator',
+           'filter_constants']
+
+
+class Estimate(NamedTuple):
+    """One estimate (SI units; speeds in rad/s, electrical and mechanical spelled out)."""
+
+    psi_r_ab: complex          # rotor flux (Wb), alpha-beta
+    i_s_ab: complex            # stator current (A), alpha-beta
+    w_el: float                # electrical speed (rad/s)
+    w_mech: float              # mechanical speed (rad/s)
+    theta_psi: float           # rotor-flux angle (rad)
+    innovation: complex        # measured minus predicted current (A)
+    nis: float                 # normalised innovation squared (2 dof)
+    rejected: bool             # this sample's measurement was rejected
+    rejected_count: int        # rejected samples so far
+    diverged: bool             # divergence flagged (latched until reset)
+    adapting: bool             # speed adaptation active (flux established)
+
+
+class EstimateSeries(NamedTuple):
+    """Arrays of :class:`Estimate` fields over a run (same order and meaning)."""
+
+    psi_r_ab: NDArray[np.complex128]
+    i_s_ab: NDArray[np.complex128]
+    w_el: NDArray[np.float64]
+    w_mech: NDArray[np.float64]
+    theta_psi: NDArray[np.float64]
+    innovation: NDArray[np.complex128]
+    nis: NDArray[np.float64]
+    rejected: NDArray[np.bool_]
+    rejected_count: NDArray[np.int64]
+    diverged: NDArray[np.bool_]
+    adapting: NDArray[np.bool_]
+
+    @classmethod
+    def stack(cls, estimates: list[Estimate]) -> EstimateSeries:
+        """Collect a list of estimates into arrays."""
+        cols = list(zip(*estimates)) if estimates else [[] for _ in Estimate._fields]
+        dtypes = (complex, complex, float, float, float, complex, float, bool, np.int64, bool,
+                  bool)
+        return cls(*(np.array(c, dtype=d) for c, d in zip(cols, dtypes)))
+
+
+def filter_constants(config: EstimatorConfig) -> FluxFilterConstants:
+    """Constants of the complex DKF/RDKF recursion for this configuration (fixed lambda)."""
+    model = DescriptorModel(config.motor, config.T_s)
+    if config.kind == 'rdkf':
+        N_e, N_f = uncertainty_bounds(config.motor, config.uncertainty, config.T_s,
+                                      config.uncertainty_form)
+        robust = bool(np.any(N_e) or np.any(N_f))
+        lam = lambda_fixed(config.q_current, config.q_flux, config.r,
+                           config.lambda_factor) if robust else 0.0
+    else:
+        N_e = N_f = np.zeros((4, 4))
+        lam = 0.0
+    return FluxFilterConstants.build(model, config.q_current, config.q_flux, config.r,
+                                     config.p0, N_e, N_f, lam)
+
+
+class EstimatorHealth:
+    """Rejection gate, NIS windows and divergence flags shared by every estimator kind."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear counters and flags."""
+        self.rejected_count = 0
+        self.diverged = False
+        self.established = False
+        self.reset_count = getattr(self, 'reset_count', 0)
+        self._nis_sum = 0.0
+        self._nis_n = 0
+        self._nis_high = 0
+        self.nis_mean = 0.0
+
+    def accept(self, u: complex, i: complex) -> bool:
+        """Return False (and count) when the sample must be rejected."""
+        ok = (math.isfinite(u.real) and math.isfinite(u.imag) and math.isfinite(i.real)
+              and math.isfinite(i.imag) and abs(i) <= self.config.i_max_a)
+        if not ok:
+            self.rejected_count += 1
+        return ok
+
+    def observe(self, psi_abs: float, w_el: float, nis: float, accepted: bool) -> bool:
+        """Update the divergence checks; return the (latched) divergence flag."""
+        cfg = self.config
+        if psi_abs > cfg.psi_min_wb:
+            self.established = True
+        elif self.established and psi_abs < 0.2 * cfg.psi_min_wb:
+            self.diverged = True                                  # flux collapse
+        if abs(w_el) >= cfg.w_max_el_rad_s or not math.isfinite(w_el):
+            self.diverged = True                                  # speed at its bound
+        if accepted and math.isfinite(nis):
+            self._nis_sum += nis
+            self._nis_n += 1
+            if self._nis_n >= cfg.nis_window:
+                self.nis_mean = self._nis_sum / self._nis_n
+                self._nis_high = self._nis_high + 1 if self.nis_mean > cfg.nis_upper else 0
+                if self._nis_high >= cfg.nis_persist:
+                    self.diverged = True                          # NIS persistently high
+                self._nis_sum = 0.0
+                self._nis_n = 0
+        return self.diverged
+
+
+class SensorlessEstimator:
+    """
+    Flux filter + speed adaptation (kinds 'rdkf' and 'dkf'); see the module docstring.
+
+    ``lambda_rule='optimal'`` runs the general-matrix filter of :mod:`.kalman` and minimises
+    ``G(lambda)`` at every step (slow; for studies). Otherwise the complex form runs.
+    """
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        if config.kind not in ('rdkf', 'dkf'):
+            raise ValueError(f'SensorlessEstimator handles kinds rdkf and dkf, got '
+                             f'{config.kind!r}; use make_estimator()')
+        self.health = EstimatorHealth(config)
+        self._configure(config)
+        self.reset()
+
+    # -- configuration --------------------------------------------------------------------------
+    def _configure(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self._adapt_k = int(math.ceil(config.adapt_after_s / config.T_s))
+        self.health.config = config
+        self.c = filter_constants(config)
+        p = config.motor
+        self._w1 = 1.0 - config.T_s / p.T_r
+        self._w2 = config.T_s * p.L_m / p.T_r
+        self._n_p = p.n_p
+        self._general: DescriptorKF | None = None
+        if config.kind == 'rdkf' and config.lambda_rule == 'optimal':
+            model = DescriptorModel(p, config.T_s)
+            N_e, N_f = uncertainty_bounds(p, config.uncertainty, config.T_s,
+                                          config.uncertainty_form)
+            q = [config.q_current] * 2 + [config.q_flux] * 2
+            self._general = DescriptorKF(model.E, model.B, model.H, np.diag(q),
+                                         config.r * np.eye(2), config.p0 * np.eye(4), N_e, N_f,
+                                         lambda_rule='optimal',
+                                         lambda_factor=config.lambda_factor)
+            self._model = model
+
+    def reconfigure(self, config: EstimatorConfig) -> None:
+        """Apply a new configuration between samples, keeping the state (x^, P, speed)."""
+        if config.kind != self.config.kind:
+            raise ValueError(f'reconfigure cannot change the estimator kind '
+                             f'({self.config.kind!r} -> {config.kind!r}); build a new one')
+        self._configure(config)
+        if self._general is not None:
+            self._sync_general()
+
+    def reset(self, i_s_ab: complex = 0j) -> None:
+        """Restart: eq. (19) initialisation from the current ``i_s_ab``, speed 0, counters 0."""
+        self.xi, self.xp, self.p11, self.p12, self.p22 = flux_filter_init(self.c, complex(i_s_ab))
+        self.w_el = 0.0
+        self.theta = 0.0
+        self.P_w = self.config.rls_p0
+        self.last_u = 0j
+        self.k = 0
+        self._adapt_k = int(math.ceil(self.config.adapt_after_s / self.config.T_s))
+        self.health.reset()
+        if self._general is not None:
+            self._general.initialise(np.array([i_s_ab.real, i_s_ab.imag]))
+            self._sync_general(to_general=False)
+
+    def _sync_general(self, to_general: bool = True) -> None:
+        g = self._general
+        if to_general:
+            g.x = np.array([self.xi.real, self.xi.imag, self.xp.real, self.xp.imag])
+            P = np.array([[self.p11, self.p12], [np.conj(self.p12), self.p22]])
+            g.P = complex_to_real(P)
+        else:
+            self.xi = complex(g.x[0], g.x[1])
+            self.xp = complex(g.x[2], g.x[3])
+            self.p11, self.p12, self.p22 = g.P[0, 0], complex(g.P[0, 2], g.P[1, 2]), g.P[2, 2]
+
+    # -- one sample -----------------------------------------------------------------------------
+    def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
+        """Take ``u_k`` (V) and ``i_{k+1}`` (A), alpha-beta complex; return the estimate."""
+        cfg = self.config
+        h = self.health
+        accepted = h.accept(u_s_ab, i_s_ab)
+        u = u_s_ab if (math.isfinite(u_s_ab.real) and math.isfinite(u_s_ab.imag)) \
+            else self.last_u
+        self.last_u = u
+        xi0, xp0 = self.xi, self.xp
+        if self._general is not None:
+            xi, xp, p11, p12, p22, nu, s = self._general_step(u, i_s_ab, accepted)
+        else:
+            z = i_s_ab if accepted else 0j
+            zw = None if accepted else 0.0
+            xi, xp, p11, p12, p22, nu, s = flux_filter_step(
+                self.c, xi0, xp0, self.p11, self.p12, self.p22, u, z, self.w_el, zw)
+        if not (p11 > 0.0 and p22 > 0.0 and p11 * p22 - abs(p12) ** 2 > 0.0
+                and math.isfinite(abs(xi) + abs(xp))):
+            # covariance lost positive definiteness or the state is not finite: restart the
+            # covariance, keep the last good state (counted as a divergence)
+            xi, xp = xi0, xp0
+            p11, p12, p22 = self.c.p0, 0j, self.c.p0
+            h.diverged = True
+        self.xi, self.xp, self.p11, self.p12, self.p22 = xi, xp, p11, p12, p22
+        self.k += 1
+        adapting = accepted and abs(xp0) > cfg.psi_min_wb and self.k > self._adapt_k
+        if adapting:
+            if cfg.speed_law == 'tls':
+                scale = cfg.tls_scale_rad_s
+                self.theta = tls_exin_update(self.w_el / scale, xp0, xp, xi0, self._w1,
+                                             self._w2, cfg.T_s, scale, cfg.tls_mu,
+                                             cfg.tls_eps)
+                w = self.theta * scale
+            else:
+                w, self.P_w = rls_update(self.w_el, self.P_w, xp0, xp, xi0, self._w1,
+                                         self._w2, cfg.T_s, cfg.rls_forgetting)
+            lim = cfg.w_max_el_rad_s
+            self.w_el = lim if w > lim else -lim if w < -lim else w
+        nis = (nu.real * nu.real + nu.imag * nu.imag) / s if accepted else float('nan')
+        psi_abs = abs(xp)
+        diverged = h.observe(psi_abs, self.w_el, nis, accepted)
+        est = Estimate(xp, xi, self.w_el, self.w_el / self._n_p, cmath.phase(xp),
+                       nu if accepted else complex('nan'), nis, not accepted,
+                       h.rejected_count, diverged, adapting)
+        if diverged and cfg.auto_reset:
+            count = h.rejected_count
+            h.reset_count += 1
+            self.reset(i_s_ab if accepted else 0j)
+            h.rejected_count = count
+        return est
+
+    def _general_step(self, u: complex, i: complex, accepted: bool):
+        g = self._general
+        F = self._model.F(self.w_el)
+        ua = np.array([u.real, u.imag])
+        if accepted:
+            g.step(F, ua, np.array([i.real, i.imag]))
+        else:                                        # prediction only
+            Einv = np.linalg.inv(self._model.E)
+            g.x = Einv @ (F @ g.x + self._model.B @ ua)
+            Q = np.diag([self.config.q_current] * 2 + [self.config.q_flux] * 2)
+            g.P = Einv @ (F @ g.P @ F.T + Q) @ Einv.T
+        self._sync_general(to_general=False)
+        # innovation of the nominal prediction, as in the complex form
+        _, _, _, _, _, nu, s = flux_filter_step(self.c, self.xi, self.xp, self.p11, self.p12,
+                                                self.p22, u, i if accepted else 0j, self.w_el)
+        return self.xi, self.xp, self.p11, self.p12, self.p22, nu, s
+
+    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
+        """
+        ``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end).
+
+        With ``i0`` the estimator is first reset on that current; else it continues.
+        """
+        if i0 is not None:
+            self.reset(complex(i0))
+        u = np.asarray(u, complex)
+        i = np.asarray(i, complex)
+        if u.shape != i.shape or u.ndim != 1:
+            raise ValueError(f'run: u and i must be 1-D arrays of equal length, got shapes '
+                             f'{u.shape} and {i.shape}')
+        step = self.step
+        return EstimateSeries.stack([step(a, b) for a, b in zip(u.tolist(), i.tolist())])

@@ -1,0 +1,160 @@
+"""
+Configuration of the sensorless estimators: one validated, frozen dataclass for every kind.
+
+Defaults are the paper's design (Section VII): ``P0 = 50 I4``, ``x0 = 0``, ``R = I2``,
+``Q = diag{2e-2, 2e-2, 2e-3, 2e-3}``, uncertainty R_s, R_r +-50 %, L_m +-30 %,
+``lambda = 1.5 lambda_l`` (eq. (36)), TLS EXIN speed adaptation with the reading notes' scaling.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+import math
+from typing import Any, Mapping
+
+from .params import MotorParams, SUBSTITUTE_750W, UncertaintyBox
+from .plant import CONTROL_PERIOD_S
+
+__all__ = ['EstimatorConfig', 'ESTIMATOR_KINDS', 'SPEED_LAWS']
+
+ESTIMATOR_KINDS = ('rdkf', 'dkf', 'ekf', 'mras')
+SPEED_LAWS = ('tls', 'rls')
+_CHOICES = {'kind': ESTIMATOR_KINDS, 'speed_law': SPEED_LAWS,
+            'uncertainty_form': ('paper', 'full'), 'lambda_rule': ('fixed', 'optimal')}
+# fields that must be > 0 (and finite)
+_POSITIVE = ('T_s', 'q_current', 'q_flux', 'r', 'p0', 'tls_mu', 'tls_scale_rad_s', 'tls_eps',
+             'rls_p0', 'psi_min_wb', 'w_max_el_rad_s', 'i_max_a', 'ekf_q_current',
+             'ekf_q_flux', 'ekf_q_speed', 'ekf_r', 'ekf_p0_current', 'ekf_p0_flux',
+             'ekf_p0_speed', 'mras_kp', 'mras_ki', 'mras_cutoff_rad_s', 'nis_upper')
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """
+    Every setting of an estimator (units in the names or below).
+
+    kind : 'rdkf' (robust descriptor KF + speed law), 'dkf' (nominal DKF + speed law),
+        'ekf' (5th-order EKF, speed as random walk), 'mras' (rotor-flux MRAS).
+    motor : nominal motor parameters the estimator is designed on.
+    q_current, q_flux, r, p0 : ``Q = diag{q_current x2, q_flux x2}``, ``R = r I2``,
+        ``P0 = p0 I4`` (the machine is isotropic: one value per 2-vector).
+    uncertainty, uncertainty_form : the box and the bound form ('paper': N_e = 0; 'full').
+    lambda_rule, lambda_factor : eq. (36) ``lam = factor lam_l`` or 'optimal' (min G(lam)).
+    speed_law : 'tls' (TLS EXIN, eqs. (39)-(40)) or 'rls' (eqs. (37)-(38)).
+    tls_mu, tls_scale_rad_s, tls_eps : normalised step, speed scaling s (el. rad/s), regulariser.
+    rls_forgetting, rls_p0 : forgetting factor tau (< 1) and initial P.
+    psi_min_wb, adapt_after_s : speed adaptation frozen until ``|psi_r^|`` exceeds this (Wb)
+        and this long (s) after a reset (the paper fluxes the machine for 0.5 s first; during
+        the DC build-up the regressor carries no speed information).
+    w_max_el_rad_s : speed estimate clipped to +- this (el. rad/s); reaching it flags divergence.
+    i_max_a : a measured current vector beyond this (A) is rejected as absurd.
+    nis_window, nis_upper, nis_persist : NIS averaged over windows of ``nis_window`` samples;
+        ``nis_persist`` consecutive windows above ``nis_upper`` flag divergence.
+    auto_reset : reset the estimator automatically when divergence is flagged.
+    ekf_* : EKF covariances (A^2, Wb^2, (el. rad/s)^2 per sample) and initial variances.
+    mras_kp, mras_ki, mras_cutoff_rad_s : MRAS PI gains (el. rad/s per rad, per rad s) and the
+        cut-off of the drift-free integrators (rad/s).
+    """
+
+    kind: str = 'rdkf'
+    motor: MotorParams = SUBSTITUTE_750W
+    T_s: float = CONTROL_PERIOD_S
+    q_current: float = 2e-2
+    q_flux: float = 2e-3
+    r: float = 1.0
+    p0: float = 50.0
+    uncertainty: UncertaintyBox = field(default_factory=UncertaintyBox)
+    uncertainty_form: str = 'paper'
+    lambda_rule: str = 'fixed'
+    lambda_factor: float = 1.5
+    speed_law: str = 'tls'
+    tls_mu: float = 0.05
+    tls_scale_rad_s: float = 300.0
+    tls_eps: float = 1e-6
+    rls_forgetting: float = 0.95
+    rls_p0: float = 1e9
+    psi_min_wb: float = 0.15
+    adapt_after_s: float = 0.5
+    w_max_el_rad_s: float = 2500.0
+    i_max_a: float = 60.0
+    nis_window: int = 1200
+    nis_upper: float = 50.0
+    nis_persist: int = 5
+    auto_reset: bool = False
+    ekf_q_current: float = 1e-2
+    ekf_q_flux: float = 1e-4
+    ekf_q_speed: float = 2.0
+    ekf_r: float = 1e-2
+    ekf_p0_current: float = 1.0
+    ekf_p0_flux: float = 1e-2
+    ekf_p0_speed: float = 1e2
+    mras_kp: float = 400.0
+    mras_ki: float = 4e4
+    mras_cutoff_rad_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name, allowed in _CHOICES.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f'EstimatorConfig.{name} must be one of {allowed}, got '
+                                 f'{getattr(self, name)!r}')
+        if not isinstance(self.motor, MotorParams):
+            raise ValueError(f'EstimatorConfig.motor must be MotorParams, got '
+                             f'{type(self.motor).__name__}')
+        if not isinstance(self.uncertainty, UncertaintyBox):
+            raise ValueError('EstimatorConfig.uncertainty must be an UncertaintyBox')
+        for name in _POSITIVE:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value <= 0.0:
+                raise ValueError(f'EstimatorConfig.{name} must be finite and > 0, got {value!r}')
+        if not self.lambda_factor > 1.0 or not math.isfinite(self.lambda_factor):
+            raise ValueError(f'EstimatorConfig.lambda_factor must be > 1 (lambda strictly '
+                             f'above lambda_l), got {self.lambda_factor!r}')
+        if isinstance(self.adapt_after_s, bool) or not isinstance(self.adapt_after_s,
+                                                                  (int, float)) \
+                or not (math.isfinite(self.adapt_after_s) and self.adapt_after_s >= 0.0):
+            raise ValueError(f'EstimatorConfig.adapt_after_s must be finite and >= 0, got '
+                             f'{self.adapt_after_s!r}')
+        if not 0.0 < self.rls_forgetting <= 1.0:
+            raise ValueError(f'EstimatorConfig.rls_forgetting must be in (0, 1], got '
+                             f'{self.rls_forgetting!r}')
+        if not self.tls_mu < 1.0:
+            raise ValueError(f'EstimatorConfig.tls_mu must be < 1 (normalised step per sample), '
+                             f'got {self.tls_mu!r}')
+        for name in ('nis_window', 'nis_persist'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f'EstimatorConfig.{name} must be an integer >= 1, got '
+                                 f'{value!r}')
+        if not isinstance(self.auto_reset, bool):
+            raise ValueError(f'EstimatorConfig.auto_reset must be true or false, got '
+                             f'{self.auto_reset!r}')
+
+    def replace(self, **changes: Any) -> EstimatorConfig:
+        """Return a copy with fields replaced (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, where: str = 'estimator'
+                     ) -> EstimatorConfig:
+        """Build from plain data; ``motor`` and ``uncertainty`` as nested mappings."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f'{where}: expected a mapping, got {type(data).__name__}')
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(names)}')
+        kwargs = dict(data)
+        if 'motor' in kwargs:
+            kwargs['motor'] = MotorParams.from_mapping(kwargs['motor'], where=f'{where}.motor')
+        if 'uncertainty' in kwargs:
+            box = kwargs['uncertainty']
+            if not isinstance(box, Mapping) or set(box) - {'R_s', 'R_r', 'L_m'}:
+                raise ValueError(f'{where}.uncertainty: expected a mapping of R_s, R_r, L_m '
+                                 f'fractions, got {box!r}')
+            kwargs['uncertainty'] = UncertaintyBox(**box)
+        try:
+            return cls(**kwargs)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f'{where}: {err}') from None

@@ -1,0 +1,177 @@
+"""
+Fast DKF / RDKF for the motor: the same recursion as :mod:`.kalman` in 2x2 complex form.
+
+The machine is isotropic in the stationary frame: ``E``, ``F(w)``, ``B``, ``H``, the paper's
+``Q = diag{q_i, q_i, q_psi, q_psi}``, ``R = r I2``, ``P0 = p0 I4`` and the bounds ``N_e``,
+``N_f`` all commute with the rotation of each 2-vector block. Such a real 4x4 matrix is a complex
+2x2 one (``a I + b J -> a + jb``; transpose -> conjugate transpose), the covariance stays a
+Hermitian 2x2 matrix, and the state is ``[i_s, psi_r]`` in complex numbers.
+
+The augmented RDKF recursion (33)-(35) is evaluated through the Woodbury identity on
+``Q^ + F^ P F^'`` with ``D = blkdiag(Q - I/lam, I)``, which leaves 2x2 matrices only::
+
+    K  = P^-1 + F' D1^-1 F + lam N_f'N_f            G  = E' D1^-1 F + lam N_e'N_f
+    P+ = [E' D1^-1 E + lam N_e'N_e - G K^-1 G' + H' R^^-1 H]^-1
+    x+ = P+ [a1 - G K^-1 a2 + H' R^^-1 z],  v = F x + B u,
+    a1 = E' D1^-1 v + lam N_e'N_f x,        a2 = F' D1^-1 v + lam N_f'N_f x
+
+``lam = 0`` (no uncertainty) is the DKF, eqs. (21)-(22); ``N_e = 0`` is the compact form of the
+reading notes. Every function is written with arithmetic operators only, so the same code runs
+on Python complex scalars (one estimator) and on numpy arrays (a batch of estimators).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .descriptor import DescriptorModel
+
+__all__ = ['FluxFilterConstants', 'flux_filter_step', 'flux_filter_init', 'lambda_fixed']
+
+
+def lambda_fixed(q_i: float, q_psi: float, r: float, factor: float = 1.5) -> float:
+    """Eq. (36): ``lam = factor ||blkdiag(Q^-1, R^-1)||_2 = factor max(1/q_min, 1/r)``."""
+    return factor * max(1.0 / q_i, 1.0 / q_psi, 1.0 / r)
+
+
+@dataclass(frozen=True)
+class FluxFilterConstants:
+    """Per-configuration constants of the complex recursion (see module docstring)."""
+
+    e11: float
+    e12: float
+    f11: float
+    f21: float
+    f22: float
+    T_s: float
+    d1: float
+    d2: float
+    y11: float
+    y12: float
+    y22: float
+    aef11: float
+    aef12: float
+    aef21: float
+    aef22: float
+    aff11: float
+    aff12: float
+    aff22: float
+    r_hat: float
+    r_hat0: float
+    q_i: float
+    q_psi: float
+    r: float
+    p0: float
+    lam: float
+
+    @classmethod
+    def build(cls, model: DescriptorModel, q_i: float, q_psi: float, r: float, p0: float,
+              N_e: NDArray, N_f: NDArray, lam: float) -> FluxFilterConstants:
+        """Constants for covariances ``Q = diag{q_i, q_i, q_psi, q_psi}``, ``R = r I``, bounds."""
+        c = model.complex_form()
+        # the complex 2x2 of an isotropic real 4x4: entries at the even rows/columns
+        ne = np.asarray(N_e, float)[0::2, 0::2]
+        nf = np.asarray(N_f, float)[0::2, 0::2]
+        if lam > 0.0:
+            q1i, q1p, r_hat = q_i - 1.0 / lam, q_psi - 1.0 / lam, r - 1.0 / lam
+            lam0 = 1.5 / r                                 # init: lam_-1 = 1.5 ||R^-1||
+            r_hat0 = r - 1.0 / lam0
+        else:
+            q1i, q1p, r_hat, r_hat0 = q_i, q_psi, r, r
+            ne = np.zeros((2, 2))
+            nf = np.zeros((2, 2))
+        if min(q1i, q1p, r_hat) <= 0.0:
+            raise ValueError(f'lambda={lam!r} leaves Q - I/lambda or R - I/lambda not positive '
+                             f'(q_i={q_i!r}, q_psi={q_psi!r}, r={r!r}); use lambda > '
+                             f'max(1/q, 1/r)')
+        d1, d2 = 1.0 / q1i, 1.0 / q1p
+        e11, e12 = c['e11'], c['e12']
+        aee = lam * ne.T @ ne
+        aef = lam * ne.T @ nf
+        aff = lam * nf.T @ nf
+        return cls(e11=e11, e12=e12, f11=c['f11'], f21=c['f21'], f22=c['f22'],
+                   T_s=model.T_s, d1=d1, d2=d2,
+                   y11=d1 * e11 * e11 + aee[0, 0], y12=d1 * e11 * e12 + aee[0, 1],
+                   y22=d1 * e12 * e12 + d2 + aee[1, 1],
+                   aef11=aef[0, 0], aef12=aef[0, 1], aef21=aef[1, 0], aef22=aef[1, 1],
+                   aff11=aff[0, 0], aff12=aff[0, 1], aff22=aff[1, 1],
+                   r_hat=r_hat, r_hat0=r_hat0, q_i=q_i, q_psi=q_psi, r=r, p0=p0, lam=lam)
+
+
+def flux_filter_init(c: FluxFilterConstants, z0):
+    """
+    Eq. (19): ``P0|0 = (P0^-1 + H' R^^-1 H)^-1``, ``x0|0 = P0|0 H' R^^-1 z0``.
+
+    Returns ``(x_i, x_psi, p11, p12, p22)``; ``z0`` is the first measured current (complex).
+    """
+    p11 = 1.0 / (1.0 / c.p0 + 1.0 / c.r_hat0)
+    return p11 * z0 / c.r_hat0, 0.0 * z0, p11 + 0.0 * z0.real, 0.0 * z0, c.p0 + 0.0 * z0.real
+
+
+def flux_filter_step(c: FluxFilterConstants, xi, xp, p11, p12, p22, u, z, w_el, zw=None):
+    """
+    Advance ``{x^_k|k, P_k|k}`` to ``k+1`` with ``u_k``, ``z_{k+1}`` at ``w_el``, eqs. (33)-(34).
+
+    Returns ``(xi, xp, p11, p12, p22, nu, s)``: new current and flux estimates, the Hermitian
+    covariance entries, the innovation ``nu = z - H E^-1 (F x + B u)`` of the nominal model and
+    its variance ``s`` (per component), so that ``|nu|^2 / s`` is the NIS (2 degrees of freedom).
+    ``zw`` is the measurement weight ``1 / r^`` (default); ``zw = 0`` drops the measurement
+    (prediction only, for a rejected sample; ``z`` must then be finite, e.g. 0).
+    """
+    if zw is None:
+        zw = 1.0 / c.r_hat
+    f11, f12, f21 = c.f11, c.e12, c.f21
+    g = c.f22 + 1j * (c.T_s * w_el)
+    gc = g.conjugate()
+    d1, d2 = c.d1, c.d2
+    # P^-1
+    det = p11 * p22 - (p12 * p12.conjugate()).real
+    pi11, pi12, pi22 = p22 / det, -p12 / det, p11 / det
+    # K = P^-1 + F' D1^-1 F + lam N_f'N_f
+    K11 = pi11 + d1 * f11 * f11 + d2 * f21 * f21 + c.aff11
+    K12 = pi12 + d1 * f11 * f12 + d2 * f21 * g + c.aff12
+    K22 = pi22 + d1 * f12 * f12 + d2 * (g * gc).real + c.aff22
+    detK = K11 * K22 - (K12 * K12.conjugate()).real
+    Ki11, Ki12, Ki22 = K22 / detK, -K12 / detK, K11 / detK
+    Ki21 = Ki12.conjugate()
+    # G = E' D1^-1 F + lam N_e'N_f
+    G11 = c.e11 * d1 * f11 + c.aef11
+    G12 = c.e11 * d1 * f12 + c.aef12
+    G21 = c.e12 * d1 * f11 + d2 * f21 + c.aef21
+    G22 = c.e12 * d1 * f12 + d2 * g + c.aef22
+    M11 = G11 * Ki11 + G12 * Ki21
+    M12 = G11 * Ki12 + G12 * Ki22
+    M21 = G21 * Ki11 + G22 * Ki21
+    M22 = G21 * Ki12 + G22 * Ki22
+    T11 = (M11 * G11 + M12 * G12.conjugate()).real
+    T12 = M11 * G21 + M12 * G22.conjugate()
+    T22 = (M21 * G21 + M22 * G22.conjugate()).real
+    I11 = c.y11 - T11 + zw
+    I12 = c.y12 - T12
+    I22 = c.y22 - T22
+    detI = I11 * I22 - (I12 * I12.conjugate()).real
+    n11, n12, n22 = I22 / detI, -I12 / detI, I11 / detI
+    # right-hand side
+    v1 = f11 * xi + f12 * xp + c.T_s * u
+    v2 = f21 * xi + g * xp
+    a11 = c.e11 * d1 * v1 + c.aef11 * xi + c.aef12 * xp
+    a12 = c.e12 * d1 * v1 + d2 * v2 + c.aef21 * xi + c.aef22 * xp
+    a21 = f11 * d1 * v1 + f21 * d2 * v2 + c.aff11 * xi + c.aff12 * xp
+    a22 = f12 * d1 * v1 + gc * d2 * v2 + c.aff12 * xi + c.aff22 * xp
+    r1 = a11 - (M11 * a21 + M12 * a22) + z * zw
+    r2 = a12 - (M21 * a21 + M22 * a22)
+    xi_n = n11 * r1 + n12 * r2
+    xp_n = n12.conjugate() * r1 + n22 * r2
+    # innovation of the nominal one-step prediction (diagnostics: NIS), h = H E^-1
+    h1 = 1.0 / c.e11
+    h2 = -c.e12 / c.e11
+    nu = z - (h1 * v1 + h2 * v2)
+    c1 = h1 * f11 + h2 * f21
+    c2 = h1 * f12 + h2 * g
+    s = (c1 * c1 * p11 + (c2 * c2.conjugate()).real * p22
+         + 2.0 * (c1 * p12 * c2.conjugate()).real
+         + h1 * h1 * c.q_i + h2 * h2 * c.q_psi + c.r)
+    return xi_n, xp_n, n11, n12, n22, nu, s

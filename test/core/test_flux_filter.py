@@ -1,0 +1,79 @@
+"""The fast complex DKF/RDKF equals the general-matrix recursion (eqs. 21-22, 33-35)."""
+
+from imdrive_sensorless.core.descriptor import (complex_to_real, DescriptorModel,
+                                                uncertainty_bounds)
+from imdrive_sensorless.core.flux_filter import (flux_filter_init, flux_filter_step,
+                                                 FluxFilterConstants, lambda_fixed)
+from imdrive_sensorless.core.kalman import DescriptorKF
+from imdrive_sensorless.core.params import SUBSTITUTE_750W, UncertaintyBox
+import numpy as np
+import pytest
+
+TS = 1 / 12000
+Q4 = np.diag([2e-2, 2e-2, 2e-3, 2e-3])
+
+
+def _pair(form):
+    m = DescriptorModel(SUBSTITUTE_750W, TS)
+    if form == 'dkf':
+        N_e = N_f = np.zeros((4, 4))
+        lam = 0.0
+    else:
+        N_e, N_f = uncertainty_bounds(SUBSTITUTE_750W, UncertaintyBox(), TS, form)
+        lam = lambda_fixed(2e-2, 2e-3, 1.0)
+    ref = DescriptorKF(m.E, m.B, m.H, Q4, np.eye(2), 50 * np.eye(4), N_e, N_f)
+    return m, ref, FluxFilterConstants.build(m, 2e-2, 2e-3, 1.0, 50.0, N_e, N_f, lam)
+
+
+@pytest.mark.parametrize('form', ['dkf', 'paper', 'full'])
+def test_complex_form_equals_the_general_recursion(form):
+    m, ref, c = _pair(form)
+    assert c.lam == (0.0 if form == 'dkf' else 750.0)           # notes 4.3: lambda = 750
+    rng = np.random.default_rng(7)
+    z0 = 0.3 + 0.1j
+    ref.initialise(np.array([z0.real, z0.imag]))
+    st = flux_filter_init(c, z0)
+    worst = 0.0
+    for k in range(400):
+        w = 300.0 * np.sin(k / 60.0)
+        u = complex(*rng.standard_normal(2)) * 100.0
+        z = complex(*rng.standard_normal(2))
+        ref.step(m.F(w), np.array([u.real, u.imag]), np.array([z.real, z.imag]))
+        *st, _, _ = flux_filter_step(c, *st, u, z, w)
+        x = np.array([st[0].real, st[0].imag, st[1].real, st[1].imag])
+        P = complex_to_real(np.array([[st[2], st[3]], [np.conj(st[3]), st[4]]]))
+        worst = max(worst, np.max(np.abs(x - ref.x)) / np.max(np.abs(ref.x)),
+                    np.max(np.abs(P - ref.P)) / np.max(np.abs(ref.P)))
+    assert worst < 1e-9
+
+
+def test_notes_numbers_of_the_robust_weights():
+    _, _, c = _pair('paper')
+    assert 1 / c.d1 == pytest.approx(0.018667, abs=1e-6)
+    assert 1 / c.d2 == pytest.approx(0.000667, abs=1e-6)
+    assert c.r_hat == pytest.approx(0.998667, abs=1e-6)
+    assert c.r_hat0 == pytest.approx(1 / 3)
+
+
+def test_zero_measurement_weight_is_the_prediction():
+    m, _, c = _pair('dkf')
+    xi, xp, p11, p12, p22 = 0.5 + 0.2j, 0.4 - 0.3j, 0.2, 0.01 + 0.02j, 0.3
+    w, u = 150.0, 80 + 20j
+    out = flux_filter_step(c, xi, xp, p11, p12, p22, u, 0j, w, zw=0.0)
+    x = np.array([xi.real, xi.imag, xp.real, xp.imag])
+    Ei = np.linalg.inv(m.E)
+    pred = Ei @ (m.F(w) @ x + m.B @ np.array([u.real, u.imag]))
+    P = complex_to_real(np.array([[p11, p12], [np.conj(p12), p22]]))
+    Ppred = Ei @ (m.F(w) @ P @ m.F(w).T + Q4) @ Ei.T
+    assert np.allclose([out[0].real, out[0].imag, out[1].real, out[1].imag], pred, atol=1e-12)
+    assert np.allclose(complex_to_real(np.array([[out[2], out[3]], [np.conj(out[3]), out[4]]])),
+                       Ppred, atol=1e-12)
+    # the innovation variance is H Ppred H' + R
+    assert out[6] == pytest.approx(Ppred[0, 0] + 1.0, rel=1e-12)
+
+
+def test_impossible_lambda_is_rejected():
+    m = DescriptorModel(SUBSTITUTE_750W, TS)
+    with pytest.raises(ValueError, match='lambda'):
+        FluxFilterConstants.build(m, 2e-2, 2e-3, 1.0, 50.0, np.zeros((4, 4)), np.ones((4, 4)),
+                                  100.0)
