@@ -1,0 +1,137 @@
+"""
+Baseline: 5th-order extended Kalman filter with the speed as a random-walk state.
+
+The approach the paper argues against (Section II): state ``[i_sa, i_sb, psi_ra, psi_rb, w_el]``
+with ``w_el+ = w_el`` plus process noise. The electrical prediction is the same Euler descriptor
+model the DKF uses, ``x+ = E^-1 (F(w) x + B u)`` (eqs. (9)-(10)), so the comparison isolates the
+structural choice (speed as a state of one nonlinear filter versus a separate adaptation), not a
+discretisation difference; it is linearised at every step (``dx+/dw = E^-1 T_s [0, 0, -psi_b,
+psi_a]``). Covariance update in Joseph form. Same interface and health checks as
+:class:`~.estimator.SensorlessEstimator`.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .descriptor import DescriptorModel
+from .estimator import Estimate, EstimateSeries, EstimatorHealth
+from .estimator_config import EstimatorConfig
+
+__all__ = ['SpeedEKF']
+
+
+class SpeedEKF:
+    """EKF on ``[i_s, psi_r, w_el]`` (kind 'ekf')."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        if config.kind != 'ekf':
+            raise ValueError(f'SpeedEKF is kind ekf, got {config.kind!r}')
+        self.health = EstimatorHealth(config)
+        self._configure(config)
+        self.reset()
+
+    def _configure(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self.health.config = config
+        p = config.motor
+        model = DescriptorModel(p, config.T_s)
+        self._Einv = np.linalg.inv(model.E)
+        self._F0 = model.F(0.0)
+        self._B = model.B
+        self._Q = np.diag([config.ekf_q_current] * 2 + [config.ekf_q_flux] * 2
+                          + [config.ekf_q_speed])
+        self._R = config.ekf_r * np.eye(2)
+        self._n_p = p.n_p
+        self._adapt_k = int(math.ceil(config.adapt_after_s / config.T_s))
+
+    def reconfigure(self, config: EstimatorConfig) -> None:
+        """Apply a new configuration between samples, keeping the state."""
+        if config.kind != 'ekf':
+            raise ValueError(f'reconfigure cannot change the estimator kind (ekf -> '
+                             f'{config.kind!r})')
+        self._configure(config)
+
+    def reset(self, i_s_ab: complex = 0j) -> None:
+        """Restart at ``x = [i_s_ab, 0, 0]`` with the configured initial variances."""
+        cfg = self.config
+        self.x = np.array([i_s_ab.real, i_s_ab.imag, 0.0, 0.0, 0.0])
+        self.P = np.diag([cfg.ekf_p0_current] * 2 + [cfg.ekf_p0_flux] * 2 + [cfg.ekf_p0_speed])
+        self.last_u = 0j
+        self.k = 0
+        self.health.reset()
+
+    def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
+        """Predict with ``u_k``, update with ``i_{k+1}``; return the estimate."""
+        cfg = self.config
+        h = self.health
+        accepted = h.accept(u_s_ab, i_s_ab)
+        u = u_s_ab if (math.isfinite(u_s_ab.real) and math.isfinite(u_s_ab.imag)) \
+            else self.last_u
+        self.last_u = u
+        self.k += 1
+        T = cfg.T_s
+        ia, ib, pa, pb, w = self.x
+        speed_free = self.k > self._adapt_k and math.hypot(pa, pb) > cfg.psi_min_wb
+        if not speed_free:
+            w = 0.0
+        F = self._F0.copy()
+        F[2, 3] = -T * w
+        F[3, 2] = T * w
+        A = np.zeros((5, 5))
+        A[:4, :4] = self._Einv @ F
+        A[:4, 4] = self._Einv @ np.array([0.0, 0.0, -T * pb, T * pa])
+        A[4, 4] = 1.0
+        x = np.empty(5)
+        x[:4] = A[:4, :4] @ self.x[:4] + self._Einv @ (self._B @ np.array([u.real, u.imag]))
+        x[4] = w
+        P = A @ self.P @ A.T + self._Q
+        if not speed_free:                        # speed held at zero during pre-fluxing
+            P[4, :] = 0.0
+            P[:, 4] = 0.0
+            P[4, 4] = cfg.ekf_p0_speed
+        nu = complex('nan')
+        nis = float('nan')
+        if accepted:
+            S = P[:2, :2] + self._R
+            S_inv = np.linalg.inv(S)
+            K = P[:, :2] @ S_inv
+            r = np.array([i_s_ab.real - x[0], i_s_ab.imag - x[1]])
+            nu = complex(r[0], r[1])
+            nis = float(r @ S_inv @ r)
+            x = x + K @ r
+            IKH = np.eye(5)
+            IKH[:, :2] -= K
+            P = IKH @ P @ IKH.T + K @ self._R @ K.T
+        lim = cfg.w_max_el_rad_s
+        x[4] = min(max(x[4], -lim), lim)
+        P = 0.5 * (P + P.T)
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))
+                and np.all(np.linalg.eigvalsh(P) > 0.0)):
+            x = self.x.copy()
+            P = np.diag([cfg.ekf_p0_current] * 2 + [cfg.ekf_p0_flux] * 2 + [cfg.ekf_p0_speed])
+            h.diverged = True
+        self.x, self.P = x, P
+        psi = complex(x[2], x[3])
+        diverged = h.observe(abs(psi), x[4], nis, accepted)
+        est = Estimate(psi, complex(x[0], x[1]), float(x[4]), float(x[4]) / self._n_p,
+                       cmath.phase(psi), nu, nis, not accepted, h.rejected_count, diverged,
+                       speed_free)
+        if diverged and cfg.auto_reset:
+            count = h.rejected_count
+            h.reset_count += 1
+            self.reset(i_s_ab if accepted else 0j)
+            h.rejected_count = count
+        return est
+
+    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
+        """``step`` over whole arrays (see :meth:`SensorlessEstimator.run`)."""
+        if i0 is not None:
+            self.reset(complex(i0))
+        return EstimateSeries.stack([self.step(a, b) for a, b in
+                                     zip(np.asarray(u, complex).tolist(),
+                                         np.asarray(i, complex).tolist())])

@@ -1,0 +1,110 @@
+"""
+Baseline: classic rotor-flux MRAS speed estimator (Schauder).
+
+Reference model: the voltage model ``psi_r = (L_r/L_m) (int(u - R_s i) - sigma_L_s i)``;
+adjustable model: the current model ``dpsi_r/dt = (L_m/T_r) i - psi_r/T_r + j w psi_r``.
+The pure integrator of the voltage model drifts, so both models go through the same high-pass
+``s / (s + w_c)`` (the voltage model as a leaky integrator), which keeps them comparable. The
+speed comes from a PI on the normalised cross product
+``eps = Im(conj(psi_i) psi_v) / |psi_i|^2`` (the angle between the two fluxes).
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .estimator import Estimate, EstimateSeries, EstimatorHealth
+from .estimator_config import EstimatorConfig
+
+__all__ = ['RotorFluxMRAS']
+
+
+class RotorFluxMRAS:
+    """Rotor-flux MRAS (kind 'mras'); the flux estimate is the current model's."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        if config.kind != 'mras':
+            raise ValueError(f'RotorFluxMRAS is kind mras, got {config.kind!r}')
+        self.health = EstimatorHealth(config)
+        self._configure(config)
+        self.reset()
+
+    def _configure(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self.health.config = config
+        self._adapt_k = int(math.ceil(config.adapt_after_s / config.T_s))
+
+    def reconfigure(self, config: EstimatorConfig) -> None:
+        """Apply a new configuration between samples, keeping the state."""
+        if config.kind != 'mras':
+            raise ValueError(f'reconfigure cannot change the estimator kind (mras -> '
+                             f'{config.kind!r})')
+        self._configure(config)
+
+    def reset(self, i_s_ab: complex = 0j) -> None:
+        """Restart with both models demagnetised and the speed at zero."""
+        self.lam = 0j          # leaky integral of u - R_s i
+        self.i_lp = 0j         # low-pass of i (for its high-pass)
+        self.psi_i = 0j        # current model
+        self.psi_lp = 0j       # low-pass of the current model (for its high-pass)
+        self.integ = 0.0
+        self.w_el = 0.0
+        self.i_prev = complex(i_s_ab)
+        self.last_u = 0j
+        self.k = 0
+        self.health.reset()
+
+    def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
+        """Advance both models over period k with ``u_k``, ``i_k``; adapt on ``i_{k+1}``."""
+        cfg = self.config
+        p = cfg.motor
+        T = cfg.T_s
+        h = self.health
+        accepted = h.accept(u_s_ab, i_s_ab)
+        u = u_s_ab if (math.isfinite(u_s_ab.real) and math.isfinite(u_s_ab.imag)) \
+            else self.last_u
+        self.last_u = u
+        i0 = self.i_prev
+        wc = cfg.mras_cutoff_rad_s
+        self.lam += T * (u - p.R_s * i0 - wc * self.lam)
+        self.i_lp += T * wc * (i0 - self.i_lp)
+        psi_v = (p.L_r / p.L_m) * (self.lam - p.sigma_L_s * (i0 - self.i_lp))
+        self.psi_i += T * (p.L_m / p.T_r * i0 - self.psi_i / p.T_r + 1j * self.w_el * self.psi_i)
+        self.psi_lp += T * wc * (self.psi_i - self.psi_lp)
+        psi_ih = self.psi_i - self.psi_lp
+        self.k += 1
+        adapting = self.k > self._adapt_k and abs(self.psi_i) > cfg.psi_min_wb
+        if adapting:
+            den = max(abs(psi_ih) ** 2, cfg.psi_min_wb ** 2)
+            eps = (psi_ih.conjugate() * psi_v).imag / den
+            self.integ += T * cfg.mras_ki * eps
+            lim = cfg.w_max_el_rad_s
+            self.integ = min(max(self.integ, -lim), lim)
+            self.w_el = min(max(cfg.mras_kp * eps + self.integ, -lim), lim)
+        if accepted:
+            self.i_prev = complex(i_s_ab)
+        if not math.isfinite(abs(self.psi_i) + self.w_el):
+            self.reset(self.i_prev)
+            h.diverged = True
+        diverged = h.observe(abs(self.psi_i), self.w_el, float('nan'), False)
+        est = Estimate(self.psi_i, self.i_prev, self.w_el, self.w_el / p.n_p,
+                       cmath.phase(self.psi_i), complex('nan'), float('nan'), not accepted,
+                       h.rejected_count, diverged, adapting)
+        if diverged and cfg.auto_reset:
+            count = h.rejected_count
+            h.reset_count += 1
+            self.reset(self.i_prev)
+            h.rejected_count = count
+        return est
+
+    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
+        """``step`` over whole arrays (see :meth:`SensorlessEstimator.run`)."""
+        if i0 is not None:
+            self.reset(complex(i0))
+        return EstimateSeries.stack([self.step(a, b) for a, b in
+                                     zip(np.asarray(u, complex).tolist(),
+                                         np.asarray(i, complex).tolist())])
