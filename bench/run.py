@@ -17,7 +17,11 @@ from typing import Callable
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from imdrive_sensorless.core.batch_estimator import BatchEstimator  # noqa: E402
 from imdrive_sensorless.core.batch_plant import BatchPlant  # noqa: E402
+from imdrive_sensorless.core.estimator_config import EstimatorConfig  # noqa: E402
+from imdrive_sensorless.core.estimators import make_estimator  # noqa: E402
+from imdrive_sensorless.core.openloop import vf_run, VfProfile  # noqa: E402
 from imdrive_sensorless.core.plant import DrivePlant, PlantConfig  # noqa: E402
 from imdrive_sensorless.core.sensors import CurrentSensorConfig  # noqa: E402
 import numpy as np  # noqa: E402
@@ -53,9 +57,50 @@ def plant_batch_us_per_plant_step(B: int = 1024, n: int = 600) -> float:
     return (time.perf_counter() - t0) / (n * B) * 1e6
 
 
+_DATA: dict[str, object] = {}
+
+
+def _vf_data():
+    """Return a 2 s open-loop V/f run of the plant (cached): the estimators' input."""
+    if 'vf' not in _DATA:
+        _DATA['vf'] = vf_run(_plant_config(), VfProfile(duration_s=2.0),
+                             np.random.default_rng(0))
+    return _DATA['vf']
+
+
+def _estimator_us_per_step(kind: str, speed_law: str = 'tls', n: int = 12000) -> float:
+    data = _vf_data()
+    est = make_estimator(EstimatorConfig(kind=kind, speed_law=speed_law))
+    est.reset(0j)
+    u = data.u_s_ab[6000:6000 + n].tolist()
+    i = data.i_s_ab_meas[6000:6000 + n].tolist()
+    step = est.step
+    t0 = time.perf_counter()
+    for a, b in zip(u, i):
+        step(a, b)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def estimator_batch_us_per_stream_step(B: int = 1024, n: int = 600) -> float:
+    """RDKF + TLS, B streams on the same data: wall time per stream and step (us)."""
+    data = _vf_data()
+    est = BatchEstimator([EstimatorConfig()] * B)
+    est.reset(0j)
+    u, i = data.u_s_ab[6000:6000 + n], data.i_s_ab_meas[6000:6000 + n]
+    t0 = time.perf_counter()
+    for a, b in zip(u, i):
+        est.step(a, b)
+    return (time.perf_counter() - t0) / (n * B) * 1e6
+
+
 FIGURES: dict[str, Callable[[], float]] = {
     'plant_step_us': plant_step_us,
     'plant_batch1024_us_per_plant_step': plant_batch_us_per_plant_step,
+    'estimator_dkf_tls_us_per_step': lambda: _estimator_us_per_step('dkf'),
+    'estimator_rdkf_tls_us_per_step': lambda: _estimator_us_per_step('rdkf'),
+    'estimator_ekf_us_per_step': lambda: _estimator_us_per_step('ekf', n=4000),
+    'estimator_mras_us_per_step': lambda: _estimator_us_per_step('mras'),
+    'estimator_batch1024_us_per_stream_step': estimator_batch_us_per_stream_step,
 }
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -22,7 +23,8 @@ import numpy as np
 from ._progress import Progress
 from ..config import plant_from_yaml
 from ..core.load import LoadProfile
-from ..core.plant import DrivePlant, PlantConfig
+from ..core.openloop import vf_run, VfProfile
+from ..core.plant import PlantConfig
 from ..core.sensors import CurrentSensorConfig
 from ..core.steady_state import steady_state
 
@@ -33,6 +35,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--duration', type=float, default=3.0, help='simulated time (s)')
     ap.add_argument('--frequency', type=float, default=50.0, help='final supply frequency (Hz)')
     ap.add_argument('--ramp', type=float, default=1.0, help='V/f ramp time (s)')
+    ap.add_argument('--preflux', type=float, default=0.0, help='DC pre-flux time (s)')
+    ap.add_argument('--preflux-v', type=float, default=12.0, help='DC pre-flux voltage (V)')
     ap.add_argument('--load', type=float, default=3.0, help='load torque step (N m)')
     ap.add_argument('--load-at', type=float, default=2.0, help='load step time (s)')
     ap.add_argument('--noise', type=float, default=0.02, help='current-sensor noise std (A)')
@@ -45,52 +49,43 @@ def _parser() -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> dict:
     """Run the V/f start; return the summary (also written to ``OUT/summary.json``)."""
     base = plant_from_yaml(args.plant) if args.plant else PlantConfig()
-    cfg = PlantConfig(motor=base.motor, T_s=base.T_s, inverter=base.inverter,
-                      sensors=CurrentSensorConfig(noise_std_a=args.noise),
-                      encoder=base.encoder,
-                      load=LoadProfile(steps=((args.load_at, args.load),)))
-    plant = DrivePlant(cfg, np.random.default_rng(args.seed))
-    p = cfg.motor
-    V_n = 230.0 * math.sqrt(2.0 / 3.0)                 # rated phase peak of the 230 V motor
-    n = int(round(args.duration / cfg.T_s))
-    boost = p.R_s * 2.0                                 # I*R boost: ~2 A of magnetising current
-    rec = np.empty((n, 9))
-    phase = 0.0
-    prog = Progress(n, 'imdrive-plant')
+    cfg = dataclasses.replace(base, sensors=CurrentSensorConfig(noise_std_a=args.noise),
+                              load=LoadProfile(steps=((args.load_at, args.load),)))
+    profile = VfProfile(duration_s=args.duration, preflux_s=args.preflux,
+                        preflux_v=args.preflux_v, ramp_s=args.ramp,
+                        frequency_hz=args.frequency, boost_v=2.0 * cfg.motor.R_s)
+    prog = Progress(int(round(args.duration / cfg.T_s)), 'imdrive-plant')
     t0 = time.perf_counter()
-    for k in range(n):
-        t = k * cfg.T_s
-        f = args.frequency * min(t / args.ramp, 1.0)
-        V = boost + (V_n - boost) * f / 50.0
-        phase += 2.0 * math.pi * f * cfg.T_s
-        s = plant.step(V * complex(math.cos(phase), math.sin(phase)))
-        rec[k] = (s.t_s, s.w_mech, s.encoder_speed, s.T_e, abs(s.psi_r), s.i_a_meas,
-                  s.i_s.real, s.T_L, abs(s.i_s))
-        if k % 2000 == 0:
-            prog.update(k)
+    r = vf_run(cfg, profile, np.random.default_rng(args.seed), progress=lambda k, _n:
+               prog.update(k))
     prog.close()
     wall = time.perf_counter() - t0
+    p = cfg.motor
     w_s = 2.0 * math.pi * args.frequency
-    V_end = boost + (V_n - boost) * args.frequency / 50.0
-    last = rec[-int(0.2 / cfg.T_s):]                    # last 0.2 s: steady state
-    w_mech = float(np.mean(last[:, 1]))
+    last = r.t_s > r.t_s[-1] - 0.2                      # last 0.2 s: steady state
+    w_mech = float(np.mean(r.w_mech[last]))
     slip = 1.0 - p.n_p * w_mech / w_s
-    ss = steady_state(p, V_end, w_s, slip)
+    V = float(np.mean(np.abs(r.u_applied[last])))         # after the inverter's limit
+    ss = steady_state(p, V, w_s, slip)
     summary = {
         'simulated_s': args.duration, 'wall_s': wall, 'realtime_factor': args.duration / wall,
         'final_speed_rad_s': w_mech, 'slip': slip,
-        'encoder_speed_error_rms_rad_s': float(np.sqrt(np.mean((last[:, 2] - last[:, 1]) ** 2))),
-        'torque_n_m': float(np.mean(last[:, 3])), 'circuit_torque_n_m': ss.torque,
-        'current_rms_a': float(np.sqrt(np.mean(last[:, 8] ** 2) / 2.0)),
+        'encoder_speed_error_rms_rad_s':
+            float(np.sqrt(np.mean((r.encoder_speed[last] - r.w_mech[last]) ** 2))),
+        'torque_n_m': float(np.mean(r.T_e[last])), 'circuit_torque_n_m': ss.torque,
+        'current_rms_a': float(np.sqrt(np.mean(np.abs(r.i_s_ab[last]) ** 2) / 2.0)),
         'circuit_current_rms_a': abs(ss.I_s) / math.sqrt(2.0),
-        'rotor_flux_wb': float(np.mean(last[:, 4])), 'circuit_rotor_flux_wb': abs(ss.psi_r),
+        'rotor_flux_wb': float(np.mean(np.abs(r.psi_r_ab[last]))),
+        'circuit_rotor_flux_wb': abs(ss.psi_r),
     }
     args.out.mkdir(parents=True, exist_ok=True)
     with open(args.out / 'plant.csv', 'w', newline='') as fh:
         w = csv.writer(fh)
         w.writerow(['t_s', 'w_mech_rad_s', 'encoder_speed_rad_s', 'torque_n_m',
                     'rotor_flux_wb', 'i_a_meas_a', 'i_a_true_a', 'load_torque_n_m'])
-        w.writerows(rec[::12, :8].tolist())
+        rec = np.column_stack([r.t_s, r.w_mech, r.encoder_speed, r.T_e, np.abs(r.psi_r_ab),
+                               r.i_a_meas, r.i_s_ab.real, r.T_L])
+        w.writerows(rec[::12].tolist())
     (args.out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
     _plot(rec, args.out / 'plant.png')
     return summary
