@@ -2,7 +2,8 @@
 Baseline: classic rotor-flux MRAS speed estimator (Schauder).
 
 Reference model: the voltage model ``psi_r = (L_r/L_m) (int(u - R_s i) - sigma_L_s i)``;
-adjustable model: the current model ``dpsi_r/dt = (L_m/T_r) i - psi_r/T_r + j w psi_r``.
+adjustable model: the current model ``dpsi_r/dt = (L_m/T_r) i - psi_r/T_r + j w psi_r``
+(exact zero-order-hold step, :func:`~.controller.current_model_step`).
 The pure integrator of the voltage model drifts, so both models go through the same high-pass
 ``s / (s + w_c)`` (the voltage model as a leaky integrator), which keeps them comparable. The
 speed comes from a PI on the normalised cross product
@@ -17,6 +18,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from .controller import current_model_step
 from .estimator import Estimate, EstimateSeries, EstimatorHealth
 from .estimator_config import EstimatorConfig
 
@@ -73,7 +75,8 @@ class RotorFluxMRAS:
         self.lam += T * (u - p.R_s * i0 - wc * self.lam)
         self.i_lp += T * wc * (i0 - self.i_lp)
         psi_v = (p.L_r / p.L_m) * (self.lam - p.sigma_L_s * (i0 - self.i_lp))
-        self.psi_i += T * (p.L_m / p.T_r * i0 - self.psi_i / p.T_r + 1j * self.w_el * self.psi_i)
+        self.psi_i = current_model_step(self.psi_i, i0, self.w_el, T, 1.0 / p.T_r,
+                                        p.L_m / p.T_r, cmath.exp)
         self.psi_lp += T * wc * (self.psi_i - self.psi_lp)
         psi_ih = self.psi_i - self.psi_lp
         self.k += 1

@@ -1,0 +1,287 @@
+"""
+Rotor-flux-oriented control: the paper's cascade of four PI loops (Section VII).
+
+Two current loops (d, q) in the frame of the feedback rotor flux, a rotor-flux loop giving the
+d-current reference and a speed loop giving the torque (hence q-current) reference. Only the
+speed loop has anti-windup, as in the paper: **back-calculation**, the integrator is fed
+``(T_sat - T_unsat) / T_t`` when the current limit cuts the torque, with a tracking time
+``T_t`` (default 1 ms) much shorter than the integral time: while saturated the integrator
+settles at ``T_sat - Kp e``, so the output leaves the limit without a wound-up surplus.
+Limits: ``|i_s*| <= I_max``
+(d priority: ``|i_q*| <= sqrt(I_max^2 - i_d*^2)``) and ``|u_s| <= u_max`` (the inverter's linear
+range). Decoupling feed-forward optional. The flux integrator is held in ``[0, I_max]`` (a bound,
+not an anti-windup scheme: without it the pre-fluxing from zero winds it up).
+
+Gains from the nominal parameters and the bandwidths (paper: 40 Hz current, 10 Hz flux and
+speed), each overridable:
+
+* current, plant ``1 / (sigma L_s s + R_sigma)``, ``R_sigma = R_s + R_r (L_m/L_r)^2``:
+  ``Kp = 2 pi f_i sigma L_s``, ``Ki = 2 pi f_i R_sigma`` (pole cancelled);
+* flux, plant ``L_m / (1 + s T_r)``: ``Kp = 2 pi f_psi T_r / L_m``, ``Ki = 2 pi f_psi / L_m``;
+* speed, plant ``1 / (J s + f_v)`` from torque: ``Kp = 2 pi f_w J``, ``Ki = Kp 2 pi f_w / 4``.
+
+The step is written with operators and the functions of an ``ops`` namespace only, so one code
+serves a single drive (Python scalars) and a batch (numpy arrays).
+"""
+
+from __future__ import annotations
+
+import cmath
+import dataclasses
+from dataclasses import dataclass
+import math
+from types import SimpleNamespace
+from typing import Any, Mapping
+
+import numpy as np
+
+from .params import MotorParams, SUBSTITUTE_750W
+
+__all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'SCALAR_OPS', 'ARRAY_OPS',
+           'cascade_step', 'CurrentModelFlux', 'current_model_step', 'FEEDBACKS']
+
+FEEDBACKS = ('sensorless', 'sensored')
+
+SCALAR_OPS = SimpleNamespace(abs=abs, sqrt=math.sqrt, minimum=min, maximum=max,
+                             where=lambda c, a, b: a if c else b, exp=cmath.exp)
+ARRAY_OPS = SimpleNamespace(abs=np.abs, sqrt=np.sqrt, minimum=np.minimum, maximum=np.maximum,
+                            where=np.where, exp=np.exp)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """
+    PI cascade settings (SI units; speeds mechanical rad/s unless named ``_el``).
+
+    ``*_bandwidth_hz`` set the designed gains; a gain given explicitly (not ``None``)
+    overrides the design. ``i_max_a`` bounds the current vector, ``u_max_v`` the voltage vector
+    (``None``: ``V_dc/sqrt(3)`` of ``V_dc_v``). ``feedback``: 'sensorless' (estimator) or
+    'sensored' (encoder + current-model flux).
+    """
+
+    motor: MotorParams = SUBSTITUTE_750W
+    T_s: float = 1.0 / 12000.0
+    current_bandwidth_hz: float = 40.0
+    flux_bandwidth_hz: float = 10.0
+    speed_bandwidth_hz: float = 10.0
+    kp_current: float | None = None
+    ki_current: float | None = None
+    kp_flux: float | None = None
+    ki_flux: float | None = None
+    kp_speed: float | None = None
+    ki_speed: float | None = None
+    flux_reference_wb: float = 0.5
+    i_max_a: float = 10.0
+    V_dc_v: float = 325.0
+    u_max_v: float | None = None
+    decoupling: bool = True
+    anti_windup: bool = True
+    anti_windup_tracking_s: float = 1e-3
+    feedback: str = 'sensorless'
+
+    def __post_init__(self) -> None:
+        for name in ('T_s', 'current_bandwidth_hz', 'flux_bandwidth_hz', 'speed_bandwidth_hz',
+                     'flux_reference_wb', 'i_max_a', 'V_dc_v', 'anti_windup_tracking_s'):
+            _positive(f'ControllerConfig.{name}', getattr(self, name))
+        for name in ('kp_current', 'ki_current', 'kp_flux', 'ki_flux', 'kp_speed', 'ki_speed',
+                     'u_max_v'):
+            if getattr(self, name) is not None:
+                _positive(f'ControllerConfig.{name}', getattr(self, name))
+        if self.feedback not in FEEDBACKS:
+            raise ValueError(f'ControllerConfig.feedback must be one of {FEEDBACKS}, got '
+                             f'{self.feedback!r}')
+        for name in ('decoupling', 'anti_windup'):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f'ControllerConfig.{name} must be true or false, got '
+                                 f'{getattr(self, name)!r}')
+        if not self.anti_windup_tracking_s >= 2.0 * self.T_s:
+            raise ValueError(f'ControllerConfig.anti_windup_tracking_s must be >= 2 T_s, got '
+                             f'{self.anti_windup_tracking_s!r}')
+        if not self.current_bandwidth_hz < 0.2 / self.T_s:
+            raise ValueError(f'ControllerConfig.current_bandwidth_hz={self.current_bandwidth_hz!r}'
+                             f' is too close to the sampling rate 1/T_s')
+        if self.flux_reference_wb * self.motor.L_r / self.motor.L_m / self.motor.L_m \
+                > self.i_max_a:
+            raise ValueError(f'ControllerConfig.flux_reference_wb={self.flux_reference_wb!r} '
+                             f'needs more magnetising current than i_max_a={self.i_max_a!r}')
+
+    def replace(self, **changes: Any) -> ControllerConfig:
+        """Return a copy with fields replaced (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, where: str = 'controller'
+                     ) -> ControllerConfig:
+        """Build from plain data (``motor`` as a nested mapping)."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f'{where}: expected a mapping, got {type(data).__name__}')
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(names)}')
+        kwargs = dict(data)
+        if 'motor' in kwargs:
+            kwargs['motor'] = MotorParams.from_mapping(kwargs['motor'], where=f'{where}.motor')
+        try:
+            return cls(**kwargs)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f'{where}: {err}') from None
+
+
+def _positive(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value <= 0.0:
+        raise ValueError(f'{name} must be finite and > 0, got {value!r}')
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Designed (or overridden) gains and the derived constants of one configuration."""
+
+    kp_i: float
+    ki_i: float
+    kp_psi: float
+    ki_psi: float
+    kp_w: float
+    ki_w: float
+    k_aw: float
+    k_t: float
+    sigma_L_s: float
+    k_r: float
+    slip_gain: float
+    n_p: float
+    i_max: float
+    u_max: float
+    psi_ref: float
+    T_s: float
+    decoupling: float
+
+    @classmethod
+    def design(cls, cfg: ControllerConfig) -> ControllerGains:
+        """Gains from the nominal motor and the bandwidths (module docstring)."""
+        p = cfg.motor
+        two_pi = 2.0 * math.pi
+        R_sigma = p.R_s + p.R_r * (p.L_m / p.L_r) ** 2
+        kp_i = cfg.kp_current or two_pi * cfg.current_bandwidth_hz * p.sigma_L_s
+        ki_i = cfg.ki_current or two_pi * cfg.current_bandwidth_hz * R_sigma
+        kp_psi = cfg.kp_flux or two_pi * cfg.flux_bandwidth_hz * p.T_r / p.L_m
+        ki_psi = cfg.ki_flux or two_pi * cfg.flux_bandwidth_hz / p.L_m
+        kp_w = cfg.kp_speed or two_pi * cfg.speed_bandwidth_hz * p.J
+        ki_w = cfg.ki_speed or kp_w * two_pi * cfg.speed_bandwidth_hz / 4.0
+        return cls(kp_i=kp_i, ki_i=ki_i, kp_psi=kp_psi, ki_psi=ki_psi, kp_w=kp_w, ki_w=ki_w,
+                   k_aw=(1.0 / cfg.anti_windup_tracking_s) if cfg.anti_windup else 0.0,
+                   k_t=p.k_t,
+                   sigma_L_s=p.sigma_L_s, k_r=p.L_m / p.L_r, slip_gain=p.L_m / p.T_r,
+                   n_p=float(p.n_p), i_max=cfg.i_max_a,
+                   u_max=cfg.u_max_v or cfg.V_dc_v / math.sqrt(3.0),
+                   psi_ref=cfg.flux_reference_wb, T_s=cfg.T_s,
+                   decoupling=1.0 if cfg.decoupling else 0.0)
+
+
+def cascade_step(g: ControllerGains, state: list, w_ref, w_fb, psi_fb, i_meas, ops):
+    """
+    One control sample; ``state = [I_psi, I_w, I_d, I_q, e]`` is updated in place.
+
+    ``e`` is the unit vector of the flux frame: the feedback flux direction, held while the
+    feedback flux is below ``0.1 psi_ref`` (at the start of pre-fluxing its angle is noise).
+
+    ``w_ref``, ``w_fb`` mechanical speed (rad/s); ``psi_fb`` rotor flux, ``i_meas`` stator current
+    (alpha-beta complex). Returns ``(u_ab, i_d_ref, i_q_ref, limited)``: the voltage command
+    (V), the current references (A) and whether the speed loop hit the current limit.
+    """
+    I_psi, I_w, I_d, I_q, e_prev = state
+    T_s = g.T_s
+    psi_abs = ops.abs(psi_fb)
+    weak = psi_abs < 0.1 * g.psi_ref
+    e = ops.where(weak, e_prev, psi_fb / ops.maximum(psi_abs, 1e-9))     # flux direction
+    i_dq = i_meas * e.conjugate()
+    # flux loop -> i_d*, integrator bounded to [0, I_max]
+    e_psi = g.psi_ref - psi_abs
+    I_psi = ops.minimum(ops.maximum(I_psi + g.ki_psi * T_s * e_psi, 0.0), g.i_max)
+    i_d_ref = ops.minimum(ops.maximum(g.kp_psi * e_psi + I_psi, 0.0), g.i_max)
+    # speed loop -> torque -> i_q*, current limit with d priority, back-calculation anti-windup
+    e_w = w_ref - w_fb
+    T_unsat = g.kp_w * e_w + I_w
+    k_psi = g.k_t * ops.maximum(psi_abs, 0.05)
+    i_q_unsat = T_unsat / k_psi
+    i_q_max = ops.sqrt(ops.maximum(g.i_max * g.i_max - i_d_ref * i_d_ref, 0.0))
+    i_q_ref = ops.minimum(ops.maximum(i_q_unsat, -i_q_max), i_q_max)
+    T_sat = i_q_ref * k_psi
+    I_w = I_w + T_s * (g.ki_w * e_w + g.k_aw * (T_sat - T_unsat))
+    limited = ops.abs(i_q_unsat) > i_q_max
+    # current loops with decoupling feed-forward in the flux frame
+    w_slip = g.slip_gain * i_q_ref / ops.maximum(psi_abs, 0.05)
+    w_s = g.n_p * w_fb + w_slip
+    e_d = i_d_ref - i_dq.real
+    e_q = i_q_ref - i_dq.imag
+    I_d = I_d + g.ki_i * T_s * e_d
+    I_q = I_q + g.ki_i * T_s * e_q
+    u_d = g.kp_i * e_d + I_d - g.decoupling * w_s * g.sigma_L_s * i_dq.imag
+    u_q = g.kp_i * e_q + I_q + g.decoupling * w_s * (g.sigma_L_s * i_dq.real + g.k_r * psi_abs)
+    u_dq = u_d + 1j * u_q
+    mag = ops.abs(u_dq)
+    u_dq = u_dq * ops.minimum(1.0, g.u_max / ops.maximum(mag, 1e-9))
+    # to alpha-beta, advanced by half a period (the vector is held over the period)
+    u_ab = u_dq * e * ops.exp(0.5j * T_s * w_s)
+    state[0], state[1], state[2], state[3], state[4] = I_psi, I_w, I_d, I_q, e
+    return u_ab, i_d_ref, i_q_ref, limited
+
+
+class PICascade:
+    """The cascade for one drive: ``step(t, w_ref, w_fb, psi_fb, i_meas) -> u_ab``."""
+
+    def __init__(self, config: ControllerConfig) -> None:
+        self.reconfigure(config)
+        self.reset()
+
+    def reconfigure(self, config: ControllerConfig) -> None:
+        """Apply new settings between samples (integrators kept)."""
+        self.config = config
+        self.gains = ControllerGains.design(config)
+
+    def reset(self) -> None:
+        """Zero the integrators."""
+        self.state = [0.0, 0.0, 0.0, 0.0, 1.0 + 0j]
+        self.i_d_ref = self.i_q_ref = 0.0
+        self.limited = False
+
+    def step(self, w_ref: float, w_fb: float, psi_fb: complex, i_meas: complex) -> complex:
+        """Voltage command (V, alpha-beta) for the coming period."""
+        u, self.i_d_ref, self.i_q_ref, self.limited = cascade_step(
+            self.gains, self.state, w_ref, w_fb, complex(psi_fb), complex(i_meas), SCALAR_OPS)
+        return u
+
+
+def current_model_step(psi, i_s, w_el, T_s: float, inv_T_r, L_m_over_T_r, exp):
+    """
+    Exact zero-order-hold step of the current model ``dpsi/dt = (L_m/T_r) i - (1/T_r - j w) psi``.
+
+    ``psi+ = a psi + (L_m/T_r) (a - 1) / (j w - 1/T_r) i`` with ``a = exp((j w - 1/T_r) T_s)``.
+    (Euler would be wrong here: its rotation error ``(w T_s)^2 / 2`` per step acts like an extra
+    rotor time-constant term of 40 % at 150 rad/s and biases everything that uses the model.)
+    Scalars or arrays (``exp`` = ``cmath.exp`` or ``np.exp``).
+    """
+    lam = 1j * w_el - inv_T_r
+    a = exp(lam * T_s)
+    return a * psi + (L_m_over_T_r * (a - 1.0) / lam) * i_s
+
+
+class CurrentModelFlux:
+    """
+    Sensored flux feedback: the current model driven by the measured current and the encoder.
+
+    See :func:`current_model_step`; the current is held over the period.
+    """
+
+    def __init__(self, motor: MotorParams, T_s: float) -> None:
+        self.inv_T_r = 1.0 / motor.T_r
+        self.L_m_over_T_r = motor.L_m / motor.T_r
+        self.T_s = T_s
+        self.n_p = motor.n_p
+        self.psi = 0j
+
+    def step(self, i_meas, w_mech):
+        """Advance over one period with the current at its start; return the flux."""
+        self.psi = current_model_step(self.psi, i_meas, self.n_p * w_mech, self.T_s,
+                                      self.inv_T_r, self.L_m_over_T_r, cmath.exp)
+        return self.psi
