@@ -20,6 +20,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', _config_files('')),
+        ('share/' + package_name + '/config/scenarios', _config_files('scenarios')),
     ],
     package_data={package_name: ['py.typed']},
     python_requires='>=3.11',
@@ -54,6 +55,7 @@ setup(
             'estimator_node = imdrive_sensorless.nodes.estimator_node:main',
             'controller_node = imdrive_sensorless.nodes.controller_node:main',
             'imdrive-plant = imdrive_sensorless.cli.plant:main',
+            'imdrive-sim = imdrive_sensorless.cli.sim:main',
         ],
     },
 )

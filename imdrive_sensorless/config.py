@@ -14,8 +14,10 @@ import yaml
 
 from .core.params import MotorParams
 from .core.plant import PlantConfig
+from .core.scenario import Scenario
 
-__all__ = ['load_yaml', 'motor_from_yaml', 'plant_from_yaml', 'package_config_dir']
+__all__ = ['load_yaml', 'motor_from_yaml', 'plant_from_yaml', 'package_config_dir',
+           'load_scenario', 'list_scenarios', 'scenario_from_yaml']
 
 
 def package_config_dir() -> Path:
@@ -58,3 +60,31 @@ def plant_from_yaml(path: str | Path, key: str = 'plant') -> PlantConfig:
     if isinstance(data, dict) and key in data:
         data = data[key]
     return PlantConfig.from_mapping(data, where=f'{path}: {key}')
+
+
+def scenario_from_yaml(path: str | Path) -> Scenario:
+    """Validate one scenario file; errors name the file and the key."""
+    try:
+        return Scenario.from_mapping(load_yaml(path), where=str(path))
+    except ValueError as err:
+        msg = str(err)
+        raise ValueError(msg if msg.startswith(str(path)) else f'{path}: {msg}') from None
+
+
+def list_scenarios() -> list[Scenario]:
+    """Return the shipped scenarios (``config/scenarios/*.yaml``), sorted by name."""
+    return sorted((scenario_from_yaml(p) for p in
+                   (package_config_dir() / 'scenarios').glob('*.yaml')), key=lambda s: s.name)
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Return a shipped scenario by name, or a scenario file by path."""
+    path = Path(name_or_path)
+    if path.suffix in ('.yaml', '.yml') or path.exists():
+        return scenario_from_yaml(path)
+    candidate = package_config_dir() / 'scenarios' / f'{name_or_path}.yaml'
+    if candidate.is_file():
+        return scenario_from_yaml(candidate)
+    names = sorted(p.stem for p in (package_config_dir() / 'scenarios').glob('*.yaml'))
+    raise ValueError(f'unknown scenario {str(name_or_path)!r}; available: {names} '
+                     f'(or give a path to a scenario .yaml)')

@@ -1,0 +1,134 @@
+"""
+Figures of merit of a closed-loop run, per run and per time window (reading notes section 7).
+
+Conventions: ``speed_error = w_est - w_true`` (mechanical rad/s); the paper's own figure is the
+measured (encoder) minus estimated speed, reported as ``paper_error_*``; tracking is
+``w_true - w_ref``. The flux angle error is ``angle(psi_est / psi_true)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from .closed_loop import SimResult
+
+__all__ = ['run_metrics', 'window_metrics', 'settling_time', 'stable']
+
+FLUX_FROM_S = 0.3          # flux errors are measured once the machine is fluxed
+
+
+def _stats(prefix: str, e: np.ndarray) -> dict[str, float]:
+    if e.size == 0:
+        return {}
+    return {f'{prefix}_rms_rad_s': float(np.sqrt(np.mean(e * e))),
+            f'{prefix}_max_abs_rad_s': float(np.max(np.abs(e))),
+            f'{prefix}_mean_rad_s': float(np.mean(e))}
+
+
+def settling_time(t: np.ndarray, w: np.ndarray, w_ref: np.ndarray, t_change: float,
+                  band_rad_s: float = 1.0, rel: float = 0.02) -> float:
+    """Time (s) after ``t_change`` until ``|w - w_ref|`` stays within the band; inf if never."""
+    m = t >= t_change
+    if not m.any():
+        return float('inf')
+    band = np.maximum(band_rad_s, rel * np.abs(w_ref[m]))
+    out = np.abs(w[m] - w_ref[m]) > band
+    if not out.any():
+        return 0.0
+    last = np.nonzero(out)[0][-1]
+    if last == out.size - 1:
+        return float('inf')
+    return float(t[m][last + 1] - t_change)
+
+
+def stable(r: SimResult) -> bool:
+    """
+    Whether the run stayed under control.
+
+    No trip, finite signals, the speed tracking the reference at the end (last 0.2 s) within
+    ``5 + 10 %`` of the largest reference; for a sensorless run also no divergence flag and the
+    estimate within ``10 + 20 %`` of the true speed after the start (for a sensored run the
+    estimator only runs alongside).
+    """
+    scale = float(np.max(np.abs(r.w_ref)))
+    run = r.t_s >= 0.5
+    tail = r.t_s >= r.t_s[-1] - 0.2
+    finite = bool(np.all(np.isfinite(r.w_est)) and np.all(np.isfinite(r.w_mech)))
+    ok = finite and not r.tripped.any() \
+        and np.max(np.abs(r.w_mech[tail] - r.w_ref[tail])) < 5.0 + 0.1 * scale
+    if r.feedback == 'sensorless':
+        ok = ok and not r.diverged.any() \
+            and np.max(np.abs(r.w_est[run] - r.w_mech[run])) < 10.0 + 0.2 * scale
+    return bool(ok)
+
+
+def window_metrics(r: SimResult, t0: float, t1: float) -> dict[str, float]:
+    """Speed, tracking, flux and current errors over ``[t0, t1)``."""
+    m = (r.t_s >= t0) & (r.t_s < t1)
+    out: dict[str, float] = {'t0_s': t0, 't1_s': t1}
+    out.update(_stats('speed_error', r.w_est[m] - r.w_mech[m]))
+    out.update(_stats('speed_error_vs_encoder', r.w_est[m] - r.w_encoder[m]))
+    out.update(_stats('tracking_error', r.w_mech[m] - r.w_ref[m]))
+    paper = r.w_encoder[m] - r.w_est[m]
+    if paper.size:
+        out.update({'paper_error_min_rad_s': float(np.min(paper)),
+                    'paper_error_max_rad_s': float(np.max(paper)),
+                    'paper_error_mean_rad_s': float(np.mean(paper))})
+    f = m & (r.t_s >= FLUX_FROM_S)
+    if f.any():
+        dpsi = np.abs(r.psi_est[f]) - np.abs(r.psi_r[f])
+        ang = np.angle(r.psi_est[f] / np.where(np.abs(r.psi_r[f]) > 1e-9, r.psi_r[f], 1.0))
+        out.update({'flux_magnitude_error_rms_wb': float(np.sqrt(np.mean(dpsi ** 2))),
+                    'flux_magnitude_error_mean_wb': float(np.mean(dpsi)),
+                    'flux_angle_error_rms_rad': float(np.sqrt(np.mean(ang ** 2))),
+                    'flux_angle_error_max_abs_rad': float(np.max(np.abs(ang)))})
+    di = r.i_meas[m] - r.i_est[m]
+    if di.size:
+        out['current_estimation_error_rms_a'] = float(np.sqrt(np.mean(np.abs(di) ** 2)))
+    return out
+
+
+def _load_steps(r: SimResult) -> list[float]:
+    d = np.diff(r.T_L)
+    jumps = np.nonzero(np.abs(d) > 0.5)[0]
+    steps = []
+    for j in jumps:
+        t = float(r.t_s[j + 1])
+        if not steps or t - steps[-1] > 0.05:
+            steps.append(t)
+    return steps
+
+
+def run_metrics(r: SimResult, windows: Mapping[str, tuple[float, float]] | None = None
+                ) -> dict[str, Any]:
+    """Whole-run figures (after the 0.5 s pre-flux), per-window figures, transients, stability."""
+    start = min(0.5, float(r.t_s[-1]) / 2)
+    out: dict[str, Any] = window_metrics(r, start, float(r.t_s[-1]) + 1e-9)
+    out['stable'] = stable(r)
+    out['diverged'] = bool(r.diverged.any())
+    out['tripped'] = bool(r.tripped.any())
+    out['current_limited_fraction'] = float(np.mean(r.limited))
+    out['max_current_a'] = float(np.max(np.abs(r.i_true)))
+    n = r.t_s.size
+    out['compute_us_per_sample'] = r.wall_s / n * 1e6
+    out['realtime_factor'] = float(r.t_s[-1]) / r.wall_s if r.wall_s > 0 else float('inf')
+    # transients: settling after each change of the reference's slope, dip after load steps
+    dref = np.diff(r.w_ref)
+    kinks = np.nonzero(np.abs(np.diff(np.sign(np.round(dref, 9)))) > 0)[0]
+    changes = sorted({float(r.t_s[k + 1]) for k in kinks})
+    out['settling_times_s'] = {f'{t:.3f}': settling_time(r.t_s, r.w_mech, r.w_ref, t)
+                               for t in changes if t > 0.4}
+    dips = {}
+    for t in _load_steps(r):
+        m = (r.t_s >= t) & (r.t_s < t + 1.0)
+        e = r.w_mech[m] - r.w_ref[m]
+        if e.size:
+            k = int(np.argmax(np.abs(e)))
+            dips[f'{t:.3f}'] = {'dip_rad_s': float(e[k]),
+                                'recovery_s': settling_time(r.t_s, r.w_mech, r.w_ref, t)}
+    out['load_steps'] = dips
+    out['windows'] = {name: window_metrics(r, t0, t1)
+                      for name, (t0, t1) in (windows or {}).items()}
+    return out

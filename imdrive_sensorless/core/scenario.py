@@ -1,0 +1,197 @@
+"""
+Test scenarios as data: speed reference, load, plant deviations, estimator design, windows.
+
+A scenario is plain data (the YAML files under ``config/scenarios/``) validated into a frozen
+dataclass; every error names the offending key. Speeds are mechanical rad/s, as in the paper.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+import math
+from typing import Any, Mapping
+
+from .controller import ControllerConfig
+from .estimator_config import EstimatorConfig
+from .inverter import InverterConfig
+from .load import LoadProfile
+from .params import detune, MotorParams, SUBSTITUTE_750W, UncertaintyBox
+from .plant import PlantConfig
+from .reference import SpeedProfile
+from .sensors import CurrentSensorConfig, EncoderConfig
+
+__all__ = ['Scenario', 'DEVIATION_KEYS']
+
+DEVIATION_KEYS = ('R_s', 'R_r', 'L_m')
+_TOP = {'name', 'description', 'duration_s', 'speed_reference', 'load', 'plant', 'estimator',
+        'controller', 'windows', 'paper', 'seed'}
+
+
+def _deviations(data: Any, where: str) -> dict[str, float]:
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ValueError(f'{where}: expected a mapping of relative deviations, got {data!r}')
+    unknown = sorted(set(data) - set(DEVIATION_KEYS))
+    if unknown:
+        raise ValueError(f'{where}: unknown parameter(s) {unknown}; allowed: '
+                         f'{list(DEVIATION_KEYS)}')
+    out = {}
+    for k, v in data.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or v <= -1.0:
+            raise ValueError(f'{where}.{k}: a relative deviation > -1, got {v!r}')
+        out[k] = float(v)
+    return out
+
+
+def _mapping(data: Any, where: str, allowed: set[str]) -> dict[str, Any]:
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ValueError(f'{where}: expected a mapping, got {data!r}')
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}')
+    return dict(data)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop test: what the drive is asked to do and under which deviations."""
+
+    name: str
+    description: str
+    duration_s: float
+    speed_reference: SpeedProfile
+    load: LoadProfile = field(default_factory=LoadProfile)
+    motor: MotorParams = SUBSTITUTE_750W
+    plant_deviations: dict[str, float] = field(default_factory=dict)
+    sensors: CurrentSensorConfig = field(default_factory=lambda: CurrentSensorConfig(
+        noise_std_a=0.02))
+    inverter: InverterConfig = field(default_factory=InverterConfig)
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    estimator_design_deviations: dict[str, float] = field(default_factory=dict)
+    estimator_overrides: dict[str, Any] = field(default_factory=dict)
+    controller_overrides: dict[str, Any] = field(default_factory=dict)
+    windows: dict[str, tuple[float, float]] = field(default_factory=dict)
+    paper: dict[str, str] = field(default_factory=dict)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.duration_s, (int, float)) and math.isfinite(self.duration_s)
+                and self.duration_s > 0.0):
+            raise ValueError(f'scenario {self.name!r}: duration_s must be > 0, got '
+                             f'{self.duration_s!r}')
+        for wname, (t0, t1) in self.windows.items():
+            if not (0.0 <= t0 < t1 <= self.duration_s):
+                raise ValueError(f'scenario {self.name!r}: windows.{wname} = [{t0}, {t1}] must '
+                                 f'lie within [0, duration_s={self.duration_s}] with t0 < t1')
+        # build everything once so that a bad override fails here, naming its key
+        self.plant_config()
+        self.estimator_config('rdkf')
+        self.controller_config('sensorless')
+
+    # -- derived configurations -----------------------------------------------------------------
+    def plant_config(self) -> PlantConfig:
+        """Return the true drive: motor with the plant deviations, sensors, inverter, load."""
+        return PlantConfig(motor=detune(self.motor, **self.plant_deviations),
+                           inverter=self.inverter, sensors=self.sensors, encoder=self.encoder,
+                           load=self.load)
+
+    def estimator_config(self, kind: str, **overrides: Any) -> EstimatorConfig:
+        """Return the estimator designed on the nominal motor with the design deviations."""
+        data = {**self.estimator_overrides, **overrides, 'kind': kind,
+                'motor': detune(self.motor, **self.estimator_design_deviations)}
+        try:
+            if isinstance(data.get('uncertainty'), Mapping):
+                data['uncertainty'] = UncertaintyBox(**data['uncertainty'])
+            return EstimatorConfig(**data)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f'scenario {self.name!r}: estimator: {err}') from None
+
+    def controller_config(self, feedback: str, **overrides: Any) -> ControllerConfig:
+        """Return the PI cascade, designed on the same nominal motor as the estimator."""
+        data = {'V_dc_v': self.inverter.V_dc, **self.controller_overrides, **overrides,
+                'feedback': feedback,
+                'motor': detune(self.motor, **self.estimator_design_deviations)}
+        try:
+            return ControllerConfig(**data)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f'scenario {self.name!r}: controller: {err}') from None
+
+    # -- plain data -----------------------------------------------------------------------------
+    @classmethod
+    def from_mapping(cls, data: Any, *, where: str = 'scenario') -> Scenario:
+        """Validate a parsed scenario file; errors name the key (``where.key``)."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f'{where}: expected a mapping, got {type(data).__name__}')
+        unknown = sorted(set(data) - _TOP)
+        if unknown:
+            raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(_TOP)}')
+        for key in ('name', 'duration_s', 'speed_reference'):
+            if key not in data:
+                raise ValueError(f'{where}: missing key {key!r}')
+        name = data['name']
+        if not isinstance(name, str) or not name:
+            raise ValueError(f'{where}.name: a non-empty string, got {name!r}')
+        where = f'{where} {name!r}'
+        duration = data['duration_s']
+        if isinstance(duration, bool) or not isinstance(duration, (int, float)):
+            raise ValueError(f'{where}.duration_s: a number of seconds, got {duration!r}')
+        plant = _mapping(data.get('plant'), f'{where}.plant',
+                         {'motor', 'deviations', 'sensors', 'inverter', 'encoder'})
+        est = _mapping(data.get('estimator'), f'{where}.estimator',
+                       {'design_deviations', 'overrides'})
+        kwargs: dict[str, Any] = {
+            'name': name, 'description': str(data.get('description', '')),
+            'duration_s': float(duration),
+            'speed_reference': SpeedProfile.from_data(data['speed_reference'],
+                                                      where=f'{where}.speed_reference'),
+            'load': LoadProfile.from_mapping(data.get('load'), where=f'{where}.load'),
+            'plant_deviations': _deviations(plant.get('deviations'),
+                                            f'{where}.plant.deviations'),
+            'estimator_design_deviations': _deviations(est.get('design_deviations'),
+                                                       f'{where}.estimator.design_deviations'),
+            'estimator_overrides': _mapping(est.get('overrides'), f'{where}.estimator.overrides',
+                                            {f.name for f in dataclasses.fields(EstimatorConfig)}
+                                            - {'kind', 'motor'}),
+            'controller_overrides': _mapping(data.get('controller'), f'{where}.controller',
+                                             {f.name for f in dataclasses.fields(
+                                                 ControllerConfig)} - {'feedback', 'motor'}),
+            'paper': {str(k): str(v) for k, v in _mapping(
+                data.get('paper'), f'{where}.paper', {'rdkf', 'dkf', 'text'}).items()},
+        }
+        if 'motor' in plant:
+            kwargs['motor'] = MotorParams.from_mapping(plant['motor'],
+                                                       where=f'{where}.plant.motor')
+        for key, typ in (('sensors', CurrentSensorConfig), ('inverter', InverterConfig),
+                         ('encoder', EncoderConfig)):
+            if key in plant:
+                sub = _mapping(plant[key], f'{where}.plant.{key}',
+                               {f.name for f in dataclasses.fields(typ)})
+                sub = {k: tuple(v) if isinstance(v, list) else v for k, v in sub.items()}
+                try:
+                    kwargs[key] = typ(**sub)
+                except (TypeError, ValueError) as err:
+                    raise ValueError(f'{where}.plant.{key}: {err}') from None
+        windows = _mapping(data.get('windows'), f'{where}.windows',
+                           set(data.get('windows') or {}))
+        win = {}
+        for wname, span in windows.items():
+            try:
+                t0, t1 = (float(v) for v in span)
+            except (TypeError, ValueError):
+                raise ValueError(f'{where}.windows.{wname}: expected [t0_s, t1_s], got '
+                                 f'{span!r}') from None
+            win[str(wname)] = (t0, t1)
+        kwargs['windows'] = win
+        if 'seed' in data:
+            if isinstance(data['seed'], bool) or not isinstance(data['seed'], int):
+                raise ValueError(f'{where}.seed: an integer, got {data["seed"]!r}')
+            kwargs['seed'] = data['seed']
+        try:
+            return cls(**kwargs)
+        except ValueError as err:
+            raise ValueError(f'{where}: {err}') from None
