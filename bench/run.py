@@ -19,10 +19,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from imdrive_sensorless.core.batch_estimator import BatchEstimator  # noqa: E402
 from imdrive_sensorless.core.batch_plant import BatchPlant  # noqa: E402
+from imdrive_sensorless.core.closed_loop import Run, simulate, simulate_batch  # noqa: E402
 from imdrive_sensorless.core.estimator_config import EstimatorConfig  # noqa: E402
 from imdrive_sensorless.core.estimators import make_estimator  # noqa: E402
 from imdrive_sensorless.core.openloop import vf_run, VfProfile  # noqa: E402
 from imdrive_sensorless.core.plant import DrivePlant, PlantConfig  # noqa: E402
+from imdrive_sensorless.core.reference import SpeedProfile  # noqa: E402
+from imdrive_sensorless.core.scenario import Scenario  # noqa: E402
 from imdrive_sensorless.core.sensors import CurrentSensorConfig  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -93,6 +96,28 @@ def estimator_batch_us_per_stream_step(B: int = 1024, n: int = 600) -> float:
     return (time.perf_counter() - t0) / (n * B) * 1e6
 
 
+def _bench_scenario(duration_s: float) -> Scenario:
+    return Scenario(name='bench', description='70 rad/s step', duration_s=duration_s,
+                    speed_reference=SpeedProfile(((0, 0), (0.05, 0), (0.05, 70),
+                                                  (duration_s, 70))),
+                    estimator_overrides={'q_flux': 2e-2})
+
+
+def sim_realtime_factor(duration_s: float = 1.0) -> float:
+    """Run the closed loop in one process (RDKF + TLS): simulated s per wall s."""
+    r = simulate(_bench_scenario(duration_s), 'rdkf', 'sensorless')
+    return duration_s / r.wall_s
+
+
+def sim_batch_seconds_per_wall_second(B: int = 512, duration_s: float = 0.1) -> float:
+    """Run B closed loops batched (RDKF/DKF, sensorless and sensored mixed)."""
+    sc = _bench_scenario(duration_s)
+    kinds = [('rdkf', 'sensorless'), ('dkf', 'sensorless'), ('rdkf', 'sensored')]
+    runs = [Run(sc, *kinds[j % 3], j) for j in range(B)]
+    wall = simulate_batch(runs, record=False)
+    return B * duration_s / wall
+
+
 FIGURES: dict[str, Callable[[], float]] = {
     'plant_step_us': plant_step_us,
     'plant_batch1024_us_per_plant_step': plant_batch_us_per_plant_step,
@@ -101,6 +126,8 @@ FIGURES: dict[str, Callable[[], float]] = {
     'estimator_ekf_us_per_step': lambda: _estimator_us_per_step('ekf', n=4000),
     'estimator_mras_us_per_step': lambda: _estimator_us_per_step('mras'),
     'estimator_batch1024_us_per_stream_step': estimator_batch_us_per_stream_step,
+    'sim_inprocess_12khz_realtime_factor': sim_realtime_factor,
+    'sim_batch_scenario_seconds_per_wall_second': sim_batch_seconds_per_wall_second,
 }
 
 

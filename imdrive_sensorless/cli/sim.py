@@ -1,0 +1,145 @@
+"""
+``imdrive-sim``: closed-loop simulation of a scenario with one or more estimators.
+
+Plant + sensors + estimator + PI cascade in one process at 12 kHz (no ROS). Writes
+``OUT/metrics.json`` (per run and per window), ``OUT/<scenario>.png`` and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+from typing import Any
+
+import yaml
+
+from ._progress import Progress
+from .plots import plot_runs
+from ..config import list_scenarios, load_scenario
+from ..core.closed_loop import Run, simulate, simulate_batch
+from ..core.estimator_config import ESTIMATOR_KINDS
+from ..core.metrics import run_metrics
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='imdrive-sim',
+                                 description=__doc__.strip().split('\n\n')[0])
+    ap.add_argument('--list', action='store_true', help='list the scenarios and exit')
+    ap.add_argument('--scenario', help='scenario name (see --list) or path to a .yaml')
+    ap.add_argument('--estimator', action='append', choices=ESTIMATOR_KINDS,
+                    help='estimator kind (repeat to compare); default rdkf')
+    ap.add_argument('--sensored', action='store_true',
+                    help='also run with encoder + current-model feedback (the RDKF alongside)')
+    ap.add_argument('--estimator-set', action='append', default=[], metavar='KEY=VALUE',
+                    help='override an estimator setting for every run (YAML value)')
+    ap.add_argument('--batch', action='store_true',
+                    help='run the dkf/rdkf runs as one vectorised batch (same numbers)')
+    ap.add_argument('--seed', type=int, help="noise seed (default: the scenario's)")
+    ap.add_argument('--out', type=Path, default=Path('sim_out'), help='output directory')
+    ap.add_argument('--no-plot', action='store_true', help='skip the PNG')
+    return ap
+
+
+def _overrides(items: list[str]) -> dict[str, Any]:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        if not sep or not key:
+            raise ValueError(f'--estimator-set expects KEY=VALUE, got {item!r}')
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+def _fmt(v: Any) -> str:
+    return f'{v:8.3f}' if isinstance(v, float) and math.isfinite(v) else f'{str(v):>8}'
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Simulate, write metrics.json and the plot; return the metrics document."""
+    scenario = load_scenario(args.scenario)
+    kinds = args.estimator or ['rdkf']
+    overrides = _overrides(args.estimator_set)
+    if overrides:
+        scenario = type(scenario)(**{**scenario.__dict__, 'estimator_overrides': {
+            **scenario.estimator_overrides, **overrides}})
+    plan = [(k, 'sensorless') for k in kinds]
+    if args.sensored:
+        plan.append(('rdkf', 'sensored'))
+    n = int(round(scenario.duration_s * 12000))
+    prog = Progress(n * len(plan), f'imdrive-sim {scenario.name}')
+    results = {}
+    done = 0
+    batchable = [p for p in plan if p[0] in ('dkf', 'rdkf')] if args.batch else []
+    if batchable:
+        res = simulate_batch([Run(scenario, k, fb, args.seed) for k, fb in batchable],
+                             progress=lambda k, _n: prog.update(k * len(batchable)))
+        for (k, fb), r in zip(batchable, res):
+            results[k if fb == 'sensorless' else f'{k}+sensored'] = r
+        done = n * len(batchable)
+    for k, fb in plan:
+        if (k, fb) in batchable:
+            continue
+        base = done
+        r = simulate(scenario, k, fb, seed=args.seed,
+                     progress=lambda i, _n, b=base: prog.update(b + i))
+        results[k if fb == 'sensorless' else f'{k}+sensored'] = r
+        done += n
+    prog.close()
+    doc = {'scenario': scenario.name, 'description': scenario.description,
+           'seed': scenario.seed if args.seed is None else args.seed,
+           'estimator_overrides': scenario.estimator_overrides,
+           'paper': scenario.paper,
+           'runs': {label: run_metrics(r, scenario.windows) for label, r in results.items()}}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / 'metrics.json').write_text(json.dumps(doc, indent=2, default=float) + '\n')
+    if not args.no_plot:
+        plot_runs(f'{scenario.name}: {scenario.description}', results,
+                  args.out / f'{scenario.name}.png')
+    return doc
+
+
+def print_table(doc: dict[str, Any]) -> None:
+    """Short comparison table on stdout (speeds mechanical rad/s)."""
+    print(f'scenario {doc["scenario"]}: {doc["description"]}')
+    cols = ('stable', 'speed_error_rms_rad_s', 'speed_error_max_abs_rad_s',
+            'speed_error_mean_rad_s', 'tracking_error_rms_rad_s', 'realtime_factor')
+    heads = ('stable', 'err rms', 'err max', 'err mean', 'track rms', 'RT factor')
+    print('speed errors: estimated - true, mechanical rad/s')
+    print(f'{"run":<16}' + ''.join(f'{h:>14}' for h in heads))
+    for label, m in doc['runs'].items():
+        print(f'{label:<16}' + ''.join(f'{_fmt(m[c]):>14}' for c in cols))
+        for wname, w in m['windows'].items():
+            print(f'  window {wname} [{w["t0_s"]:.1f}, {w["t1_s"]:.1f}] s: measured - estimated '
+                  f'in [{w["paper_error_min_rad_s"]:.2f}, {w["paper_error_max_rad_s"]:.2f}], '
+                  f'mean {w["paper_error_mean_rad_s"]:.2f}; error rms '
+                  f'{w["speed_error_rms_rad_s"]:.3f}')
+    for kind, text in doc.get('paper', {}).items():
+        print(f'  paper, {kind}: {text}')
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.list:
+            for s in list_scenarios():
+                print(f'{s.name:<24} {s.duration_s:5.1f} s  {s.description}')
+            return 0
+        if not args.scenario:
+            print('imdrive-sim: error: give --scenario NAME (see --list)', file=sys.stderr)
+            return 2
+        doc = run(args)
+    except ValueError as err:
+        print(f'imdrive-sim: error: {err}', file=sys.stderr)
+        return 2
+    print_table(doc)
+    print(f'wrote {args.out}/metrics.json' + ('' if args.no_plot else
+                                              f' and {args.out}/{doc["scenario"]}.png'))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""``imdrive-sim``: listing, a short run's outputs, and bad scenario files."""
+
+import json
+
+from imdrive_sensorless.cli import sim
+from imdrive_sensorless.config import list_scenarios, load_scenario, scenario_from_yaml
+import pytest
+
+SHORT = """
+name: short-step
+description: a short step for the CLI test
+duration_s: 1.0
+speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.5, 40.0], [1.0, 40.0]]
+load: {steps: [[0.8, 2.0]], mode: brake}
+estimator:
+  overrides: {q_flux: 2.0e-2}
+windows:
+  after_step: [0.6, 1.0]
+"""
+
+
+def test_list_names_every_scenario(capsys):
+    assert sim.main(['--list']) == 0
+    out = capsys.readouterr().out
+    names = [s.name for s in list_scenarios()]
+    assert {'paper-trapezoid', 'paper-load', 'paper-low-speed', 'paper-low-speed-load',
+            'paper-step-detuned', 'stress-zero-crossing', 'stress-low-speed-regen'} <= set(names)
+    for n in names:
+        assert n in out
+
+
+def test_short_run_writes_metrics_and_plot(tmp_path, capsys):
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    out = tmp_path / 'out'
+    assert sim.main(['--scenario', str(path), '--estimator', 'rdkf', '--estimator', 'dkf',
+                     '--estimator', 'mras', '--out', str(out), '--seed', '1']) == 0
+    doc = json.loads((out / 'metrics.json').read_text())
+    assert set(doc['runs']) == {'rdkf', 'dkf', 'mras'}
+    for m in doc['runs'].values():
+        for key in ('speed_error_rms_rad_s', 'speed_error_max_abs_rad_s',
+                    'speed_error_mean_rad_s', 'stable'):
+            assert key in m
+        assert 'after_step' in m['windows']
+        assert m['windows']['after_step']['speed_error_rms_rad_s'] >= 0.0
+    assert (out / 'short-step.png').stat().st_size > 10000
+    text = capsys.readouterr().out
+    assert 'rdkf' in text and 'window after_step' in text
+
+
+@pytest.mark.parametrize('patch,key', [
+    ('duration_s: 1.0', 'duration_s'), ('load: {steps: [[0.8, 2.0]], mode: brake}', 'load'),
+    ('windows:', 'windows'), ('estimator:', 'estimator')])
+def test_invalid_scenario_files_name_the_key(tmp_path, capsys, patch, key):
+    bad = {
+        'duration_s': 'duration_s: soon',
+        'load': 'load: {steps: [[0.8, 2.0]], mode: sideways}',
+        'windows': 'windows:\n  late: [0.5, 9.0]\nwindowz:',
+        'estimator': 'estimator:\n  overrides: {q_fluxx: 1.0}\nestimatorx:',
+    }[key]
+    path = tmp_path / 'bad.yaml'
+    path.write_text(SHORT.replace(patch, bad, 1))
+    with pytest.raises(ValueError, match=key):
+        scenario_from_yaml(path)
+    assert sim.main(['--scenario', str(path), '--out', str(tmp_path / 'o')]) == 2
+    err = capsys.readouterr().err
+    assert 'bad.yaml' in err and key in err and 'Traceback' not in err
+
+
+def test_unknown_scenario_lists_the_available_ones(capsys):
+    assert sim.main(['--scenario', 'no-such-thing']) == 2
+    assert 'paper-load' in capsys.readouterr().err
+    with pytest.raises(ValueError, match='unknown scenario'):
+        load_scenario('no-such-thing')

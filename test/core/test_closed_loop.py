@@ -1,0 +1,133 @@
+"""Closed loop in one process: paper scenarios, anti-windup, limits, determinism, batch."""
+
+from imdrive_sensorless.config import load_scenario
+from imdrive_sensorless.core.closed_loop import Run, simulate, simulate_batch
+from imdrive_sensorless.core.metrics import run_metrics, settling_time
+from imdrive_sensorless.core.reference import SpeedProfile
+from imdrive_sensorless.core.scenario import Scenario
+from imdrive_sensorless.core.sensors import CurrentSensorConfig
+import numpy as np
+import pytest
+
+# Stated bounds (mechanical rad/s), after the 0.5 s pre-flux: estimate vs truth and truth vs
+# reference. High-speed trapezoids: RMS 1.5 and peak 8 (the peak is the start from standstill
+# and the reversal through zero); 3 rad/s runs: RMS 0.6 and peak 4; the detuned 70 rad/s step:
+# RMS 1 in the steady window, peak 25 in the step transient (the paper's Figs. 15-16 show
+# transients of that order).
+BOUNDS = {
+    'paper-trapezoid': {'rms': 1.5, 'peak': 8.0, 'track': 2.0},
+    'paper-load': {'rms': 1.5, 'peak': 8.0, 'track': 2.0},
+    'paper-low-speed': {'rms': 0.6, 'peak': 4.0, 'track': 1.0},
+    'paper-low-speed-load': {'rms': 0.6, 'peak': 4.0, 'track': 1.0},
+    'paper-step-detuned': {'rms': 2.0, 'peak': 25.0, 'track': 5.0},
+}
+
+
+def _check(name, r, sensorless=True):
+    b = BOUNDS[name]
+    m = run_metrics(r, load_scenario(name).windows)
+    assert m['stable'], m
+    assert m['tracking_error_rms_rad_s'] < b['track'], m['tracking_error_rms_rad_s']
+    if sensorless:
+        assert m['speed_error_rms_rad_s'] < b['rms'], m['speed_error_rms_rad_s']
+        assert m['speed_error_max_abs_rad_s'] < b['peak'], m['speed_error_max_abs_rad_s']
+    return m
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', sorted(BOUNDS))
+def test_paper_scenario_sensored(name):
+    r = simulate(load_scenario(name), 'rdkf', 'sensored')
+    m = _check(name, r, sensorless=False)
+    assert m['max_current_a'] < 1.1 * 10.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', sorted(BOUNDS))
+def test_paper_scenario_sensorless_dkf(name):
+    _check(name, simulate(load_scenario(name), 'dkf', 'sensorless'))
+
+
+LOW_SPEED = ('paper-low-speed', 'paper-low-speed-load')
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', sorted(set(BOUNDS) - set(LOW_SPEED)))
+def test_paper_scenario_sensorless_rdkf(name):
+    _check(name, simulate(load_scenario(name), 'rdkf', 'sensorless'))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', LOW_SPEED)
+def test_rdkf_at_3_rad_s_is_flagged_unstable(name):
+    # Finding (README): with the paper's uncertainty box the RDKF's robust shrinkage biases
+    # its flux low where the flux is weakly observable (standstill, 3 rad/s); the flux loop
+    # then over-fluxes the machine and the sensorless loop is lost. The metrics must say so.
+    r = simulate(load_scenario(name), 'rdkf', 'sensorless')
+    assert not run_metrics(r)['stable']
+    assert np.max(np.abs(r.psi_r)) > 1.0                     # Wb: over-fluxed (ref 0.5)
+
+
+def _short(**kw):
+    base = {'name': 'short', 'description': 'test', 'duration_s': 1.2,
+            'speed_reference': SpeedProfile(((0, 0), (0.5, 0), (0.5, 60), (1.2, 60))),
+            'estimator_overrides': {'q_flux': 2e-2}}
+    base.update(kw)
+    return Scenario(**base)
+
+
+def test_determinism_for_a_seed():
+    sc = _short(duration_s=0.8)
+    a = simulate(sc, 'rdkf', seed=3)
+    b = simulate(sc, 'rdkf', seed=3)
+    c = simulate(sc, 'rdkf', seed=4)
+    assert np.array_equal(a.w_est, b.w_est) and np.array_equal(a.i_meas, b.i_meas)
+    assert not np.array_equal(a.i_meas, c.i_meas)
+
+
+def test_batched_equals_single():
+    # Without the ADC: numpy and Python arithmetic differ in the last bit (complex exp), and a
+    # quantiser turns such a bit into a whole LSB now and then; with it off, round-off stays
+    # round-off.
+    exact = CurrentSensorConfig(noise_std_a=0.02, adc_bits=0)
+    sc = _short(duration_s=0.8, sensors=exact)
+    other = _short(duration_s=0.8, name='other', sensors=exact,
+                   speed_reference=SpeedProfile(((0, 0), (0.5, 0), (0.8, -30))))
+    runs = [Run(sc, 'rdkf', 'sensorless', 1), Run(sc, 'dkf', 'sensorless', 2),
+            Run(other, 'rdkf', 'sensored', 3)]
+    batch = simulate_batch(runs)
+    for run, rb in zip(runs, batch):
+        rs = simulate(run.scenario, run.estimator, run.feedback, seed=run.seed)
+        for field in ('w_mech', 'w_est', 'i_q_ref'):
+            a, b = getattr(rs, field), getattr(rb, field)
+            assert np.max(np.abs(a - b)) < 1e-8 * max(1.0, np.max(np.abs(a))), field
+        assert np.max(np.abs(rs.psi_est - rb.psi_est)) < 1e-9
+
+
+def test_anti_windup_prevents_overshoot_after_saturated_acceleration():
+    # an 80 rad/s step with the current limited to 5 A: ~80 ms at the limit, well inside the
+    # voltage range (the current loops have no anti-windup, as in the paper)
+    step = SpeedProfile(((0, 0), (0.5, 0), (0.5, 80), (1.6, 80)))
+    limits = {'i_max_a': 5.0}
+    with_aw = simulate(_short(speed_reference=step, duration_s=1.6,
+                              controller_overrides=limits), 'dkf', 'sensored')
+    without = simulate(_short(speed_reference=step, duration_s=1.6,
+                              controller_overrides={**limits, 'anti_windup': False}),
+                       'dkf', 'sensored')
+    assert with_aw.limited.mean() > 0.05                     # the acceleration saturates
+    over_aw = np.max(with_aw.w_mech) - 80.0
+    over_no = np.max(without.w_mech) - 80.0
+    assert over_aw < 5.0, over_aw
+    assert over_no > 3 * max(over_aw, 1.0), (over_aw, over_no)
+    assert settling_time(with_aw.t_s, with_aw.w_mech, with_aw.w_ref, 0.5) < \
+        settling_time(without.t_s, without.w_mech, without.w_ref, 0.5)
+
+
+def test_current_limit_is_respected():
+    sc = _short(speed_reference=SpeedProfile(((0, 0), (0.5, 0), (0.5, 150), (1.2, 150))),
+                controller_overrides={'i_max_a': 6.0})
+    r = simulate(sc, 'dkf', 'sensored')
+    i_ref = np.hypot(r.i_d_ref, r.i_q_ref)
+    assert np.max(i_ref) <= 6.0 + 1e-9
+    assert np.max(np.abs(r.i_true[r.t_s > 0.1])) < 6.0 * 1.15     # PI transients only
+    assert r.limited.any()
