@@ -8,6 +8,7 @@ Plant + sensors + estimator + PI cascade in one process at 12 kHz (no ROS). Writ
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -35,6 +36,9 @@ def _parser() -> argparse.ArgumentParser:
                     help='also run with encoder + current-model feedback (the RDKF alongside)')
     ap.add_argument('--estimator-set', action='append', default=[], metavar='KEY=VALUE',
                     help='override an estimator setting for every run (YAML value)')
+    ap.add_argument('--detuning-grid', action='store_true',
+                    help='design the estimators on every corner of the uncertainty box (and '
+                         'the nominal values); runs as one batch (kinds rdkf, dkf)')
     ap.add_argument('--batch', action='store_true',
                     help='run the dkf/rdkf runs as one vectorised batch (same numbers)')
     ap.add_argument('--seed', type=int, help="noise seed (default: the scenario's)")
@@ -65,6 +69,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if overrides:
         scenario = type(scenario)(**{**scenario.__dict__, 'estimator_overrides': {
             **scenario.estimator_overrides, **overrides}})
+    if args.detuning_grid:
+        return _detuning_grid(args, scenario, kinds)
     plan = [(k, 'sensorless') for k in kinds]
     if args.sensored:
         plan.append(('rdkf', 'sensored'))
@@ -101,6 +107,35 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     return doc
 
 
+def _detuning_grid(args: argparse.Namespace, scenario, kinds: list[str]) -> dict[str, Any]:
+    bad = sorted(set(kinds) - {'rdkf', 'dkf'})
+    if bad:
+        raise ValueError(f'--detuning-grid runs kinds rdkf and dkf, not {bad}')
+    box = scenario.estimator_config('rdkf').uncertainty
+    corners = [{'R_s': 0.0, 'R_r': 0.0, 'L_m': 0.0}] + list(box.corners())
+    runs, labels = [], []
+    for k in kinds:
+        for c in corners:
+            dev = {n: v for n, v in c.items() if v}
+            runs.append(Run(dataclasses.replace(scenario, estimator_design_deviations=dev), k,
+                            'sensorless', args.seed))
+            labels.append(k + ('@' + ','.join(f'{n}{v:+.0%}' for n, v in dev.items())
+                               if dev else '@nominal'))
+    n = int(round(scenario.duration_s * 12000))
+    prog = Progress(n, f'imdrive-sim {scenario.name} detuning grid ({len(runs)} runs)')
+    results = dict(zip(labels, simulate_batch(runs, progress=lambda k, _n: prog.update(k))))
+    prog.close()
+    doc = {'scenario': scenario.name, 'description': scenario.description + ' (detuning grid)',
+           'seed': scenario.seed if args.seed is None else args.seed,
+           'estimator_overrides': scenario.estimator_overrides, 'paper': scenario.paper,
+           'runs': {lab: run_metrics(r, scenario.windows) for lab, r in results.items()}}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / 'metrics.json').write_text(json.dumps(doc, indent=2, default=float) + '\n')
+    if not args.no_plot:
+        plot_runs(f'{scenario.name}: detuning grid', results, args.out / f'{scenario.name}.png')
+    return doc
+
+
 def print_table(doc: dict[str, Any]) -> None:
     """Short comparison table on stdout (speeds mechanical rad/s)."""
     print(f'scenario {doc["scenario"]}: {doc["description"]}')
@@ -108,9 +143,10 @@ def print_table(doc: dict[str, Any]) -> None:
             'speed_error_mean_rad_s', 'tracking_error_rms_rad_s', 'realtime_factor')
     heads = ('stable', 'err rms', 'err max', 'err mean', 'track rms', 'RT factor')
     print('speed errors: estimated - true, mechanical rad/s')
-    print(f'{"run":<16}' + ''.join(f'{h:>14}' for h in heads))
+    width = max([16] + [len(k) + 2 for k in doc['runs']])
+    print(f'{"run":<{width}}' + ''.join(f'{h:>14}' for h in heads))
     for label, m in doc['runs'].items():
-        print(f'{label:<16}' + ''.join(f'{_fmt(m[c]):>14}' for c in cols))
+        print(f'{label:<{width}}' + ''.join(f'{_fmt(m[c]):>14}' for c in cols))
         for wname, w in m['windows'].items():
             print(f'  window {wname} [{w["t0_s"]:.1f}, {w["t1_s"]:.1f}] s: measured - estimated '
                   f'in [{w["paper_error_min_rad_s"]:.2f}, {w["paper_error_max_rad_s"]:.2f}], '

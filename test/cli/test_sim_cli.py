@@ -72,3 +72,18 @@ def test_unknown_scenario_lists_the_available_ones(capsys):
     assert 'paper-load' in capsys.readouterr().err
     with pytest.raises(ValueError, match='unknown scenario'):
         load_scenario('no-such-thing')
+
+
+def test_detuning_grid_runs_every_corner(tmp_path):
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT.replace('duration_s: 1.0', 'duration_s: 0.7').replace(
+        'after_step: [0.6, 1.0]', 'after_step: [0.6, 0.7]').replace(
+        'load: {steps: [[0.8, 2.0]], mode: brake}', 'load: {steps: [], mode: brake}'))
+    out = tmp_path / 'grid'
+    assert sim.main(['--scenario', str(path), '--detuning-grid', '--out', str(out),
+                     '--no-plot']) == 0
+    runs = json.loads((out / 'metrics.json').read_text())['runs']
+    assert len(runs) == 9 and 'rdkf@nominal' in runs
+    assert 'rdkf@R_s+50%,R_r+50%,L_m+30%' in runs
+    assert sim.main(['--scenario', str(path), '--detuning-grid', '--estimator', 'ekf',
+                     '--out', str(out)]) == 2
