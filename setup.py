@@ -56,6 +56,8 @@ setup(
             'controller_node = imdrive_sensorless.nodes.controller_node:main',
             'imdrive-plant = imdrive_sensorless.cli.plant:main',
             'imdrive-sim = imdrive_sensorless.cli.sim:main',
+            'imdrive-stack = imdrive_sensorless.nodes.stack:main',
+            'imdrive-demo = imdrive_sensorless.cli.demo:main',
         ],
     },
 )

@@ -118,6 +118,57 @@ def sim_batch_seconds_per_wall_second(B: int = 512, duration_s: float = 0.1) -> 
     return B * duration_s / wall
 
 
+_ROS_SCENARIO = """
+name: ros-bench
+description: 40 rad/s step at 0.3 s
+duration_s: 1.0
+speed_reference: [[0.0, 0.0], [0.3, 0.0], [0.3, 40.0], [1.0, 40.0]]
+estimator:
+  overrides: {q_flux: 2.0e-2}
+"""
+
+
+def _log_time(text: str, marker: str) -> float:
+    for line in text.splitlines():
+        if marker in line:
+            return float(line.split('[')[2].split(']')[0])
+    raise RuntimeError(f'{marker!r} not in the plant log:\n{text}')
+
+
+def _ros_realtime_factor(composed: bool) -> float:
+    """Lockstep RDKF + TLS loop over DDS: simulated s per wall s (from the plant's log)."""
+    import os
+    import random
+    import subprocess
+    import tempfile
+    tmp = Path(tempfile.mkdtemp())
+    sc = tmp / 'ros-bench.yaml'
+    sc.write_text(_ROS_SCENARIO)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(random.randint(120, 200)))
+    bindir = Path(sys.executable).parent
+    s = f'scenario:={sc}'
+    log = tmp / 'plant.log'
+    if composed:
+        cmds = [[str(bindir / 'imdrive-stack'), '--ros-args', '-p', f'plant:{s}', '-p',
+                 f'estimator:{s}', '-p', f'controller:{s}', '-p', 'plant:exit_when_done:=true']]
+    else:
+        cmds = [[str(bindir / 'estimator_node'), '--ros-args', '-p', s],
+                [str(bindir / 'controller_node'), '--ros-args', '-p', s],
+                [str(bindir / 'plant_node'), '--ros-args', '-p', s, '-p',
+                 'exit_when_done:=true']]
+    procs = []
+    with open(log, 'w') as fh:
+        for c in cmds:
+            procs.append(subprocess.Popen(c, env=env, stdout=fh, stderr=subprocess.STDOUT))
+        procs[-1].wait(timeout=600)
+        for p in procs[:-1]:
+            p.send_signal(2)
+            p.wait(timeout=30)
+    text = log.read_text()
+    return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
+
+
 FIGURES: dict[str, Callable[[], float]] = {
     'plant_step_us': plant_step_us,
     'plant_batch1024_us_per_plant_step': plant_batch_us_per_plant_step,
@@ -128,6 +179,8 @@ FIGURES: dict[str, Callable[[], float]] = {
     'estimator_batch1024_us_per_stream_step': estimator_batch_us_per_stream_step,
     'sim_inprocess_12khz_realtime_factor': sim_realtime_factor,
     'sim_batch_scenario_seconds_per_wall_second': sim_batch_seconds_per_wall_second,
+    'ros_lockstep_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=False),
+    'ros_composed_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=True),
 }
 
 
@@ -136,13 +189,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     ap.add_argument('--out', type=Path, default=Path(__file__).with_name('results.json'))
     ap.add_argument('--repeats', type=int, default=5)
+    ap.add_argument('--ros-repeats', type=int, default=3, help='repeats of the ROS figures')
     ap.add_argument('--only', nargs='*', help='figure names to run (default: all)')
     args = ap.parse_args(argv)
     results = {}
     for name, fn in FIGURES.items():
         if args.only and name not in args.only:
             continue
-        results[name] = round(median_of(fn, args.repeats), 4)
+        reps = args.ros_repeats if name.startswith('ros_') else args.repeats
+        results[name] = round(median_of(fn, reps), 4)
         print(f'{name}: {results[name]}', file=sys.stderr)
     text = json.dumps(results, indent=2, sort_keys=True)
     args.out.write_text(text + '\n')

@@ -255,6 +255,12 @@ class InductionMotor:
             params.R_s, params.L_s, params.L_r, params.L_m, params.R_r)
         self.T_e = 0.0
 
+    def set_params(self, params: MotorParams) -> None:
+        """Change the true parameters between steps (parameter drift), keeping the state."""
+        self.params = params
+        self._coef = ElectricalCoefficients.from_params(
+            params.R_s, params.L_s, params.L_r, params.L_m, params.R_r)
+
     def reset(self, state: MotorState | None = None) -> None:
         """Set the state (default: at rest, demagnetised)."""
         self.state = state if state is not None else MotorState()

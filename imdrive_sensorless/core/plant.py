@@ -9,6 +9,7 @@ again at ``k+1``. ``DrivePlant.step(u_k)`` does the last two and returns the sam
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 import math
 from typing import Any, Mapping
@@ -130,7 +131,17 @@ class DrivePlant:
         self.sample = PlantSample()
         self.k = 0
         self.load_scale = 1.0          # live multiplier on the load profile (set by the node)
+        self.load_offset = 0.0         # live extra load torque (N m)
         self._measure()
+
+    def set_resistance_scales(self, R_s_scale: float, R_r_scale: float) -> None:
+        """Scale the true resistances from the configured ones (drift), between steps."""
+        m = self.config.motor
+        self.motor.set_params(m.replace(R_s=m.R_s * R_s_scale, R_r=m.R_r * R_r_scale))
+
+    def set_sensor_noise(self, noise_std_a: float) -> None:
+        """Change the current-sensor noise between steps (same generator)."""
+        self.sensors.config = dataclasses.replace(self.sensors.config, noise_std_a=noise_std_a)
 
     @property
     def t_s(self) -> float:
@@ -151,9 +162,9 @@ class DrivePlant:
         t = self.t_s
         u = self.inverter.apply(u_ref_ab, st.i_s)
         load = self.config.load
-        scale = self.load_scale
-        self.sample.T_L = scale * load.torque(t, st.w_mech)
-        self.motor.step(u, lambda w: scale * load.torque(t, w), t_s=t)
+        scale, offset = self.load_scale, self.load_offset
+        self.sample.T_L = scale * load.torque(t, st.w_mech) + offset
+        self.motor.step(u, lambda w: scale * load.torque(t, w) + offset, t_s=t)
         self.k += 1
         self.inverter.check_trip(self.motor.state.i_s)
         return self._measure()

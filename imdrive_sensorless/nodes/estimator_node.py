@@ -1,35 +1,190 @@
 """
-The ``estimator`` node: executable ``estimator_node``.
+The ``estimator`` node (executable ``estimator_node``): RDKF + TLS by default.
 
-Foundation stage: the node starts under its name, declares the read-only sample period and
-spins; its topics, parameters and core wiring are built by the ROS-nodes issue (#6).
+Takes ``plant/phase_currents`` and ``plant/applied_voltage`` of the same sample, runs the core
+estimator (``step(u_k, i_{k+1})``) and publishes ``estimator/speed``, ``estimator/rotor_flux``
+and ``estimator/stator_current`` stamped with that sample. The first sample it sees (at start or
+after a restart mid-run) initialises it (eq. (19)). Live parameter changes are validated through
+the core configuration and applied between samples.
 """
 
 from __future__ import annotations
 
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
+import dataclasses
 
-from ._skeleton import spin_node
-from ..core.plant import CONTROL_PERIOD_S
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from ._common import (declare_params, diagnostic, joint, LOOP_QOS, ParamSpec, ParamValidator,
+                      sample_of, SampleSync, spin_nodes, stamp_of, vector3)
+from ..config import load_scenario
+from ..core.estimator_config import EstimatorConfig
+from ..core.estimators import make_estimator
+from ..core.params import UncertaintyBox
+from ..core.sensors import phase_currents_to_ab
+
+STRUCTURAL = [
+    ParamSpec('kind', 'rdkf', "Estimator: 'rdkf', 'dkf', 'ekf' or 'mras'", read_only=True),
+    ParamSpec('speed_law', 'tls', "Speed law of rdkf/dkf: 'tls' or 'rls'", read_only=True),
+    ParamSpec('scenario', '', 'Scenario whose estimator design (deviations, overrides) to use',
+              read_only=True),
+    ParamSpec('sample_period_s', 1.0 / 12000.0, 'Estimation period (s)', 1e-5, 1e-2,
+              read_only=True),
+]
+# (parameter, EstimatorConfig field or motor field, description, lo, hi)
+_LIVE = [
+    ('q_current', 'q_current', 'Q entry of the current equations (flux^2 units)', 1e-9, 1e3),
+    ('q_flux', 'q_flux', 'Q entry of the flux equations (Wb^2)', 1e-9, 1e3),
+    ('r_current_a2', 'r', 'R, measurement noise variance assumed (A^2)', 1e-9, 1e3),
+    ('p0', 'p0', 'Initial covariance P0 = p0 I4', 1e-9, 1e6),
+    ('uncertainty_stator_resistance', 'uncertainty.R_s', 'Design box: R_s +- fraction', 0.0,
+     0.95),
+    ('uncertainty_rotor_resistance', 'uncertainty.R_r', 'Design box: R_r +- fraction', 0.0,
+     0.95),
+    ('uncertainty_mutual_inductance', 'uncertainty.L_m', 'Design box: L_m +- fraction', 0.0,
+     0.95),
+    ('tls_mu', 'tls_mu', 'TLS EXIN normalised step per sample (-)', 1e-6, 0.99),
+    ('rls_forgetting', 'rls_forgetting', 'RLS forgetting factor tau (-)', 0.5, 1.0),
+    ('psi_min_wb', 'psi_min_wb', 'Speed adaptation frozen below this flux (Wb)', 1e-4, 2.0),
+    ('adapt_after_s', 'adapt_after_s', 'Speed adaptation frozen this long after a reset (s)',
+     0.0, 60.0),
+    ('i_max_a', 'i_max_a', 'Current vector beyond this is rejected as absurd (A)', 0.1, 1e4),
+    ('auto_reset', 'auto_reset', 'Reset automatically on divergence', None, None),
+    ('stator_resistance_ohm', 'motor.R_s', 'Nominal R_s (ohm)', 1e-4, 1e3),
+    ('rotor_resistance_ohm', 'motor.R_r', 'Nominal R_r (ohm)', 1e-4, 1e3),
+    ('stator_inductance_h', 'motor.L_s', 'Nominal L_s (H)', 1e-6, 10.0),
+    ('rotor_inductance_h', 'motor.L_r', 'Nominal L_r (H)', 1e-6, 10.0),
+    ('mutual_inductance_h', 'motor.L_m', 'Nominal L_m (H)', 1e-6, 10.0),
+]
+
+
+def _get(cfg: EstimatorConfig, path: str):
+    obj = cfg
+    for part in path.split('.'):
+        obj = getattr(obj, part)
+    return obj
+
+
+def config_from_values(base: EstimatorConfig, values: dict) -> EstimatorConfig:
+    """Return the core configuration of the values (``ValueError`` names the field)."""
+    top, motor, box = {}, {}, {}
+    for name, path, *_ in _LIVE:
+        if name not in values:
+            continue
+        if path.startswith('motor.'):
+            motor[path[6:]] = values[name]
+        elif path.startswith('uncertainty.'):
+            box[path[12:]] = values[name]
+        else:
+            top[path] = values[name]
+    m = base.motor.replace(**motor) if motor else base.motor
+    u = dataclasses.replace(base.uncertainty, **box) if box else base.uncertainty
+    return base.replace(motor=m, uncertainty=u, **top)
+
+
+def base_config(kind: str, speed_law: str, scenario: str, T_s: float) -> EstimatorConfig:
+    """Estimator design of the scenario (or the defaults) for this kind."""
+    if scenario:
+        cfg = load_scenario(scenario).estimator_config(kind)
+    else:
+        cfg = EstimatorConfig(kind=kind)
+    return cfg.replace(speed_law=speed_law, T_s=T_s)
 
 
 class EstimatorNode(Node):
-    """Estimator node (name ``estimator``)."""
+    """Adapter: messages <-> the core estimator (``make_estimator``)."""
 
     def __init__(self) -> None:
         super().__init__('estimator')
-        self.declare_parameter(
-            'sample_period_s', CONTROL_PERIOD_S,
-            ParameterDescriptor(description='Control and estimation period (s)', read_only=True))
-        self.get_logger().info('estimator node up (sample period %.3g s)'
-                               % self.get_parameter('sample_period_s').value)
+        v = declare_params(self, STRUCTURAL)
+        self.T_s = v['sample_period_s']
+        base = base_config(v['kind'], v['speed_law'], v['scenario'], self.T_s)
+        specs = [ParamSpec(name, _get(base, path), desc, lo, hi)
+                 for name, path, desc, lo, hi in _LIVE]
+        values = declare_params(self, specs)
+        self.config = config_from_values(base, values)      # a bad file value fails here
+        self._base = base
+        self.params = ParamValidator(self, specs, values,
+                                     lambda vals: config_from_values(self._base, vals))
+        self.core = make_estimator(self.config)
+        self.k = None
+        self.sync = SampleSync(('i', 'u'))
+        self.last = None
+        self.pub_speed = self.create_publisher(JointState, 'estimator/speed', LOOP_QOS)
+        self.pub_flux = self.create_publisher(Vector3Stamped, 'estimator/rotor_flux', LOOP_QOS)
+        self.pub_cur = self.create_publisher(Vector3Stamped, 'estimator/stator_current',
+                                             LOOP_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Vector3Stamped, 'plant/phase_currents', self._on_current,
+                                 LOOP_QOS)
+        self.create_subscription(Vector3Stamped, 'plant/applied_voltage', self._on_voltage,
+                                 LOOP_QOS)
+        self.create_timer(1.0, self._diagnostics)
+        self.get_logger().info(f'estimator up: {self.config.kind} + {self.config.speed_law}')
+
+    def _on_current(self, msg: Vector3Stamped) -> None:
+        slot = self.sync.put(sample_of(msg.header.stamp, self.T_s), 'i',
+                             phase_currents_to_ab(msg.vector.x, msg.vector.y))
+        if slot is not None:
+            self._estimate(sample_of(msg.header.stamp, self.T_s), slot)
+
+    def _on_voltage(self, msg: Vector3Stamped) -> None:
+        slot = self.sync.put(sample_of(msg.header.stamp, self.T_s), 'u',
+                             complex(msg.vector.x, msg.vector.y))
+        if slot is not None:
+            self._estimate(sample_of(msg.header.stamp, self.T_s), slot)
+
+    def _estimate(self, k: int, slot: dict) -> None:
+        i, u = slot['i'], slot['u']
+        staged = self.params.take()
+        if staged is not None:
+            self.core.reconfigure(staged)
+            self.config = staged
+        if self.k is None:                                  # first sample: initialise
+            self.core.reset(i)
+            est = None
+        else:
+            est = self.core.step(u, i)
+        self.k = k
+        self._publish(k, est, i)
+
+    def _publish(self, k: int, est, i: complex) -> None:
+        st = stamp_of(k, self.T_s)
+        if est is None:                                     # the initial state, eq. (19)
+            core = self.core
+            psi = getattr(core, 'xp', 0j)
+            i_hat = getattr(core, 'xi', i)
+            w_mech, theta, torque = 0.0, 0.0, 0.0
+        else:
+            psi, i_hat, w_mech, theta = est.psi_r_ab, est.i_s_ab, est.w_mech, est.theta_psi
+            torque = self.config.motor.k_t * (psi.real * i_hat.imag - psi.imag * i_hat.real)
+            self.last = est
+        self.pub_speed.publish(joint(st, ['rotor'], [theta], [w_mech], [torque]))
+        self.pub_flux.publish(vector3(st, 'stator_ab', psi.real, psi.imag, abs(psi)))
+        self.pub_cur.publish(vector3(st, 'stator_ab', i_hat.real, i_hat.imag, 0.0))
+
+    def _diagnostics(self) -> None:
+        e = self.last
+        h = self.core.health
+        level = DiagnosticStatus.ERROR if h.diverged else DiagnosticStatus.OK
+        self.pub_diag.publish(diagnostic(
+            stamp_of(self.k or 0, self.T_s), 'estimator', 'imdrive_sensorless/estimator', level,
+            'diverged' if h.diverged else ('running' if e is not None else 'waiting for data'),
+            {'kind': self.config.kind, 'sample': self.k, 'nis_window_mean': f'{h.nis_mean:.4g}',
+             'rejected_samples': h.rejected_count, 'diverged': h.diverged,
+             'resets': h.reset_count, 'adapting': e.adapting if e is not None else False,
+             'speed_mech_rad_s': f'{e.w_mech:.4f}' if e is not None else 'n/a'}))
 
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run imdrive_sensorless estimator_node``."""
-    spin_node(EstimatorNode, args)
+    raise SystemExit(spin_nodes([EstimatorNode], args))
 
 
 if __name__ == '__main__':
     main()
+
+
+__all__ = ['EstimatorNode', 'config_from_values', 'base_config', 'UncertaintyBox']

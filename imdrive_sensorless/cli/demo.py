@@ -1,0 +1,207 @@
+"""
+``imdrive-demo``: the three nodes as separate processes in closed loop, then the result.
+
+Starts ``estimator_node``, ``controller_node`` and ``plant_node`` (lockstep) on a private DDS
+domain (localhost only), follows the run from a monitor node (estimated and true speed, flux),
+stops everything cleanly at the end of the scenario, prints the comparison with the same
+scenario simulated in one process (``imdrive-sim``, same seed) and writes a plot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import random
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from ._progress import Progress
+from ..config import load_scenario
+
+T_S = 1.0 / 12000.0
+
+
+def _free_domain() -> int:
+    ids = list(range(1, 101))
+    random.shuffle(ids)
+    for d in ids:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(('0.0.0.0', 7400 + 250 * d))
+                return d
+            except OSError:
+                continue
+    return ids[0]
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='imdrive-demo',
+                                 description=__doc__.strip().split('\n\n')[0])
+    ap.add_argument('--scenario', default='paper-step-detuned')
+    ap.add_argument('--estimator', default='rdkf', choices=('rdkf', 'dkf', 'ekf', 'mras'))
+    ap.add_argument('--out', type=Path, default=Path('demo_out'))
+    ap.add_argument('--timeout', type=float, default=600.0, help='wall-time limit (s)')
+    return ap
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Run the loop; return the summary written to ``OUT/ros_demo.json``."""
+    scenario = load_scenario(args.scenario)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.setdefault('ROS_DOMAIN_ID', str(_free_domain()))
+    from geometry_msgs.msg import Vector3Stamped
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from ..nodes._common import sample_of
+    args.out.mkdir(parents=True, exist_ok=True)
+    keep_all = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_ALL)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('demo_monitor', context=ctx)
+    est: dict[int, float] = {}
+    truth: dict[int, float] = {}
+    flux: dict[int, complex] = {}
+    node.create_subscription(JointState, 'estimator/speed',
+                             lambda m: est.__setitem__(sample_of(m.header.stamp, T_S),
+                                                       m.velocity[0]), keep_all)
+    node.create_subscription(JointState, 'plant/truth/rotor',
+                             lambda m: truth.__setitem__(sample_of(m.header.stamp, T_S),
+                                                         m.velocity[0]), keep_all)
+    node.create_subscription(Vector3Stamped, 'estimator/rotor_flux',
+                             lambda m: flux.__setitem__(sample_of(m.header.stamp, T_S),
+                                                        complex(m.vector.x, m.vector.y)),
+                             keep_all)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(node)
+    bindir = Path(sys.executable).parent
+    sc = f'scenario:={args.scenario}'
+    logs = {name: open(args.out / f'{name}.log', 'w') for name in
+            ('estimator', 'controller', 'plant')}
+    procs: dict[str, subprocess.Popen] = {}
+
+    def launch(name: str, *extra: str) -> None:
+        procs[name] = subprocess.Popen(
+            [str(bindir / f'{name}_node'), '--ros-args', '-p', sc, *extra],
+            stdout=logs[name], stderr=subprocess.STDOUT)
+
+    n = int(round(scenario.duration_s / T_S))
+    t0 = time.monotonic()
+    try:
+        launch('estimator', '-p', f'kind:={args.estimator}')
+        launch('controller')
+        end = time.monotonic() + 60.0
+        while time.monotonic() < end and not (node.count_publishers('estimator/speed')
+                                              and node.count_publishers('estimator/rotor_flux')):
+            ex.spin_once(timeout_sec=0.05)
+        launch('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=3')
+        prog = Progress(n, f'imdrive-demo {args.scenario} (3 processes, lockstep)',
+                        force=True)
+        deadline = time.monotonic() + args.timeout
+        started = None
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+            if started is None and truth:
+                started = time.monotonic()
+            prog.update(len(truth))
+            if min(len(est), len(truth)) >= n + 1:
+                break
+            if any(p.poll() not in (None, 0) for p in procs.values()):
+                break
+        prog.close()
+        wall = time.monotonic() - (started or t0)
+    finally:
+        for name in ('plant', 'controller', 'estimator'):
+            p = procs.get(name)
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        codes = {}
+        for name, p in procs.items():
+            try:
+                codes[name] = p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[name] = p.wait()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        for fh in logs.values():
+            fh.close()
+    complete = min(len(est), len(truth)) >= n + 1
+    if not complete:
+        raise RuntimeError(f'the loop did not finish: {len(truth)} of {n + 1} samples; exit '
+                           f'codes {codes}; logs in {args.out}')
+    from ..core.closed_loop import simulate
+    ref = simulate(scenario, args.estimator, 'sensorless')
+    w_est = np.array([est[k] for k in range(1, n + 1)])
+    w_true = np.array([truth[k] for k in range(1, n + 1)])
+    m = ref.t_s >= 0.5
+    err = w_est[m] - w_true[m]
+    summary = {
+        'scenario': args.scenario, 'estimator': args.estimator, 'samples': n,
+        'wall_s': wall, 'realtime_factor': scenario.duration_s / wall,
+        'exit_codes': codes,
+        'speed_error_rms_rad_s': float(np.sqrt(np.mean(err ** 2))),
+        'speed_error_max_abs_rad_s': float(np.max(np.abs(err))),
+        'speed_error_mean_rad_s': float(np.mean(err)),
+        'final_speed_rad_s': float(w_true[-1]),
+        'max_abs_difference_to_imdrive_sim_rad_s': float(np.max(np.abs(w_est - ref.w_est))),
+    }
+    (args.out / 'ros_demo.json').write_text(json.dumps(summary, indent=2) + '\n')
+    _plot(ref.t_s, ref.w_ref, w_true, w_est, args.out / 'ros_demo.png', args.scenario)
+    return summary
+
+
+def _plot(t, w_ref, w_true, w_est, path: Path, title: str) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax[0].plot(t, w_ref, 'k--', lw=1, label='reference')
+    ax[0].plot(t, w_true, lw=1.2, label='true (plant/truth/rotor)')
+    ax[0].plot(t, w_est, lw=0.8, label='estimated (estimator/speed)')
+    ax[0].set_ylabel('speed (rad/s)')
+    ax[0].legend(fontsize=8)
+    ax[1].plot(t, w_est - w_true, lw=0.6)
+    ax[1].set_ylabel('estimated - true (rad/s)')
+    ax[1].set_xlabel('time (s)')
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    fig.suptitle(f'{title}: three ROS 2 processes in lockstep')
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point."""
+    args = _parser().parse_args(argv)
+    try:
+        s = run(args)
+    except (ValueError, RuntimeError) as err:
+        print(f'imdrive-demo: error: {err}', file=sys.stderr)
+        return 2
+    print(f'scenario {s["scenario"]}, estimator {s["estimator"]}: {s["samples"]} samples through '
+          f'plant_node, estimator_node, controller_node (separate processes, lockstep)')
+    print(f'  wall {s["wall_s"]:.1f} s, real-time factor {s["realtime_factor"]:.3f}; exit codes '
+          f'{s["exit_codes"]}')
+    print(f'  speed error (estimated - true) after 0.5 s: rms {s["speed_error_rms_rad_s"]:.3f}, '
+          f'max {s["speed_error_max_abs_rad_s"]:.3f}, mean {s["speed_error_mean_rad_s"]:.3f} '
+          f'rad/s; final speed {s["final_speed_rad_s"]:.2f} rad/s')
+    print(f'  largest difference to imdrive-sim (same scenario, same seed): '
+          f'{s["max_abs_difference_to_imdrive_sim_rad_s"]:.2e} rad/s')
+    print(f'wrote {args.out}/ros_demo.json, ros_demo.png and the node logs')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

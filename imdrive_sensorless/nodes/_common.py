@@ -1,0 +1,244 @@
+"""
+Shared pieces of the three nodes: stamps, QoS, messages, parameters, spinning.
+
+Sample time: the header stamp of every sample-carrying message is the simulation time
+``k T_s`` of its sample; ``sample_of`` recovers ``k`` (rounding to the nearest sample).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Callable, Iterable, Sequence
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+__all__ = ['LOOP_QOS', 'RECORD_QOS', 'stamp_of', 'sample_of', 'vector3', 'joint',
+           'ParamSpec', 'declare_params', 'ParamValidator', 'spin_nodes', 'diagnostic',
+           'SampleSync']
+
+# Every sample-carrying topic: reliable, volatile, keep-last with a deep history (12000 samples,
+# 1 s at 12 kHz), so a reader that falls behind (a recorder, a plot) is served from the
+# writer's history instead of losing samples; lockstep has one sample in flight anyway.
+LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      depth=12000, durability=DurabilityPolicy.VOLATILE)
+RECORD_QOS = LOOP_QOS
+
+
+def stamp_of(k: int, T_s: float) -> Time:
+    """Header stamp of sample ``k`` (simulation time ``k T_s``, integer nanoseconds)."""
+    ns = int(round(k * T_s * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def sample_of(stamp: Time, T_s: float) -> int:
+    """Sample index of a header stamp."""
+    return int(round((stamp.sec * 1_000_000_000 + stamp.nanosec) / (T_s * 1e9)))
+
+
+def vector3(stamp: Time, frame: str, x: float, y: float, z: float) -> Vector3Stamped:
+    """Build a stamped 3-vector."""
+    msg = Vector3Stamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame
+    msg.vector.x, msg.vector.y, msg.vector.z = float(x), float(y), float(z)
+    return msg
+
+
+def joint(stamp: Time, names: Sequence[str], position: Sequence[float],
+          velocity: Sequence[float], effort: Sequence[float]) -> JointState:
+    """Build a JointState with every array filled (no empty trailing array: rosbags)."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(names)
+    msg.position = [float(v) for v in position]
+    msg.velocity = [float(v) for v in velocity]
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def diagnostic(stamp: Time, name: str, hardware_id: str, level: bytes, message: str,
+               values: dict[str, Any]) -> DiagnosticArray:
+    """Build a one-status DiagnosticArray."""
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp
+    st = DiagnosticStatus(level=level, name=name, message=message,
+                          hardware_id=hardware_id)
+    st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    arr.status = [st]
+    return arr
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """
+    One ROS parameter: name, default, description with units, bounds, read-only flag.
+
+    Bounds become a ``FloatingPointRange`` / ``IntegerRange`` (shown by ``ros2 param
+    describe``); ``read_only`` marks structural settings.
+    """
+
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        """Return the ``ParameterDescriptor`` to declare with."""
+        d = ParameterDescriptor(name=self.name, description=self.description,
+                                read_only=self.read_only)
+        if self.lo is not None and self.hi is not None:
+            if isinstance(self.default, bool):
+                pass
+            elif isinstance(self.default, int):
+                d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi),
+                                                step=1)]
+            elif isinstance(self.default, float):
+                d.floating_point_range = [FloatingPointRange(from_value=float(self.lo),
+                                                             to_value=float(self.hi))]
+        return d
+
+
+def declare_params(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Declare every spec; return ``{name: value}`` (a bad value in a params file raises)."""
+    values = {}
+    for spec in specs:
+        param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        values[spec.name] = param.value
+    return values
+
+
+class ParamValidator:
+    """
+    The on-set stage: validate owned parameters through the core's own config.
+
+    ``build(values)`` must return the new core configuration or raise ``ValueError``; names the
+    node does not own are accepted untouched. On success the configuration is staged for
+    ``take()``, which the node calls between samples (never mid-step).
+    """
+
+    def __init__(self, node: Node, specs: Sequence[ParamSpec], values: dict[str, Any],
+                 build: Callable[[dict[str, Any]], Any]) -> None:
+        self._owned = {s.name: s for s in specs}
+        self.values = dict(values)
+        self._build = build
+        self._staged: Any = None
+        node.add_on_set_parameters_callback(self._validate)
+
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in params if p.name in self._owned}
+        if not changes:
+            return SetParametersResult(successful=True)
+        for name, value in changes.items():
+            spec = self._owned[name]
+            if isinstance(value, float) and not math.isfinite(value):
+                return SetParametersResult(successful=False,
+                                           reason=f'{name} must be finite, got {value!r}')
+            if spec.read_only:
+                return SetParametersResult(successful=False, reason=f'{name} is read-only')
+        merged = {**self.values, **changes}
+        try:
+            staged = self._build(merged)
+        except (ValueError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.values = merged
+        self._staged = staged
+        return SetParametersResult(successful=True)
+
+    def take(self) -> Any:
+        """Return the staged configuration once (``None`` when nothing changed)."""
+        staged, self._staged = self._staged, None
+        return staged
+
+
+class SampleSync:
+    """
+    Pairs the messages of one sample that arrive on several topics.
+
+    ``put(k, key, value)`` returns the complete slot (a dict) when every required key of
+    sample ``k`` is present, else ``None``. Samples older than the last completed one are
+    dropped (counted in ``dropped``: a late message after a restart); at most ``limit``
+    incomplete samples are kept.
+    """
+
+    def __init__(self, keys: Sequence[str], limit: int = 1000) -> None:
+        self.keys = tuple(keys)
+        self.limit = limit
+        self.slots: dict[int, dict] = {}
+        self.last = -1
+        self.dropped = 0
+
+    def put(self, k: int, key: str, value: Any) -> dict | None:
+        """Store one value; return the slot of ``k`` once it is complete."""
+        if k <= self.last:
+            self.dropped += 1
+            return None
+        slot = self.slots.setdefault(k, {})
+        slot[key] = value
+        if all(name in slot for name in self.keys):
+            del self.slots[k]
+            self.last = k
+            for old in [j for j in self.slots if j < k]:
+                del self.slots[old]
+                self.dropped += 1
+            return slot
+        if len(self.slots) > self.limit:
+            for old in sorted(self.slots)[:len(self.slots) - self.limit]:
+                del self.slots[old]
+                self.dropped += 1
+        return None
+
+
+def make_executor(kind: str = 'events'):
+    """Return an executor: 'events' (rclpy.experimental.EventsExecutor) or 'single'."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
+               executor: str = 'events') -> int:
+    """
+    Initialise rclpy, build the nodes, spin them on one executor until shutdown.
+
+    A node may set ``node.done = True`` to end the spin (e.g. the plant at the end of its
+    scenario). A ``ValueError`` at start-up (bad parameter) is logged on one line and gives
+    exit status 2; SIGINT/SIGTERM end cleanly with 0.
+    """
+    rclpy.init(args=args)
+    nodes: list[Node] = []
+    status = 0
+    try:
+        for f in factories:
+            nodes.append(f())
+        ex = make_executor(executor)
+        for n in nodes:
+            ex.add_node(n)
+        # spin_once loop: EventsExecutor.spin() did not deliver in a trial here (README)
+        while rclpy.ok() and not any(getattr(n, 'done', False) for n in nodes):
+            ex.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as err:
+        print(f'[imdrive_sensorless] error: {err}', flush=True)
+        status = 2
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return status

@@ -1,0 +1,121 @@
+"""Helpers for the node tests: start installed executables, probe topics over real DDS."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from geometry_msgs.msg import Vector3Stamped
+from imdrive_sensorless.nodes._common import sample_of
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+BIN = Path(sys.executable).parent
+T_S = 1.0 / 12000.0
+KEEP_ALL = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL)
+
+
+def start(exe: str, *ros_args: str, log: Path | None = None) -> subprocess.Popen:
+    """Start an installed console script (as a user would) with ``--ros-args``."""
+    cmd = [str(BIN / exe)]
+    if ros_args:
+        cmd += ['--ros-args', *ros_args]
+    out = open(log, 'w') if log else subprocess.DEVNULL
+    return subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ))
+
+
+def stop(*procs: subprocess.Popen, timeout: float = 15.0) -> list[int]:
+    """SIGINT each process, wait, kill what does not end; return the exit codes."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(timeout=timeout))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes.append(p.wait())
+    return codes
+
+
+class Probe:
+    """A node in the test process that records the loop's topics by sample index."""
+
+    def __init__(self, name: str = 'probe', topics: tuple = ('speed', 'flux', 'truth')) -> None:
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = Node(name, context=self.ctx)
+        self.speed: dict[int, float] = {}
+        self.flux: dict[int, complex] = {}
+        self.truth: dict[int, float] = {}
+        self.voltage: dict[int, complex] = {}
+        self.currents: dict[int, tuple] = {}
+        self.diagnostics: list = []
+        n = self.node
+        table = {'speed': (JointState, 'estimator/speed', self._speed),
+                 'flux': (Vector3Stamped, 'estimator/rotor_flux', self._flux),
+                 'truth': (JointState, 'plant/truth/rotor', self._truth),
+                 'voltage': (Vector3Stamped, 'plant/applied_voltage', self._volt),
+                 'currents': (Vector3Stamped, 'plant/phase_currents', self._cur)}
+        for t in topics:
+            typ, topic, cb = table[t]
+            n.create_subscription(typ, topic, cb, KEEP_ALL)
+        from diagnostic_msgs.msg import DiagnosticArray
+        n.create_subscription(DiagnosticArray, '/diagnostics',
+                              lambda m: self.diagnostics.append(m), 100)
+        from rclpy.experimental import EventsExecutor
+        self.ex = EventsExecutor(context=self.ctx)
+        self.ex.add_node(n)
+
+    def _speed(self, m):
+        self.speed[sample_of(m.header.stamp, T_S)] = m.velocity[0]
+
+    def _flux(self, m):
+        self.flux[sample_of(m.header.stamp, T_S)] = complex(m.vector.x, m.vector.y)
+
+    def _truth(self, m):
+        self.truth[sample_of(m.header.stamp, T_S)] = m.velocity[0]
+
+    def _volt(self, m):
+        self.voltage[sample_of(m.header.stamp, T_S)] = complex(m.vector.x, m.vector.y)
+
+    def _cur(self, m):
+        self.currents[sample_of(m.header.stamp, T_S)] = (m.vector.x, m.vector.y, m.vector.z)
+
+    def spin_until(self, cond, timeout: float) -> bool:
+        """Spin until ``cond()`` or the timeout (s); return whether it held."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.05)
+            if cond():
+                return True
+        return cond()
+
+    def wait_for_publishers(self, topics: dict[str, int], timeout: float) -> bool:
+        """Spin until every topic has its number of publishers on the graph (+ 0.5 s)."""
+        ok = self.spin_until(lambda: all(self.node.count_publishers(t) >= n
+                                         for t, n in topics.items()), timeout)
+        if ok:
+            self.spin_until(lambda: False, 0.5)
+        return ok
+
+    def diag_values(self, name: str) -> list[dict]:
+        """Key-value dicts of every received status named ``name``."""
+        out = []
+        for arr in self.diagnostics:
+            for st in arr.status:
+                if st.name == name:
+                    out.append({'message': st.message, **{kv.key: kv.value for kv in st.values}})
+        return out
+
+    def close(self) -> None:
+        """Destroy the node and shut the private context down."""
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)

@@ -1,0 +1,86 @@
+"""Three node processes in lockstep over real DDS give the numbers of imdrive-sim."""
+
+from imdrive_sensorless.config import load_scenario
+from imdrive_sensorless.core.closed_loop import simulate
+import numpy as np
+import pytest
+
+from .ros_harness import Probe, start, stop
+
+pytestmark = pytest.mark.ros
+
+
+def _run_three(tmp_path, scenario, feedback='sensorless', kind='rdkf', extra=()):
+    probe = Probe(topics=('speed', 'flux', 'truth', 'currents'))
+    sc = f'scenario:={scenario}'
+    procs = [start('estimator_node', '-p', sc, '-p', f'kind:={kind}',
+                   log=tmp_path / 'estimator.log'),
+             start('controller_node', '-p', sc, '-p', f'feedback:={feedback}',
+                   log=tmp_path / 'controller.log')]
+    n = int(round(load_scenario(scenario).duration_s * 12000))
+    try:
+        # the probe must be matched with the estimator before the loop starts (volatile QoS)
+        assert probe.wait_for_publishers({'estimator/speed': 1, 'estimator/rotor_flux': 1},
+                                         timeout=30.0)
+        procs.append(start('plant_node', '-p', sc, '-p', 'wait_for_subscribers:=3',
+                           '-p', 'exit_when_done:=true', *extra, log=tmp_path / 'plant.log'))
+        ok = probe.spin_until(lambda: min(len(probe.speed), len(probe.truth),
+                                          len(probe.flux)) >= n + 1,
+                              timeout=240.0)
+        plant_code = procs[2].wait(timeout=30)
+    finally:
+        codes = stop(*procs)
+        probe.close()
+    logs = {p.stem: p.read_text() for p in tmp_path.glob('*.log')}
+    assert ok, (len(probe.speed), len(probe.truth), logs)
+    assert plant_code == 0 and codes[:2] == [0, 0], logs
+    return probe, n
+
+
+def test_three_processes_match_imdrive_sim(tmp_path, short_scenario):
+    probe, n = _run_three(tmp_path, short_scenario)
+    ref = simulate(load_scenario(short_scenario), 'rdkf', 'sensorless')
+    w_ros = np.array([probe.speed[k] for k in range(1, n + 1)])
+    w_true = np.array([probe.truth[k] for k in range(1, n + 1)])
+    assert np.max(np.abs(w_ros - ref.w_est)) < 1e-9
+    assert np.max(np.abs(w_true - ref.w_mech)) < 1e-9
+    psi = np.array([probe.flux[k] for k in range(1, n + 1)])
+    assert np.max(np.abs(psi - ref.psi_est)) < 1e-12
+    # and the speed tracks the step
+    assert abs(w_true[-1] - 40.0) < 2.0
+
+
+def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario):
+    probe = Probe(topics=('speed', 'truth', 'currents'))
+    sc = f'scenario:={short_scenario}'
+    proc = start('imdrive-stack', '-p', f'plant:{sc}', '-p', f'estimator:{sc}',
+                 '-p', f'controller:{sc}', '-p', 'plant:wait_for_subscribers:=3',
+                 '-p', 'plant:exit_when_done:=true', log=tmp_path / 'stack.log')
+    n = int(round(load_scenario(short_scenario).duration_s * 12000))
+    try:
+        ok = probe.spin_until(lambda: min(len(probe.speed), len(probe.truth)) >= n + 1, 240.0)
+        code = proc.wait(timeout=30)
+    finally:
+        stop(proc)
+        probe.close()
+    assert ok and code == 0, (tmp_path / 'stack.log').read_text()
+    ref = simulate(load_scenario(short_scenario), 'rdkf', 'sensorless')
+    w = np.array([probe.speed[k] for k in range(1, n + 1)])
+    assert np.max(np.abs(w - ref.w_est)) < 1e-9
+
+
+def test_sensored_lockstep_matches_imdrive_sim(tmp_path, short_scenario):
+    probe, n = _run_three(tmp_path, short_scenario, feedback='sensored')
+    ref = simulate(load_scenario(short_scenario), 'rdkf', 'sensored')
+    w_true = np.array([probe.truth[k] for k in range(1, n + 1)])
+    assert np.max(np.abs(w_true - ref.w_mech)) < 1e-9
+
+
+def test_free_running_holds_late_commands_and_counts_them(tmp_path, short_scenario):
+    probe, n = _run_three(tmp_path, short_scenario,
+                          extra=('-p', 'mode:=free_run', '-p', 'realtime_factor:=0.05'))
+    diags = probe.diag_values('plant')
+    assert diags and diags[-1]['mode'] == 'free_run'
+    assert int(diags[-1]['late_commands']) > 0               # counted, not hidden
+    w_true = probe.truth[n]
+    assert abs(w_true - 40.0) < 5.0                          # still under control

@@ -1,0 +1,118 @@
+"""Parameters through the services ros2 param uses (AsyncParameterClient), params files."""
+
+from pathlib import Path
+import time
+
+import pytest
+from rcl_interfaces.msg import ParameterType
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+from .ros_harness import Probe, start, stop
+
+pytestmark = pytest.mark.ros
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
+
+
+def _call(probe, future, timeout=10.0):
+    probe.spin_until(future.done, timeout)
+    assert future.done(), 'parameter service did not answer'
+    return future.result()
+
+
+@pytest.fixture
+def estimator(tmp_path):
+    probe = Probe('param_probe', topics=())
+    proc = start('estimator_node', log=tmp_path / 'estimator.log')
+    client = AsyncParameterClient(probe.node, 'estimator')
+    assert probe.spin_until(lambda: client.services_are_ready(), 30.0)
+    yield probe, client, proc
+    stop(proc)
+    probe.close()
+
+
+def test_list_get_describe(estimator):
+    probe, client, _ = estimator
+    names = _call(probe, client.list_parameters()).result.names
+    for n in ('kind', 'q_flux', 'tls_mu', 'mutual_inductance_h', 'uncertainty_rotor_resistance'):
+        assert n in names
+    got = _call(probe, client.get_parameters(['q_flux', 'kind'])).values
+    assert got[0].double_value == pytest.approx(2e-3)            # the paper's default
+    assert got[1].string_value == 'rdkf'
+    desc = _call(probe, client.describe_parameters(['tls_mu', 'kind'])).descriptors
+    assert desc[0].floating_point_range[0].to_value == pytest.approx(0.99)
+    assert 'step' in desc[0].description
+    assert desc[1].read_only
+
+
+def _set(probe, client, name, value):
+    res = _call(probe, client.set_parameters([Parameter(name, value=value)])).results[0]
+    return res.successful, res.reason
+
+
+def test_set_valid_and_invalid(estimator):
+    probe, client, proc = estimator
+    assert _set(probe, client, 'q_flux', 0.01) == (True, '')
+    ok, reason = _set(probe, client, 'tls_mu', 5.0)                 # out of range
+    assert not ok and reason
+    ok, reason = _set(probe, client, 'q_flux', 'high')              # wrong type
+    assert not ok and reason
+    ok, reason = _set(probe, client, 'mutual_inductance_h', 1.0)    # L_m > L_s: physics
+    assert not ok and 'L_m' in reason
+    ok, reason = _set(probe, client, 'kind', 'ekf')                 # read-only
+    assert not ok
+    assert proc.poll() is None                                      # still alive
+    got = _call(probe, client.get_parameters(['q_flux', 'mutual_inductance_h'])).values
+    assert got[0].double_value == pytest.approx(0.01)
+    assert got[1].double_value == pytest.approx(0.2304, abs=1e-4)
+    assert got[1].type == ParameterType.PARAMETER_DOUBLE
+
+
+def test_params_file_loads_and_bad_file_fails(tmp_path):
+    probe = Probe('file_probe', topics=())
+    proc = start('estimator_node', '--params-file', str(CONFIG / 'estimator.yaml'),
+                 log=tmp_path / 'ok.log')
+    try:
+        client = AsyncParameterClient(probe.node, 'estimator')
+        assert probe.spin_until(lambda: client.services_are_ready(), 30.0)
+        got = _call(probe, client.get_parameters(['q_flux', 'scenario'])).values
+        assert got[0].double_value == pytest.approx(0.02)
+        assert got[1].string_value == 'paper-step-detuned'
+    finally:
+        stop(proc)
+        probe.close()
+    for body, key in (('q_flux: -1.0', 'q_flux'), ('mutual_inductance_h: 1.0', 'L_m'),
+                      ('kind: ukf', 'kind')):
+        bad = tmp_path / 'bad.yaml'
+        bad.write_text(f'estimator:\n  ros__parameters:\n    {body}\n')
+        log = tmp_path / 'bad.log'
+        p = start('estimator_node', '--params-file', str(bad), log=log)
+        assert p.wait(timeout=30) != 0
+        assert key in log.read_text(), log.read_text()
+
+
+def test_live_change_reaches_the_topics(tmp_path):
+    # a free-running plant with nobody else: the load offset shows in plant/truth/rotor
+    probe = Probe('live_probe', topics=('truth',))
+    loads = []
+    from sensor_msgs.msg import JointState
+    from .ros_harness import KEEP_ALL
+    probe.node.create_subscription(JointState, 'plant/truth/rotor',
+                                   lambda m: loads.append(m.effort[1]), KEEP_ALL)
+    proc = start('plant_node', '-p', 'mode:=free_run', '-p', 'wait_for_subscribers:=0',
+                 '-p', 'realtime_factor:=0.05', '-p', 'truth_every_n:=12',
+                 log=tmp_path / 'plant.log')
+    try:
+        client = AsyncParameterClient(probe.node, 'plant')
+        assert probe.spin_until(lambda: client.services_are_ready() and len(loads) > 5, 30.0)
+        assert all(v == 0.0 for v in loads)
+        assert _set(probe, client, 'load_torque_offset_n_m', 2.5) == (True, '')
+        n = len(loads)
+        assert probe.spin_until(lambda: len(loads) > n + 20, 30.0)
+        assert loads[-1] == pytest.approx(2.5)
+        ok, _ = _set(probe, client, 'load_torque_offset_n_m', 50.0)
+        assert not ok and proc.poll() is None
+        time.sleep(0.2)
+    finally:
+        stop(proc)
+        probe.close()
