@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState
 
 __all__ = ['LOOP_QOS', 'RECORD_QOS', 'stamp_of', 'sample_of', 'vector3', 'joint',
            'ParamSpec', 'declare_params', 'ParamValidator', 'spin_nodes', 'diagnostic',
-           'SampleSync']
+           'SampleSync', 'guarded']
 
 # Every sample-carrying topic: reliable, volatile, keep-last with a deep history (12000 samples,
 # 1 s at 12 kHz), so a reader that falls behind (a recorder, a plot) is served from the
@@ -162,6 +162,17 @@ class ParamValidator:
         """Return the staged configuration once (``None`` when nothing changed)."""
         staged, self._staged = self._staged, None
         return staged
+
+
+def guarded(node: Node, fn: Callable) -> Callable:
+    """Wrap a callback so that a publish racing the shutdown (context gone) is ignored."""
+    def call(*args):
+        try:
+            return fn(*args)
+        except Exception:  # noqa: B902 - re-raised unless the context is already shut down
+            if node.context.ok():
+                raise
+    return call
 
 
 class SampleSync:

@@ -16,8 +16,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from ._common import (declare_params, diagnostic, LOOP_QOS, ParamSpec, ParamValidator,
-                      sample_of, SampleSync, spin_nodes, stamp_of, vector3)
+from ._common import (declare_params, diagnostic, guarded, LOOP_QOS, ParamSpec,
+                      ParamValidator, sample_of, SampleSync, spin_nodes, stamp_of, vector3)
 from ..config import load_scenario
 from ..core.controller import ControllerConfig, CurrentModelFlux, PICascade
 from ..core.sensors import phase_currents_to_ab
@@ -84,16 +84,19 @@ class ControllerNode(Node):
         self.pub_u = self.create_publisher(Vector3Stamped, 'controller/voltage_command',
                                            LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Vector3Stamped, 'plant/phase_currents', self._on_current,
-                                 LOOP_QOS)
+        self.create_subscription(Vector3Stamped, 'plant/phase_currents',
+                                 guarded(self, self._on_current), LOOP_QOS)
         if self.sensored:
-            self.create_subscription(JointState, 'plant/encoder', self._on_encoder, LOOP_QOS)
+            self.create_subscription(JointState, 'plant/encoder',
+                                     guarded(self, self._on_encoder), LOOP_QOS)
         else:
-            self.create_subscription(JointState, 'estimator/speed', self._on_speed, LOOP_QOS)
-            self.create_subscription(Vector3Stamped, 'estimator/rotor_flux', self._on_flux,
-                                     LOOP_QOS)
-        self.create_subscription(Float64, 'controller/speed_reference', self._on_reference, 10)
-        self.create_timer(1.0, self._diagnostics)
+            self.create_subscription(JointState, 'estimator/speed',
+                                     guarded(self, self._on_speed), LOOP_QOS)
+            self.create_subscription(Vector3Stamped, 'estimator/rotor_flux',
+                                     guarded(self, self._on_flux), LOOP_QOS)
+        self.create_subscription(Float64, 'controller/speed_reference',
+                                 guarded(self, self._on_reference), 10)
+        self.create_timer(1.0, guarded(self, self._diagnostics))
         self.get_logger().info(f'controller up: {v["feedback"]}, scenario '
                                f'{v["scenario"] or "(none)"}')
 

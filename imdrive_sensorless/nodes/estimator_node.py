@@ -17,8 +17,8 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ._common import (declare_params, diagnostic, joint, LOOP_QOS, ParamSpec, ParamValidator,
-                      sample_of, SampleSync, spin_nodes, stamp_of, vector3)
+from ._common import (declare_params, diagnostic, guarded, joint, LOOP_QOS, ParamSpec,
+                      ParamValidator, sample_of, SampleSync, spin_nodes, stamp_of, vector3)
 from ..config import load_scenario
 from ..core.estimator_config import EstimatorConfig
 from ..core.estimators import make_estimator
@@ -117,11 +117,11 @@ class EstimatorNode(Node):
         self.pub_cur = self.create_publisher(Vector3Stamped, 'estimator/stator_current',
                                              LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Vector3Stamped, 'plant/phase_currents', self._on_current,
-                                 LOOP_QOS)
-        self.create_subscription(Vector3Stamped, 'plant/applied_voltage', self._on_voltage,
-                                 LOOP_QOS)
-        self.create_timer(1.0, self._diagnostics)
+        self.create_subscription(Vector3Stamped, 'plant/phase_currents',
+                                 guarded(self, self._on_current), LOOP_QOS)
+        self.create_subscription(Vector3Stamped, 'plant/applied_voltage',
+                                 guarded(self, self._on_voltage), LOOP_QOS)
+        self.create_timer(1.0, guarded(self, self._diagnostics))
         self.get_logger().info(f'estimator up: {self.config.kind} + {self.config.speed_law}')
 
     def _on_current(self, msg: Vector3Stamped) -> None:

@@ -21,8 +21,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from ._common import (declare_params, diagnostic, joint, LOOP_QOS, ParamSpec, ParamValidator,
-                      RECORD_QOS, sample_of, spin_nodes, stamp_of, vector3)
+from ._common import (declare_params, diagnostic, guarded, joint, LOOP_QOS, ParamSpec,
+                      ParamValidator, RECORD_QOS, sample_of, spin_nodes, stamp_of, vector3)
 from ..config import load_scenario
 from ..core.inverter import inverse_clarke
 from ..core.plant import DrivePlant, PlantConfig
@@ -105,15 +105,15 @@ class PlantNode(Node):
                                              RECORD_QOS)
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Vector3Stamped, 'controller/voltage_command', self._on_command,
-                                 LOOP_QOS)
+        self.create_subscription(Vector3Stamped, 'controller/voltage_command',
+                                 guarded(self, self._on_command), LOOP_QOS)
         self._last_pub = time.monotonic()
         self._alive_at = -1e9
-        self.create_timer(0.01, self._watchdog)
-        self.create_timer(1.0, self._diagnostics)
+        self.create_timer(0.01, guarded(self, self._watchdog))
+        self.create_timer(1.0, guarded(self, self._diagnostics))
         if self.mode == 'free_run':
             self._free_next = time.monotonic()
-            self.create_timer(0.001, self._free_tick)
+            self.create_timer(0.001, guarded(self, self._free_tick))
         self.get_logger().info(
             f'plant up: {self.mode}, scenario {v["scenario"] or "(none)"}, '
             f'T_s {self.T_s:.3g} s, ' + (f'{self.n_end} samples' if self.n_end else 'no end'))
