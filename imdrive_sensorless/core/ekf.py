@@ -16,16 +16,15 @@ import cmath
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
 from .descriptor import DescriptorModel
-from .estimator import Estimate, EstimateSeries, EstimatorHealth
+from .estimator import Estimate, EstimatorBase, EstimatorHealth
 from .estimator_config import EstimatorConfig
 
 __all__ = ['SpeedEKF']
 
 
-class SpeedEKF:
+class SpeedEKF(EstimatorBase):
     """EKF on ``[i_s, psi_r, w_el]`` (kind 'ekf')."""
 
     def __init__(self, config: EstimatorConfig) -> None:
@@ -69,10 +68,7 @@ class SpeedEKF:
         """Predict with ``u_k``, update with ``i_{k+1}``; return the estimate."""
         cfg = self.config
         h = self.health
-        accepted = h.accept(u_s_ab, i_s_ab)
-        u = u_s_ab if (math.isfinite(u_s_ab.real) and math.isfinite(u_s_ab.imag)) \
-            else self.last_u
-        self.last_u = u
+        accepted, u = self._gate(u_s_ab, i_s_ab)
         self.k += 1
         T = cfg.T_s
         ia, ib, pa, pb, w = self.x
@@ -121,17 +117,5 @@ class SpeedEKF:
         est = Estimate(psi, complex(x[0], x[1]), float(x[4]), float(x[4]) / self._n_p,
                        cmath.phase(psi), nu, nis, not accepted, h.rejected_count, diverged,
                        speed_free)
-        if diverged and cfg.auto_reset:
-            count = h.rejected_count
-            h.reset_count += 1
-            self.reset(i_s_ab if accepted else 0j)
-            h.rejected_count = count
+        self._auto_reset(diverged, i_s_ab if accepted else 0j)
         return est
-
-    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
-        """``step`` over whole arrays (see :meth:`SensorlessEstimator.run`)."""
-        if i0 is not None:
-            self.reset(complex(i0))
-        return EstimateSeries.stack([self.step(a, b) for a, b in
-                                     zip(np.asarray(u, complex).tolist(),
-                                         np.asarray(i, complex).tolist())])

@@ -29,8 +29,8 @@ from .flux_filter import flux_filter_init, flux_filter_step, FluxFilterConstants
 from .kalman import DescriptorKF
 from .speed import rls_update, tls_exin_update
 
-__all__ = ['Estimate', 'EstimateSeries', 'EstimatorHealth', 'SensorlessEstimator',
-           'filter_constants']
+__all__ = ['Estimate', 'EstimateSeries', 'EstimatorBase', 'EstimatorHealth',
+           'SensorlessEstimator', 'filter_constants']
 
 
 class Estimate(NamedTuple):
@@ -137,7 +137,53 @@ class EstimatorHealth:
         return self.diverged
 
 
-class SensorlessEstimator:
+class EstimatorBase:
+    """
+    What every estimator kind shares: the input gate, the auto-reset and ``run``.
+
+    A subclass sets ``config``, ``health`` and ``last_u`` and implements ``step`` and
+    ``reset``.
+    """
+
+    config: EstimatorConfig
+    health: EstimatorHealth
+    last_u: complex
+
+    def _gate(self, u_s_ab: complex, i_s_ab: complex) -> tuple[bool, complex]:
+        """Return ``(accepted, u)``: the measurement check and the voltage to use."""
+        accepted = self.health.accept(u_s_ab, i_s_ab)
+        u = u_s_ab if (math.isfinite(u_s_ab.real) and math.isfinite(u_s_ab.imag)) \
+            else self.last_u
+        self.last_u = u
+        return accepted, u
+
+    def _auto_reset(self, diverged: bool, i_s_ab: complex) -> None:
+        """Reset on divergence when configured (the rejected count survives)."""
+        if diverged and self.config.auto_reset:
+            h = self.health
+            count = h.rejected_count
+            h.reset_count += 1
+            self.reset(i_s_ab)
+            h.rejected_count = count
+
+    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
+        """
+        ``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end).
+
+        With ``i0`` the estimator is first reset on that current; else it continues.
+        """
+        if i0 is not None:
+            self.reset(complex(i0))
+        u = np.asarray(u, complex)
+        i = np.asarray(i, complex)
+        if u.shape != i.shape or u.ndim != 1:
+            raise ValueError(f'run: u and i must be 1-D arrays of equal length, got shapes '
+                             f'{u.shape} and {i.shape}')
+        step = self.step
+        return EstimateSeries.stack([step(a, b) for a, b in zip(u.tolist(), i.tolist())])
+
+
+class SensorlessEstimator(EstimatorBase):
     """
     Flux filter + speed adaptation (kinds 'rdkf' and 'dkf'); see the module docstring.
 
@@ -214,10 +260,7 @@ class SensorlessEstimator:
         """Take ``u_k`` (V) and ``i_{k+1}`` (A), alpha-beta complex; return the estimate."""
         cfg = self.config
         h = self.health
-        accepted = h.accept(u_s_ab, i_s_ab)
-        u = u_s_ab if (math.isfinite(u_s_ab.real) and math.isfinite(u_s_ab.imag)) \
-            else self.last_u
-        self.last_u = u
+        accepted, u = self._gate(u_s_ab, i_s_ab)
         xi0, xp0 = self.xi, self.xp
         if self._general is not None:
             xi, xp, p11, p12, p22, nu, s = self._general_step(u, i_s_ab, accepted)
@@ -254,11 +297,7 @@ class SensorlessEstimator:
         est = Estimate(xp, xi, self.w_el, self.w_el / self._n_p, cmath.phase(xp),
                        nu if accepted else complex('nan'), nis, not accepted,
                        h.rejected_count, diverged, adapting)
-        if diverged and cfg.auto_reset:
-            count = h.rejected_count
-            h.reset_count += 1
-            self.reset(i_s_ab if accepted else 0j)
-            h.rejected_count = count
+        self._auto_reset(diverged, i_s_ab if accepted else 0j)
         return est
 
     def _general_step(self, u: complex, i: complex, accepted: bool):
@@ -277,19 +316,3 @@ class SensorlessEstimator:
         _, _, _, _, _, nu, s = flux_filter_step(self.c, self.xi, self.xp, self.p11, self.p12,
                                                 self.p22, u, i if accepted else 0j, self.w_el)
         return self.xi, self.xp, self.p11, self.p12, self.p22, nu, s
-
-    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
-        """
-        ``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end).
-
-        With ``i0`` the estimator is first reset on that current; else it continues.
-        """
-        if i0 is not None:
-            self.reset(complex(i0))
-        u = np.asarray(u, complex)
-        i = np.asarray(i, complex)
-        if u.shape != i.shape or u.ndim != 1:
-            raise ValueError(f'run: u and i must be 1-D arrays of equal length, got shapes '
-                             f'{u.shape} and {i.shape}')
-        step = self.step
-        return EstimateSeries.stack([step(a, b) for a, b in zip(u.tolist(), i.tolist())])

@@ -15,17 +15,15 @@ from __future__ import annotations
 import cmath
 import math
 
-import numpy as np
-from numpy.typing import NDArray
 
 from .controller import current_model_step
-from .estimator import Estimate, EstimateSeries, EstimatorHealth
+from .estimator import Estimate, EstimatorBase, EstimatorHealth
 from .estimator_config import EstimatorConfig
 
 __all__ = ['RotorFluxMRAS']
 
 
-class RotorFluxMRAS:
+class RotorFluxMRAS(EstimatorBase):
     """Rotor-flux MRAS (kind 'mras'); the flux estimate is the current model's."""
 
     def __init__(self, config: EstimatorConfig) -> None:
@@ -66,10 +64,7 @@ class RotorFluxMRAS:
         p = cfg.motor
         T = cfg.T_s
         h = self.health
-        accepted = h.accept(u_s_ab, i_s_ab)
-        u = u_s_ab if (math.isfinite(u_s_ab.real) and math.isfinite(u_s_ab.imag)) \
-            else self.last_u
-        self.last_u = u
+        accepted, u = self._gate(u_s_ab, i_s_ab)
         i0 = self.i_prev
         wc = cfg.mras_cutoff_rad_s
         self.lam += T * (u - p.R_s * i0 - wc * self.lam)
@@ -97,17 +92,5 @@ class RotorFluxMRAS:
         est = Estimate(self.psi_i, self.i_prev, self.w_el, self.w_el / p.n_p,
                        cmath.phase(self.psi_i), complex('nan'), float('nan'), not accepted,
                        h.rejected_count, diverged, adapting)
-        if diverged and cfg.auto_reset:
-            count = h.rejected_count
-            h.reset_count += 1
-            self.reset(self.i_prev)
-            h.rejected_count = count
+        self._auto_reset(diverged, self.i_prev)
         return est
-
-    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
-        """``step`` over whole arrays (see :meth:`SensorlessEstimator.run`)."""
-        if i0 is not None:
-            self.reset(complex(i0))
-        return EstimateSeries.stack([self.step(a, b) for a, b in
-                                     zip(np.asarray(u, complex).tolist(),
-                                         np.asarray(i, complex).tolist())])
