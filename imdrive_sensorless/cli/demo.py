@@ -113,8 +113,8 @@ def run(args: argparse.Namespace) -> dict:
             ex.spin_once(timeout_sec=0.05)
             if started is None and truth:
                 started = time.monotonic()
-            prog.update(len(truth))
-            if min(len(est), len(truth)) >= n + 1:
+            prog.update(max(truth) if truth else 0)
+            if n in est and n in truth:
                 break
             if any(p.poll() not in (None, 0) for p in procs.values()):
                 break
@@ -136,15 +136,16 @@ def run(args: argparse.Namespace) -> dict:
         rclpy.shutdown(context=ctx)
         for fh in logs.values():
             fh.close()
-    complete = min(len(est), len(truth)) >= n + 1
-    if not complete:
-        raise RuntimeError(f'the loop did not finish: {len(truth)} of {n + 1} samples; exit '
-                           f'codes {codes}; logs in {args.out}')
+    if not (n in est and n in truth):
+        raise RuntimeError(f'the loop did not finish: {len(truth)} of {n + 1} samples seen; '
+                           f'exit codes {codes}; logs in {args.out}')
     from ..core.closed_loop import simulate
     ref = simulate(scenario, args.estimator, 'sensorless')
-    w_est = np.array([est[k] for k in range(1, n + 1)])
-    w_true = np.array([truth[k] for k in range(1, n + 1)])
-    m = ref.t_s >= 0.5
+    # the monitor is not in the loop: it may miss the first samples while DDS matches it
+    ks = np.array(sorted(set(range(1, n + 1)) & set(est) & set(truth)))
+    w_est = np.array([est[k] for k in ks])
+    w_true = np.array([truth[k] for k in ks])
+    m = ref.t_s[ks - 1] >= 0.5
     err = w_est[m] - w_true[m]
     summary = {
         'scenario': args.scenario, 'estimator': args.estimator, 'samples': n,
@@ -154,10 +155,13 @@ def run(args: argparse.Namespace) -> dict:
         'speed_error_max_abs_rad_s': float(np.max(np.abs(err))),
         'speed_error_mean_rad_s': float(np.mean(err)),
         'final_speed_rad_s': float(w_true[-1]),
-        'max_abs_difference_to_imdrive_sim_rad_s': float(np.max(np.abs(w_est - ref.w_est))),
+        'max_abs_difference_to_imdrive_sim_rad_s':
+            float(np.max(np.abs(w_est - ref.w_est[ks - 1]))),
+        'samples_seen_by_the_monitor': int(len(ks)),
     }
     (args.out / 'ros_demo.json').write_text(json.dumps(summary, indent=2) + '\n')
-    _plot(ref.t_s, ref.w_ref, w_true, w_est, args.out / 'ros_demo.png', args.scenario)
+    _plot(ref.t_s[ks - 1], ref.w_ref[ks - 1], w_true, w_est, args.out / 'ros_demo.png',
+          args.scenario)
     return summary
 
 

@@ -185,7 +185,7 @@ class SampleSync:
     incomplete samples are kept.
     """
 
-    def __init__(self, keys: Sequence[str], limit: int = 1000) -> None:
+    def __init__(self, keys: Sequence[str], limit: int = 24000) -> None:
         self.keys = tuple(keys)
         self.limit = limit
         self.slots: dict[int, dict] = {}

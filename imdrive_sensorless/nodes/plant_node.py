@@ -109,6 +109,7 @@ class PlantNode(Node):
                                  guarded(self, self._on_command), LOOP_QOS)
         self._last_pub = time.monotonic()
         self._alive_at = -1e9
+        self._cmd_wall = -1e9
         self.create_timer(0.01, guarded(self, self._watchdog))
         self.create_timer(1.0, guarded(self, self._diagnostics))
         if self.mode == 'free_run':
@@ -176,7 +177,11 @@ class PlantNode(Node):
                                f'({self.plant.k * self.T_s:.3f} s)')
         self.n_end = -1
         if self.structural['exit_when_done']:
-            self.done = True
+            # linger a moment so the reliable writers deliver the last samples before exit
+            self._linger = self.create_timer(1.0, self._end)
+
+    def _end(self) -> None:
+        self.done = True
 
     def _finished(self) -> bool:
         return self.n_end == -1
@@ -188,6 +193,7 @@ class PlantNode(Node):
         u = complex(msg.vector.x, msg.vector.y)
         if self.mode == 'free_run':
             self._cmd = (k, u)
+            self._cmd_wall = time.monotonic()
             return
         if not self._started:
             return
@@ -239,17 +245,15 @@ class PlantNode(Node):
         steps = 0
         while now >= self._free_next and steps < 100 and not self._finished():
             u = 0j
-            if self._cmd is not None:
+            if self._cmd is not None and now - self._cmd_wall <= self.command_timeout_s:
                 k_cmd, u = self._cmd
                 if k_cmd != self.plant.k:
-                    self.late += 1
-            if now - self._last_pub > self.command_timeout_s:
-                u = 0j
-                if not self.inverter_off:
-                    self.inverter_off = True
-                    self.timeouts += 1
-            elif self.inverter_off and self._cmd is not None and self._cmd[0] == self.plant.k:
-                self.inverter_off = False
+                    self.late += 1                      # held: the last command, counted
+                if self.inverter_off:
+                    self.inverter_off = False
+            elif not self.inverter_off:
+                self.inverter_off = True
+                self.timeouts += 1
             self._advance(u)
             self._free_next += period
             steps += 1

@@ -18,3 +18,33 @@ def short_scenario(tmp_path):
     path = tmp_path / 'ros-short.yaml'
     path.write_text(SHORT)
     return path
+
+
+def _free_domain(exclude: int) -> int:
+    import random
+    import socket
+    ids = [d for d in range(1, 101) if d != exclude]
+    random.shuffle(ids)
+    for d in ids:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(('0.0.0.0', 7400 + 250 * d))
+                return d
+            except OSError:
+                continue
+    return ids[0]
+
+
+@pytest.fixture(autouse=True)
+def private_domain(monkeypatch):
+    """
+    Give every node test a fresh DDS domain.
+
+    A process killed with SIGKILL (the fault tests do that) leaves its participant and Fast DDS
+    shared-memory ports behind until their lease expires; writers that still match them stall.
+    A fresh domain per test keeps one test's ghosts out of the next.
+    """
+    import os
+    current = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(_free_domain(current)))
+    yield

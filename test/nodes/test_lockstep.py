@@ -24,9 +24,8 @@ def _run_three(tmp_path, scenario, feedback='sensorless', kind='rdkf', extra=())
                                          timeout=30.0)
         procs.append(start('plant_node', '-p', sc, '-p', 'wait_for_subscribers:=3',
                            '-p', 'exit_when_done:=true', *extra, log=tmp_path / 'plant.log'))
-        ok = probe.spin_until(lambda: min(len(probe.speed), len(probe.truth),
-                                          len(probe.flux)) >= n + 1,
-                              timeout=240.0)
+        ok = probe.spin_until(lambda: all(n in d for d in (probe.speed, probe.truth,
+                                                           probe.flux)), timeout=240.0)
         plant_code = procs[2].wait(timeout=30)
     finally:
         codes = stop(*procs)
@@ -34,20 +33,31 @@ def _run_three(tmp_path, scenario, feedback='sensorless', kind='rdkf', extra=())
     logs = {p.stem: p.read_text() for p in tmp_path.glob('*.log')}
     assert ok, (len(probe.speed), len(probe.truth), logs)
     assert plant_code == 0 and codes[:2] == [0, 0], logs
+    # the probe is not in the loop: a sample it missed while DDS was still matching its
+    # readers is not a loop sample lost; compare what it saw, and it must see nearly all
+    assert min(len(probe.speed), len(probe.truth), len(probe.flux)) > 0.9 * n
     return probe, n
+
+
+def _common(probe, n, *dicts):
+    keys = set(range(1, n + 1))
+    for d in dicts:
+        keys &= set(d)
+    return np.array(sorted(keys))
 
 
 def test_three_processes_match_imdrive_sim(tmp_path, short_scenario):
     probe, n = _run_three(tmp_path, short_scenario)
     ref = simulate(load_scenario(short_scenario), 'rdkf', 'sensorless')
-    w_ros = np.array([probe.speed[k] for k in range(1, n + 1)])
-    w_true = np.array([probe.truth[k] for k in range(1, n + 1)])
-    assert np.max(np.abs(w_ros - ref.w_est)) < 1e-9
-    assert np.max(np.abs(w_true - ref.w_mech)) < 1e-9
-    psi = np.array([probe.flux[k] for k in range(1, n + 1)])
-    assert np.max(np.abs(psi - ref.psi_est)) < 1e-12
+    ks = _common(probe, n, probe.speed, probe.truth, probe.flux)
+    w_ros = np.array([probe.speed[k] for k in ks])
+    w_true = np.array([probe.truth[k] for k in ks])
+    assert np.max(np.abs(w_ros - ref.w_est[ks - 1])) < 1e-9
+    assert np.max(np.abs(w_true - ref.w_mech[ks - 1])) < 1e-9
+    psi = np.array([probe.flux[k] for k in ks])
+    assert np.max(np.abs(psi - ref.psi_est[ks - 1])) < 1e-12
     # and the speed tracks the step
-    assert abs(w_true[-1] - 40.0) < 2.0
+    assert abs(probe.truth[n] - 40.0) < 2.0
 
 
 def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario):
@@ -58,22 +68,25 @@ def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario):
                  '-p', 'plant:exit_when_done:=true', log=tmp_path / 'stack.log')
     n = int(round(load_scenario(short_scenario).duration_s * 12000))
     try:
-        ok = probe.spin_until(lambda: min(len(probe.speed), len(probe.truth)) >= n + 1, 240.0)
+        ok = probe.spin_until(lambda: n in probe.speed and n in probe.truth, 240.0)
         code = proc.wait(timeout=30)
     finally:
         stop(proc)
         probe.close()
     assert ok and code == 0, (tmp_path / 'stack.log').read_text()
     ref = simulate(load_scenario(short_scenario), 'rdkf', 'sensorless')
-    w = np.array([probe.speed[k] for k in range(1, n + 1)])
-    assert np.max(np.abs(w - ref.w_est)) < 1e-9
+    ks = _common(probe, n, probe.speed)
+    assert len(ks) > 0.9 * n
+    w = np.array([probe.speed[k] for k in ks])
+    assert np.max(np.abs(w - ref.w_est[ks - 1])) < 1e-9
 
 
 def test_sensored_lockstep_matches_imdrive_sim(tmp_path, short_scenario):
     probe, n = _run_three(tmp_path, short_scenario, feedback='sensored')
     ref = simulate(load_scenario(short_scenario), 'rdkf', 'sensored')
-    w_true = np.array([probe.truth[k] for k in range(1, n + 1)])
-    assert np.max(np.abs(w_true - ref.w_mech)) < 1e-9
+    ks = _common(probe, n, probe.truth)
+    w_true = np.array([probe.truth[k] for k in ks])
+    assert np.max(np.abs(w_true - ref.w_mech[ks - 1])) < 1e-9
 
 
 def test_free_running_holds_late_commands_and_counts_them(tmp_path, short_scenario):
