@@ -104,9 +104,8 @@ def run(args: argparse.Namespace) -> dict:
         while time.monotonic() < end and not (node.count_publishers('estimator/speed')
                                               and node.count_publishers('estimator/rotor_flux')):
             ex.spin_once(timeout_sec=0.05)
-        launch('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=3')
-        prog = Progress(n, f'imdrive-demo {args.scenario} (3 processes, lockstep)',
-                        force=True)
+        launch('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=2')
+        prog = Progress(n, f'imdrive-demo {args.scenario} (3 processes, lockstep)')
         deadline = time.monotonic() + args.timeout
         started = None
         while time.monotonic() < deadline:
