@@ -13,9 +13,7 @@ import argparse
 import json
 import os
 from pathlib import Path
-import random
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -24,21 +22,9 @@ import numpy as np
 
 from ._progress import Progress
 from ..config import load_scenario
+from ..nodes.domain import free_domain_id
 
 T_S = 1.0 / 12000.0
-
-
-def _free_domain() -> int:
-    ids = list(range(1, 101))
-    random.shuffle(ids)
-    for d in ids:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            try:
-                s.bind(('0.0.0.0', 7400 + 250 * d))
-                return d
-            except OSError:
-                continue
-    return ids[0]
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -55,7 +41,7 @@ def run(args: argparse.Namespace) -> dict:
     """Run the loop; return the summary written to ``OUT/ros_demo.json``."""
     scenario = load_scenario(args.scenario)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.setdefault('ROS_DOMAIN_ID', str(_free_domain()))
+    os.environ.setdefault('ROS_DOMAIN_ID', str(free_domain_id()))
     from geometry_msgs.msg import Vector3Stamped
     import rclpy
     from rclpy.experimental import EventsExecutor

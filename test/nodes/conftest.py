@@ -1,5 +1,6 @@
 """A short scenario file for the node tests."""
 
+from imdrive_sensorless.nodes.domain import free_domain_id
 import pytest
 
 SHORT = """
@@ -20,21 +21,6 @@ def short_scenario(tmp_path):
     return path
 
 
-def _free_domain(exclude: int) -> int:
-    import random
-    import socket
-    ids = [d for d in range(1, 101) if d != exclude]
-    random.shuffle(ids)
-    for d in ids:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            try:
-                s.bind(('0.0.0.0', 7400 + 250 * d))
-                return d
-            except OSError:
-                continue
-    return ids[0]
-
-
 @pytest.fixture(autouse=True)
 def private_domain(monkeypatch):
     """
@@ -46,5 +32,5 @@ def private_domain(monkeypatch):
     """
     import os
     current = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(_free_domain(current)))
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(free_domain_id(exclude=current)))
     yield
