@@ -64,6 +64,10 @@ class SpeedEKF(EstimatorBase):
         self.k = 0
         self.health.reset()
 
+    def preset_speed(self, w_el: float) -> None:
+        """Start the speed state at ``w_el`` (rad/s, electrical); used by a flying start."""
+        self.x[4] = w_el
+
     def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
         """Predict with ``u_k``, update with ``i_{k+1}``; return the estimate."""
         cfg = self.config

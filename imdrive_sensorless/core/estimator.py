@@ -230,6 +230,10 @@ class SensorlessEstimator(EstimatorBase):
         if self._general is not None:
             self._sync_general()
 
+    def preset_speed(self, w_el: float) -> None:
+        """Start the speed adaptation at ``w_el`` (rad/s, electrical); used by a flying start."""
+        self.w_el = w_el
+
     def reset(self, i_s_ab: complex = 0j) -> None:
         """Restart: eq. (19) initialisation from the current ``i_s_ab``, speed 0, counters 0."""
         self.xi, self.xp, self.p11, self.p12, self.p22 = flux_filter_init(self.c, complex(i_s_ab))

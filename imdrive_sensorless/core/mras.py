@@ -58,6 +58,10 @@ class RotorFluxMRAS(EstimatorBase):
         self.k = 0
         self.health.reset()
 
+    def preset_speed(self, w_el: float) -> None:
+        """Start the adaptation at ``w_el`` (rad/s, electrical); used by a flying start."""
+        self.integ = self.w_el = w_el
+
     def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
         """Advance both models over period k with ``u_k``, ``i_k``; adapt on ``i_{k+1}``."""
         cfg = self.config

@@ -169,8 +169,8 @@ def guarded(node: Node, fn: Callable) -> Callable:
     def call(*args):
         try:
             return fn(*args)
-        except Exception:  # noqa: B902 - re-raised unless the context is already shut down
-            if node.context.ok():
+        except Exception as err:  # noqa: B902 - re-raised unless the context is shutting down
+            if node.context.ok() and 'context is invalid' not in str(err):
                 raise
     return call
 
@@ -241,8 +241,18 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         for n in nodes:
             ex.add_node(n)
         # spin_once loop: EventsExecutor.spin() did not deliver in a trial here (README)
+        glitches = 0
         while rclpy.ok() and not any(getattr(n, 'done', False) for n in nodes):
-            ex.spin_once(timeout_sec=0.1)
+            try:
+                ex.spin_once(timeout_sec=0.1)
+            except RuntimeError as err:
+                # rclpy 7.1.6's EventsExecutor once raised "Unable to convert call argument
+                # '0' to Python object" here while a peer process was killed and restarted;
+                # one lost executor event must not take the node down: log, count, go on
+                if 'Unable to convert' not in str(err) or glitches >= 100:
+                    raise
+                glitches += 1
+                nodes[0].get_logger().warn(f'executor event dropped ({glitches}): {err}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as err:

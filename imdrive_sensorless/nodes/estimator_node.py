@@ -4,8 +4,10 @@ The ``estimator`` node (executable ``estimator_node``): RDKF + TLS by default.
 Takes ``plant/phase_currents`` and ``plant/applied_voltage`` of the same sample, runs the core
 estimator (``step(u_k, i_{k+1})``) and publishes ``estimator/speed``, ``estimator/rotor_flux``
 and ``estimator/stator_current`` stamped with that sample. The first sample it sees (at start or
-after a restart mid-run) initialises it (eq. (19)). Live parameter changes are validated through
-the core configuration and applied between samples.
+after a restart mid-run) initialises it (eq. (19)); joining a loop already running (first sample
+k > 0) it starts with a flying start (``core.flying_start``: a speed search over a bank of
+estimators) because a machine turning at speed is outside the basin of a start from rest. Live
+parameter changes are validated through the core configuration and applied between samples.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from ._common import (declare_params, diagnostic, guarded, joint, LOOP_QOS, Para
 from ..config import load_scenario
 from ..core.estimator_config import EstimatorConfig
 from ..core.estimators import make_estimator
+from ..core.flying_start import candidate_speeds, FlyingStart
 from ..core.params import UncertaintyBox
 from ..core.sensors import phase_currents_to_ab
 
@@ -32,6 +35,14 @@ STRUCTURAL = [
               read_only=True),
     ParamSpec('sample_period_s', 1.0 / 12000.0, 'Estimation period (s)', 1e-5, 1e-2,
               read_only=True),
+    ParamSpec('flying_start', True, 'Joining a running loop (first sample > 0): search the '
+              'speed before estimating (not for mras)', read_only=True),
+    ParamSpec('flying_start_window', 600, 'Flying start: samples the search lasts', 1, 120000,
+              read_only=True),
+    ParamSpec('flying_start_speed_max', 150.0, 'Flying start: candidates span +- this '
+              'mechanical speed (rad/s)', 1.0, 1e4, read_only=True),
+    ParamSpec('flying_start_speed_step', 15.0, 'Flying start: candidate spacing (rad/s)', 0.1,
+              1e4, read_only=True),
 ]
 # (parameter, EstimatorConfig field or motor field, description, lo, hi)
 _LIVE = [
@@ -100,6 +111,7 @@ class EstimatorNode(Node):
         super().__init__('estimator')
         v = declare_params(self, STRUCTURAL)
         self.T_s = v['sample_period_s']
+        self.structural = v
         base = base_config(v['kind'], v['speed_law'], v['scenario'], self.T_s)
         specs = [ParamSpec(name, _get(base, path), desc, lo, hi)
                  for name, path, desc, lo, hi in _LIVE]
@@ -109,6 +121,7 @@ class EstimatorNode(Node):
         self.params = ParamValidator(self, specs, values,
                                      lambda vals: config_from_values(self._base, vals))
         self.core = make_estimator(self.config)
+        self.search: FlyingStart | None = None
         self.k = None
         self.sync = SampleSync(('i', 'u'))
         self.last = None
@@ -138,17 +151,33 @@ class EstimatorNode(Node):
 
     def _estimate(self, k: int, slot: dict) -> None:
         i, u = slot['i'], slot['u']
-        staged = self.params.take()
+        staged = self.params.take() if self.search is None else None   # after a search
         if staged is not None:
             self.core.reconfigure(staged)
             self.config = staged
         if self.k is None:                                  # first sample: initialise
             self.core.reset(i)
+            self._maybe_fly(k, i)
             est = None
+        elif self.search is not None:
+            est = self.search.step(u, i)
+            if self.search.done:
+                self.core, self.search = self.search.chosen, None
+                self.get_logger().info(f'flying start done at sample {k}: '
+                                       f'{est.w_mech:.2f} rad/s')
         else:
             est = self.core.step(u, i)
         self.k = k
         self._publish(k, est, i)
+
+    def _maybe_fly(self, k: int, i: complex) -> None:
+        v = self.structural
+        if k == 0 or not v['flying_start'] or self.config.kind == 'mras':
+            return
+        speeds = candidate_speeds(v['flying_start_speed_max'], v['flying_start_speed_step'])
+        self.search = FlyingStart(self.config, i, speeds, v['flying_start_window'])
+        self.get_logger().info(f'joined a running loop at sample {k}: flying start over '
+                               f'{len(speeds)} candidate speeds')
 
     def _publish(self, k: int, est, i: complex) -> None:
         st = stamp_of(k, self.T_s)

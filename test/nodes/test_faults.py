@@ -52,13 +52,11 @@ def _latest(d):
     return max(d) if d else -1
 
 
-RESTART_XFAIL = pytest.mark.xfail(
+@pytest.mark.xfail(
     strict=False,
-    reason='not reliable on this 2-core machine yet: DDS discovery of the restarted process '
-           'takes seconds and the run afterwards has stalled in some runs (issue #6 open)')
-
-
-@RESTART_XFAIL
+    reason='after the restarted controller takes over, the voltage sits at its limit and the '
+           'machine stalls near 1 rad/s in the ROS runs here, while offline the same sequence '
+           '(1345 samples off, fresh PICascade) recovers: cause not found (issue #6 open)')
 def test_controller_killed_and_restarted(tmp_path, fault_scenario):
     probe = Probe('fault_probe', topics=('speed', 'truth', 'voltage', 'currents'))
     est, ctl, plant = _loop(tmp_path, fault_scenario, probe)
@@ -95,9 +93,8 @@ def test_controller_killed_and_restarted(tmp_path, fault_scenario):
         probe.close()
 
 
-@RESTART_XFAIL
 def test_estimator_restarted_mid_run_reconverges(tmp_path, fault_scenario):
-    probe = Probe('restart_probe', topics=('speed', 'truth'))
+    probe = Probe('restart_probe', topics=('speed', 'truth', 'currents'))
     est, ctl, plant = _loop(tmp_path, fault_scenario, probe)
     procs = [est, ctl, plant]
     try:
