@@ -25,7 +25,7 @@ $(STAMP): constraints.txt setup.py setup.cfg package.xml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/imdrive-sim --scenario paper-step-detuned --estimator rdkf --estimator dkf --sensored --out demo_out
+	$(VENV)/bin/imdrive-demo --scenario paper-step-detuned --out demo_out
 
 test: $(STAMP)
 	$(PY) -m pytest test

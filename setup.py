@@ -24,7 +24,7 @@ setup(
     ],
     package_data={package_name: ['py.typed']},
     python_requires='>=3.11',
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'matplotlib'],
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'matplotlib', 'mcap'],
     extras_require={
         'test': [
             'pytest',
@@ -58,6 +58,8 @@ setup(
             'imdrive-sim = imdrive_sensorless.cli.sim:main',
             'imdrive-stack = imdrive_sensorless.nodes.stack:main',
             'imdrive-demo = imdrive_sensorless.cli.demo:main',
+            'imdrive-replay = imdrive_sensorless.cli.replay:main',
+            'imdrive-record = imdrive_sensorless.cli.record:main',
         ],
     },
 )

@@ -1,1 +1,1 @@
-"""MCAP / rosbag2 reading and writing: knows CDR and schemas, not the physics."""
+"""Bag I/O: rosbag2-compatible MCAP writing and reading, bulk CDR codecs, message definitions."""

@@ -1,10 +1,11 @@
 """
 ``imdrive-demo``: the three nodes as separate processes in closed loop, then the result.
 
-Starts ``estimator_node``, ``controller_node`` and ``plant_node`` (lockstep) on a private DDS
-domain (localhost only), follows the run from a monitor node (estimated and true speed, flux),
-stops everything cleanly at the end of the scenario, prints the comparison with the same
-scenario simulated in one process (``imdrive-sim``, same seed) and writes a plot.
+Starts ``estimator_node``, ``controller_node``, ``imdrive-record`` and ``plant_node`` (lockstep)
+on a private DDS domain (localhost only), follows the run from a monitor node (estimated and
+true speed, flux), stops everything cleanly at the end of the scenario, prints the comparison
+with the same scenario simulated in one process (``imdrive-sim``, same seed), then replays the
+recorded bag with RDKF, DKF and EKF (``imdrive-replay``) and prints that comparison too.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--estimator', default='rdkf', choices=('rdkf', 'dkf', 'ekf', 'mras'))
     ap.add_argument('--out', type=Path, default=Path('demo_out'))
     ap.add_argument('--timeout', type=float, default=600.0, help='wall-time limit (s)')
+    ap.add_argument('--replay', action='append', default=None, metavar='KIND',
+                    help='estimators of the replay (default rdkf, dkf, ekf)')
     return ap
 
 
@@ -73,7 +76,11 @@ def run(args: argparse.Namespace) -> dict:
     bindir = Path(sys.executable).parent
     sc = f'scenario:={args.scenario}'
     logs = {name: open(args.out / f'{name}.log', 'w') for name in
-            ('estimator', 'controller', 'plant')}
+            ('estimator', 'controller', 'plant', 'recorder')}
+    bag = args.out / 'bag'
+    if bag.exists():
+        import shutil
+        shutil.rmtree(bag)                               # this demo's own previous bag
     procs: dict[str, subprocess.Popen] = {}
 
     def launch(name: str, *extra: str) -> None:
@@ -90,7 +97,20 @@ def run(args: argparse.Namespace) -> dict:
         while time.monotonic() < end and not (node.count_publishers('estimator/speed')
                                               and node.count_publishers('estimator/rotor_flux')):
             ex.spin_once(timeout_sec=0.05)
-        launch('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=2')
+        procs['recorder'] = subprocess.Popen(
+            [str(bindir / 'imdrive-record'), '--out', str(bag), '--quiet'],
+            stdout=logs['recorder'], stderr=subprocess.STDOUT)
+        # the recorder must be matched on every topic before the loop starts (volatile QoS)
+        end = time.monotonic() + 60.0
+        while time.monotonic() < end and not (
+                node.count_subscribers('controller/voltage_command') >= 1
+                and node.count_subscribers('estimator/speed') >= 3):
+            ex.spin_once(timeout_sec=0.05)
+        settle = time.monotonic() + 1.0
+        while time.monotonic() < settle:
+            ex.spin_once(timeout_sec=0.05)
+        # the plant starts once estimator, controller and recorder subscribe to its currents
+        launch('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=3')
         prog = Progress(n, f'imdrive-demo {args.scenario} (3 processes, lockstep)')
         deadline = time.monotonic() + args.timeout
         started = None
@@ -106,7 +126,7 @@ def run(args: argparse.Namespace) -> dict:
         prog.close()
         wall = time.monotonic() - (started or t0)
     finally:
-        for name in ('plant', 'controller', 'estimator'):
+        for name in ('plant', 'controller', 'estimator', 'recorder'):
             p = procs.get(name)
             if p is not None and p.poll() is None:
                 p.send_signal(signal.SIGINT)
@@ -144,7 +164,15 @@ def run(args: argparse.Namespace) -> dict:
             float(np.max(np.abs(w_est - ref.w_est[ks - 1]))),
         'samples_seen_by_the_monitor': int(len(ks)),
     }
-    (args.out / 'ros_demo.json').write_text(json.dumps(summary, indent=2) + '\n')
+    from . import replay as replay_cli
+    rargs = replay_cli._parser().parse_args(
+        [str(bag), '--scenario', args.scenario, '--out', str(args.out / 'replay')]
+        + [f'--estimator={k}' for k in (args.replay or ['rdkf', 'dkf', 'ekf'])])
+    rdoc = replay_cli.run(rargs)
+    summary['replay_table'] = rdoc.pop('_table')
+    summary['bag'] = str(bag)
+    summary['replay'] = rdoc
+    (args.out / 'ros_demo.json').write_text(json.dumps(summary, indent=2, default=float) + '\n')
     _plot(ref.t_s[ks - 1], ref.w_ref[ks - 1], w_true, w_est, args.out / 'ros_demo.png',
           args.scenario)
     return summary
@@ -188,7 +216,11 @@ def main(argv: list[str] | None = None) -> int:
           f'rad/s; final speed {s["final_speed_rad_s"]:.2f} rad/s')
     print(f'  largest difference to imdrive-sim (same scenario, same seed): '
           f'{s["max_abs_difference_to_imdrive_sim_rad_s"]:.2e} rad/s')
-    print(f'wrote {args.out}/ros_demo.json, ros_demo.png and the node logs')
+    print(f'replay of the recorded bag {s["bag"]} '
+          f'({s["replay"]["samples"]} samples, truth in bag: {s["replay"]["truth_in_bag"]}):')
+    print(s['replay_table'])
+    print(f'wrote {args.out}/ros_demo.json, ros_demo.png, the node logs; bag {s["bag"]}; '
+          f'replay figures and plot in {args.out}/replay/')
     return 0
 
 

@@ -44,6 +44,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--seed', type=int, help="noise seed (default: the scenario's)")
     ap.add_argument('--out', type=Path, default=Path('sim_out'), help='output directory')
     ap.add_argument('--no-plot', action='store_true', help='skip the PNG')
+    ap.add_argument('--bag', type=Path, metavar='DIR',
+                    help="also write the first run as a rosbag2 MCAP bag of the nodes' topics")
     return ap
 
 
@@ -104,6 +106,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if not args.no_plot:
         plot_runs(f'{scenario.name}: {scenario.description}', results,
                   args.out / f'{scenario.name}.png')
+    if getattr(args, 'bag', None):
+        label, first = next(iter(results.items()))
+        if first.sample0 is None:
+            raise ValueError('--bag needs a single (not --batch) run first')
+        from ..bag.topics import write_sim_bag
+        motor = scenario.controller_config('sensorless').motor
+        bp = Progress(n + 1, f'bag {args.bag}')
+        write_sim_bag(args.bag, first, scenario.plant_config().T_s, motor.k_t,
+                      progress=lambda k, _n: bp.update(k))
+        bp.close()
+        doc['bag'] = {'path': str(args.bag), 'run': label}
     return doc
 
 
@@ -172,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f'imdrive-sim: error: {err}', file=sys.stderr)
         return 2
     print_table(doc)
+    if 'bag' in doc:
+        print(f'wrote bag {doc["bag"]["path"]} ({doc["bag"]["run"]})')
     print(f'wrote {args.out}/metrics.json' + ('' if args.no_plot else
                                               f' and {args.out}/{doc["scenario"]}.png'))
     return 0

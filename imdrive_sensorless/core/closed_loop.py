@@ -54,6 +54,9 @@ class SimResult(NamedTuple):
     tripped: NDArray[np.bool_]
     wall_s: float                        # wall time of the loop (s)
     feedback: str = 'sensorless'         # what closed the loop
+    theta_mech: NDArray | None = None    # true rotor angle (rad)
+    encoder_angle: NDArray | None = None  # encoder angle (rad)
+    sample0: tuple | None = None         # sample 0: (i_meas, encoder angle, encoder speed)
 
 
 class Run(NamedTuple):
@@ -89,6 +92,8 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
     rf = np.empty((n, 9))
     rc = np.empty((n, 7), complex)
     rb = np.empty((n, 3), bool)
+    ang = np.empty((n, 2))
+    sample0 = (s.i_s_ab_meas, s.encoder_angle, s.encoder_speed)
     sensored = feedback == 'sensored'
     t0 = time.perf_counter()
     for k in range(n):
@@ -109,6 +114,7 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
                  ctrl.i_d_ref, ctrl.i_q_ref)
         rc[k] = (s.psi_r, e.psi_r_ab, s.i_s_ab_meas, e.i_s_ab, s.i_s, u, 0j)
         rb[k] = (ctrl.limited, e.diverged, s.tripped)
+        ang[k] = (s.theta_mech, s.encoder_angle)
         if progress is not None and k % 6000 == 0:
             progress(k, n)
     wall = time.perf_counter() - t0
@@ -118,7 +124,8 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
                      w_est=rf[:, 4], psi_r=rc[:, 0], psi_est=rc[:, 1], i_meas=rc[:, 2],
                      i_est=rc[:, 3], i_true=rc[:, 4], u_cmd=rc[:, 5], T_e=rf[:, 5],
                      T_L=rf[:, 6], i_d_ref=rf[:, 7], i_q_ref=rf[:, 8], limited=rb[:, 0],
-                     diverged=rb[:, 1], tripped=rb[:, 2], wall_s=wall, feedback=feedback)
+                     diverged=rb[:, 1], tripped=rb[:, 2], wall_s=wall, feedback=feedback,
+                     theta_mech=ang[:, 0], encoder_angle=ang[:, 1], sample0=sample0)
 
 
 def _stack_gains(gains: Sequence[ControllerGains]) -> ControllerGains:

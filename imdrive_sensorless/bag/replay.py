@@ -1,0 +1,239 @@
+"""
+Offline replay: recorded voltages and currents through the core estimators, no DDS between.
+
+The estimators see exactly what ``estimator_node`` sees: per sample ``k`` (header stamp
+``k T_s``) the pair (``plant/applied_voltage`` = the voltage over ``(k-1, k]``,
+``plant/phase_currents`` at ``k``); the first pair initialises (eq. (19)), every later one is
+``step(u_k, i_k)``. Figures are those of ``imdrive-sim`` (``core.metrics.window_metrics``):
+against the encoder always, against the simulation truth when the bag has it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import time
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .cdr import decode_joint_state, decode_vector3_stamped, JOINT_STATE, VECTOR3_STAMPED
+from .reader import BagData, BagError, read_bag, resolve_topic
+from .topics import REPLAY_INPUTS, REPLAY_TRUTH
+from ..core.closed_loop import SimResult
+from ..core.estimator_config import EstimatorConfig
+from ..core.estimators import make_estimator
+from ..core.metrics import window_metrics
+from ..core.params import detune
+from ..core.sensors import phase_currents_to_ab
+
+__all__ = ['ReplayData', 'load_replay', 'EstimatorSpec', 'parse_spec_settings', 'replay',
+           'ReplayRun']
+
+MOTOR_KEYS = ('R_s', 'R_r', 'L_m', 'L_s', 'L_r')
+
+
+@dataclass
+class ReplayData:
+    """Sample-aligned arrays of a bag (sample index ``k``, stamps in s)."""
+
+    k: np.ndarray
+    t: np.ndarray
+    u: np.ndarray              # applied voltage (complex, V) over (k-1, k]
+    i: np.ndarray              # measured current (complex, A) at k
+    w_encoder: np.ndarray      # encoder speed (rad/s), NaN where absent
+    w_true: np.ndarray | None  # truth speed, or None
+    psi_true: np.ndarray | None
+    T_s: float
+    warnings: list
+    bag: BagData
+
+
+def _index(t: np.ndarray, T_s: float) -> np.ndarray:
+    return np.round(t / T_s).astype(np.int64)
+
+
+def _by_sample(k: np.ndarray, values: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """``values`` re-indexed on ``keys`` (NaN where the topic has no message of the sample)."""
+    out = np.full((len(keys),) + values.shape[1:], np.nan, values.dtype)
+    order = np.argsort(k, kind='stable')
+    ks = k[order]
+    pos = np.searchsorted(ks, keys)
+    ok = (pos < len(ks)) & (ks[np.minimum(pos, len(ks) - 1)] == keys)
+    out[ok] = values[order][pos[ok]]
+    return out
+
+
+def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None = None,
+                progress: Callable[[int, int], None] | None = None) -> ReplayData:
+    """Read and align the replay inputs; ``remap`` maps default topic -> the bag's topic."""
+    remap = {resolve_topic(a): resolve_topic(b) for a, b in (remap or {}).items()}
+    name = {role: remap.get(t, t) for role, t in {**REPLAY_INPUTS, **REPLAY_TRUTH}.items()}
+    bag = read_bag(path, topics=set(name.values()), progress=progress)
+    bag.require({name['currents']: VECTOR3_STAMPED, name['voltage']: VECTOR3_STAMPED,
+                 name['encoder']: JOINT_STATE})
+    warnings = list(bag.warnings)
+    cur = decode_vector3_stamped(bag.topics[name['currents']].payloads)
+    volt = decode_vector3_stamped(bag.topics[name['voltage']].payloads)
+    enc = decode_joint_state(bag.topics[name['encoder']].payloads)
+    if len(cur.t) < 2:
+        raise BagError(f'{path}: {name["currents"]} has {len(cur.t)} message(s); the replay '
+                       f'needs at least 2')
+    if T_s is None:
+        d = np.diff(np.unique(cur.t))
+        T_s = float(np.median(d)) if d.size else 1.0 / 12000.0
+        T_s = 1.0 / round(1.0 / T_s)                     # a whole sample rate (Hz)
+    kc, kv = _index(cur.t, T_s), _index(volt.t, T_s)
+    keys = np.intersect1d(kc, kv)
+    if keys.size < 2:
+        raise BagError(f'{path}: currents and voltages share {keys.size} sample stamp(s)')
+    for label, kk in (('currents', kc), ('voltages', kv)):
+        lost = np.setdiff1d(np.arange(kk.min(), kk.max() + 1), kk).size
+        if lost:
+            warnings.append(f'{label}: {lost} sample(s) missing between the first and last '
+                            f'stamp; those samples are skipped')
+    unpaired = len(np.setxor1d(kc, kv))
+    if unpaired:
+        warnings.append(f'{unpaired} sample(s) have a current or a voltage but not both: '
+                        f'skipped')
+    iabc = _by_sample(kc, cur.values, keys)
+    i = phase_currents_to_ab(iabc[:, 0], iabc[:, 1])
+    uv = _by_sample(kv, volt.values, keys)
+    u = uv[:, 0] + 1j * uv[:, 1]
+    w_enc = _by_sample(_index(enc.t, T_s), enc.values[:, 1], keys)
+    w_true = psi_true = None
+    if name['rotor'] in bag.topics and bag.topics[name['rotor']].msgtype == JOINT_STATE:
+        tr = decode_joint_state(bag.topics[name['rotor']].payloads)
+        w_true = _by_sample(_index(tr.t, T_s), tr.values[:, 1], keys)
+    if name['flux'] in bag.topics and bag.topics[name['flux']].msgtype == VECTOR3_STAMPED:
+        fl = decode_vector3_stamped(bag.topics[name['flux']].payloads)
+        xy = _by_sample(_index(fl.t, T_s), fl.values, keys)
+        psi_true = xy[:, 0] + 1j * xy[:, 1]
+    return ReplayData(keys, keys * T_s, u, i, w_enc, w_true, psi_true, T_s, warnings, bag)
+
+
+@dataclass
+class EstimatorSpec:
+    """One estimator of a replay: a label, its kind, and settings over the base design."""
+
+    label: str
+    kind: str
+    settings: dict
+
+
+def parse_spec_settings(items: list[str], labels: list[str]) -> dict[str, dict]:
+    """
+    Parse ``LABEL:KEY=VALUE`` (or ``KEY=VALUE`` for every estimator) settings.
+
+    Motor keys (R_s, R_r, L_m, L_s, L_r) take a relative change with ``%`` (``R_s=+30%``) or
+    an absolute value; other keys are EstimatorConfig fields (``q_flux=2e-3``, ``tls_mu``).
+    """
+    import yaml
+    out: dict[str, dict] = {lab: {} for lab in labels}
+    for item in items:
+        target, sep, rest = item.partition(':')
+        if not sep or '=' in target:
+            target, rest = '', item
+        key, eq, value = rest.partition('=')
+        if not eq or not key.strip():
+            raise ValueError(f'--set expects [LABEL:]KEY=VALUE, got {item!r}')
+        if target and target not in out:
+            raise ValueError(f'--set {item!r}: no estimator labelled {target!r} '
+                             f'(have {", ".join(labels)})')
+        value = value.strip()
+        parsed: Any = value if value.endswith('%') else yaml.safe_load(value)
+        for lab in ([target] if target else labels):
+            out[lab][key.strip()] = parsed
+    return out
+
+
+def build_config(base: EstimatorConfig, settings: Mapping[str, Any]) -> EstimatorConfig:
+    """Apply settings (motor changes, config fields) to ``base``; ValueError names the key."""
+    motor = base.motor
+    rel: dict[str, float] = {}
+    other: dict[str, Any] = {}
+    for key, value in settings.items():
+        if key in MOTOR_KEYS:
+            if isinstance(value, str) and value.endswith('%'):
+                try:
+                    rel[key] = float(value[:-1]) / 100.0
+                except ValueError:
+                    raise ValueError(f'{key}={value}: not a percentage') from None
+            else:
+                motor = motor.replace(**{key: float(value)})
+        else:
+            other[key] = value
+    extra = {k: rel.pop(k) for k in ('L_s', 'L_r') if k in rel}
+    if rel:
+        motor = detune(motor, **rel)
+    for k, frac in extra.items():
+        motor = motor.replace(**{k: getattr(motor, k) * (1.0 + frac)})
+    try:
+        return base.replace(motor=motor, **other)
+    except TypeError as err:
+        raise ValueError(f'unknown estimator setting: {err}') from None
+
+
+@dataclass
+class ReplayRun:
+    """One estimator's replay: its config, estimates, wall time and figures."""
+
+    label: str
+    config: EstimatorConfig
+    w_mech: np.ndarray
+    psi: np.ndarray
+    i_hat: np.ndarray
+    theta: np.ndarray
+    diverged: np.ndarray
+    rejected: int
+    wall_s: float
+    metrics: dict
+
+
+def _metrics(d: ReplayData, w_est, psi, i_hat, diverged, wall: float) -> dict:
+    n = len(d.k)
+    nan = np.full(n, np.nan)
+    truth = d.w_true is not None
+    res = SimResult(t_s=d.t, w_ref=d.w_true if truth else d.w_encoder,
+                    w_mech=d.w_true if truth else d.w_encoder, w_encoder=d.w_encoder,
+                    w_est=w_est, psi_r=d.psi_true if d.psi_true is not None else nan + 0j,
+                    psi_est=psi, i_meas=d.i, i_est=i_hat, i_true=d.i, u_cmd=d.u, T_e=nan,
+                    T_L=nan, i_d_ref=nan, i_q_ref=nan, limited=np.zeros(n, bool),
+                    diverged=diverged, tripped=np.zeros(n, bool), wall_s=wall)
+    t0 = min(0.5, float(d.t[-1] - d.t[0]) / 2) + float(d.t[0])
+    m = window_metrics(res, t0, float(d.t[-1]) + 1e-9)
+    m = {k: v for k, v in m.items() if not k.startswith('tracking_error')}
+    if not truth:
+        m = {k: v for k, v in m.items() if not k.startswith('speed_error_')
+             or k.startswith('speed_error_vs_encoder')}
+    if d.psi_true is None:
+        m = {k: v for k, v in m.items() if not k.startswith('flux_')}
+    m['diverged'] = bool(diverged.any())
+    m['truth_in_bag'] = truth
+    m['samples'] = n
+    m['realtime_factor'] = float(d.t[-1] - d.t[0]) / wall if wall > 0 else float('inf')
+    return m
+
+
+def replay(d: ReplayData, base: Callable[[str], EstimatorConfig], specs: list[EstimatorSpec],
+           progress: Callable[[int, int], None] | None = None) -> dict[str, ReplayRun]:
+    """Run each spec on the data; ``base(kind)`` gives the design the settings apply to."""
+    out = {}
+    n = len(d.k)
+    for j, spec in enumerate(specs):
+        cfg = build_config(base(spec.kind).replace(T_s=d.T_s), spec.settings)
+        est = make_estimator(cfg)
+        t0 = time.perf_counter()
+        ser = est.run(d.u[1:], d.i[1:], i0=d.i[0])
+        wall = time.perf_counter() - t0
+        w = np.concatenate([[0.0], ser.w_mech])
+        psi = np.concatenate([[0j], ser.psi_r_ab])
+        i_hat = np.concatenate([[d.i[0]], ser.i_s_ab])
+        theta = np.concatenate([[0.0], ser.theta_psi])
+        div = np.concatenate([[False], ser.diverged])
+        out[spec.label] = ReplayRun(spec.label, cfg, w, psi, i_hat, theta, div,
+                                    int(ser.rejected_count[-1]) if n > 1 else 0, wall,
+                                    _metrics(d, w, psi, i_hat, div, wall))
+        out[spec.label].metrics['rejected_samples'] = out[spec.label].rejected
+        if progress is not None:
+            progress(j + 1, len(specs))
+    return out

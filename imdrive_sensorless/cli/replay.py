@@ -1,0 +1,216 @@
+r"""
+``imdrive-replay BAG``: compare estimators offline on a recorded (or simulated) bag.
+
+    imdrive-replay demo_out/bag --estimator rdkf --estimator dkf --estimator ekf \\
+        --set rdkf:R_s=+30% --out replay_out
+
+``--estimator KIND[=LABEL]`` may repeat (the same kind twice under two labels, e.g.
+``--estimator rdkf=rdkf-detuned --set rdkf-detuned:R_r=+40%``). ``--scenario`` takes the
+estimator design of a scenario (what ``estimator_node -p scenario:=...`` uses).
+``--remap /plant/phase_currents=/my/currents`` reads bags recorded by others. Writes
+``metrics.json``, ``estimates.csv``, ``replay.png`` and with ``--bag-out DIR`` a copy of the
+inputs with each estimator's estimates added under ``/replay/<label>/...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+
+import numpy as np
+
+from ._progress import Progress
+from ..bag.replay import EstimatorSpec, load_replay, parse_spec_settings, replay
+from ..core.estimator_config import EstimatorConfig
+
+KINDS = ('rdkf', 'dkf', 'ekf', 'mras')
+TABLE = [('speed_error_vs_encoder_rms_rad_s', 'rms vs enc'),
+         ('speed_error_vs_encoder_max_abs_rad_s', 'max vs enc'),
+         ('speed_error_rms_rad_s', 'rms vs true'),
+         ('flux_magnitude_error_rms_wb', 'flux rms Wb'),
+         ('flux_angle_error_rms_rad', 'angle rms'),
+         ('rejected_samples', 'rejected'),
+         ('diverged', 'diverged'),
+         ('realtime_factor', 'RTF')]
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='imdrive-replay', description=__doc__.split('\n')[1],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('bag', type=Path, help='bag directory (metadata.yaml + .mcap) or .mcap')
+    ap.add_argument('--estimator', action='append', metavar='KIND[=LABEL]',
+                    help=f'estimator to run ({", ".join(KINDS)}); repeat (default rdkf)')
+    ap.add_argument('--set', action='append', default=[], metavar='[LABEL:]KEY=VALUE',
+                    help='setting of one estimator (or all): R_s=+30%%, q_flux=2e-3, ...')
+    ap.add_argument('--scenario', help='take the estimator design of this scenario')
+    ap.add_argument('--remap', action='append', default=[], metavar='DEFAULT=TOPIC',
+                    help='read a default topic from another name')
+    ap.add_argument('--sample-period', type=float, help='T_s (s); default: from the stamps')
+    ap.add_argument('--out', type=Path, default=Path('replay_out'), help='output directory')
+    ap.add_argument('--bag-out', type=Path, metavar='DIR',
+                    help='write the inputs plus the estimates as a new bag')
+    ap.add_argument('--no-plot', action='store_true', help='skip the PNG')
+    return ap
+
+
+def _specs(items: list[str] | None) -> list[EstimatorSpec]:
+    specs = []
+    for item in items or ['rdkf']:
+        kind, _, label = item.partition('=')
+        if kind not in KINDS:
+            raise ValueError(f'--estimator {item!r}: kind must be one of {", ".join(KINDS)}')
+        specs.append(EstimatorSpec(label or kind, kind, {}))
+    labels = [s.label for s in specs]
+    if len(set(labels)) != len(labels):
+        raise ValueError('--estimator: labels repeat; name them KIND=LABEL')
+    return specs
+
+
+def _base(args: argparse.Namespace):
+    if args.scenario:
+        from ..config import load_scenario
+        sc = load_scenario(args.scenario)
+        return lambda kind: sc.estimator_config(kind)
+    return lambda kind: EstimatorConfig(kind=kind)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool) or v is None:
+        return f'{str(v):>12}'
+    if isinstance(v, (int, np.integer)):
+        return f'{int(v):>12d}'
+    return f'{v:12.4f}' if math.isfinite(v) else f'{"n/a":>12}'
+
+
+def _table(runs) -> str:
+    rows = [f'{"estimator":<16}' + ''.join(f'{h:>12}' for _, h in TABLE)]
+    for label, r in runs.items():
+        rows.append(f'{label:<16}' + ''.join(_fmt(r.metrics.get(k, float('nan')))
+                                             for k, _ in TABLE))
+    return '\n'.join(rows)
+
+
+def _write_csv(path: Path, d, runs) -> None:
+    cols = [d.k.astype(float), d.t, d.w_encoder]
+    head = ['k', 't_s', 'w_encoder_rad_s']
+    if d.w_true is not None:
+        cols.append(d.w_true)
+        head.append('w_true_rad_s')
+    for label, r in runs.items():
+        cols += [r.w_mech, r.psi.real, r.psi.imag]
+        head += [f'{label}_w_rad_s', f'{label}_psi_alpha_wb', f'{label}_psi_beta_wb']
+    np.savetxt(path, np.column_stack(cols), delimiter=',', header=','.join(head),
+               comments='', fmt='%.9g')
+
+
+def _plot(path: Path, title: str, d, runs, decimate: int = 12) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    s = slice(None, None, decimate)
+    fig, ax = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    ref = d.w_true if d.w_true is not None else d.w_encoder
+    ax[0].plot(d.t[s], d.w_encoder[s], 'k', lw=0.8, label='encoder')
+    if d.w_true is not None:
+        ax[0].plot(d.t[s], d.w_true[s], 'k--', lw=0.8, label='true')
+    for label, r in runs.items():
+        ax[0].plot(d.t[s], r.w_mech[s], lw=0.8, label=label)
+        ax[1].plot(d.t[s], (r.w_mech - ref)[s], lw=0.8, label=label)
+        ax[2].plot(d.t[s], np.abs(r.psi)[s], lw=0.8, label=label)
+    if d.psi_true is not None:
+        ax[2].plot(d.t[s], np.abs(d.psi_true)[s], 'k--', lw=0.8, label='true')
+    ax[0].set_ylabel('speed (rad/s)')
+    ax[1].set_ylabel('speed error vs ' + ('true' if d.w_true is not None else 'encoder'))
+    ax[2].set_ylabel('|rotor flux| (Wb)')
+    ax[2].set_xlabel('time (s)')
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.legend(loc='best', fontsize=8)
+    ax[1].set_ylim(-10, 10)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _bag_out(path: Path, d, runs) -> None:
+    from ..bag.cdr import encode_joint_state, encode_vector3_stamped
+    from ..bag.writer import BagWriter
+    t_ns = np.round(d.k * d.T_s * 1e9).astype(np.int64)
+    with BagWriter(path) as w:
+        for name, td in d.bag.topics.items():
+            w.add_topic(name, td.msgtype)
+            w.write_many(name, td.payloads, td.log_times)
+        for label, r in runs.items():
+            sp, fl = f'/replay/{label}/speed', f'/replay/{label}/rotor_flux'
+            w.add_topic(sp, 'sensor_msgs/msg/JointState')
+            w.add_topic(fl, 'geometry_msgs/msg/Vector3Stamped')
+            n = len(t_ns)
+            w.write_many(sp, encode_joint_state(t_ns, '', ['rotor'], r.theta.reshape(n, 1),
+                                                r.w_mech.reshape(n, 1), np.full((n, 1), np.nan)),
+                         t_ns)
+            w.write_many(fl, encode_vector3_stamped(
+                t_ns, 'stator_ab', np.column_stack([r.psi.real, r.psi.imag, np.abs(r.psi)])),
+                t_ns)
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Replay, print nothing; return the metrics document (outputs written)."""
+    specs = _specs(args.estimator)
+    settings = parse_spec_settings(args.set, [s.label for s in specs])
+    for s in specs:
+        s.settings = settings[s.label]
+    remap = {}
+    for item in args.remap:
+        a, sep, b = item.partition('=')
+        if not sep or not a or not b:
+            raise ValueError(f'--remap expects DEFAULT=TOPIC, got {item!r}')
+        remap[a] = b
+    files = [args.bag] if args.bag.is_file() else list(args.bag.glob('*.mcap'))
+    size = sum(f.stat().st_size for f in files) if args.bag.exists() else 0
+    prog = Progress(max(size, 1), f'read {args.bag}')
+    d = load_replay(args.bag, remap, args.sample_period, progress=lambda k, _n: prog.update(k))
+    prog.close()
+    for w in d.warnings:
+        print(f'imdrive-replay: warning: {w}', file=sys.stderr)
+    ep = Progress(len(specs), 'estimators')
+    runs = replay(d, _base(args), specs, progress=lambda k, _n: ep.update(k))
+    ep.close()
+    args.out.mkdir(parents=True, exist_ok=True)
+    doc = {'bag': str(args.bag), 'samples': int(len(d.k)), 'sample_period_s': d.T_s,
+           'duration_s': float(d.t[-1] - d.t[0]), 'truth_in_bag': d.w_true is not None,
+           'complete': d.bag.complete, 'warnings': d.warnings,
+           'estimators': {label: {'kind': s.kind, 'settings': s.settings,
+                                  'metrics': runs[label].metrics}
+                          for label, s in zip(runs, specs)}}
+    (args.out / 'metrics.json').write_text(json.dumps(doc, indent=2, default=float) + '\n')
+    _write_csv(args.out / 'estimates.csv', d, runs)
+    if not args.no_plot:
+        _plot(args.out / 'replay.png', f'replay of {args.bag}', d, runs)
+    if args.bag_out:
+        _bag_out(args.bag_out, d, runs)
+    doc['_table'] = _table(runs)
+    return doc
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point."""
+    args = _parser().parse_args(argv)
+    try:
+        doc = run(args)
+    except (ValueError, OSError) as err:
+        print(f'imdrive-replay: error: {err}', file=sys.stderr)
+        return 2
+    print(doc.pop('_table'))
+    print(f'{doc["samples"]} samples ({doc["duration_s"]:.3f} s), truth in bag: '
+          f'{doc["truth_in_bag"]}; wrote {args.out}/metrics.json, estimates.csv'
+          + ('' if args.no_plot else ', replay.png')
+          + (f' and bag {args.bag_out}' if args.bag_out else ''))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

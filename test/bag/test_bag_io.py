@@ -1,0 +1,159 @@
+"""Bags written here are read by rosbags; rosbags' bags replay here; bad files are reported."""
+
+import subprocess
+import sys
+
+from imdrive_sensorless.bag.reader import BagError, read_bag
+from imdrive_sensorless.bag.replay import EstimatorSpec, load_replay, replay
+from imdrive_sensorless.config import load_scenario
+import numpy as np
+import pytest
+import yaml
+
+
+def _replay_dkf(bag, sc_path):
+    sc = load_scenario(sc_path)
+    d = load_replay(bag)
+    return d, replay(d, sc.estimator_config, [EstimatorSpec('dkf', 'dkf', {})])['dkf']
+
+
+def test_replay_reproduces_the_in_process_run(sim_bag):
+    sc_path, bag, res = sim_bag
+    d, r = _replay_dkf(bag, sc_path)
+    assert len(d.k) == len(res.t_s) + 1 and not d.warnings
+    assert np.max(np.abs(r.w_mech[1:] - res.w_est)) < 1e-9
+    # the bag stores phase currents: the abc <-> alpha-beta round trip costs a few ulp
+    assert np.max(np.abs(r.psi[1:] - res.psi_est)) < 1e-10
+    assert r.metrics['truth_in_bag'] and r.metrics['speed_error_rms_rad_s'] < 5.0
+
+
+def test_rosbags_reads_every_message_with_equal_values(sim_bag):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    _, bag, res = sim_bag
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == 9 and meta['storage_identifier'] == 'mcap'
+    ours = read_bag(bag)
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
+        counts = {c.topic: c.msgcount for c in r.connections}
+        assert counts == {t.name: t.count for t in ours.topics.values()}
+        assert sum(counts.values()) == meta['message_count']
+        conns = [c for c in r.connections if c.topic == '/estimator/speed']
+        w = np.array([r.deserialize(raw, c.msgtype).velocity[0]
+                      for c, _, raw in r.messages(connections=conns)])
+    assert np.array_equal(w[1:], res.w_est)
+
+
+def test_a_bag_written_by_rosbags_replays(sim_bag, tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    sc_path, bag, _ = sim_bag
+    src = read_bag(bag)
+    out = tmp_path / 'by_rosbags'
+    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        from rosbags.typesys import get_typestore, Stores
+        ts = get_typestore(Stores.ROS2_JAZZY)
+        for name in ('/plant/phase_currents', '/plant/applied_voltage', '/plant/encoder'):
+            td = src.topics[name]
+            c = w.add_connection(name, td.msgtype, typestore=ts)
+            for raw, t in zip(td.payloads, td.log_times):
+                w.write(c, t, raw)
+    _, r0 = _replay_dkf(bag, sc_path)
+    d, r = _replay_dkf(out, sc_path)
+    assert d.w_true is None and not r.metrics['truth_in_bag']
+    assert np.max(np.abs(r.w_mech - r0.w_mech)) < 1e-12
+
+
+def _copy_mcap(bag, tmp_path, name='x'):
+    dst = tmp_path / name
+    dst.mkdir()
+    src = next(bag.glob('*.mcap'))
+    return dst, src.read_bytes()
+
+
+def test_missing_and_mistyped_topics_are_named(sim_bag, tmp_path):
+    _, bag, _ = sim_bag
+    with pytest.raises(BagError, match=r'missing topic\(s\): /nope(.|\n)*/plant/encoder'):
+        load_replay(bag, remap={'/plant/phase_currents': '/nope'})
+    with pytest.raises(BagError, match='wrong type: /plant/truth/rotor is sensor_msgs/msg/'
+                                       'JointState, expected geometry_msgs'):
+        load_replay(bag, remap={'/plant/phase_currents': '/plant/truth/rotor'})
+
+
+def test_damaged_files_give_errors_or_partial_reads_with_warnings(sim_bag, tmp_path):
+    _, bag, _ = sim_bag
+    whole = read_bag(bag)
+    n_all = sum(t.count for t in whole.topics.values())
+    # no metadata.yaml: read the .mcap, warn
+    d, data = _copy_mcap(bag, tmp_path, 'nometa')
+    (d / 'x_0.mcap').write_bytes(data)
+    r = read_bag(d)
+    assert any('no metadata.yaml' in w for w in r.warnings) and r.complete
+    assert sum(t.count for t in r.topics.values()) == n_all
+    # truncated at 60 %: the chunks before the cut, a warning saying where it stopped
+    d, data = _copy_mcap(bag, tmp_path, 'cut')
+    (d / 'x_0.mcap').write_bytes(data[:int(0.6 * len(data))])
+    r = read_bag(d)
+    kept = sum(t.count for t in r.topics.values())
+    assert not r.complete and 0 < kept < n_all
+    assert any('read stopped at byte' in w for w in r.warnings)
+    # corrupt bytes in the middle: the CRC catches them
+    d, data = _copy_mcap(bag, tmp_path, 'corrupt')
+    bad = bytearray(data)
+    for frac in (0.3, 0.5, 0.7):
+        at = int(frac * len(bad))
+        bad[at:at + 16] = bytes(16)
+    (d / 'x_0.mcap').write_bytes(bytes(bad))
+    r = read_bag(d)
+    assert not r.complete and sum(t.count for t in r.topics.values()) < n_all
+    assert any('read stopped at byte' in w for w in r.warnings)
+    # empty file, not an MCAP file, missing path, empty directory
+    d = tmp_path / 'empty'
+    d.mkdir()
+    (d / 'e.mcap').write_bytes(b'')
+    with pytest.raises(BagError, match='empty file'):
+        read_bag(d)
+    (d / 'e.mcap').write_bytes(b'hello world, not a bag')
+    with pytest.raises(BagError, match='not an MCAP file'):
+        read_bag(d)
+    with pytest.raises(BagError, match='no such bag'):
+        read_bag(tmp_path / 'absent')
+    (tmp_path / 'nothing').mkdir()
+    with pytest.raises(BagError, match='no .mcap file'):
+        read_bag(tmp_path / 'nothing')
+
+
+def test_metadata_count_mismatch_is_reported(sim_bag, tmp_path):
+    _, bag, _ = sim_bag
+    d, data = _copy_mcap(bag, tmp_path, 'meta')
+    (d / 'x_0.mcap').write_bytes(data)
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    info = meta['rosbag2_bagfile_information']
+    info['relative_file_paths'] = ['x_0.mcap']
+    info['topics_with_message_count'][0]['message_count'] += 5
+    (d / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+    r = read_bag(d)
+    assert any('metadata.yaml says' in w for w in r.warnings)
+
+
+def test_replay_cli_outputs_and_errors(sim_bag, tmp_path):
+    sc_path, bag, _ = sim_bag
+    exe = [sys.executable, '-m', 'imdrive_sensorless.cli.replay']
+    out = tmp_path / 'out'
+    p = subprocess.run(exe + [str(bag), '--estimator', 'dkf', '--estimator', 'dkf=dkf-rs30',
+                              '--set', 'dkf-rs30:R_s=+30%', '--scenario', str(sc_path),
+                              '--out', str(out), '--bag-out', str(tmp_path / 'withest')],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert 'dkf-rs30' in p.stdout
+    import json
+    doc = json.loads((out / 'metrics.json').read_text())
+    assert doc['estimators']['dkf-rs30']['settings'] == {'R_s': '+30%'}
+    assert (out / 'replay.png').stat().st_size > 10000 and (out / 'estimates.csv').is_file()
+    added = read_bag(tmp_path / 'withest')
+    assert added.topics['/replay/dkf/speed'].count == doc['samples']
+    p = subprocess.run(exe + [str(tmp_path / 'absent'), '--out', str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and 'no such bag' in p.stderr and 'Traceback' not in p.stderr
+    p = subprocess.run(exe + [str(bag), '--set', 'zz:R_s=1', '--out', str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "no estimator labelled 'zz'" in p.stderr

@@ -1,0 +1,66 @@
+"""imdrive-record over real DDS: clean stop writes the counts; after SIGKILL the data is there."""
+
+import signal
+
+from geometry_msgs.msg import Vector3Stamped
+from imdrive_sensorless.bag.cdr import decode_vector3_stamped
+from imdrive_sensorless.bag.reader import read_bag
+from imdrive_sensorless.nodes._common import LOOP_QOS, stamp_of, vector3
+import numpy as np
+import pytest
+import yaml
+
+from .ros_harness import BIN, Probe, T_S
+
+pytestmark = pytest.mark.ros
+
+
+def _record(tmp_path, name, n, stop_signal):
+    import subprocess
+    probe = Probe(f'rec_probe_{name}', topics=())
+    pub = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
+    out = tmp_path / name
+    log = open(tmp_path / f'{name}.log', 'w')
+    proc = subprocess.Popen([str(BIN / 'imdrive-record'), '--out', str(out), '--quiet',
+                             '--topic', 'plant/phase_currents', '--flush-s', '0.2'],
+                            stdout=log, stderr=subprocess.STDOUT)
+    try:
+        assert probe.spin_until(lambda: pub.get_subscription_count() >= 1, 30.0)
+        probe.spin_until(lambda: False, 0.5)
+        for k in range(n):
+            pub.publish(vector3(stamp_of(k, T_S), 'stator_abc', float(k), -float(k), 0.0))
+            if k % 200 == 0:
+                probe.ex.spin_once(timeout_sec=0.0)
+        probe.spin_until(lambda: False, 2.0)           # delivered and flushed (0.2 s)
+        proc.send_signal(stop_signal)
+        code = proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        probe.close()
+        log.close()
+    return out, code, (tmp_path / f'{name}.log').read_text()
+
+
+def test_sigint_finishes_the_bag_with_true_counts(tmp_path):
+    out, code, log = _record(tmp_path, 'clean', 3000, signal.SIGINT)
+    assert code == 0, log
+    meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['message_count'] == 3000
+    assert meta['custom_data']['lost_messages'] == '0'
+    bag = read_bag(out)
+    assert bag.complete and not bag.warnings
+    d = decode_vector3_stamped(bag.topics['/plant/phase_currents'].payloads)
+    assert np.array_equal(d.values[:, 0], np.arange(3000.0))
+    from rosbags.highlevel import AnyReader
+    with AnyReader([out]) as r:
+        assert sum(c.msgcount for c in r.connections) == 3000
+
+
+def test_after_sigkill_the_flushed_data_is_recovered_with_a_warning(tmp_path):
+    out, code, log = _record(tmp_path, 'killed', 2000, signal.SIGKILL)
+    assert code == -signal.SIGKILL
+    assert not (out / 'metadata.yaml').exists()
+    bag = read_bag(out)
+    assert any('no metadata.yaml' in w for w in bag.warnings)
+    assert bag.topics['/plant/phase_currents'].count == 2000     # flushed before the kill
