@@ -169,6 +169,75 @@ def _ros_realtime_factor(composed: bool) -> float:
     return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
 
 
+_REPLAY_BAG: list[Path] = []
+
+
+def _replay_bag(duration_s: float = 2.0) -> Path:
+    """A simulated bag of the bench scenario (made once per bench run)."""
+    if not _REPLAY_BAG:
+        import tempfile
+        from imdrive_sensorless.bag.topics import write_sim_bag
+        sc = _bench_scenario(duration_s)
+        res = simulate(sc, 'rdkf', 'sensorless')
+        _REPLAY_BAG.append(write_sim_bag(Path(tempfile.mkdtemp()) / 'bag', res,
+                                         sc.plant_config().T_s,
+                                         sc.controller_config('sensorless').motor.k_t))
+    return _REPLAY_BAG[0]
+
+
+def replay_realtime_factor(kinds: tuple[str, ...]) -> float:
+    """Simulated s of a 12 kHz bag per wall s: read + decode + estimators + metrics."""
+    from imdrive_sensorless.bag.replay import EstimatorSpec, load_replay, replay
+    from imdrive_sensorless.core.estimator_config import EstimatorConfig
+    bag = _replay_bag()
+    t0 = time.perf_counter()
+    d = load_replay(bag)
+    replay(d, lambda kind: EstimatorConfig(kind=kind).replace(q_flux=2e-2),
+           [EstimatorSpec(k, k, {}) for k in kinds])
+    return float(d.t[-1] - d.t[0]) / (time.perf_counter() - t0)
+
+
+def record_messages_per_second(n: int = 24000) -> float:
+    """imdrive-record (own process) taking a burst of n Vector3Stamped; NaN if any is lost."""
+    import os
+    import random
+    import subprocess
+    import tempfile
+    os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                      ROS_DOMAIN_ID=str(random.randint(120, 200)))
+    from geometry_msgs.msg import Vector3Stamped
+    import rclpy
+    from imdrive_sensorless.bag.reader import read_bag
+    from imdrive_sensorless.nodes._common import LOOP_QOS, stamp_of, vector3
+    out = Path(tempfile.mkdtemp()) / 'rec'
+    proc = subprocess.Popen([str(Path(sys.executable).parent / 'imdrive-record'), '--out',
+                             str(out), '--quiet', '--topic', 'plant/phase_currents'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('bench_pub', context=ctx)
+    pub = node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
+    try:
+        end = time.monotonic() + 30
+        while pub.get_subscription_count() < 1 and time.monotonic() < end:
+            time.sleep(0.05)
+        time.sleep(0.5)
+        msgs = [vector3(stamp_of(k, 1 / 12000), 'stator_abc', k, 0.0, 0.0) for k in range(n)]
+        for m in msgs:
+            pub.publish(m)
+        time.sleep(3.0)
+    finally:
+        proc.send_signal(2)
+        proc.wait(timeout=60)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    td = read_bag(out).topics['/plant/phase_currents']
+    t = td.log_times_ns()
+    if td.count < n:
+        return float('nan')
+    return td.count / ((t[-1] - t[0]) * 1e-9)
+
+
 FIGURES: dict[str, Callable[[], float]] = {
     'plant_step_us': plant_step_us,
     'plant_batch1024_us_per_plant_step': plant_batch_us_per_plant_step,
@@ -181,6 +250,9 @@ FIGURES: dict[str, Callable[[], float]] = {
     'sim_batch_scenario_seconds_per_wall_second': sim_batch_seconds_per_wall_second,
     'ros_lockstep_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=False),
     'ros_composed_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=True),
+    'record_messages_per_second': record_messages_per_second,
+    'replay_12khz_realtime_factor': lambda: replay_realtime_factor(('rdkf',)),
+    'replay3_12khz_realtime_factor': lambda: replay_realtime_factor(('rdkf', 'dkf', 'ekf')),
 }
 
 

@@ -54,9 +54,10 @@ def _latest(d):
 
 @pytest.mark.xfail(
     strict=False,
-    reason='after the restarted controller takes over, the voltage sits at its limit and the '
-           'machine stalls near 1 rad/s in the ROS runs here, while offline the same sequence '
-           '(1345 samples off, fresh PICascade) recovers: cause not found (issue #6 open)')
+    reason='after the restarted controller takes over, the plant times out a second time '
+           '(hundreds of stale commands while DDS matches the new process), and on the next '
+           'resume the inverter trips on over-current and stays latched; offline the same '
+           'single outage (1345 samples off, fresh PICascade) recovers (issue #6 open)')
 def test_controller_killed_and_restarted(tmp_path, fault_scenario):
     probe = Probe('fault_probe', topics=('speed', 'truth', 'voltage', 'currents'))
     est, ctl, plant = _loop(tmp_path, fault_scenario, probe)
