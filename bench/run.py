@@ -173,7 +173,7 @@ _REPLAY_BAG: list[Path] = []
 
 
 def _replay_bag(duration_s: float = 2.0) -> Path:
-    """A simulated bag of the bench scenario (made once per bench run)."""
+    """Return a simulated bag of the bench scenario (made once per bench run)."""
     if not _REPLAY_BAG:
         import tempfile
         from imdrive_sensorless.bag.topics import write_sim_bag
@@ -186,7 +186,7 @@ def _replay_bag(duration_s: float = 2.0) -> Path:
 
 
 def replay_realtime_factor(kinds: tuple[str, ...]) -> float:
-    """Simulated s of a 12 kHz bag per wall s: read + decode + estimators + metrics."""
+    """Return simulated s of a 12 kHz bag per wall s: read + decode + estimators + metrics."""
     from imdrive_sensorless.bag.replay import EstimatorSpec, load_replay, replay
     from imdrive_sensorless.core.estimator_config import EstimatorConfig
     bag = _replay_bag()
@@ -198,7 +198,7 @@ def replay_realtime_factor(kinds: tuple[str, ...]) -> float:
 
 
 def record_messages_per_second(n: int = 24000) -> float:
-    """imdrive-record (own process) taking a burst of n Vector3Stamped; NaN if any is lost."""
+    """Return messages/s imdrive-record (own process) takes in a burst; NaN if any is lost."""
     import os
     import random
     import subprocess
