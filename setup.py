@@ -60,6 +60,7 @@ setup(
             'imdrive-demo = imdrive_sensorless.cli.demo:main',
             'imdrive-replay = imdrive_sensorless.cli.replay:main',
             'imdrive-record = imdrive_sensorless.cli.record:main',
+            'imdrive-bag = imdrive_sensorless.cli.bag:main',
         ],
     },
 )

@@ -117,6 +117,18 @@ def test_damaged_files_give_errors_or_partial_reads_with_warnings(sim_bag, tmp_p
         read_bag(d)
     with pytest.raises(BagError, match='no such bag'):
         read_bag(tmp_path / 'absent')
+    from imdrive_sensorless.bag.writer import BagWriter
+    with BagWriter(tmp_path / 'nomsgs') as w:                    # a valid bag, no messages
+        w.add_topic('/plant/phase_currents', 'geometry_msgs/msg/Vector3Stamped')
+    with pytest.raises(BagError, match=r'missing topic\(s\): /plant/applied_voltage'):
+        load_replay(tmp_path / 'nomsgs')
+    with BagWriter(tmp_path / 'empty3') as w:
+        for name, typ in (('/plant/phase_currents', 'geometry_msgs/msg/Vector3Stamped'),
+                          ('/plant/applied_voltage', 'geometry_msgs/msg/Vector3Stamped'),
+                          ('/plant/encoder', 'sensor_msgs/msg/JointState')):
+            w.add_topic(name, typ)
+    with pytest.raises(BagError, match='has 0 message'):
+        load_replay(tmp_path / 'empty3')
     (tmp_path / 'nothing').mkdir()
     with pytest.raises(BagError, match='no .mcap file'):
         read_bag(tmp_path / 'nothing')

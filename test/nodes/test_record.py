@@ -42,8 +42,9 @@ def _record(tmp_path, name, n, stop_signal):
     return out, code, (tmp_path / f'{name}.log').read_text()
 
 
-def test_sigint_finishes_the_bag_with_true_counts(tmp_path):
-    out, code, log = _record(tmp_path, 'clean', 3000, signal.SIGINT)
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_sigint_or_sigterm_finishes_the_bag_with_true_counts(tmp_path, sig):
+    out, code, log = _record(tmp_path, 'clean', 3000, sig)
     assert code == 0, log
     meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['message_count'] == 3000
@@ -64,3 +65,12 @@ def test_after_sigkill_the_flushed_data_is_recovered_with_a_warning(tmp_path):
     bag = read_bag(out)
     assert any('no metadata.yaml' in w for w in bag.warnings)
     assert bag.topics['/plant/phase_currents'].count == 2000     # flushed before the kill
+    # and imdrive-bag repair rewrites it as a clean bag with true counts
+    import subprocess
+    p = subprocess.run([str(BIN / 'imdrive-bag'), 'repair', str(out), str(tmp_path / 'clean')],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    clean = read_bag(tmp_path / 'clean')
+    assert clean.complete and not clean.warnings
+    meta = yaml.safe_load((tmp_path / 'clean' / 'metadata.yaml').read_text())
+    assert meta['rosbag2_bagfile_information']['message_count'] == 2000
