@@ -81,6 +81,8 @@ class ControllerNode(Node):
                                else ('i', 'w', 'psi'))
         self.limited_count = 0
         self.samples = 0
+        self.latest_current = -1      # newest sample whose currents arrived
+        self.skipped = 0              # samples the plant had already left when complete
         self.pub_u = self.create_publisher(Vector3Stamped, 'controller/voltage_command',
                                            LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -101,6 +103,7 @@ class ControllerNode(Node):
                                f'{v["scenario"] or "(none)"}')
 
     def _on_current(self, msg: Vector3Stamped) -> None:
+        self.latest_current = max(self.latest_current, sample_of(msg.header.stamp, self.T_s))
         self._put(msg.header.stamp, 'i', phase_currents_to_ab(msg.vector.x, msg.vector.y))
 
     def _on_speed(self, msg: JointState) -> None:
@@ -129,6 +132,14 @@ class ControllerNode(Node):
         return self.values['speed_reference_rad_s']
 
     def _control(self, k: int, slot: dict) -> None:
+        if k < self.latest_current:
+            # the plant has moved on (its watchdog stepped with the inverter off while this
+            # sample waited for its estimate, e.g. after a restart): a command for it would be
+            # ignored, and running the PI on it would wind the loops up against a plant that
+            # was not driven. Only the newest sample is controlled. (In lockstep the next
+            # currents come only after this command, so this never skips there.)
+            self.skipped += 1
+            return
         staged = self.params.take()
         if staged is not None:
             self.config, self.values = staged
@@ -152,6 +163,7 @@ class ControllerNode(Node):
             stamp_of(0, self.T_s), 'controller', 'imdrive_sensorless/controller', level,
             'current limit most of the time' if frac > 0.5 else 'running',
             {'samples': self.samples, 'current_limited_fraction': f'{frac:.4f}',
+             'skipped_stale_samples': self.skipped,
              'i_d_ref_a': f'{self.core.i_d_ref:.3f}', 'i_q_ref_a': f'{self.core.i_q_ref:.3f}'}))
         self.limited_count = self.samples = 0
 
