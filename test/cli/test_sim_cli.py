@@ -87,3 +87,24 @@ def test_detuning_grid_runs_every_corner(tmp_path):
     assert 'rdkf@R_s+50%,R_r+50%,L_m+30%' in runs
     assert sim.main(['--scenario', str(path), '--detuning-grid', '--estimator', 'ekf',
                      '--out', str(out)]) == 2
+
+
+def test_bag_option_writes_the_nodes_topics(tmp_path, capsys):
+    from imdrive_sensorless.bag.reader import read_bag
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    bag = tmp_path / 'bag'
+    assert sim.main(['--scenario', str(path), '--estimator', 'dkf', '--out', str(tmp_path / 'o'),
+                     '--no-plot', '--bag', str(bag)]) == 0
+    assert f'wrote bag {bag} (dkf)' in capsys.readouterr().out
+    data = read_bag(bag)
+    assert data.complete and not data.warnings
+    assert {t: d.count for t, d in data.topics.items()} == dict.fromkeys(
+        ('/plant/phase_currents', '/plant/applied_voltage', '/plant/encoder',
+         '/plant/truth/rotor', '/plant/truth/stator_current', '/plant/truth/rotor_flux',
+         '/estimator/speed', '/estimator/rotor_flux', '/estimator/stator_current',
+         '/controller/voltage_command'), 12001)
+    # an existing non-empty bag directory is refused, not overwritten
+    assert sim.main(['--scenario', str(path), '--estimator', 'dkf', '--out', str(tmp_path / 'o'),
+                     '--no-plot', '--bag', str(bag)]) == 2
+    assert 'exists and is not empty' in capsys.readouterr().err
