@@ -35,7 +35,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .params import MotorParams, SUBSTITUTE_750W
+from .params import dataclass_from, motor_from, MotorParams, SUBSTITUTE_750W
 
 __all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'SCALAR_OPS', 'ARRAY_OPS',
            'cascade_step', 'CurrentModelFlux', 'current_model_step', 'FEEDBACKS']
@@ -113,19 +113,7 @@ class ControllerConfig:
     def from_mapping(cls, data: Mapping[str, Any], *, where: str = 'controller'
                      ) -> ControllerConfig:
         """Build from plain data (``motor`` as a nested mapping)."""
-        if not isinstance(data, Mapping):
-            raise ValueError(f'{where}: expected a mapping, got {type(data).__name__}')
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(names)}')
-        kwargs = dict(data)
-        if 'motor' in kwargs:
-            kwargs['motor'] = MotorParams.from_mapping(kwargs['motor'], where=f'{where}.motor')
-        try:
-            return cls(**kwargs)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f'{where}: {err}') from None
+        return dataclass_from(cls, data, where, nested={'motor': motor_from})
 
 
 def _positive(name: str, value: Any) -> None:

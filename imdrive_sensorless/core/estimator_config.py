@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 import math
 from typing import Any, Mapping
 
-from .params import MotorParams, SUBSTITUTE_750W, UncertaintyBox
+from .params import (dataclass_from, motor_from, MotorParams, SUBSTITUTE_750W,
+                     UncertaintyBox)
 from .plant import CONTROL_PERIOD_S
 
 __all__ = ['EstimatorConfig', 'ESTIMATOR_KINDS', 'SPEED_LAWS']
@@ -139,22 +140,11 @@ class EstimatorConfig:
     def from_mapping(cls, data: Mapping[str, Any], *, where: str = 'estimator'
                      ) -> EstimatorConfig:
         """Build from plain data; ``motor`` and ``uncertainty`` as nested mappings."""
-        if not isinstance(data, Mapping):
-            raise ValueError(f'{where}: expected a mapping, got {type(data).__name__}')
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(names)}')
-        kwargs = dict(data)
-        if 'motor' in kwargs:
-            kwargs['motor'] = MotorParams.from_mapping(kwargs['motor'], where=f'{where}.motor')
-        if 'uncertainty' in kwargs:
-            box = kwargs['uncertainty']
-            if not isinstance(box, Mapping) or set(box) - {'R_s', 'R_r', 'L_m'}:
-                raise ValueError(f'{where}.uncertainty: expected a mapping of R_s, R_r, L_m '
-                                 f'fractions, got {box!r}')
-            kwargs['uncertainty'] = UncertaintyBox(**box)
-        try:
-            return cls(**kwargs)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f'{where}: {err}') from None
+        return dataclass_from(cls, data, where, nested={'motor': motor_from,
+                                                        'uncertainty': _box_from})
+
+
+def _box_from(box: Any, where: str) -> UncertaintyBox:
+    if not isinstance(box, Mapping) or set(box) - {'R_s', 'R_r', 'L_m'}:
+        raise ValueError(f'{where}: expected a mapping of R_s, R_r, L_m fractions, got {box!r}')
+    return UncertaintyBox(**box)

@@ -14,12 +14,13 @@ import dataclasses
 from dataclasses import dataclass
 import itertools
 import math
-from typing import Any, Iterator, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 
 __all__ = [
     'MotorParams', 'UncertaintyBox', 'SUBSTITUTE_750W', 'detune', 'require_positive',
+    'dataclass_from', 'motor_from',
 ]
 
 
@@ -265,3 +266,35 @@ def detune(params: MotorParams, *, R_s: float = 0.0, R_r: float = 0.0,
     return dataclasses.replace(
         params, R_s=params.R_s * (1.0 + R_s), R_r=params.R_r * (1.0 + R_r), L_m=L_m_new,
         L_s=params.L_sigma_s + L_m_new, L_r=params.L_sigma_r + L_m_new)
+
+
+def dataclass_from(typ: type, data: Any, where: str,
+                   nested: Mapping[str, Callable[[Any, str], Any]] | None = None,
+                   lists_to_tuples: bool = False) -> Any:
+    """
+    Build the dataclass ``typ`` from plain data (e.g. parsed YAML).
+
+    Keys that are not fields raise ``ValueError`` naming them; ``nested[key](value, where)``
+    builds a sub-object; a ``TypeError``/``ValueError`` of the constructor is re-raised as
+    ``ValueError`` prefixed with ``where``.
+    """
+    if not isinstance(data, Mapping):
+        raise ValueError(f'{where}: expected a mapping, got {type(data).__name__}')
+    names = {f.name for f in dataclasses.fields(typ)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(names)}')
+    values = {k: tuple(v) if lists_to_tuples and isinstance(v, list) else v
+              for k, v in data.items()}
+    for key, build in (nested or {}).items():
+        if key in values:
+            values[key] = build(values[key], f'{where}.{key}')
+    try:
+        return typ(**values)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f'{where}: {err}') from None
+
+
+def motor_from(data: Any, where: str) -> MotorParams:
+    """Return ``MotorParams.from_mapping(data, where=where)`` (a ``nested`` builder)."""
+    return MotorParams.from_mapping(data, where=where)

@@ -19,7 +19,7 @@ import numpy as np
 from .inverter import Inverter, InverterConfig
 from .load import LoadProfile
 from .motor import InductionMotor, MotorState, Saturation, ThermalDrift
-from .params import MotorParams, require_positive, SUBSTITUTE_750W
+from .params import dataclass_from, MotorParams, require_positive, SUBSTITUTE_750W
 from .sensors import (CurrentSensorConfig, CurrentSensors, Encoder, EncoderConfig,
                       phase_currents_to_ab)
 
@@ -67,26 +67,13 @@ class PlantConfig:
                          ('encoder', EncoderConfig), ('saturation', Saturation),
                          ('thermal', ThermalDrift)):
             if key in data and data[key] is not None:
-                kwargs[key] = _dataclass_from(typ, data[key], f'{where}.{key}')
+                kwargs[key] = dataclass_from(typ, data[key], f'{where}.{key}',
+                                             lists_to_tuples=True)
         if 'load' in data:
             kwargs['load'] = LoadProfile.from_mapping(data['load'], where=f'{where}.load')
         if 'motor_iterations' in data:
             kwargs['motor_iterations'] = data['motor_iterations']
         return cls(**kwargs)
-
-
-def _dataclass_from(typ: type, data: Any, where: str) -> Any:
-    if not isinstance(data, Mapping):
-        raise ValueError(f'{where}: expected a mapping, got {type(data).__name__}')
-    names = set(typ.__dataclass_fields__)
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(names)}')
-    values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
-    try:
-        return typ(**values)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f'{where}: {err}') from None
 
 
 class PlantSample:
