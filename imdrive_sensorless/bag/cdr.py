@@ -129,7 +129,7 @@ def _stack(payloads: Sequence[bytes], n_out: int, shape_fn, kind: str) -> Stampe
     for length in np.unique(lengths):
         idx = np.flatnonzero(lengths == length)
         first = payloads[idx[0]]
-        (s0, ns0, fr, nm, _), offs, marks = shape_fn(first)
+        (_, _, fr, nm, first_vals), offs, marks = shape_fn(first)
         if frame is None:
             frame, names = fr, nm
         mat = np.frombuffer(b''.join(payloads[i] for i in idx), np.uint8).reshape(len(idx), -1)
@@ -146,8 +146,7 @@ def _stack(payloads: Sequence[bytes], n_out: int, shape_fn, kind: str) -> Stampe
             for j, off in enumerate(offs):
                 vals[idx, j] = body[:, off:off + 8].copy().view('<f8')[:, 0]
         else:
-            _, _, _, _, cols = shape_fn(first)[0]
-            for j, (off, col) in enumerate(zip(offs, cols)):
+            for j, (off, col) in enumerate(zip(offs, first_vals)):
                 if len(col):
                     vals[idx, j] = body[:, off:off + 8].copy().view('<f8')[:, 0]
         for i in idx[~same]:

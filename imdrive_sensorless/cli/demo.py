@@ -83,6 +83,11 @@ def run(args: argparse.Namespace) -> dict:
         shutil.rmtree(bag)                               # this demo's own previous bag
     procs: dict[str, subprocess.Popen] = {}
 
+    def spin_until(cond, timeout: float) -> None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            ex.spin_once(timeout_sec=0.05)
+
     def launch(name: str, *extra: str) -> None:
         procs[name] = subprocess.Popen(
             [str(bindir / f'{name}_node'), '--ros-args', '-p', sc, *extra],
@@ -93,22 +98,15 @@ def run(args: argparse.Namespace) -> dict:
     try:
         launch('estimator', '-p', f'kind:={args.estimator}')
         launch('controller')
-        end = time.monotonic() + 60.0
-        while time.monotonic() < end and not (node.count_publishers('estimator/speed')
-                                              and node.count_publishers('estimator/rotor_flux')):
-            ex.spin_once(timeout_sec=0.05)
+        spin_until(lambda: node.count_publishers('estimator/speed')
+                   and node.count_publishers('estimator/rotor_flux'), 60.0)
         procs['recorder'] = subprocess.Popen(
             [str(bindir / 'imdrive-record'), '--out', str(bag), '--quiet'],
             stdout=logs['recorder'], stderr=subprocess.STDOUT)
         # the recorder must be matched on every topic before the loop starts (volatile QoS)
-        end = time.monotonic() + 60.0
-        while time.monotonic() < end and not (
-                node.count_subscribers('controller/voltage_command') >= 1
-                and node.count_subscribers('estimator/speed') >= 3):
-            ex.spin_once(timeout_sec=0.05)
-        settle = time.monotonic() + 1.0
-        while time.monotonic() < settle:
-            ex.spin_once(timeout_sec=0.05)
+        spin_until(lambda: node.count_subscribers('controller/voltage_command') >= 1
+                   and node.count_subscribers('estimator/speed') >= 3, 60.0)
+        spin_until(lambda: False, 1.0)                   # let the matching settle
         # the plant starts once estimator, controller and recorder subscribe to its currents
         launch('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=3')
         prog = Progress(n, f'imdrive-demo {args.scenario} (3 processes, lockstep)')

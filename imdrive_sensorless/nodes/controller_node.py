@@ -103,7 +103,6 @@ class ControllerNode(Node):
                                f'{v["scenario"] or "(none)"}')
 
     def _on_current(self, msg: Vector3Stamped) -> None:
-        self.latest_current = max(self.latest_current, sample_of(msg.header.stamp, self.T_s))
         self._put(msg.header.stamp, 'i', phase_currents_to_ab(msg.vector.x, msg.vector.y))
 
     def _on_speed(self, msg: JointState) -> None:
@@ -117,6 +116,8 @@ class ControllerNode(Node):
 
     def _put(self, stamp, key: str, value) -> None:
         k = sample_of(stamp, self.T_s)
+        if key == 'i':
+            self.latest_current = max(self.latest_current, k)
         slot = self.sync.put(k, key, value)
         if slot is not None:
             self._control(k, slot)
