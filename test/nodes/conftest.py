@@ -1,23 +1,13 @@
-"""A short scenario file for the node tests."""
+"""The node tests: the short step scenario as a file, and a fresh DDS domain per test."""
 
 from imdrive_sensorless.nodes.domain import free_domain_id
 import pytest
 
-SHORT = """
-name: ros-short
-description: 40 rad/s step at 0.5 s, for the node tests
-duration_s: 0.7
-speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.5, 40.0], [0.7, 40.0]]
-load: {steps: [[0.6, 1.0]], mode: brake}
-estimator:
-  overrides: {q_flux: 2.0e-2}
-"""
-
 
 @pytest.fixture
-def short_scenario(tmp_path):
+def short_scenario(tmp_path, short_step_yaml):
     path = tmp_path / 'ros-short.yaml'
-    path.write_text(SHORT)
+    path.write_text(short_step_yaml)
     return path
 
 
