@@ -14,6 +14,7 @@ import json
 import os
 from pathlib import Path
 import re
+import sys
 
 __all__ = ['message_definition', 'type_hash', 'interface_file']
 
@@ -24,7 +25,6 @@ _SEP = '=' * 80
 
 def _prefixes() -> list[Path]:
     paths = [Path(p) for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
-    import sys
     paths.append(Path(sys.prefix))            # a venv with the PyPI ROS wheels
     return paths
 

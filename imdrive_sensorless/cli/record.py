@@ -18,10 +18,11 @@ import struct
 import sys
 import time
 
+from ..bag.cdr import JOINT_STATE, VECTOR3_STAMPED
 from ..bag.topics import NODE_TOPICS, QOS
 from ..bag.writer import BagWriter, QosSpec
 
-_STAMPED = {'geometry_msgs/msg/Vector3Stamped', 'sensor_msgs/msg/JointState'}
+_STAMPED = {VECTOR3_STAMPED, JOINT_STATE}
 
 
 def _parser() -> argparse.ArgumentParser:
