@@ -10,7 +10,14 @@ from .ros_harness import Probe, start, stop
 pytestmark = pytest.mark.ros
 
 
-def _run_three(tmp_path, scenario, feedback='sensorless', kind='rdkf', extra=()):
+# The equality tests check that lockstep numbers do not depend on transport timing. A loop stall
+# longer than the default 1 s command timeout (seen now and then on this 2-core machine, issue
+# #6) would turn the inverter off and change the run, so they give the plant a long timeout: a
+# stall then only delays the run. The timeout itself is tested in test_faults.py.
+LONG_TIMEOUT = ('-p', 'command_timeout_s:=30.0')
+
+
+def _run_three(tmp_path, scenario, feedback='sensorless', kind='rdkf', extra=LONG_TIMEOUT):
     probe = Probe(topics=('speed', 'flux', 'truth', 'currents'))
     sc = f'scenario:={scenario}'
     procs = [start('estimator_node', '-p', sc, '-p', f'kind:={kind}',
@@ -65,7 +72,8 @@ def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario):
     sc = f'scenario:={short_scenario}'
     proc = start('imdrive-stack', '-p', f'plant:{sc}', '-p', f'estimator:{sc}',
                  '-p', f'controller:{sc}', '-p', 'plant:wait_for_subscribers:=3',
-                 '-p', 'plant:exit_when_done:=true', log=tmp_path / 'stack.log')
+                 '-p', 'plant:exit_when_done:=true', '-p', 'plant:command_timeout_s:=30.0',
+                 log=tmp_path / 'stack.log')
     n = int(round(load_scenario(short_scenario).duration_s * 12000))
     try:
         ok = probe.spin_until(lambda: n in probe.speed and n in probe.truth, 240.0)
