@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> dict:
         launch('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=3')
         prog = Progress(n, f'imdrive-demo {args.scenario} (3 processes, lockstep)')
         deadline = time.monotonic() + args.timeout
-        started = None
+        started = done_at = None
         while time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
             if started is None and truth:
@@ -121,8 +121,15 @@ def run(args: argparse.Namespace) -> dict:
                 break
             if any(p.poll() not in (None, 0) for p in procs.values()):
                 break
+            if procs['plant'].poll() == 0:
+                # the scenario is complete; the monitor, not being in the loop, may still be
+                # owed (or have lost) the last samples: a short grace, then go on with what
+                # it saw (the recorder has the run)
+                done_at = time.monotonic()
+                spin_until(lambda: n in est and n in truth, 5.0)
+                break
         prog.close()
-        wall = time.monotonic() - (started or t0)
+        wall = (done_at or time.monotonic()) - (started or t0)
     finally:
         for name in ('plant', 'controller', 'estimator', 'recorder'):
             p = procs.get(name)
@@ -139,9 +146,11 @@ def run(args: argparse.Namespace) -> dict:
         rclpy.shutdown(context=ctx)
         for fh in logs.values():
             fh.close()
-    if not (n in est and n in truth):
-        raise RuntimeError(f'the loop did not finish: {len(truth)} of {n + 1} samples seen; '
-                           f'exit codes {codes}; logs in {args.out}')
+    seen = len(set(est) & set(truth))
+    if codes.get('plant') != 0 or seen < 0.9 * n:
+        raise RuntimeError(f'the loop did not finish: plant exit code {codes.get("plant")}, '
+                           f'{seen} of {n + 1} samples seen; exit codes {codes}; logs in '
+                           f'{args.out}')
     from ..core.closed_loop import simulate
     ref = simulate(scenario, args.estimator, 'sensorless')
     # the monitor is not in the loop: it may miss the first samples while DDS matches it
@@ -213,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
           f'max {s["speed_error_max_abs_rad_s"]:.3f}, mean {s["speed_error_mean_rad_s"]:.3f} '
           f'rad/s; final speed {s["final_speed_rad_s"]:.2f} rad/s')
     print(f'  largest difference to imdrive-sim (same scenario, same seed): '
-          f'{s["max_abs_difference_to_imdrive_sim_rad_s"]:.2e} rad/s')
+          f'{s["max_abs_difference_to_imdrive_sim_rad_s"]:.2e} rad/s (over the '
+          f'{s["samples_seen_by_the_monitor"]} samples the monitor saw)')
     print(f'replay of the recorded bag {s["bag"]} '
           f'({s["replay"]["samples"]} samples, truth in bag: {s["replay"]["truth_in_bag"]}):')
     print(s['replay_table'])
