@@ -12,8 +12,6 @@ parameter changes are validated through the core configuration and applied betwe
 
 from __future__ import annotations
 
-import dataclasses
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
@@ -23,6 +21,7 @@ from ._common import (declare_params, diagnostic, guarded, joint, LOOP_QOS, Para
                       ParamValidator, sample_of, SampleSync, spin_nodes, stamp_of, vector3)
 from ..config import load_scenario
 from ..core.estimator_config import EstimatorConfig
+from ..core.estimator_params import config_from_values, LIVE, live_default
 from ..core.estimators import make_estimator
 from ..core.flying_start import candidate_speeds, FlyingStart
 from ..core.params import UncertaintyBox
@@ -44,55 +43,6 @@ STRUCTURAL = [
     ParamSpec('flying_start_speed_step', 15.0, 'Flying start: candidate spacing (rad/s)', 0.1,
               1e4, read_only=True),
 ]
-# (parameter, EstimatorConfig field or motor field, description, lo, hi)
-_LIVE = [
-    ('q_current', 'q_current', 'Q entry of the current equations (flux^2 units)', 1e-9, 1e3),
-    ('q_flux', 'q_flux', 'Q entry of the flux equations (Wb^2)', 1e-9, 1e3),
-    ('r_current_a2', 'r', 'R, measurement noise variance assumed (A^2)', 1e-9, 1e3),
-    ('p0', 'p0', 'Initial covariance P0 = p0 I4', 1e-9, 1e6),
-    ('uncertainty_stator_resistance', 'uncertainty.R_s', 'Design box: R_s +- fraction', 0.0,
-     0.95),
-    ('uncertainty_rotor_resistance', 'uncertainty.R_r', 'Design box: R_r +- fraction', 0.0,
-     0.95),
-    ('uncertainty_mutual_inductance', 'uncertainty.L_m', 'Design box: L_m +- fraction', 0.0,
-     0.95),
-    ('tls_mu', 'tls_mu', 'TLS EXIN normalised step per sample (-)', 1e-6, 0.99),
-    ('rls_forgetting', 'rls_forgetting', 'RLS forgetting factor tau (-)', 0.5, 1.0),
-    ('psi_min_wb', 'psi_min_wb', 'Speed adaptation frozen below this flux (Wb)', 1e-4, 2.0),
-    ('adapt_after_s', 'adapt_after_s', 'Speed adaptation frozen this long after a reset (s)',
-     0.0, 60.0),
-    ('i_max_a', 'i_max_a', 'Current vector beyond this is rejected as absurd (A)', 0.1, 1e4),
-    ('auto_reset', 'auto_reset', 'Reset automatically on divergence', None, None),
-    ('stator_resistance_ohm', 'motor.R_s', 'Nominal R_s (ohm)', 1e-4, 1e3),
-    ('rotor_resistance_ohm', 'motor.R_r', 'Nominal R_r (ohm)', 1e-4, 1e3),
-    ('stator_inductance_h', 'motor.L_s', 'Nominal L_s (H)', 1e-6, 10.0),
-    ('rotor_inductance_h', 'motor.L_r', 'Nominal L_r (H)', 1e-6, 10.0),
-    ('mutual_inductance_h', 'motor.L_m', 'Nominal L_m (H)', 1e-6, 10.0),
-]
-
-
-def _get(cfg: EstimatorConfig, path: str):
-    obj = cfg
-    for part in path.split('.'):
-        obj = getattr(obj, part)
-    return obj
-
-
-def config_from_values(base: EstimatorConfig, values: dict) -> EstimatorConfig:
-    """Return the core configuration of the values (``ValueError`` names the field)."""
-    top, motor, box = {}, {}, {}
-    for name, path, *_ in _LIVE:
-        if name not in values:
-            continue
-        if path.startswith('motor.'):
-            motor[path[6:]] = values[name]
-        elif path.startswith('uncertainty.'):
-            box[path[12:]] = values[name]
-        else:
-            top[path] = values[name]
-    m = base.motor.replace(**motor) if motor else base.motor
-    u = dataclasses.replace(base.uncertainty, **box) if box else base.uncertainty
-    return base.replace(motor=m, uncertainty=u, **top)
 
 
 def base_config(kind: str, speed_law: str, scenario: str, T_s: float) -> EstimatorConfig:
@@ -113,8 +63,8 @@ class EstimatorNode(Node):
         self.T_s = v['sample_period_s']
         self.structural = v
         base = base_config(v['kind'], v['speed_law'], v['scenario'], self.T_s)
-        specs = [ParamSpec(name, _get(base, path), desc, lo, hi)
-                 for name, path, desc, lo, hi in _LIVE]
+        specs = [ParamSpec(name, live_default(base, path), desc, lo, hi)
+                 for name, path, desc, lo, hi in LIVE]
         values = declare_params(self, specs)
         self.config = config_from_values(base, values)      # a bad file value fails here
         self._base = base
