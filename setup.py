@@ -61,6 +61,7 @@ setup(
             'imdrive-replay = imdrive_sensorless.cli.replay:main',
             'imdrive-record = imdrive_sensorless.cli.record:main',
             'imdrive-bag = imdrive_sensorless.cli.bag:main',
+            'imdrive-identify = imdrive_sensorless.cli.identify:main',
         ],
     },
 )

@@ -17,7 +17,7 @@ from .core.plant import PlantConfig
 from .core.scenario import Scenario
 
 __all__ = ['load_yaml', 'motor_from_yaml', 'plant_from_yaml', 'package_config_dir',
-           'load_scenario', 'list_scenarios', 'scenario_from_yaml']
+           'load_scenario', 'list_scenarios', 'scenario_from_yaml', 'estimator_values_from_yaml']
 
 
 def package_config_dir() -> Path:
@@ -88,3 +88,28 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     names = sorted(p.stem for p in (package_config_dir() / 'scenarios').glob('*.yaml'))
     raise ValueError(f'unknown scenario {str(name_or_path)!r}; available: {names} '
                      f'(or give a path to a scenario .yaml)')
+
+
+def estimator_values_from_yaml(path: str | Path, node: str = 'estimator') -> dict[str, Any]:
+    """
+    Return the estimator parameters of a ROS parameter file (``--ros-args --params-file``).
+
+    Reads ``<node>: ros__parameters:`` (or ``/**:``); returns the tunable values (the names of
+    ``core.estimator_params.LIVE``). Read-only node settings (kind, scenario, ...) are left out,
+    an unknown name raises ``ValueError`` naming it.
+    """
+    from .core.estimator_params import LIVE_NAMES, STRUCTURAL_NAMES
+    data = load_yaml(path)
+    section = None
+    if isinstance(data, dict):
+        for key in (node, f'/{node}', '/**'):
+            if isinstance(data.get(key), dict) and 'ros__parameters' in data[key]:
+                section = data[key]['ros__parameters']
+                break
+    if not isinstance(section, dict):
+        raise ValueError(f'{path}: no "{node}: ros__parameters:" mapping (a ROS 2 parameter '
+                         f'file for the {node} node)')
+    unknown = sorted(set(section) - LIVE_NAMES - STRUCTURAL_NAMES)
+    if unknown:
+        raise ValueError(f'{path}: unknown estimator parameter(s) {", ".join(unknown)}')
+    return {k: v for k, v in section.items() if k in LIVE_NAMES}

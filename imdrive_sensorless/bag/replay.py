@@ -10,7 +10,7 @@ against the encoder always, against the simulation truth when the bag has it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import time
 from typing import Any, Callable, Mapping
 
@@ -21,6 +21,7 @@ from .reader import BagData, BagError, read_bag, resolve_topic
 from .topics import REPLAY_INPUTS, REPLAY_TRUTH
 from ..core.closed_loop import SimResult
 from ..core.estimator_config import EstimatorConfig
+from ..core.estimator_params import config_from_values
 from ..core.estimators import make_estimator
 from ..core.metrics import window_metrics
 from ..core.params import detune
@@ -41,6 +42,7 @@ class ReplayData:
     u: np.ndarray              # applied voltage (complex, V) over (k-1, k]
     i: np.ndarray              # measured current (complex, A) at k
     w_encoder: np.ndarray      # encoder speed (rad/s), NaN where absent
+    theta_encoder: np.ndarray  # encoder angle (rad), NaN where absent
     w_true: np.ndarray | None  # truth speed, or None
     psi_true: np.ndarray | None
     T_s: float
@@ -99,7 +101,8 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
     i = phase_currents_to_ab(iabc[:, 0], iabc[:, 1])
     uv = _by_sample(kv, volt.values, keys)
     u = uv[:, 0] + 1j * uv[:, 1]
-    w_enc = _by_sample(_index(enc.t, T_s), enc.values[:, 1], keys)
+    enc_xy = _by_sample(_index(enc.t, T_s), enc.values[:, :2], keys)
+    theta_enc, w_enc = enc_xy[:, 0], enc_xy[:, 1]
     w_true = psi_true = None
     if name['rotor'] in bag.topics and bag.topics[name['rotor']].msgtype == JOINT_STATE:
         tr = decode_joint_state(bag.topics[name['rotor']].payloads)
@@ -108,7 +111,8 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
         fl = decode_vector3_stamped(bag.topics[name['flux']].payloads)
         xy = _by_sample(_index(fl.t, T_s), fl.values, keys)
         psi_true = xy[:, 0] + 1j * xy[:, 1]
-    return ReplayData(keys, keys * T_s, u, i, w_enc, w_true, psi_true, T_s, warnings, bag)
+    return ReplayData(keys, keys * T_s, u, i, w_enc, theta_enc, w_true, psi_true, T_s, warnings,
+                      bag)
 
 
 @dataclass
@@ -118,6 +122,7 @@ class EstimatorSpec:
     label: str
     kind: str
     settings: dict
+    values: dict = field(default_factory=dict)   # estimator_node parameters (--params)
 
 
 def parse_spec_settings(items: list[str], labels: list[str]) -> dict[str, dict]:
@@ -220,7 +225,8 @@ def replay(d: ReplayData, base: Callable[[str], EstimatorConfig], specs: list[Es
     out = {}
     n = len(d.k)
     for j, spec in enumerate(specs):
-        cfg = build_config(base(spec.kind).replace(T_s=d.T_s), spec.settings)
+        cfg = build_config(config_from_values(base(spec.kind).replace(T_s=d.T_s), spec.values),
+                           spec.settings)
         est = make_estimator(cfg)
         t0 = time.perf_counter()
         ser = est.run(d.u[1:], d.i[1:], i0=d.i[0])

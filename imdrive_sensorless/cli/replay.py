@@ -45,6 +45,9 @@ def _parser() -> argparse.ArgumentParser:
                     help=f'estimator to run ({", ".join(KINDS)}); repeat (default rdkf)')
     ap.add_argument('--set', action='append', default=[], metavar='[LABEL:]KEY=VALUE',
                     help='setting of one estimator (or all): R_s=+30%%, q_flux=2e-3, ...')
+    ap.add_argument('--params', action='append', default=[], metavar='[LABEL:]FILE',
+                    help="estimator_node parameter file (e.g. imdrive-identify's --out) for one "
+                         'estimator (or all); applied before --set')
     ap.add_argument('--scenario', help='take the estimator design of this scenario')
     ap.add_argument('--remap', action='append', default=[], metavar='DEFAULT=TOPIC',
                     help='read a default topic from another name')
@@ -157,12 +160,25 @@ def _bag_out(path: Path, d, runs) -> None:
                 t_ns)
 
 
+def _apply_params(specs: list[EstimatorSpec], items: list[str]) -> None:
+    from ..config import estimator_values_from_yaml
+    by_label = {s.label: s for s in specs}
+    for item in items:
+        label, sep, path = item.partition(':')
+        if not sep or label not in by_label:
+            label, path = '', item
+        values = estimator_values_from_yaml(path)
+        for s in ([by_label[label]] if label else specs):
+            s.values.update(values)
+
+
 def run(args: argparse.Namespace) -> dict:
     """Replay, print nothing; return the metrics document (outputs written)."""
     specs = _specs(args.estimator)
     settings = parse_spec_settings(args.set, [s.label for s in specs])
     for s in specs:
         s.settings = settings[s.label]
+    _apply_params(specs, args.params)
     remap = {}
     for item in args.remap:
         a, sep, b = item.partition('=')
@@ -183,7 +199,7 @@ def run(args: argparse.Namespace) -> dict:
     doc = {'bag': str(args.bag), 'samples': int(len(d.k)), 'sample_period_s': d.T_s,
            'duration_s': float(d.t[-1] - d.t[0]), 'truth_in_bag': d.w_true is not None,
            'complete': d.bag.complete, 'warnings': d.warnings,
-           'estimators': {label: {'kind': s.kind, 'settings': s.settings,
+           'estimators': {label: {'kind': s.kind, 'settings': s.settings, 'params': s.values,
                                   'metrics': runs[label].metrics}
                           for label, s in zip(runs, specs)}}
     (args.out / 'metrics.json').write_text(json.dumps(doc, indent=2, default=float) + '\n')

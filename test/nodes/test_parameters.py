@@ -116,3 +116,47 @@ def test_live_change_reaches_the_topics(tmp_path):
     finally:
         stop(proc)
         probe.close()
+
+
+def test_identified_parameter_file_loads_into_the_node(tmp_path):
+    """An ``imdrive-identify --out`` file, layered over config/estimator.yaml, sets the motor."""
+    from imdrive_sensorless.cli.identify import yaml_text
+    from imdrive_sensorless.config import load_yaml, package_config_dir
+    from imdrive_sensorless.core.closed_loop import simulate
+    from imdrive_sensorless.core.estimator_params import motor_values, STRUCTURAL_NAMES
+    from imdrive_sensorless.core.identify import identify, speed_from_angle
+    from imdrive_sensorless.core.params import SUBSTITUTE_750W
+    from imdrive_sensorless.core.scenario import Scenario
+    from imdrive_sensorless.nodes.estimator_node import STRUCTURAL
+    import numpy as np
+
+    assert {s.name for s in STRUCTURAL} == STRUCTURAL_NAMES     # the file reader's list
+    data = load_yaml(package_config_dir() / 'scenarios' / 'identification-hot-rotor.yaml')
+    data['duration_s'] = 0.8
+    data['windows'] = {}
+    sc = Scenario.from_mapping(data, where='short identification')
+    res = simulate(sc, 'rdkf', 'sensorless')
+    i0, a0, _ = res.sample0
+    T_s = sc.plant_config().T_s
+    r = identify(np.concatenate([[0j], res.u_cmd]), np.concatenate([[i0], res.i_meas]),
+                 speed_from_angle(np.concatenate([[a0], res.encoder_angle]), T_s), T_s, 2,
+                 SUBSTITUTE_750W)
+    motor = r.motor(SUBSTITUTE_750W)
+    f = tmp_path / 'identified.yaml'
+    f.write_text(yaml_text(r, motor, 'test'))
+    probe = Probe('id_probe', topics=())
+    proc = start('estimator_node', '--params-file', str(CONFIG / 'estimator.yaml'),
+                 '--params-file', str(f), log=tmp_path / 'id.log')
+    try:
+        client = AsyncParameterClient(probe.node, 'estimator')
+        assert probe.spin_until(lambda: client.services_are_ready(), 30.0)
+        want = motor_values(motor)
+        got = _call(probe, client.get_parameters(list(want))).values
+        for (name, v), g in zip(want.items(), got):
+            assert g.double_value == pytest.approx(v, rel=1e-12), name
+        assert abs(want['rotor_resistance_ohm'] / (1.4 * SUBSTITUTE_750W.R_r) - 1) < 0.02
+        q = _call(probe, client.get_parameters(['q_flux'])).values[0]
+        assert q.double_value == pytest.approx(0.02)               # the first file still holds
+    finally:
+        stop(proc)
+        probe.close()
