@@ -27,7 +27,7 @@ import sys
 import numpy as np
 
 from ._progress import Progress
-from ..bag.replay import load_replay
+from .replay import load_inputs
 from ..core.estimator_params import motor_values
 from ..core.identify import BETA, DERIVED, IdentificationResult, identify, speed_from_angle
 from ..core.params import MotorParams, SUBSTITUTE_750W
@@ -137,20 +137,10 @@ def _plot(path: Path, d, sl: slice, w: np.ndarray, res: IdentificationResult) ->
 
 def run(args: argparse.Namespace) -> tuple[IdentificationResult, MotorParams, list[str]]:
     """Identify; write the outputs; return the result, the motor and the bag warnings."""
-    remap = {}
-    for item in args.remap:
-        a, sep, b = item.partition('=')
-        if not sep or not a or not b:
-            raise ValueError(f'--remap expects DEFAULT=TOPIC, got {item!r}')
-        remap[a] = b
     if args.out.exists() and args.out.is_dir():
         raise ValueError(f'--out {args.out} is a directory; give a .yaml file name')
     base = _initial(args.initial)
-    files = [args.bag] if args.bag.is_file() else list(args.bag.glob('*.mcap'))
-    size = sum(f.stat().st_size for f in files) if args.bag.exists() else 0
-    prog = Progress(max(size, 1), f'read {args.bag}')
-    d = load_replay(args.bag, remap, args.sample_period, progress=lambda k, _n: prog.update(k))
-    prog.close()
+    d = load_inputs(args.bag, args.remap, args.sample_period)
     sl = _window(d, args.start, args.end)
     n_gap = int(np.count_nonzero(np.diff(d.k[sl]) != 1))
     if n_gap:

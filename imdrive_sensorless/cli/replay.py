@@ -23,7 +23,7 @@ import sys
 import numpy as np
 
 from ._progress import Progress
-from ..bag.replay import EstimatorSpec, load_replay, parse_spec_settings, replay
+from ..bag.replay import EstimatorSpec, load_replay, parse_spec_settings, replay, ReplayData
 from ..core.estimator_config import EstimatorConfig
 
 KINDS = ('rdkf', 'dkf', 'ekf', 'mras')
@@ -160,6 +160,22 @@ def _bag_out(path: Path, d, runs) -> None:
                 t_ns)
 
 
+def load_inputs(bag: Path, remap_items: list[str], sample_period: float | None) -> ReplayData:
+    """Read a bag's replay inputs (``--remap DEFAULT=TOPIC`` items) with a progress bar."""
+    remap = {}
+    for item in remap_items:
+        a, sep, b = item.partition('=')
+        if not sep or not a or not b:
+            raise ValueError(f'--remap expects DEFAULT=TOPIC, got {item!r}')
+        remap[a] = b
+    files = [bag] if bag.is_file() else list(bag.glob('*.mcap'))
+    size = sum(f.stat().st_size for f in files) if bag.exists() else 0
+    prog = Progress(max(size, 1), f'read {bag}')
+    d = load_replay(bag, remap, sample_period, progress=lambda k, _n: prog.update(k))
+    prog.close()
+    return d
+
+
 def _apply_params(specs: list[EstimatorSpec], items: list[str]) -> None:
     from ..config import estimator_values_from_yaml
     by_label = {s.label: s for s in specs}
@@ -179,17 +195,7 @@ def run(args: argparse.Namespace) -> dict:
     for s in specs:
         s.settings = settings[s.label]
     _apply_params(specs, args.params)
-    remap = {}
-    for item in args.remap:
-        a, sep, b = item.partition('=')
-        if not sep or not a or not b:
-            raise ValueError(f'--remap expects DEFAULT=TOPIC, got {item!r}')
-        remap[a] = b
-    files = [args.bag] if args.bag.is_file() else list(args.bag.glob('*.mcap'))
-    size = sum(f.stat().st_size for f in files) if args.bag.exists() else 0
-    prog = Progress(max(size, 1), f'read {args.bag}')
-    d = load_replay(args.bag, remap, args.sample_period, progress=lambda k, _n: prog.update(k))
-    prog.close()
+    d = load_inputs(args.bag, args.remap, args.sample_period)
     for w in d.warnings:
         print(f'imdrive-replay: warning: {w}', file=sys.stderr)
     ep = Progress(len(specs), 'estimators')

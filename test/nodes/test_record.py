@@ -8,6 +8,7 @@ from imdrive_sensorless.bag.reader import read_bag
 from imdrive_sensorless.nodes._common import LOOP_QOS, stamp_of, vector3
 import numpy as np
 import pytest
+from rclpy.duration import Duration
 import yaml
 
 from .ros_harness import BIN, Probe, T_S
@@ -31,7 +32,10 @@ def _record(tmp_path, name, n, stop_signal):
             pub.publish(vector3(stamp_of(k, T_S), 'stator_abc', float(k), -float(k), 0.0))
             if k % 200 == 0:
                 probe.ex.spin_once(timeout_sec=0.0)
-        probe.spin_until(lambda: False, 2.0)           # delivered and flushed (0.2 s)
+        # every sample acknowledged by the recorder (reliable QoS: a lost one is repaired at
+        # Fast DDS's heartbeat, up to 3 s later; a fixed wait raced that once), then flushed
+        assert pub.wait_for_all_acked(Duration(seconds=60))
+        probe.spin_until(lambda: False, 1.0)
         proc.send_signal(stop_signal)
         code = proc.wait(timeout=30)
     finally:
