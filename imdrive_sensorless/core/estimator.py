@@ -231,8 +231,14 @@ class SensorlessEstimator(EstimatorBase):
             self._sync_general()
 
     def preset_speed(self, w_el: float) -> None:
-        """Start the speed adaptation at ``w_el`` (rad/s, electrical); used by a flying start."""
+        """
+        Start the speed adaptation at ``w_el`` (rad/s, electrical); used by a flying start.
+
+        The start-up freeze (``adapt_after_s``, meant for pre-fluxing from rest) is lifted: a
+        machine caught turning must be tracked as soon as the flux is there (``psi_min_wb``).
+        """
         self.w_el = w_el
+        self._adapt_k = self.k
 
     def reset(self, i_s_ab: complex = 0j) -> None:
         """Restart: eq. (19) initialisation from the current ``i_s_ab``, speed 0, counters 0."""

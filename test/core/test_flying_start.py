@@ -13,16 +13,23 @@ import yaml
 SCENARIO = """
 name: flying
 duration_s: 2.5
-speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.5, 40.0], [2.5, 40.0]]
+speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.5, REF], [2.5, REF]]
 estimator:
   overrides: {q_flux: 2.0e-2}
 """
 K_RESTART = 8000            # 0.17 s after the 40 rad/s step: the machine turns at ~40 rad/s
 
 
-def _run(restart: str):
-    """Close the loop on a DKF; at K_RESTART the estimator restarts from rest."""
-    sc = Scenario.from_mapping(yaml.safe_load(SCENARIO), where='flying')
+def _run(restart: str, coast: int = 0, w_ref: float = 40.0):
+    """
+    Close the loop on a DKF; at K_RESTART the estimator is lost and restarts.
+
+    For ``coast`` samples before the restart nothing drives the machine: the plant applies zero
+    voltage (shorted stator, as plant_node does on a command timeout) and the controller, with
+    no estimate to act on, does not step.
+    """
+    sc = Scenario.from_mapping(yaml.safe_load(SCENARIO.replace('REF', str(w_ref))),
+                               where='flying')
     pc = sc.plant_config()
     plant = DrivePlant(pc, np.random.default_rng(0))
     cfg = sc.estimator_config('dkf')
@@ -36,7 +43,11 @@ def _run(restart: str):
     search = None
     for k in range(n):
         i_k = s.i_s_ab_meas
-        if k == K_RESTART:
+        if K_RESTART <= k < K_RESTART + coast:
+            s = plant.step(0j)
+            w_true[k], w_est[k] = s.w_mech, np.nan
+            continue
+        if k == K_RESTART + coast:
             if restart == 'flying':
                 search = FlyingStart(cfg, i_k, candidate_speeds(150.0, 15.0), window=600)
             else:
@@ -62,6 +73,20 @@ def test_flying_start_recovers_where_a_plain_restart_diverges():
     assert np.max(np.abs(w[last] - 40.0)) < 3.0
     w0, w0_hat = _run('plain')                     # the same restart without the search
     assert np.max(np.abs(w0_hat[last] - w0[last])) > 10.0
+
+
+@pytest.mark.parametrize('w_ref, coast', [(40.0, 1000), (40.0, 6000), (100.0, 2000),
+                                          (-60.0, 3000)])
+def test_flying_start_recovers_after_the_machine_coasted(w_ref, coast):
+    # zero voltage brakes the machine (40 rad/s -> ~5 rad/s in 1000 samples) and the flux
+    # decays: the restart meets any speed between standstill and the reference. A flying start
+    # whose candidates kept the start-up adaptation freeze (adapt_after_s) lost 2 of 5 such
+    # coasts at 40 rad/s and tripped at 100 rad/s; preset_speed lifts the freeze
+    w, w_hat = _run('flying', coast, w_ref)
+    assert np.max(np.abs(w[K_RESTART:K_RESTART + coast][-1])) < 0.8 * abs(w_ref)   # it slowed
+    last = slice(-3600, None)                      # the last 0.3 s
+    assert np.max(np.abs(w_hat[last] - w[last])) < 2.0
+    assert np.max(np.abs(w[last] - w_ref)) < 3.0
 
 
 def test_flying_start_rejects_bad_settings():

@@ -52,16 +52,12 @@ def _latest(d):
     return max(d) if d else -1
 
 
-RESTART_XFAIL = pytest.mark.xfail(
+@pytest.mark.xfail(
     strict=False,
-    reason='recovery depends on how long the inverter stays off while DDS matches the '
-           'restarted process (80-160 ms of simulated coast here): it passed in standalone runs '
-           'and failed in others; after a long coast the machine is near standstill and the '
-           "flying start's speed search picked a wrong candidate (30 rad/s at 3 rad/s) "
-           '(issue #6 open)')
-
-
-@RESTART_XFAIL
+    reason='passed 1 of 3 runs here: after the coast (zero voltage brakes the machine to 5-10 '
+           'rad/s while DDS matches the new process) the estimator, which kept running, settled '
+           'at ~7 rad/s on a machine at ~1 rad/s and the loop stayed there; offline the same '
+           'restart recovers for every coast length tried (issue #6 open)')
 def test_controller_killed_and_restarted(tmp_path, fault_scenario):
     probe = Probe('fault_probe', topics=('speed', 'truth', 'voltage', 'currents'))
     est, ctl, plant = _loop(tmp_path, fault_scenario, probe)
@@ -91,14 +87,16 @@ def test_controller_killed_and_restarted(tmp_path, fault_scenario):
                   if k in probe.voltage]
         assert recent and all(abs(u) > 0 for u in recent)      # driven again
         w = probe.truth[_latest(probe.truth)]
-        assert abs(w - 40.0) < 3.0, w                           # back at the reference
+        trace = [(k, round(probe.truth.get(k, math.nan), 2),
+                  round(probe.speed.get(k, math.nan), 2))
+                 for k in range(k_back - 600, k_back + 18000, 600)]   # (k, true, estimated)
+        assert abs(w - 40.0) < 3.0, (w, k_kill, k_back, trace)  # back at the reference
         assert any(d['message'] == 'running' for d in probe.diag_values('plant')[-3:])
     finally:
         stop(*procs)
         probe.close()
 
 
-@RESTART_XFAIL
 def test_estimator_restarted_mid_run_reconverges(tmp_path, fault_scenario):
     probe = Probe('restart_probe', topics=('speed', 'truth', 'currents'))
     est, ctl, plant = _loop(tmp_path, fault_scenario, probe)
