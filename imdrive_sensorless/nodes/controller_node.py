@@ -5,7 +5,9 @@ For sample k it needs ``plant/phase_currents`` and the feedback of the same samp
 estimator's ``estimator/speed`` and ``estimator/rotor_flux`` (sensorless), or ``plant/encoder``
 (sensored, with a current-model flux); then it publishes ``controller/voltage_command``
 stamped k. The speed reference is the scenario's profile, or ``speed_reference_rad_s``; the
-latest ``controller/speed_reference`` message, when one came, overrides both.
+latest ``controller/speed_reference`` message, when one came, overrides both. It also reads
+``plant/applied_voltage``: when sample k reports a voltage other than the command sent for k-1,
+the plant did not apply that command and its PI step is undone (counted).
 """
 
 from __future__ import annotations
@@ -77,17 +79,21 @@ class ControllerNode(Node):
         self.sensored = v['feedback'] == 'sensored'
         self.flux_model = CurrentModelFlux(self.config.motor, self.T_s)
         self.topic_reference: float | None = None
-        self.sync = SampleSync(('i', 'enc') if v['feedback'] == 'sensored'
-                               else ('i', 'w', 'psi'))
+        self.sync = SampleSync(('i', 'ua', 'enc') if v['feedback'] == 'sensored'
+                               else ('i', 'ua', 'w', 'psi'))
         self.limited_count = 0
         self.samples = 0
         self.latest_current = -1      # newest sample whose currents arrived
         self.skipped = 0              # samples the plant had already left when complete
+        self.unapplied = 0            # commands the plant did not apply (PI step undone)
+        self._sent: tuple[int, complex, list] | None = None   # (k, command, PI state before)
         self.pub_u = self.create_publisher(Vector3Stamped, 'controller/voltage_command',
                                            LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Vector3Stamped, 'plant/phase_currents',
                                  guarded(self, self._on_current), LOOP_QOS)
+        self.create_subscription(Vector3Stamped, 'plant/applied_voltage',
+                                 guarded(self, self._on_applied), LOOP_QOS)
         if self.sensored:
             self.create_subscription(JointState, 'plant/encoder',
                                      guarded(self, self._on_encoder), LOOP_QOS)
@@ -104,6 +110,9 @@ class ControllerNode(Node):
 
     def _on_current(self, msg: Vector3Stamped) -> None:
         self._put(msg.header.stamp, 'i', phase_currents_to_ab(msg.vector.x, msg.vector.y))
+
+    def _on_applied(self, msg: Vector3Stamped) -> None:
+        self._put(msg.header.stamp, 'ua', complex(msg.vector.x, msg.vector.y))
 
     def _on_speed(self, msg: JointState) -> None:
         self._put(msg.header.stamp, 'w', msg.velocity[0])
@@ -132,7 +141,20 @@ class ControllerNode(Node):
             return self.scenario.speed_reference(t)
         return self.values['speed_reference_rad_s']
 
+    def _undo_unapplied(self, k: int, u_applied: complex) -> None:
+        # sample k reports the voltage applied over (k-1, k]: if that is not the command sent
+        # for k-1, the plant did not take it (its watchdog stepped on with the inverter off
+        # while the command was in flight, or before the plant subscribed to a restarted
+        # controller); the PI step of k-1 then acted on nothing, and it is undone, so the
+        # integrators do not wind up against an undriven plant
+        sent = self._sent
+        if sent is not None and sent[0] == k - 1 and u_applied != sent[1]:
+            self.core.state = sent[2]
+            self.unapplied += 1
+        self._sent = None
+
     def _control(self, k: int, slot: dict) -> None:
+        self._undo_unapplied(k, slot['ua'])
         if k < self.latest_current:
             # the plant has moved on (its watchdog stepped with the inverter off while this
             # sample waited for its estimate, e.g. after a restart): a command for it would be
@@ -150,7 +172,9 @@ class ControllerNode(Node):
             w_fb, psi_fb = slot['enc'], self.flux_model.psi
         else:
             w_fb, psi_fb = slot['w'], slot['psi']
+        before = list(self.core.state)
         u = self.core.step(self._reference(k * self.T_s), w_fb, psi_fb, i)
+        self._sent = (k, u, before)
         if self.sensored:
             self.flux_model.step(i, slot['enc'])
         self.samples += 1
@@ -164,7 +188,7 @@ class ControllerNode(Node):
             stamp_of(0, self.T_s), 'controller', 'imdrive_sensorless/controller', level,
             'current limit most of the time' if frac > 0.5 else 'running',
             {'samples': self.samples, 'current_limited_fraction': f'{frac:.4f}',
-             'skipped_stale_samples': self.skipped,
+             'skipped_stale_samples': self.skipped, 'unapplied_commands': self.unapplied,
              'i_d_ref_a': f'{self.core.i_d_ref:.3f}', 'i_q_ref_a': f'{self.core.i_q_ref:.3f}'}))
         self.limited_count = self.samples = 0
 

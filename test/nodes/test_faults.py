@@ -52,12 +52,6 @@ def _latest(d):
     return max(d) if d else -1
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason='passed 1 of 3 runs here: after the coast (zero voltage brakes the machine to 5-10 '
-           'rad/s while DDS matches the new process) the estimator, which kept running, settled '
-           'at ~7 rad/s on a machine at ~1 rad/s and the loop stayed there; offline the same '
-           'restart recovers for every coast length tried (issue #6 open)')
 def test_controller_killed_and_restarted(tmp_path, fault_scenario):
     probe = Probe('fault_probe', topics=('speed', 'truth', 'voltage', 'currents'))
     est, ctl, plant = _loop(tmp_path, fault_scenario, probe)
@@ -90,7 +84,8 @@ def test_controller_killed_and_restarted(tmp_path, fault_scenario):
         trace = [(k, round(probe.truth.get(k, math.nan), 2),
                   round(probe.speed.get(k, math.nan), 2))
                  for k in range(k_back - 600, k_back + 18000, 600)]   # (k, true, estimated)
-        assert abs(w - 40.0) < 3.0, (w, k_kill, k_back, trace)  # back at the reference
+        diags = {n: probe.diag_values(n)[-1:] for n in ('plant', 'controller', 'estimator')}
+        assert abs(w - 40.0) < 3.0, (w, k_kill, k_back, trace, diags)  # back at the reference
         assert any(d['message'] == 'running' for d in probe.diag_values('plant')[-3:])
     finally:
         stop(*procs)

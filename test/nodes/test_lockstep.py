@@ -97,8 +97,6 @@ def test_sensored_lockstep_matches_imdrive_sim(tmp_path, short_scenario):
     assert np.max(np.abs(w_true - ref.w_mech[ks - 1])) < 1e-9
 
 
-@pytest.mark.xfail(strict=False, reason='free-running loop lost control in some runs on this '
-                   'machine (issue #6 open)')
 def test_free_running_holds_late_commands_and_counts_them(tmp_path, short_scenario):
     probe, n = _run_three(tmp_path, short_scenario,
                           extra=('-p', 'mode:=free_run', '-p', 'realtime_factor:=0.05'))
