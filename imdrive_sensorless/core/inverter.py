@@ -137,6 +137,12 @@ class Inverter:
         self.u_applied = u_ref
         return u_ref
 
+    def clear_trip(self) -> bool:
+        """Clear a latched trip (an operator's fault reset); return whether one was latched."""
+        was = self.tripped
+        self.tripped = False
+        return was
+
     def check_trip(self, i_s: complex) -> bool:
         """Latch the trip when ``|i_s|`` exceeds the trip level; return the latch."""
         if not self.tripped and abs(i_s) > self.config.trip_current_a:

@@ -20,6 +20,7 @@ import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from ._common import (declare_params, diagnostic, guarded, joint, LOOP_QOS, ParamSpec,
                       ParamValidator, RECORD_QOS, sample_of, spin_nodes, stamp_of, vector3)
@@ -107,6 +108,7 @@ class PlantNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Vector3Stamped, 'controller/voltage_command',
                                  guarded(self, self._on_command), LOOP_QOS)
+        self.create_service(Trigger, 'plant/reset_fault', guarded(self, self._on_reset_fault))
         self._last_pub = time.monotonic()
         self._alive_at = -1e9
         self._cmd_wall = -1e9
@@ -132,6 +134,20 @@ class PlantNode(Node):
         self.plant.set_sensor_noise(values['current_noise_std_a'])
         self.realtime_factor = values['realtime_factor']
         self.command_timeout_s = values['command_timeout_s']
+
+    def _on_reset_fault(self, request: Trigger.Request, response: Trigger.Response):
+        # a service callback runs between samples on this node's executor, never mid-step
+        k = self.plant.k
+        if self.plant.inverter.clear_trip():
+            response.success = True
+            response.message = (f'over-current trip cleared at sample {k}; the inverter follows '
+                                f'the commands again')
+            self.get_logger().warn(response.message)
+            self._diagnostics()
+        else:
+            response.success = False
+            response.message = f'no fault latched at sample {k}'
+        return response
 
     # -- loop -------------------------------------------------------------------------------
     def _ready(self) -> bool:

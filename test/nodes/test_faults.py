@@ -163,3 +163,49 @@ def test_nan_current_is_rejected(tmp_path):
     finally:
         stop(proc)
         probe.close()
+
+
+def test_over_current_trip_latches_until_reset(tmp_path):
+    """A trip holds the inverter off until ``plant/reset_fault`` (std_srvs/Trigger) clears it."""
+    from std_srvs.srv import Trigger
+    probe = Probe('trip_probe', topics=('currents', 'voltage'))
+    pub = probe.node.create_publisher(Vector3Stamped, 'controller/voltage_command', LOOP_QOS)
+    client = probe.node.create_client(Trigger, 'plant/reset_fault')
+    plant = start('plant_node', '-p', 'duration_s:=0.0', '-p', 'wait_for_subscribers:=1',
+                  '-p', 'command_timeout_s:=30.0', log=tmp_path / 'plant.log')
+    answered = set()
+
+    def drive(volts: float, until) -> bool:
+        # act as the controller: answer every new sample with a constant voltage vector
+        def step():
+            for k in sorted(set(probe.currents) - answered):
+                pub.publish(vector3(stamp_of(k, T_S), 'stator_ab', volts, 0.0, 0.0))
+                answered.add(k)
+            return until()
+        return probe.spin_until(step, 60.0)
+
+    def tripped():
+        d = probe.diag_values('plant')
+        return d[-1]['tripped'] if d else None
+
+    def call():
+        fut = client.call_async(Trigger.Request())
+        assert probe.spin_until(fut.done, 10.0)
+        return fut.result()
+
+    try:
+        assert probe.spin_until(lambda: client.service_is_ready(), 30.0)
+        # 150 V on a machine at rest: the current passes the 20 A trip level within ms
+        assert drive(150.0, lambda: tripped() == 'True')
+        k_trip = max(probe.currents)
+        assert drive(0.0, lambda: max(probe.currents) > k_trip + 300)
+        assert tripped() == 'True' and plant.poll() is None          # latched
+        r = call()
+        assert r.success and 'cleared' in r.message, r.message
+        assert drive(0.0, lambda: tripped() == 'False')
+        r = call()
+        assert not r.success and 'no fault latched' in r.message
+        assert plant.poll() is None
+    finally:
+        stop(plant)
+        probe.close()
