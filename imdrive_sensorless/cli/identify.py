@@ -29,7 +29,8 @@ import numpy as np
 from ._progress import Progress
 from .replay import load_inputs
 from ..core.estimator_params import motor_values
-from ..core.identify import BETA, DERIVED, IdentificationResult, identify, speed_from_angle
+from ..core.identify import (BETA, DERIVED, IdentificationResult, identify, MAX_NFEV,
+                             speed_from_angle)
 from ..core.params import MotorParams, SUBSTITUTE_750W
 
 UNITS = {'R_s': 'ohm', 'L_s': 'H', 'sigma_L_s': 'H', 'T_r': 's', 'L_m': 'H', 'L_r': 'H',
@@ -147,7 +148,7 @@ def run(args: argparse.Namespace) -> tuple[IdentificationResult, MotorParams, li
         raise ValueError(f'the window has {n_gap} gap(s) in the sample sequence (samples lost '
                          f'in recording); choose a window without gaps (--start/--end)')
     w = _speed(d, args.speed, sl)
-    fit = Progress(400, 'fit (model evaluations)')
+    fit = Progress(MAX_NFEV, 'fit (model evaluations)')
     res = identify(d.u[sl], d.i[sl], w, d.T_s, args.pole_pairs, base, t0=float(d.t[sl][0]),
                    progress=fit.update)
     fit.close()

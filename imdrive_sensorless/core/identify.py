@@ -33,10 +33,12 @@ from typing import Callable, Mapping
 import numpy as np
 from scipy.optimize import least_squares
 
+from .motor import zoh_coefficients
 from .params import MotorParams
 
 __all__ = ['BETA', 'DERIVED', 'IdentificationResult', 'identify', 'simulate_currents',
-           'derive_t_model', 'speed_from_angle', 'noise_floor', 'MIN_WINDOW_S', 'MIN_SAMPLES']
+           'derive_t_model', 'speed_from_angle', 'noise_floor', 'MAX_NFEV', 'MIN_WINDOW_S',
+           'MIN_SAMPLES']
 
 BETA = ('R_s', 'L_s', 'sigma_L_s', 'T_r')
 DERIVED = ('L_m', 'L_r', 'R_r')
@@ -45,54 +47,33 @@ MIN_SAMPLES = 100
 COND_WARN = 20.0            # condition number of the column-scaled Jacobian (good data: ~3)
 REL_STD_WARN = 0.02         # relative standard error
 RESIDUAL_WARN = 2.0         # residual rms over the measurement-noise floor
+MAX_NFEV = 400              # model evaluations the fit may take
 
 
-def zoh(beta: np.ndarray, w_el: np.ndarray, T_s: float):
+def zoh(beta, w_el: np.ndarray, T_s: float):
     """
-    Return ``(Phi, Gamma)`` of every period: ``Phi`` (N, 2, 2), ``Gamma`` (N, 2) complex.
+    Return ``(p11, p12, p21, p22, q1, q2)`` of every period (arrays, complex).
 
-    ``w_el`` holds each period's electrical speed (rad/s).
+    ``x_k = P x_{k-1} + q u_k`` for ``x = [i, psi~]``; ``w_el`` holds each period's electrical
+    speed (rad/s). The exact discretisation is the motor's (:func:`motor.zoh_coefficients`).
     """
     R_s, L_s, sL, T_r = (float(b) for b in beta)
     a = (L_s - sL) / T_r
     g = 1.0 / T_r - 1j * np.asarray(w_el, float)
-    a11 = np.full(g.shape, -(R_s + a) / sL, complex)
-    a12 = g / sL
-    a21 = np.full(g.shape, a, complex)
-    a22 = -g
-    m = 0.5 * (a11 + a22)
-    det = a11 * a22 - a12 * a21
-    q = np.sqrt(m * m - det)
-    e_m = np.exp(m * T_s)
-    ch = np.cosh(q * T_s)
-    qT = q * T_s
-    small = np.abs(qT) < 1e-6
-    sh = np.where(small, T_s * (1.0 + qT * qT / 6.0), np.sinh(qT) / np.where(small, 1.0, q))
-    # exp(A T) = e^{mT} [cosh(qT) I + sinh(qT)/q (A - m I)]
-    p11 = e_m * (ch + sh * (a11 - m))
-    p12 = e_m * sh * a12
-    p21 = e_m * sh * a21
-    p22 = e_m * (ch + sh * (a22 - m))
-    # Gamma = A^-1 (Phi - I) B, B = [1/sigma_L_s, 0]
-    b = 1.0 / sL
-    c1, c2 = (p11 - 1.0) * b, p21 * b
-    g1 = (a22 * c1 - a12 * c2) / det
-    g2 = (-a21 * c1 + a11 * c2) / det
-    phi = np.stack([np.stack([p11, p12], -1), np.stack([p21, p22], -1)], -2)
-    return phi, np.stack([g1, g2], -1)
+    return zoh_coefficients(-(R_s + a) / sL, g / sL, a, -g, 1.0 / sL, T_s, np.exp, np.sqrt)
 
 
-def affine_recursion(phi: np.ndarray, v: np.ndarray, x0: np.ndarray) -> np.ndarray:
-    """Return ``x_k = phi_k x_{k-1} + v_k`` for k = 1..N (complex scalars, one pass)."""
-    p11, p12, p21, p22 = (phi[:, r, c].tolist() for r, c in ((0, 0), (0, 1), (1, 0), (1, 1)))
-    v1, v2 = v[:, 0].tolist(), v[:, 1].tolist()
+def affine_recursion(p11, p12, p21, p22, v1, v2, x0: tuple[complex, complex]):
+    """Return ``x_k = P_k x_{k-1} + v_k`` for k = 1..N as two arrays (one pass)."""
+    p11, p12, p21, p22, v1, v2 = (np.broadcast_to(x, np.shape(v1)).tolist()
+                                  for x in (p11, p12, p21, p22, v1, v2))
     x1, x2 = complex(x0[0]), complex(x0[1])
     out1, out2 = [], []
     for k in range(len(v1)):
         x1, x2 = p11[k] * x1 + p12[k] * x2 + v1[k], p21[k] * x1 + p22[k] * x2 + v2[k]
         out1.append(x1)
         out2.append(x2)
-    return np.stack([np.array(out1), np.array(out2)], -1)
+    return np.array(out1), np.array(out2)
 
 
 def simulate_currents(beta, u: np.ndarray, w_el: np.ndarray, T_s: float, i0: complex,
@@ -103,9 +84,9 @@ def simulate_currents(beta, u: np.ndarray, w_el: np.ndarray, T_s: float, i0: com
     ``u[k]`` is the voltage over period k (between samples k-1 and k), ``w_el[k]`` that
     period's electrical speed; ``i0``, ``psi0`` the state at sample 0.
     """
-    phi, gam = zoh(np.asarray(beta, float), w_el, T_s)
-    x = affine_recursion(phi, gam * np.asarray(u, complex)[:, None], np.array([i0, psi0], complex))
-    return x[:, 0]
+    p11, p12, p21, p22, q1, q2 = zoh(beta, w_el, T_s)
+    u = np.asarray(u, complex)
+    return affine_recursion(p11, p12, p21, p22, q1 * u, q2 * u, (i0, psi0))[0]
 
 
 def derive_t_model(R_s: float, L_s: float, sigma_L_s: float, T_r: float) -> dict[str, float]:
@@ -215,7 +196,7 @@ def _check(name: str, x: np.ndarray, n: int) -> None:
 
 def identify(u: np.ndarray, i: np.ndarray, w_mech: np.ndarray, T_s: float, n_p: int,
              initial: Mapping[str, float] | MotorParams, t0: float = 0.0,
-             max_nfev: int = 400,
+             max_nfev: int = MAX_NFEV,
              progress: Callable[[int], None] | None = None) -> IdentificationResult:
     """
     Identify ``beta = [R_s, L_s, sigma_L_s, T_r]`` from sample-aligned arrays.
@@ -332,8 +313,8 @@ def identify(u: np.ndarray, i: np.ndarray, w_mech: np.ndarray, T_s: float, n_p: 
                         f'{100 * REL_STD_WARN:g} %)')
     if not sol.success:
         warnings.append(f'the optimiser did not converge: {sol.message}')
-    e = i_meas - model(sol.x)
-    rms = float(np.sqrt(np.mean(np.abs(e[mask]) ** 2)))
+    i_hat = model(sol.x)
+    rms = float(np.sqrt(np.mean(np.abs((i_meas - i_hat)[mask]) ** 2)))
     floor = noise_floor(i[ok])
     if rms > RESIDUAL_WARN * floor:
         warnings.append(f'the model does not explain the data: residual {rms:.3g} A rms against '
@@ -346,4 +327,4 @@ def identify(u: np.ndarray, i: np.ndarray, w_mech: np.ndarray, T_s: float, n_p: 
         window_s=(t0, t0 + duration),
         condition=cond, correlation=np.round(corr[sl, sl], 4).tolist(), nfev=calls[0],
         success=bool(sol.success), message=str(sol.message), warnings=warnings,
-        i_fit=np.concatenate([[i[0]], model(sol.x)]))
+        i_fit=np.concatenate([[i[0]], i_hat]))

@@ -36,7 +36,9 @@ def _rel(a, b):
 def test_zoh_is_the_matrix_exponential_of_model_41_42():
     R_s, L_s, sL, T_r = beta = (3.6, 0.2375, 0.0205, 0.1059)
     w = np.array([0.0, 150.0, -420.0])
-    phi, gam = zoh(beta, w, T_S)
+    p11, p12, p21, p22, q1, q2 = zoh(beta, w, T_S)
+    phi = np.stack([np.stack([p11, p12], -1), np.stack([p21, p22], -1)], -2)
+    gam = np.stack([q1, q2], -1)
     a = (L_s - sL) / T_r
     for k, wk in enumerate(w):
         g = 1.0 / T_r - 1j * wk
