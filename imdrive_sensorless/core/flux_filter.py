@@ -92,12 +92,15 @@ class FluxFilterConstants:
         aee = lam * ne.T @ ne
         aef = lam * ne.T @ nf
         aff = lam * nf.T @ nf
+        # Python floats, not numpy scalars: the scalar filter's arithmetic then stays in
+        # Python's float/complex (about twice as fast per operation); arrays work the same
+        aee, aef, aff = aee.tolist(), aef.tolist(), aff.tolist()
         return cls(e11=e11, e12=e12, f11=c['f11'], f21=c['f21'], f22=c['f22'],
                    T_s=model.T_s, d1=d1, d2=d2,
-                   y11=d1 * e11 * e11 + aee[0, 0], y12=d1 * e11 * e12 + aee[0, 1],
-                   y22=d1 * e12 * e12 + d2 + aee[1, 1],
-                   aef11=aef[0, 0], aef12=aef[0, 1], aef21=aef[1, 0], aef22=aef[1, 1],
-                   aff11=aff[0, 0], aff12=aff[0, 1], aff22=aff[1, 1],
+                   y11=d1 * e11 * e11 + aee[0][0], y12=d1 * e11 * e12 + aee[0][1],
+                   y22=d1 * e12 * e12 + d2 + aee[1][1],
+                   aef11=aef[0][0], aef12=aef[0][1], aef21=aef[1][0], aef22=aef[1][1],
+                   aff11=aff[0][0], aff12=aff[0][1], aff22=aff[1][1],
                    r_hat=r_hat, r_hat0=r_hat0, q_i=q_i, q_psi=q_psi, r=r, p0=p0, lam=lam)
 
 
