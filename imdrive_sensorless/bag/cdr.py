@@ -256,3 +256,119 @@ def encode_joint_state(t_ns: NDArray, frame_id: str, names: Sequence[str],
 def encode_float64(values: NDArray) -> list[bytes]:
     """Encode ``std_msgs/msg/Float64`` messages."""
     return [_HEADER_LE + struct.pack('<d', float(v)) for v in values]
+
+
+# -- one message at a time (the nodes' loop path) ---------------------------------------------
+# rclpy converts every message between Python objects and C structs on publish and on take; for
+# the loop's small messages that conversion costs more than the DDS hop itself, so the nodes
+# publish and subscribe serialized bytes and use these codecs (same XCDR1 layout as above).
+
+_STAMP_LEN = struct.Struct('<4xiII')              # header skipped; sec, nanosec, frame length
+_U32 = struct.Struct('<I')
+_V3_DECODERS: dict[int, struct.Struct] = {}
+
+
+def _split_ns(t_ns: int) -> tuple[int, int]:
+    return t_ns // 1_000_000_000, t_ns % 1_000_000_000
+
+
+def _check_header(data: bytes) -> None:
+    if len(data) < 16:
+        raise CdrError(f'message of {len(data)} bytes: too short for a stamped message')
+    if data[0] != 0 or data[1] != 1:
+        raise CdrError(f'unsupported CDR encapsulation {bytes(data[:2]).hex()} (want little '
+                       f'endian XCDR1, 0001)')
+
+
+class Vector3StampedCodec:
+    """Encode one ``Vector3Stamped`` with a fixed frame id: ``encode(t_ns, x, y, z)``."""
+
+    def __init__(self, frame_id: str) -> None:
+        self.frame = frame_id.encode() + b'\x00'
+        n = len(self.frame)
+        pad = _align(12 + n, 8) - (12 + n)
+        self._s = struct.Struct(f'<4siII{n}s{pad}x3d')
+
+    def encode(self, t_ns: int, x: float, y: float, z: float) -> bytes:
+        """Serialize one message (stamp in integer nanoseconds)."""
+        sec, ns = _split_ns(t_ns)
+        return self._s.pack(_HEADER_LE, sec, ns, len(self.frame), self.frame, x, y, z)
+
+
+def vector3_stamped_values(data: bytes) -> tuple[int, float, float, float]:
+    """Decode one ``Vector3Stamped`` (any frame id): ``(t_ns, x, y, z)``."""
+    _check_header(data)
+    sec, ns, n = _STAMP_LEN.unpack_from(data)
+    s = _V3_DECODERS.get(n)
+    if s is None:
+        if n > len(data):
+            raise CdrError(f'bad string length {n} at offset 12')
+        pad = _align(12 + n, 8) - (12 + n)
+        s = _V3_DECODERS.setdefault(n, struct.Struct(f'<4xiI4x{n}x{pad}x3d'))
+    if len(data) < s.size:
+        raise CdrError(f'message truncated: needs {s.size} bytes, has {len(data)}')
+    sec, ns, x, y, z = s.unpack_from(data)
+    return sec * 1_000_000_000 + ns, x, y, z
+
+
+class JointStateCodec:
+    """Encode one ``JointState`` with fixed frame id and names: ``encode(t_ns, pos, vel, eff)``."""
+
+    def __init__(self, frame_id: str, names: Sequence[str]) -> None:
+        m = len(names)
+        if m == 0:
+            raise ValueError('a JointState codec needs at least one joint name')
+        tpl, offs = _template([('stamp', None), ('str', frame_id), ('strs', list(names)),
+                               ('f64s', m), ('f64s', m), ('f64s', m)])
+        # the constant bytes between the stamp and each array of doubles
+        starts = [offs[0], offs[m], offs[2 * m]]
+        ends = [8] + [offs[m - 1] + 8, offs[2 * m - 1] + 8]
+        self._segs = [tpl[a:b] for a, b in zip(ends, starts)]
+        self._s = struct.Struct('<4siI' + ''.join(f'{len(g)}s{m}d' for g in self._segs))
+        self.m = m
+
+    def encode(self, t_ns: int, position: Sequence[float], velocity: Sequence[float],
+               effort: Sequence[float]) -> bytes:
+        """Serialize one message; each sequence has one value per joint name."""
+        sec, ns = _split_ns(t_ns)
+        a, b, c = self._segs
+        return self._s.pack(_HEADER_LE, sec, ns, a, *position, b, *velocity, c, *effort)
+
+
+_JS_LAYOUTS: dict[int, tuple] = {}
+
+
+def _joint_state_layout(data: bytes) -> tuple:
+    """Parse one message; return its layout (fixed bytes to compare, and the unpacker)."""
+    c = _Cursor(data)
+    c.i32(), c.u32()
+    c.string()
+    for _ in range(c.u32()):
+        c.string()
+    fmt, checks, counts, pos = '<4xiI', [], [], 12
+    for _ in range(3):
+        c.off = _align(c.off, 4)
+        at = c.off + 4                                  # absolute offset of the count
+        n = c.u32()
+        c.f64s(n)                                       # bounds-checked (CdrError if short)
+        start = c.off + 4 - 8 * n
+        checks.append((at, bytes(data[at:at + 4])))
+        fmt += f'{start - pos}x{n}d'
+        counts.append(n)
+        pos = start + 8 * n
+    prefix = bytes(data[12:checks[0][0] + 4])           # frame id, names, first count
+    return prefix, checks[1:], struct.Struct(fmt), counts
+
+
+def joint_state_values(data: bytes) -> tuple[int, tuple, tuple, tuple]:
+    """Decode one ``JointState`` (any names): ``(t_ns, position, velocity, effort)``."""
+    _check_header(data)
+    lay = _JS_LAYOUTS.get(len(data))
+    # same length, same frame id, names and array counts: same offsets (checked, not assumed)
+    if lay is None or data[12:12 + len(lay[0])] != lay[0] or any(
+            data[at:at + 4] != b for at, b in lay[1]):
+        lay = _joint_state_layout(data)
+        _JS_LAYOUTS[len(data)] = lay
+    v = lay[2].unpack_from(data)
+    a, b, _ = lay[3]
+    return (v[0] * 1_000_000_000 + v[1], v[2:2 + a], v[2 + a:2 + a + b], v[2 + a + b:])
