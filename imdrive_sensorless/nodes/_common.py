@@ -22,11 +22,17 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
-__all__ = ['LOOP_QOS', 'RECORD_QOS', 'stamp_of', 'sample_of', 'vector3', 'joint',
-           'ParamSpec', 'declare_params', 'ParamValidator', 'spin_nodes', 'diagnostic',
-           'SampleSync', 'guarded']
+from ..bag import cdr
+
+__all__ = ['LOOP_QOS', 'RECORD_QOS', 'stamp_of', 'stamp_ns', 'sample_of', 'sample_of_ns',
+           'vector3', 'joint', 'V3_ABC', 'V3_AB', 'subscribe_values', 'SamplePublisher',
+           'refresh_readers', 'ParamSpec',
+           'declare_params', 'ParamValidator', 'spin_nodes', 'diagnostic', 'SampleSync',
+           'guarded']
 
 # Every sample-carrying topic: reliable, volatile, keep-last with a deep history (12000 samples,
 # 1 s at 12 kHz), so a reader that falls behind (a recorder, a plot) is served from the
@@ -36,15 +42,25 @@ LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPol
 RECORD_QOS = LOOP_QOS
 
 
+def stamp_ns(k: int, T_s: float) -> int:
+    """Return the simulation time of sample ``k`` in integer nanoseconds (``k T_s``)."""
+    return int(round(k * T_s * 1e9))
+
+
 def stamp_of(k: int, T_s: float) -> Time:
     """Header stamp of sample ``k`` (simulation time ``k T_s``, integer nanoseconds)."""
-    ns = int(round(k * T_s * 1e9))
+    ns = stamp_ns(k, T_s)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def sample_of_ns(t_ns: int, T_s: float) -> int:
+    """Sample index of a stamp in integer nanoseconds."""
+    return int(round(t_ns / (T_s * 1e9)))
 
 
 def sample_of(stamp: Time, T_s: float) -> int:
     """Sample index of a header stamp."""
-    return int(round((stamp.sec * 1_000_000_000 + stamp.nanosec) / (T_s * 1e9)))
+    return sample_of_ns(stamp.sec * 1_000_000_000 + stamp.nanosec, T_s)
 
 
 def vector3(stamp: Time, frame: str, x: float, y: float, z: float) -> Vector3Stamped:
@@ -78,6 +94,87 @@ def diagnostic(stamp: Time, name: str, hardware_id: str, level: bytes, message: 
     st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     arr.status = [st]
     return arr
+
+
+# -- the loop path: serialized messages ------------------------------------------------------
+# The loop topics are published and taken as serialized CDR (``bag.cdr``'s one-message codecs):
+# rclpy's conversion between Python message objects and C structs costs about twice the DDS
+# hop itself for these small messages (README, benchmarks). Every reader still sees standard
+# messages of the declared type; a message the fast decoder does not take (another CDR
+# encapsulation) is deserialized by rclpy instead.
+V3_ABC = cdr.Vector3StampedCodec('stator_abc')
+V3_AB = cdr.Vector3StampedCodec('stator_ab')
+
+
+def _ns(header) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+_DECODERS: dict[type, tuple[Callable, Callable]] = {
+    Vector3Stamped: (cdr.vector3_stamped_values,
+                     lambda m: (_ns(m.header), m.vector.x, m.vector.y, m.vector.z)),
+    JointState: (cdr.joint_state_values,
+                 lambda m: (_ns(m.header), tuple(m.position), tuple(m.velocity),
+                            tuple(m.effort))),
+}
+
+
+def subscribe_values(node: Node, msg_type: type, topic: str, callback: Callable,
+                     qos: QoSProfile):
+    """
+    Subscribe to serialized messages; call ``callback(t_ns, *values)`` for each.
+
+    ``Vector3Stamped`` gives ``(t_ns, x, y, z)``, ``JointState`` gives ``(t_ns, position,
+    velocity, effort)`` (tuples). A message that decodes neither way is logged and dropped.
+    """
+    fast, slow = _DECODERS[msg_type]
+
+    def on_bytes(data: bytes) -> None:
+        try:
+            values = fast(data)
+        except cdr.CdrError:
+            try:
+                values = slow(deserialize_message(data, msg_type))
+            except Exception as err:  # noqa: B902 - a foreign message must not stop the node
+                node.get_logger().error(f'{topic}: undecodable message dropped: {err}')
+                return
+        callback(*values)
+
+    return node.create_subscription(msg_type, topic, guarded(node, on_bytes), qos, raw=True)
+
+
+class SamplePublisher:
+    """
+    A publisher of serialized samples that knows whether anybody reads its topic.
+
+    ``read`` is refreshed by :func:`refresh_readers` (every 10 ms on a node timer, and at the
+    start of a run); a node skips encoding and publishing a sample nobody would receive
+    (``if p.read: p.publish(...)``). A reader that matches later gets samples within 10 ms;
+    with volatile QoS it never gets the ones published before it matched anyway.
+    """
+
+    __slots__ = ('pub', 'read')
+
+    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
+        self.pub = node.create_publisher(msg_type, topic, qos)
+        self.read = True
+
+    def publish(self, data: bytes) -> None:
+        """Publish one serialized message."""
+        self.pub.publish(data)
+
+    def refresh(self) -> None:
+        """Update ``read`` from the matched subscription count."""
+        self.read = self.pub.get_subscription_count() > 0
+
+
+def refresh_readers(node: Node, pubs: Sequence[SamplePublisher], period_s: float = 0.01):
+    """Refresh ``pubs``' ``read`` flags now and every ``period_s`` on a node timer."""
+    def refresh() -> None:
+        for p in pubs:
+            p.refresh()
+    refresh()
+    return node.create_timer(period_s, guarded(node, refresh))
 
 
 @dataclass(frozen=True)
@@ -197,14 +294,17 @@ class SampleSync:
         if k <= self.last:
             self.dropped += 1
             return None
-        slot = self.slots.setdefault(k, {})
+        slot = self.slots.get(k)
+        if slot is None:
+            slot = self.slots[k] = {}
         slot[key] = value
-        if all(name in slot for name in self.keys):
+        if len(slot) == len(self.keys):                 # only the required keys are put
             del self.slots[k]
             self.last = k
-            for old in [j for j in self.slots if j < k]:
-                del self.slots[old]
-                self.dropped += 1
+            if self.slots:
+                for old in [j for j in self.slots if j < k]:
+                    del self.slots[old]
+                    self.dropped += 1
             return slot
         if len(self.slots) > self.limit:
             for old in sorted(self.slots)[:len(self.slots) - self.limit]:
@@ -240,11 +340,14 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         ex = make_executor(executor)
         for n in nodes:
             ex.add_node(n)
-        # spin_once loop: EventsExecutor.spin() did not deliver in a trial here (README)
+        # EventsExecutor.spin() did not deliver in a trial here (README); spinning on a future
+        # that never completes, for 0.1 s at a time, stays in the executor's own loop between
+        # the checks for the end (a spin_once per event costs ~2 us more per message)
         glitches = 0
+        never = Future()
         while rclpy.ok() and not any(getattr(n, 'done', False) for n in nodes):
             try:
-                ex.spin_once(timeout_sec=0.1)
+                ex.spin_until_future_complete(never, timeout_sec=0.1)
             except RuntimeError as err:
                 # rclpy 7.1.6's EventsExecutor once raised "Unable to convert call argument
                 # '0' to Python object" here while a peer process was killed and restarted;

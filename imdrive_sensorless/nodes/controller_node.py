@@ -19,7 +19,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from ._common import (declare_params, diagnostic, guarded, LOOP_QOS, ParamSpec,
-                      ParamValidator, sample_of, SampleSync, spin_nodes, stamp_of, vector3)
+                      ParamValidator, sample_of_ns, SampleSync, spin_nodes, stamp_ns, stamp_of,
+                      subscribe_values, V3_AB)
 from ..config import load_scenario
 from ..core.controller import ControllerConfig, CurrentModelFlux, PICascade
 from ..core.sensors import phase_currents_to_ab
@@ -90,41 +91,39 @@ class ControllerNode(Node):
         self.pub_u = self.create_publisher(Vector3Stamped, 'controller/voltage_command',
                                            LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Vector3Stamped, 'plant/phase_currents',
-                                 guarded(self, self._on_current), LOOP_QOS)
-        self.create_subscription(Vector3Stamped, 'plant/applied_voltage',
-                                 guarded(self, self._on_applied), LOOP_QOS)
+        subscribe_values(self, Vector3Stamped, 'plant/phase_currents', self._on_current,
+                         LOOP_QOS)
+        subscribe_values(self, Vector3Stamped, 'plant/applied_voltage', self._on_applied,
+                         LOOP_QOS)
         if self.sensored:
-            self.create_subscription(JointState, 'plant/encoder',
-                                     guarded(self, self._on_encoder), LOOP_QOS)
+            subscribe_values(self, JointState, 'plant/encoder', self._on_encoder, LOOP_QOS)
         else:
-            self.create_subscription(JointState, 'estimator/speed',
-                                     guarded(self, self._on_speed), LOOP_QOS)
-            self.create_subscription(Vector3Stamped, 'estimator/rotor_flux',
-                                     guarded(self, self._on_flux), LOOP_QOS)
+            subscribe_values(self, JointState, 'estimator/speed', self._on_speed, LOOP_QOS)
+            subscribe_values(self, Vector3Stamped, 'estimator/rotor_flux', self._on_flux,
+                             LOOP_QOS)
         self.create_subscription(Float64, 'controller/speed_reference',
                                  guarded(self, self._on_reference), 10)
         self.create_timer(1.0, guarded(self, self._diagnostics))
         self.get_logger().info(f'controller up: {v["feedback"]}, scenario '
                                f'{v["scenario"] or "(none)"}')
 
-    def _on_current(self, msg: Vector3Stamped) -> None:
-        self._put(msg.header.stamp, 'i', phase_currents_to_ab(msg.vector.x, msg.vector.y))
+    def _on_current(self, t_ns: int, i_a: float, i_b: float, _i_c: float) -> None:
+        self._put(t_ns, 'i', phase_currents_to_ab(i_a, i_b))
 
-    def _on_applied(self, msg: Vector3Stamped) -> None:
-        self._put(msg.header.stamp, 'ua', complex(msg.vector.x, msg.vector.y))
+    def _on_applied(self, t_ns: int, u_a: float, u_b: float, _z: float) -> None:
+        self._put(t_ns, 'ua', complex(u_a, u_b))
 
-    def _on_speed(self, msg: JointState) -> None:
-        self._put(msg.header.stamp, 'w', msg.velocity[0])
+    def _on_speed(self, t_ns: int, _position, velocity, _effort) -> None:
+        self._put(t_ns, 'w', velocity[0])
 
-    def _on_flux(self, msg: Vector3Stamped) -> None:
-        self._put(msg.header.stamp, 'psi', complex(msg.vector.x, msg.vector.y))
+    def _on_flux(self, t_ns: int, x: float, y: float, _z: float) -> None:
+        self._put(t_ns, 'psi', complex(x, y))
 
-    def _on_encoder(self, msg: JointState) -> None:
-        self._put(msg.header.stamp, 'enc', msg.velocity[0])
+    def _on_encoder(self, t_ns: int, _position, velocity, _effort) -> None:
+        self._put(t_ns, 'enc', velocity[0])
 
-    def _put(self, stamp, key: str, value) -> None:
-        k = sample_of(stamp, self.T_s)
+    def _put(self, t_ns: int, key: str, value) -> None:
+        k = sample_of_ns(t_ns, self.T_s)
         if key == 'i':
             self.latest_current = max(self.latest_current, k)
         slot = self.sync.put(k, key, value)
@@ -179,7 +178,7 @@ class ControllerNode(Node):
             self.flux_model.step(i, slot['enc'])
         self.samples += 1
         self.limited_count += bool(self.core.limited)
-        self.pub_u.publish(vector3(stamp_of(k, self.T_s), 'stator_ab', u.real, u.imag, 0.0))
+        self.pub_u.publish(V3_AB.encode(stamp_ns(k, self.T_s), u.real, u.imag, 0.0))
 
     def _diagnostics(self) -> None:
         frac = self.limited_count / max(self.samples, 1)

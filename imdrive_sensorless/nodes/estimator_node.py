@@ -17,8 +17,10 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ._common import (declare_params, diagnostic, guarded, joint, LOOP_QOS, ParamSpec,
-                      ParamValidator, sample_of, SampleSync, spin_nodes, stamp_of, vector3)
+from ._common import (declare_params, diagnostic, guarded, LOOP_QOS, ParamSpec,
+                      ParamValidator, refresh_readers, sample_of_ns, SamplePublisher, SampleSync,
+                      spin_nodes, stamp_ns, stamp_of, subscribe_values, V3_AB)
+from ..bag.cdr import JointStateCodec
 from ..config import load_scenario
 from ..core.estimator_config import EstimatorConfig
 from ..core.estimator_params import config_from_values, LIVE, live_default
@@ -75,29 +77,31 @@ class EstimatorNode(Node):
         self.k = None
         self.sync = SampleSync(('i', 'u'))
         self.last = None
-        self.pub_speed = self.create_publisher(JointState, 'estimator/speed', LOOP_QOS)
-        self.pub_flux = self.create_publisher(Vector3Stamped, 'estimator/rotor_flux', LOOP_QOS)
-        self.pub_cur = self.create_publisher(Vector3Stamped, 'estimator/stator_current',
-                                             LOOP_QOS)
+        self.pub_speed = SamplePublisher(self, JointState, 'estimator/speed', LOOP_QOS)
+        self.pub_flux = SamplePublisher(self, Vector3Stamped, 'estimator/rotor_flux', LOOP_QOS)
+        self.pub_cur = SamplePublisher(self, Vector3Stamped, 'estimator/stator_current',
+                                       LOOP_QOS)
+        refresh_readers(self, (self.pub_speed, self.pub_flux, self.pub_cur))
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Vector3Stamped, 'plant/phase_currents',
-                                 guarded(self, self._on_current), LOOP_QOS)
-        self.create_subscription(Vector3Stamped, 'plant/applied_voltage',
-                                 guarded(self, self._on_voltage), LOOP_QOS)
+        self._speed = JointStateCodec('', ['rotor'])
+        subscribe_values(self, Vector3Stamped, 'plant/phase_currents', self._on_current,
+                         LOOP_QOS)
+        subscribe_values(self, Vector3Stamped, 'plant/applied_voltage', self._on_voltage,
+                         LOOP_QOS)
         self.create_timer(1.0, guarded(self, self._diagnostics))
         self.get_logger().info(f'estimator up: {self.config.kind} + {self.config.speed_law}')
 
-    def _on_current(self, msg: Vector3Stamped) -> None:
-        slot = self.sync.put(sample_of(msg.header.stamp, self.T_s), 'i',
-                             phase_currents_to_ab(msg.vector.x, msg.vector.y))
+    def _on_current(self, t_ns: int, i_a: float, i_b: float, _i_c: float) -> None:
+        k = sample_of_ns(t_ns, self.T_s)
+        slot = self.sync.put(k, 'i', phase_currents_to_ab(i_a, i_b))
         if slot is not None:
-            self._estimate(sample_of(msg.header.stamp, self.T_s), slot)
+            self._estimate(k, slot)
 
-    def _on_voltage(self, msg: Vector3Stamped) -> None:
-        slot = self.sync.put(sample_of(msg.header.stamp, self.T_s), 'u',
-                             complex(msg.vector.x, msg.vector.y))
+    def _on_voltage(self, t_ns: int, u_a: float, u_b: float, _z: float) -> None:
+        k = sample_of_ns(t_ns, self.T_s)
+        slot = self.sync.put(k, 'u', complex(u_a, u_b))
         if slot is not None:
-            self._estimate(sample_of(msg.header.stamp, self.T_s), slot)
+            self._estimate(k, slot)
 
     def _estimate(self, k: int, slot: dict) -> None:
         i, u = slot['i'], slot['u']
@@ -130,7 +134,7 @@ class EstimatorNode(Node):
                                f'{len(speeds)} candidate speeds')
 
     def _publish(self, k: int, est, i: complex) -> None:
-        st = stamp_of(k, self.T_s)
+        t = stamp_ns(k, self.T_s)
         if est is None:                                     # the initial state, eq. (19)
             core = self.core
             psi = getattr(core, 'xp', 0j)
@@ -140,9 +144,12 @@ class EstimatorNode(Node):
             psi, i_hat, w_mech, theta = est.psi_r_ab, est.i_s_ab, est.w_mech, est.theta_psi
             torque = self.config.motor.k_t * (psi.real * i_hat.imag - psi.imag * i_hat.real)
             self.last = est
-        self.pub_speed.publish(joint(st, ['rotor'], [theta], [w_mech], [torque]))
-        self.pub_flux.publish(vector3(st, 'stator_ab', psi.real, psi.imag, abs(psi)))
-        self.pub_cur.publish(vector3(st, 'stator_ab', i_hat.real, i_hat.imag, 0.0))
+        if self.pub_speed.read:
+            self.pub_speed.publish(self._speed.encode(t, (theta,), (w_mech,), (torque,)))
+        if self.pub_flux.read:
+            self.pub_flux.publish(V3_AB.encode(t, psi.real, psi.imag, abs(psi)))
+        if self.pub_cur.read:
+            self.pub_cur.publish(V3_AB.encode(t, i_hat.real, i_hat.imag, 0.0))
 
     def _diagnostics(self) -> None:
         e = self.last

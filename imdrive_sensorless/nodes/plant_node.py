@@ -22,8 +22,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from ._common import (declare_params, diagnostic, guarded, joint, LOOP_QOS, ParamSpec,
-                      ParamValidator, RECORD_QOS, sample_of, spin_nodes, stamp_of, vector3)
+from ._common import (declare_params, diagnostic, guarded, LOOP_QOS, ParamSpec,
+                      ParamValidator, RECORD_QOS, refresh_readers, sample_of_ns, SamplePublisher,
+                      spin_nodes, stamp_ns, stamp_of, subscribe_values, V3_AB, V3_ABC)
+from ..bag.cdr import JointStateCodec
 from ..config import load_scenario
 from ..core.inverter import inverse_clarke
 from ..core.plant import DrivePlant, PlantConfig
@@ -96,22 +98,27 @@ class PlantNode(Node):
         self._cmd: tuple[int, complex] | None = None
         self._u_applied = 0j
         self._started = False
-        self.pub_i = self.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
-        self.pub_u = self.create_publisher(Vector3Stamped, 'plant/applied_voltage', LOOP_QOS)
-        self.pub_enc = self.create_publisher(JointState, 'plant/encoder', LOOP_QOS)
-        self.pub_rotor = self.create_publisher(JointState, 'plant/truth/rotor', RECORD_QOS)
-        self.pub_is = self.create_publisher(Vector3Stamped, 'plant/truth/stator_current',
-                                            RECORD_QOS)
-        self.pub_psi = self.create_publisher(Vector3Stamped, 'plant/truth/rotor_flux',
-                                             RECORD_QOS)
+        self.pub_i = SamplePublisher(self, Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
+        self.pub_u = SamplePublisher(self, Vector3Stamped, 'plant/applied_voltage', LOOP_QOS)
+        self.pub_enc = SamplePublisher(self, JointState, 'plant/encoder', LOOP_QOS)
+        self.pub_rotor = SamplePublisher(self, JointState, 'plant/truth/rotor', RECORD_QOS)
+        self.pub_is = SamplePublisher(self, Vector3Stamped, 'plant/truth/stator_current',
+                                      RECORD_QOS)
+        self.pub_psi = SamplePublisher(self, Vector3Stamped, 'plant/truth/rotor_flux',
+                                       RECORD_QOS)
+        self._samples_out = (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
+                             self.pub_psi)
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Vector3Stamped, 'controller/voltage_command',
-                                 guarded(self, self._on_command), LOOP_QOS)
+        self._enc = JointStateCodec('', ['rotor'])
+        self._rotor = JointStateCodec('', ['rotor', 'load'])
+        subscribe_values(self, Vector3Stamped, 'controller/voltage_command', self._on_command,
+                         LOOP_QOS)
         self.create_service(Trigger, 'plant/reset_fault', guarded(self, self._on_reset_fault))
         self._last_pub = time.monotonic()
         self._alive_at = -1e9
         self._cmd_wall = -1e9
+        refresh_readers(self, self._samples_out)
         self.create_timer(0.01, guarded(self, self._watchdog))
         self.create_timer(1.0, guarded(self, self._diagnostics))
         if self.mode == 'free_run':
@@ -152,27 +159,33 @@ class PlantNode(Node):
     # -- loop -------------------------------------------------------------------------------
     def _ready(self) -> bool:
         need = self.structural['wait_for_subscribers']
-        return self.pub_i.get_subscription_count() >= need and (
+        return self.pub_i.pub.get_subscription_count() >= need and (
             need == 0 or self.count_publishers('controller/voltage_command') >= 1)
 
     def _publish_sample(self) -> None:
         s = self.plant.sample
         k = s.k
-        st = stamp_of(k, self.T_s)
-        i_c = -s.i_a_meas - s.i_b_meas
-        self.pub_i.publish(vector3(st, 'stator_abc', s.i_a_meas, s.i_b_meas, i_c))
-        self.pub_u.publish(vector3(st, 'stator_ab', self._u_applied.real, self._u_applied.imag,
-                                   0.0))
-        self.pub_enc.publish(joint(st, ['rotor'], [s.encoder_angle], [s.encoder_speed],
-                                   [math.nan]))
+        t = stamp_ns(k, self.T_s)
+        i_a, i_b, u = float(s.i_a_meas), float(s.i_b_meas), self._u_applied
+        # (a topic nobody subscribes to is skipped: SamplePublisher.read)
+        if self.pub_i.read:
+            self.pub_i.publish(V3_ABC.encode(t, i_a, i_b, -i_a - i_b))
+        if self.pub_u.read:
+            self.pub_u.publish(V3_AB.encode(t, u.real, u.imag, 0.0))
+        if self.pub_enc.read:
+            self.pub_enc.publish(self._enc.encode(t, (s.encoder_angle,), (s.encoder_speed,),
+                                                  (math.nan,)))
         if k % self.structural['truth_every_n'] == 0:
-            self.pub_rotor.publish(joint(st, ['rotor', 'load'], [s.theta_mech, s.theta_mech],
-                                         [s.w_mech, s.w_mech], [s.T_e, s.T_L]))
-            self.pub_is.publish(vector3(st, 'stator_ab', s.i_s.real, s.i_s.imag, 0.0))
-            self.pub_psi.publish(vector3(st, 'stator_ab', s.psi_r.real, s.psi_r.imag,
-                                         abs(s.psi_r)))
+            if self.pub_rotor.read:
+                th, w = s.theta_mech, s.w_mech
+                self.pub_rotor.publish(self._rotor.encode(t, (th, th), (w, w), (s.T_e, s.T_L)))
+            if self.pub_is.read:
+                self.pub_is.publish(V3_AB.encode(t, s.i_s.real, s.i_s.imag, 0.0))
+            if self.pub_psi.read:
+                self.pub_psi.publish(V3_AB.encode(t, s.psi_r.real, s.psi_r.imag,
+                                                  abs(s.psi_r)))
         if k % self.structural['clock_every_n'] == 0:
-            self.pub_clock.publish(Clock(clock=st))
+            self.pub_clock.publish(Clock(clock=stamp_of(k, self.T_s)))
         self._last_pub = time.monotonic()
 
     def _advance(self, u: complex) -> None:
@@ -202,11 +215,11 @@ class PlantNode(Node):
     def _finished(self) -> bool:
         return self.n_end == -1
 
-    def _on_command(self, msg: Vector3Stamped) -> None:
+    def _on_command(self, t_ns: int, x: float, y: float, _z: float) -> None:
         if self._finished() or not self.context.ok():
             return
-        k = sample_of(msg.header.stamp, self.T_s)
-        u = complex(msg.vector.x, msg.vector.y)
+        k = sample_of_ns(t_ns, self.T_s)
+        u = complex(x, y)
         if self.mode == 'free_run':
             self._cmd = (k, u)
             self._cmd_wall = time.monotonic()
@@ -231,6 +244,8 @@ class PlantNode(Node):
         if not self._started:
             if self._ready():
                 self._started = True
+                for p in self._samples_out:
+                    p.refresh()
                 self.get_logger().info('subscribers and controller present: starting')
                 self._publish_sample()
             return
