@@ -64,15 +64,22 @@ def run(args: argparse.Namespace) -> dict:
     node.create_subscription(JointState, 'estimator/speed',
                              lambda m: est.__setitem__(sample_of(m.header.stamp, T_S),
                                                        m.velocity[0]), keep_all)
-    node.create_subscription(JointState, 'plant/truth/rotor',
-                             lambda m: truth.__setitem__(sample_of(m.header.stamp, T_S),
-                                                         m.velocity[0]), keep_all)
+    latest = [0]                                         # newest truth sample (progress)
+
+    def on_truth(m: JointState) -> None:
+        k = sample_of(m.header.stamp, T_S)
+        truth[k] = m.velocity[0]
+        latest[0] = max(latest[0], k)
+
+    node.create_subscription(JointState, 'plant/truth/rotor', on_truth, keep_all)
     node.create_subscription(Vector3Stamped, 'estimator/rotor_flux',
                              lambda m: flux.__setitem__(sample_of(m.header.stamp, T_S),
                                                         complex(m.vector.x, m.vector.y)),
                              keep_all)
     ex = EventsExecutor(context=ctx)
     ex.add_node(node)
+    from rclpy.task import Future
+    never = Future()                                     # spun on in slices, never completes
     bindir = Path(sys.executable).parent
     sc = f'scenario:={args.scenario}'
     logs = {name: open(args.out / f'{name}.log', 'w') for name in
@@ -86,7 +93,7 @@ def run(args: argparse.Namespace) -> dict:
     def spin_until(cond, timeout: float) -> None:
         end = time.monotonic() + timeout
         while time.monotonic() < end and not cond():
-            ex.spin_once(timeout_sec=0.05)
+            ex.spin_until_future_complete(never, timeout_sec=0.05)
 
     def launch(name: str, *extra: str) -> None:
         procs[name] = subprocess.Popen(
@@ -113,10 +120,12 @@ def run(args: argparse.Namespace) -> dict:
         deadline = time.monotonic() + args.timeout
         started = done_at = None
         while time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
+            # the checks run between 50 ms slices of spinning, not after every message: the
+            # monitor must keep up with the loop (a reader that falls behind loses samples)
+            ex.spin_until_future_complete(never, timeout_sec=0.05)
             if started is None and truth:
                 started = time.monotonic()
-            prog.update(max(truth) if truth else 0)
+            prog.update(latest[0])
             if n in est and n in truth:
                 break
             if any(p.poll() not in (None, 0) for p in procs.values()):
@@ -170,6 +179,7 @@ def run(args: argparse.Namespace) -> dict:
         'max_abs_difference_to_imdrive_sim_rad_s':
             float(np.max(np.abs(w_est - ref.w_est[ks - 1]))),
         'samples_seen_by_the_monitor': int(len(ks)),
+        'samples_missed_by_the_monitor': _ranges(sorted(set(range(1, n + 1)) - set(ks))),
     }
     from . import replay as replay_cli
     rargs = replay_cli._parser().parse_args(
@@ -183,6 +193,17 @@ def run(args: argparse.Namespace) -> dict:
     _plot(ref.t_s[ks - 1], ref.w_ref[ks - 1], w_true, w_est, args.out / 'ros_demo.png',
           args.scenario)
     return summary
+
+
+def _ranges(ks: list[int]) -> list[list[int]]:
+    """Compress sorted sample indices into ``[first, last]`` runs."""
+    runs: list[list[int]] = []
+    for k in ks:
+        if runs and k == runs[-1][1] + 1:
+            runs[-1][1] = k
+        else:
+            runs.append([k, k])
+    return runs
 
 
 def _plot(t, w_ref, w_true, w_est, path: Path, title: str) -> None:

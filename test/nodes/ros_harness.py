@@ -73,6 +73,8 @@ class Probe:
         from rclpy.experimental import EventsExecutor
         self.ex = EventsExecutor(context=self.ctx)
         self.ex.add_node(n)
+        from rclpy.task import Future
+        self._never = Future()
 
     def _speed(self, m):
         self.speed[sample_of(m.header.stamp, T_S)] = m.velocity[0]
@@ -91,9 +93,12 @@ class Probe:
 
     def spin_until(self, cond, timeout: float) -> bool:
         """Spin until ``cond()`` or the timeout (s); return whether it held."""
+        # cond() is checked between 20 ms slices of spinning, not after every message: an
+        # O(n) check per message fell behind the loop, and a reader that falls behind loses
+        # samples from the writers' keep-last history
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.05)
+            self.ex.spin_until_future_complete(self._never, timeout_sec=0.02)
             if cond():
                 return True
         return cond()
