@@ -277,13 +277,14 @@ class SampleSync:
     Pairs the messages of one sample that arrive on several topics.
 
     ``put(k, key, value)`` returns the complete slot (a dict) when every required key of
-    sample ``k`` is present, else ``None``. Samples older than the last completed one are
-    dropped (counted in ``dropped``: a late message after a restart); at most ``limit``
-    incomplete samples are kept.
+    sample ``k`` is present, else ``None`` (a key outside ``keys`` raises ``KeyError``).
+    Samples older than the last completed one are dropped (counted in ``dropped``: a late
+    message after a restart); at most ``limit`` incomplete samples are kept.
     """
 
     def __init__(self, keys: Sequence[str], limit: int = 24000) -> None:
         self.keys = tuple(keys)
+        self._known = frozenset(self.keys)
         self.limit = limit
         self.slots: dict[int, dict] = {}
         self.last = -1
@@ -291,6 +292,8 @@ class SampleSync:
 
     def put(self, k: int, key: str, value: Any) -> dict | None:
         """Store one value; return the slot of ``k`` once it is complete."""
+        if key not in self._known:
+            raise KeyError(f'{key!r} is not one of the keys {self.keys}')
         if k <= self.last:
             self.dropped += 1
             return None
@@ -298,7 +301,7 @@ class SampleSync:
         if slot is None:
             slot = self.slots[k] = {}
         slot[key] = value
-        if len(slot) == len(self.keys):                 # only the required keys are put
+        if len(slot) == len(self.keys):                 # only known keys get in
             del self.slots[k]
             self.last = k
             if self.slots:
