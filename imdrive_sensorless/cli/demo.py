@@ -110,10 +110,13 @@ def run(args: argparse.Namespace) -> dict:
         procs['recorder'] = subprocess.Popen(
             [str(bindir / 'imdrive-record'), '--out', str(bag), '--quiet'],
             stdout=logs['recorder'], stderr=subprocess.STDOUT)
-        # the recorder must be matched on every topic before the loop starts (volatile QoS)
+        # the recorder must be matched on every topic before the loop starts (volatile QoS):
+        # on the graph, and then pair by pair with the estimator's and controller's writers,
+        # which the recorder reports (without that wait it once missed the first 903 commands)
         spin_until(lambda: node.count_subscribers('controller/voltage_command') >= 1
                    and node.count_subscribers('estimator/speed') >= 3, 60.0)
-        spin_until(lambda: False, 1.0)                   # let the matching settle
+        spin_until(lambda: _recorder_matched(args.out / 'recorder.log'), 60.0)
+        spin_until(lambda: False, 0.5)                   # the monitor's own matching
         # the plant starts once estimator, controller and recorder subscribe to its currents
         launch('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=3')
         prog = Progress(n, f'imdrive-demo {args.scenario} (3 processes, lockstep)')
@@ -193,6 +196,19 @@ def run(args: argparse.Namespace) -> dict:
     _plot(ref.t_s[ks - 1], ref.w_ref[ks - 1], w_true, w_est, args.out / 'ros_demo.png',
           args.scenario)
     return summary
+
+
+_RECORDER_NEEDS = ('/controller/voltage_command', '/estimator/speed', '/estimator/rotor_flux',
+                   '/estimator/stator_current')
+
+
+def _recorder_matched(log: Path) -> bool:
+    """Whether the recorder's log reports every estimator and controller topic matched."""
+    for line in reversed(log.read_text().splitlines()):
+        if 'matched every publisher of:' in line:
+            topics = line.split('matched every publisher of:')[1].split()
+            return all(t in topics for t in _RECORDER_NEEDS)
+    return False
 
 
 def _ranges(ks: list[int]) -> list[list[int]]:

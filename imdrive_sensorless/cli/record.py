@@ -58,6 +58,8 @@ def make_recorder(args: argparse.Namespace):
             self.lost: dict[str, int] = {}
             self.gaps: dict[str, int] = {}
             self._last_k: dict[str, int] = {}
+            self._subs: dict = {}
+            self._matched: tuple = ()
             self.done = False
             self.t0 = time.monotonic()
             self._last_status = self.t0
@@ -81,11 +83,13 @@ def make_recorder(args: argparse.Namespace):
                 ev = SubscriptionEventCallbacks(
                     message_lost=lambda info, t=full: self._on_lost(t, info))
                 try:
-                    self.create_subscription(_msg_class(typ), full, cb, qos, raw=True,
-                                             event_callbacks=ev)
+                    sub = self.create_subscription(_msg_class(typ), full, cb, qos, raw=True,
+                                                   event_callbacks=ev)
                 except Exception:  # noqa: B902 - message-lost events unsupported: plain
-                    self.create_subscription(_msg_class(typ), full, cb, qos, raw=True)
+                    sub = self.create_subscription(_msg_class(typ), full, cb, qos, raw=True)
+                self._subs[full] = sub
             self.create_timer(args.flush_s, self._flush)
+            self.create_timer(0.1, self._report_matches)
             self.get_logger().info(f'recording {len(topics)} topics to {args.out}')
 
         def _make_cb(self, topic: str, stamped: bool):
@@ -102,6 +106,17 @@ def make_recorder(args: argparse.Namespace):
                         self.gaps[topic] += k - last - 1
                     self._last_k[topic] = k
             return cb
+
+        def _report_matches(self) -> None:
+            # log the topics whose every publisher on the graph this recorder has matched
+            # (DDS matches each writer-reader pair on its own; a launcher that starts the
+            # loop only after this line loses no first samples, e.g. imdrive-demo)
+            matched = tuple(sorted(
+                t for t, sub in self._subs.items()
+                if 0 < self.count_publishers(t) <= sub.get_publisher_count()))
+            if matched != self._matched:
+                self._matched = matched
+                self.get_logger().info(f'matched every publisher of: {" ".join(matched)}')
 
         def _on_lost(self, topic: str, info) -> None:
             self.lost[topic] += int(getattr(info, 'total_count_change', 1) or 1)
