@@ -263,13 +263,17 @@ def encode_float64(values: NDArray) -> list[bytes]:
 # the loop's small messages that conversion costs more than the DDS hop itself, so the nodes
 # publish and subscribe serialized bytes and use these codecs (same XCDR1 layout as above).
 
-_STAMP_LEN = struct.Struct('<4xiII')              # header skipped; sec, nanosec, frame length
 _U32 = struct.Struct('<I')
 _V3_DECODERS: dict[int, struct.Struct] = {}
 
 
 def _split_ns(t_ns: int) -> tuple[int, int]:
     return t_ns // 1_000_000_000, t_ns % 1_000_000_000
+
+
+def _v3_pad(n: int) -> int:
+    """Pad bytes after a ``Vector3Stamped`` frame id of ``n`` bytes (NUL included)."""
+    return _align(12 + n, 8) - (12 + n)             # stamp 8 + length 4 + n, doubles align 8
 
 
 def _check_header(data: bytes) -> None:
@@ -286,8 +290,7 @@ class Vector3StampedCodec:
     def __init__(self, frame_id: str) -> None:
         self.frame = frame_id.encode() + b'\x00'
         n = len(self.frame)
-        pad = _align(12 + n, 8) - (12 + n)
-        self._s = struct.Struct(f'<4siII{n}s{pad}x3d')
+        self._s = struct.Struct(f'<4siII{n}s{_v3_pad(n)}x3d')
 
     def encode(self, t_ns: int, x: float, y: float, z: float) -> bytes:
         """Serialize one message (stamp in integer nanoseconds)."""
@@ -298,13 +301,12 @@ class Vector3StampedCodec:
 def vector3_stamped_values(data: bytes) -> tuple[int, float, float, float]:
     """Decode one ``Vector3Stamped`` (any frame id): ``(t_ns, x, y, z)``."""
     _check_header(data)
-    sec, ns, n = _STAMP_LEN.unpack_from(data)
+    n = _U32.unpack_from(data, 12)[0]                  # frame id length, NUL included
     s = _V3_DECODERS.get(n)
     if s is None:
         if n > len(data):
             raise CdrError(f'bad string length {n} at offset 12')
-        pad = _align(12 + n, 8) - (12 + n)
-        s = _V3_DECODERS.setdefault(n, struct.Struct(f'<4xiI4x{n}x{pad}x3d'))
+        s = _V3_DECODERS.setdefault(n, struct.Struct(f'<4xiI4x{n}x{_v3_pad(n)}x3d'))
     if len(data) < s.size:
         raise CdrError(f'message truncated: needs {s.size} bytes, has {len(data)}')
     sec, ns, x, y, z = s.unpack_from(data)
@@ -325,7 +327,6 @@ class JointStateCodec:
         ends = [8] + [offs[m - 1] + 8, offs[2 * m - 1] + 8]
         self._segs = [tpl[a:b] for a, b in zip(ends, starts)]
         self._s = struct.Struct('<4siI' + ''.join(f'{len(g)}s{m}d' for g in self._segs))
-        self.m = m
 
     def encode(self, t_ns: int, position: Sequence[float], velocity: Sequence[float],
                effort: Sequence[float]) -> bytes:

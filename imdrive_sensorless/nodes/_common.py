@@ -168,13 +168,15 @@ class SamplePublisher:
         self.read = self.pub.get_subscription_count() > 0
 
 
-def refresh_readers(node: Node, pubs: Sequence[SamplePublisher], period_s: float = 0.01):
-    """Refresh ``pubs``' ``read`` flags now and every ``period_s`` on a node timer."""
+def refresh_readers(node: Node, pubs: Sequence[SamplePublisher],
+                    period_s: float = 0.01) -> Callable[[], None]:
+    """Refresh ``pubs``' ``read`` flags now and every ``period_s``; return the refresh."""
     def refresh() -> None:
         for p in pubs:
             p.refresh()
     refresh()
-    return node.create_timer(period_s, guarded(node, refresh))
+    node.create_timer(period_s, guarded(node, refresh))
+    return refresh
 
 
 @dataclass(frozen=True)

@@ -106,8 +106,6 @@ class PlantNode(Node):
                                       RECORD_QOS)
         self.pub_psi = SamplePublisher(self, Vector3Stamped, 'plant/truth/rotor_flux',
                                        RECORD_QOS)
-        self._samples_out = (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
-                             self.pub_psi)
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._enc = JointStateCodec('', ['rotor'])
@@ -118,7 +116,9 @@ class PlantNode(Node):
         self._last_pub = time.monotonic()
         self._alive_at = -1e9
         self._cmd_wall = -1e9
-        refresh_readers(self, self._samples_out)
+        self._refresh_readers = refresh_readers(
+            self, (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
+                   self.pub_psi))
         self.create_timer(0.01, guarded(self, self._watchdog))
         self.create_timer(1.0, guarded(self, self._diagnostics))
         if self.mode == 'free_run':
@@ -244,8 +244,7 @@ class PlantNode(Node):
         if not self._started:
             if self._ready():
                 self._started = True
-                for p in self._samples_out:
-                    p.refresh()
+                self._refresh_readers()
                 self.get_logger().info('subscribers and controller present: starting')
                 self._publish_sample()
             return
