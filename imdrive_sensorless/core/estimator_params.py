@@ -74,9 +74,9 @@ LIVE_NAMES = frozenset(name for name, *_ in LIVE)
 STRUCTURAL_NAMES = frozenset({'kind', 'speed_law', 'scenario', 'sample_period_s', 'flying_start',
                               'flying_start_window', 'flying_start_speed_max',
                               'flying_start_speed_step'})
-MOTOR_PARAMETERS = {'R_s': 'stator_resistance_ohm', 'R_r': 'rotor_resistance_ohm',
-                    'L_s': 'stator_inductance_h', 'L_r': 'rotor_inductance_h',
-                    'L_m': 'mutual_inductance_h'}
+# MotorParams field -> node parameter, for the motor rows of LIVE (R_s, R_r, L_s, L_r, L_m)
+MOTOR_PARAMETERS = {path[len('motor.'):]: name for name, path, *_ in LIVE
+                    if path.startswith('motor.')}
 
 
 def motor_values(motor: MotorParams) -> dict[str, float]:
