@@ -62,6 +62,7 @@ setup(
             'imdrive-record = imdrive_sensorless.cli.record:main',
             'imdrive-bag = imdrive_sensorless.cli.bag:main',
             'imdrive-identify = imdrive_sensorless.cli.identify:main',
+            'imdrive-robustness = imdrive_sensorless.cli.robustness:main',
         ],
     },
 )

@@ -43,6 +43,9 @@ class BatchEstimator:
                 raise ValueError(f'BatchEstimator: configs[{n}] is kind {c.kind!r} with '
                                  f'lambda_rule {c.lambda_rule!r}; batches run dkf/rdkf with '
                                  f'the fixed lambda rule')
+            if c.rs_adaptation:
+                raise ValueError(f'BatchEstimator: configs[{n}] has rs_adaptation on; the '
+                                 f'batch runs the fixed-R_s filter (use SensorlessEstimator)')
             if c.T_s != configs[0].T_s:
                 raise ValueError(f'BatchEstimator: configs[{n}].T_s={c.T_s!r} differs from '
                                  f'configs[0].T_s={configs[0].T_s!r}')
@@ -110,7 +113,7 @@ class BatchEstimator:
         u = np.where(u_ok, u_in, getattr(self, '_last_u', np.zeros(B, complex)))
         self._last_u = u
         z = np.where(accepted, i_in, 0j)
-        zw = np.where(accepted, 1.0 / self.c.r_hat, 0.0)
+        zw = np.where(accepted, 1.0 / self.c.r, 0.0)
         xi0, xp0 = self.xi, self.xp
         xi, xp, p11, p12, p22, nu, s = flux_filter_step(self.c, xi0, xp0, self.p11, self.p12,
                                                         self.p22, u, z, self.w_el, zw)

@@ -57,6 +57,7 @@ class SimResult(NamedTuple):
     theta_mech: NDArray | None = None    # true rotor angle (rad)
     encoder_angle: NDArray | None = None  # encoder angle (rad)
     sample0: tuple | None = None         # sample 0: (i_meas, encoder angle, encoder speed)
+    flux_reference_wb: float = 0.5       # the controller's rotor-flux reference (Wb)
 
 
 class Run(NamedTuple):
@@ -125,7 +126,8 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
                      i_est=rc[:, 3], i_true=rc[:, 4], u_cmd=rc[:, 5], T_e=rf[:, 5],
                      T_L=rf[:, 6], i_d_ref=rf[:, 7], i_q_ref=rf[:, 8], limited=rb[:, 0],
                      diverged=rb[:, 1], tripped=rb[:, 2], wall_s=wall, feedback=feedback,
-                     theta_mech=ang[:, 0], encoder_angle=ang[:, 1], sample0=sample0)
+                     theta_mech=ang[:, 0], encoder_angle=ang[:, 1], sample0=sample0,
+                     flux_reference_wb=ctrl.config.flux_reference_wb)
 
 
 def _stack_gains(gains: Sequence[ControllerGains]) -> ControllerGains:
@@ -211,5 +213,6 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
                       i_true=rc[:, 4, j], u_cmd=rc[:, 5, j], T_e=rf[:, 5, j], T_L=rf[:, 6, j],
                       i_d_ref=rf[:, 7, j], i_q_ref=rf[:, 8, j], limited=rb[:, 0, j],
                       diverged=rb[:, 1, j], tripped=rb[:, 2, j], wall_s=wall / B,
-                      feedback=runs[j].feedback)
+                      feedback=runs[j].feedback,
+                      flux_reference_wb=ctrl_cfgs[j].flux_reference_wb)
             for j in range(B)]

@@ -13,10 +13,12 @@ with (reading notes section 2; ``E~`` holds ``L_m/L_r``, stacked in the extracti
     E~ = [[sL, 0, k_r, 0], [0, sL, 0, k_r], [0, 0, 1, 0], [0, 0, 0, 1]],  sL = sigma L_s,
     F~ = [[-R_s, 0, 0, 0], [0, -R_s, 0, 0], [L_m/T_r, 0, -1/T_r, -w], [0, L_m/T_r, w, -1/T_r]]
 
-Uncertainty, eqs. (11)-(14): ``N_e = max |dE|`` and ``N_f = max |dF|`` element-wise over the
-corners of the uncertainty box (``L_m`` varied with the leakage inductances held). The paper's
-approximation sets ``N_e = 0`` and ``N_f = T_s max |dF~|``; the full form keeps
-``N_e`` and uses ``N_f = N_e + T_s max |dF~|``.
+Uncertainty, eqs. (11)-(14): ``dF = M_f Delta N_f``, ``||Delta|| <= 1``, with the paper's
+approximation ``E + dE ~ E`` (``N_e = 0``). The structured bound (reading notes section 2,
+correction) has one signed channel per uncertain parameter (``R_s``, ``R_r``, ``L_m``; ``L_m``
+varied with the leakage inductances held), derived from ``F~`` at the box bounds and scaled by
+the smallest ``kappa`` that covers the box; the element-wise reading ``N_f = T_s max |dF~|``
+with ``M_f = I`` is kept for comparison only (it is no valid bound).
 
 Every matrix commutes with the 90-degree rotation ``J`` of each 2-vector block (the machine is
 isotropic in the stationary frame), so each real 4x4 matrix is also given as a complex 2x2
@@ -26,17 +28,16 @@ use.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .params import detune, MotorParams, UncertaintyBox
 
-__all__ = ['DescriptorModel', 'uncertainty_bounds', 'UNCERTAINTY_FORMS', 'complex_to_real']
-
-UNCERTAINTY_FORMS = ('paper', 'full')
+__all__ = ['DescriptorModel', 'UncertaintyBound', 'uncertainty_bound', 'UNCERTAINTY_FORMS',
+           'complex_to_real']
 
 
 def _E_tilde(p: MotorParams) -> NDArray[np.float64]:
@@ -101,26 +102,138 @@ class DescriptorModel:
                 'f21': T_s * p.L_m / p.T_r, 'f22': 1.0 - T_s / p.T_r, 'b1': T_s}
 
 
-def uncertainty_bounds(params: MotorParams, box: UncertaintyBox, T_s: float,
-                       form: Literal['paper', 'full'] = 'paper'
-                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """
-    Return ``(N_e, N_f)`` (4x4, element-wise non-negative) for the uncertainty box.
+UNCERTAINTY_FORMS = ('structured', 'elementwise')
+PARAMETERS = ('R_s', 'R_r', 'L_m')
 
-    ``max |dE|`` and ``T_s max |dF~|`` are taken over the 8 corners of the box (the entries are
-    monotonic in each parameter, so the corners hold the extremes). Speed terms carry no
-    uncertainty. ``form='paper'``: ``N_e = 0``, ``N_f = T_s max|dF~|``; ``form='full'``:
-    ``N_e = max|dE|``, ``N_f = N_e + T_s max|dF~|`` (reading notes section 2).
+
+def _F_complex(p: MotorParams) -> NDArray[np.float64]:
+    """``F~(0)`` on ``[i_s, psi_r]``: the isotropic real 4x4 at its even rows and columns."""
+    return _F_tilde(p, 0.0)[0::2, 0::2]
+
+
+@dataclass(frozen=True)
+class UncertaintyBound:
+    """
+    A bound ``dF = M_f Delta N_f`` (``N_e = 0``), ``||Delta|| <= 1``, in complex 2x2 form.
+
+    ``M_f`` (2 x k) says which equations each of the ``k`` channels enters, ``N_f`` (k x 2)
+    how it acts on ``[i_s, psi_r]``; ``N_e`` (k x 2) is zero in both forms (the paper's
+    approximation ``E + dE ~ E``). The real 4x4 forms are the Kronecker products with ``I2``
+    (:meth:`real`). ``kappa`` is the factor ``N_f`` carries so that every point of the box is
+    representable (structured form; 1 for the element-wise one, which is no valid bound).
+    """
+
+    form: str
+    channels: tuple[str, ...]
+    M_f: NDArray[np.float64]
+    N_e: NDArray[np.float64]
+    N_f: NDArray[np.float64]
+    kappa: float
+
+    @property
+    def robust(self) -> bool:
+        """Whether there is any uncertainty (else the RDKF is the DKF, Remark 4)."""
+        return bool(np.any(self.N_f) or np.any(self.N_e))
+
+    @property
+    def MMt(self) -> NDArray[np.float64]:
+        """``M_f M_f'`` (2x2): what ``Q^ = Q - M_f M_f' / lambda`` subtracts."""
+        return self.M_f @ self.M_f.T
+
+    def lambda_lower(self, q_i: float, q_psi: float) -> float:
+        """``lambda_l = ||M_f' Q^-1 M_f||_2`` with ``Q = diag{q_i, q_psi}`` (M_h = 0)."""
+        if not self.robust:
+            return 0.0
+        return float(np.linalg.norm(self.M_f.T @ np.diag([1.0 / q_i, 1.0 / q_psi]) @ self.M_f,
+                                    2))
+
+    def real(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``(M_f, N_e, N_f)`` of the real 4-state model (Kronecker products with ``I2``)."""
+        i2 = np.eye(2)
+        return np.kron(self.M_f, i2), np.kron(self.N_e, i2), np.kron(self.N_f, i2)
+
+    def min_norm_delta(self, params: MotorParams, T_s: float,
+                       deviation: dict[str, float]) -> NDArray[np.float64]:
+        """
+        The smallest ``Delta`` with ``M_f Delta N_f = T_s (F~(p + dp) - F~(p))``.
+
+        ``pinv(M_f) dF pinv(N_f)`` is the minimum in the spectral norm (the projections
+        ``pinv(M) M`` and ``N pinv(N)`` shrink any solution to it); ``ValueError`` when ``dF``
+        is not representable at all (outside the channels' span).
+        """
+        dF = T_s * (_F_complex(detune(params, **deviation)) - _F_complex(params))
+        if not self.robust:
+            if np.any(np.abs(dF) > 0.0):
+                raise ValueError(f'deviation {deviation} is not representable: no uncertainty')
+            return np.zeros((0, 0))
+        D = np.linalg.pinv(self.M_f) @ dF @ np.linalg.pinv(self.N_f)
+        err = np.max(np.abs(self.M_f @ D @ self.N_f - dF))
+        if err > 1e-9 * max(np.max(np.abs(dF)), 1e-300):
+            raise ValueError(f'deviation {deviation} is not representable by the channels '
+                             f'{self.channels} (residual {err:.3g})')
+        return D
+
+
+def _channels(params: MotorParams, box: UncertaintyBox, T_s: float
+              ) -> tuple[list[str], list[NDArray], list[NDArray]]:
+    """One signed rank-1 channel per uncertain parameter and equation, from ``F~`` itself."""
+    F0 = _F_complex(params)
+    names, cols, rows = [], [], []
+    for name in PARAMETERS:
+        span = getattr(box, name)
+        if span == 0.0:
+            continue
+        dF = T_s * (_F_complex(detune(params, **{name: span})) - F0)
+        U, S, Vt = np.linalg.svd(dF)
+        for j in range(S.size):
+            if S[j] <= 1e-12 * S[0]:
+                continue
+            m, n = np.where(np.abs(U[:, j]) < 1e-12, 0.0, U[:, j]), S[j] * Vt[j]
+            sign = np.sign(m[np.argmax(np.abs(m))])           # m points into its equation
+            names.append(name if S[1] <= 1e-12 * S[0] else f'{name}.{j}')
+            cols.append(sign * m)
+            rows.append(sign * n)
+    return names, cols, rows
+
+
+def _grid(box: UncertaintyBox, n: int = 5) -> list[dict[str, float]]:
+    ticks = np.linspace(-1.0, 1.0, n)
+    return [{'R_s': a * box.R_s, 'R_r': b * box.R_r, 'L_m': c * box.L_m}
+            for a in ticks for b in ticks for c in ticks]
+
+
+def uncertainty_bound(params: MotorParams, box: UncertaintyBox, T_s: float,
+                      form: str = 'structured') -> UncertaintyBound:
+    """
+    The uncertainty bound of the box for the filter designed on ``params``.
+
+    ``form='structured'`` (the default; reading notes section 2, correction): one signed
+    channel per uncertain parameter, ``n_p = T_s (F~(p at its upper bound) - F~(p))`` with the
+    other parameters nominal, ``M_f`` the equation it enters (for the motor
+    ``M_f = [[1, 0, 0], [0, 1, 1]]``, ``n_Rs = T_s [-dR_s, 0]``,
+    ``n_Rr = T_s [d(L_m/T_r), -d(1/T_r)]``, ``n_Lm`` likewise), all of ``N_f`` scaled by the
+    smallest ``kappa`` for which every corner of the box and a 5^3 grid inside it have a
+    min-norm ``||Delta|| <= 1``. ``form='elementwise'`` is the first reading of eq. (12),
+    ``M_f = I``, ``N_f = T_s max |dF~|`` entry by entry over the corners: kept for the
+    comparison; it is NOT a valid bound (the box corners need ``||Delta|| ~ 1.76``) and it
+    loses the signs (its penalty pulls the flux toward zero).
     """
     if form not in UNCERTAINTY_FORMS:
         raise ValueError(f'uncertainty form must be one of {UNCERTAINTY_FORMS}, got {form!r}')
-    E0, F0 = _E_tilde(params), _F_tilde(params, 0.0)
-    dE = np.zeros((4, 4))
-    dF = np.zeros((4, 4))
-    for corner in box.corners():
-        q = detune(params, **corner)
-        dE = np.maximum(dE, np.abs(_E_tilde(q) - E0))
-        dF = np.maximum(dF, np.abs(_F_tilde(q, 0.0) - F0))
-    if form == 'paper':
-        return np.zeros((4, 4)), T_s * dF
-    return dE, dE + T_s * dF
+    if form == 'elementwise':
+        F0 = _F_complex(params)
+        dF = np.zeros((2, 2))
+        for corner in box.corners():
+            dF = np.maximum(dF, np.abs(_F_complex(detune(params, **corner)) - F0))
+        N_f = T_s * dF
+        return UncertaintyBound('elementwise', ('i_s', 'psi_r'), np.eye(2), np.zeros((2, 2)),
+                                N_f, 1.0)
+    names, cols, rows = _channels(params, box, T_s)
+    if not names:
+        return UncertaintyBound('structured', (), np.zeros((2, 0)), np.zeros((0, 2)),
+                                np.zeros((0, 2)), 0.0)
+    unit = UncertaintyBound('structured', tuple(names), np.array(cols).T,
+                            np.zeros((len(rows), 2)), np.array(rows), 1.0)
+    points = list(box.corners()) + _grid(box)
+    kappa = max(float(np.linalg.norm(unit.min_norm_delta(params, T_s, d), 2)) for d in points)
+    return dataclasses.replace(unit, N_f=kappa * unit.N_f, kappa=kappa)

@@ -23,14 +23,15 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .descriptor import complex_to_real, DescriptorModel, uncertainty_bounds
+from .descriptor import complex_to_real, DescriptorModel, uncertainty_bound, UncertaintyBound
 from .estimator_config import EstimatorConfig
 from .flux_filter import flux_filter_init, flux_filter_step, FluxFilterConstants, lambda_fixed
 from .kalman import DescriptorKF
+from .params import UncertaintyBox
 from .speed import rls_update, tls_exin_update
 
 __all__ = ['Estimate', 'EstimateSeries', 'EstimatorBase', 'EstimatorHealth',
-           'SensorlessEstimator', 'filter_constants']
+           'SensorlessEstimator', 'design_bound', 'filter_constants']
 
 
 class Estimate(NamedTuple):
@@ -73,20 +74,20 @@ class EstimateSeries(NamedTuple):
         return cls(*(np.array(c, dtype=d) for c, d in zip(cols, dtypes)))
 
 
+def design_bound(config: EstimatorConfig) -> UncertaintyBound:
+    """The RDKF's uncertainty bound for this configuration (none for the other kinds)."""
+    box = config.uncertainty if config.kind == 'rdkf' else UncertaintyBox(0.0, 0.0, 0.0)
+    return uncertainty_bound(config.motor, box, config.T_s, config.uncertainty_form)
+
+
 def filter_constants(config: EstimatorConfig) -> FluxFilterConstants:
     """Constants of the complex DKF/RDKF recursion for this configuration (fixed lambda)."""
-    model = DescriptorModel(config.motor, config.T_s)
-    if config.kind == 'rdkf':
-        N_e, N_f = uncertainty_bounds(config.motor, config.uncertainty, config.T_s,
-                                      config.uncertainty_form)
-        robust = bool(np.any(N_e) or np.any(N_f))
-        lam = lambda_fixed(config.q_current, config.q_flux, config.r,
-                           config.lambda_factor) if robust else 0.0
-    else:
-        N_e = N_f = np.zeros((4, 4))
-        lam = 0.0
-    return FluxFilterConstants.build(model, config.q_current, config.q_flux, config.r,
-                                     config.p0, N_e, N_f, lam)
+    bound = design_bound(config)
+    lam = lambda_fixed(bound, config.q_current, config.q_flux, config.lambda_factor)
+    return FluxFilterConstants.build(DescriptorModel(config.motor, config.T_s),
+                                     config.q_current, config.q_flux, config.r, config.p0,
+                                     bound, lam, None if config.data_uncertainty
+                                     else np.zeros(len(bound.channels)))
 
 
 class EstimatorHealth:
@@ -209,14 +210,21 @@ class SensorlessEstimator(EstimatorBase):
         self._w1 = 1.0 - config.T_s / p.T_r
         self._w2 = config.T_s * p.L_m / p.T_r
         self._n_p = p.n_p
+        self._rs_gain = p.sigma_L_s / config.rs_adaptation_time_s
+        self._rs_k = int(math.ceil(config.rs_adaptation_after_s / config.T_s))
+        self._rs_bounds = (0.25 * p.R_s, 4.0 * p.R_s)
+        if not config.rs_adaptation or not hasattr(self, 'R_s_hat'):
+            self.R_s_hat = p.R_s
         self._general: DescriptorKF | None = None
+        if config.rs_adaptation and config.kind == 'rdkf' and config.lambda_rule == 'optimal':
+            raise ValueError("rs_adaptation runs with lambda_rule 'fixed' only")
         if config.kind == 'rdkf' and config.lambda_rule == 'optimal':
             model = DescriptorModel(p, config.T_s)
-            N_e, N_f = uncertainty_bounds(p, config.uncertainty, config.T_s,
-                                          config.uncertainty_form)
+            M_f, N_e, N_f = design_bound(config).real()
             q = [config.q_current] * 2 + [config.q_flux] * 2
             self._general = DescriptorKF(model.E, model.B, model.H, np.diag(q),
                                          config.r * np.eye(2), config.p0 * np.eye(4), N_e, N_f,
+                                         M_f=M_f, data_uncertainty=config.data_uncertainty,
                                          lambda_rule='optimal',
                                          lambda_factor=config.lambda_factor)
             self._model = model
@@ -249,6 +257,7 @@ class SensorlessEstimator(EstimatorBase):
         self.last_u = 0j
         self.k = 0
         self._adapt_k = int(math.ceil(self.config.adapt_after_s / self.config.T_s))
+        self.R_s_hat = self.config.motor.R_s
         self.health.reset()
         if self._general is not None:
             self._general.initialise(np.array([i_s_ab.real, i_s_ab.imag]))
@@ -277,8 +286,11 @@ class SensorlessEstimator(EstimatorBase):
         else:
             z = i_s_ab if accepted else 0j
             zw = None if accepted else 0.0
+            f11 = self.c.e11 - cfg.T_s * self.R_s_hat if cfg.rs_adaptation else None
             xi, xp, p11, p12, p22, nu, s = flux_filter_step(
-                self.c, xi0, xp0, self.p11, self.p12, self.p22, u, z, self.w_el, zw)
+                self.c, xi0, xp0, self.p11, self.p12, self.p22, u, z, self.w_el, zw, f11)
+            if cfg.rs_adaptation and accepted and self.k >= self._rs_k:
+                self._adapt_rs(nu, xi0)
         if not (p11 > 0.0 and p22 > 0.0 and p11 * p22 - abs(p12) ** 2 > 0.0
                 and math.isfinite(abs(xi) + abs(xp))):
             # covariance lost positive definiteness or the state is not finite: restart the
@@ -310,7 +322,25 @@ class SensorlessEstimator(EstimatorBase):
         self._auto_reset(diverged, i_s_ab if accepted else 0j)
         return est
 
+    def _adapt_rs(self, nu: complex, i_hat: complex) -> None:
+        """
+        Kubota et al. (1993) R_s law on the innovation: ``R^ -= g Re(nu conj(i^)) / |i^|^2``.
+
+        The innovation of an R_s error ``dR`` is ``nu ~ T_s dR i^ / (sigma L_s)``, so with
+        ``g = sigma L_s / tau`` the error decays as ``exp(-t / tau)``.
+        """
+        a2 = i_hat.real * i_hat.real + i_hat.imag * i_hat.imag
+        if a2 < self.config.rs_adaptation_min_current_a ** 2:
+            return
+        r = self.R_s_hat - self._rs_gain * (nu.real * i_hat.real + nu.imag * i_hat.imag) / a2
+        lo, hi = self._rs_bounds
+        self.R_s_hat = lo if r < lo else hi if r > hi else r
+
     def _general_step(self, u: complex, i: complex, accepted: bool):
+        # innovation of the nominal one-step prediction from x^_k|k (before the update), as in
+        # the complex form
+        *_, nu, s = flux_filter_step(self.c, self.xi, self.xp, self.p11, self.p12, self.p22, u,
+                                     i if accepted else 0j, self.w_el)
         g = self._general
         F = self._model.F(self.w_el)
         ua = np.array([u.real, u.imag])
@@ -322,7 +352,4 @@ class SensorlessEstimator(EstimatorBase):
             Q = np.diag([self.config.q_current] * 2 + [self.config.q_flux] * 2)
             g.P = Einv @ (F @ g.P @ F.T + Q) @ Einv.T
         self._sync_general(to_general=False)
-        # innovation of the nominal prediction, as in the complex form
-        _, _, _, _, _, nu, s = flux_filter_step(self.c, self.xi, self.xp, self.p11, self.p12,
-                                                self.p22, u, i if accepted else 0j, self.w_el)
         return self.xi, self.xp, self.p11, self.p12, self.p22, nu, s

@@ -2,8 +2,10 @@
 Configuration of the sensorless estimators: one validated, frozen dataclass for every kind.
 
 Defaults are the paper's design (Section VII): ``P0 = 50 I4``, ``x0 = 0``, ``R = I2``,
-``Q = diag{2e-2, 2e-2, 2e-3, 2e-3}``, uncertainty R_s, R_r +-50 %, L_m +-30 %,
-``lambda = 1.5 lambda_l`` (eq. (36)), TLS EXIN speed adaptation with the reading notes' scaling.
+``Q = diag{2e-2, 2e-2, 2e-3, 2e-3}``, uncertainty R_s, R_r +-50 %, L_m +-30 %, TLS EXIN speed
+adaptation with the reading notes' scaling; the RDKF's bound is the structured one, its data
+exact (``N_b = 0``) and ``lambda = 3 lambda_l`` (the paper: ``db = dF x^``, 1.5; README,
+findings, for why).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any, Mapping
 
 from .params import (dataclass_from, motor_from, MotorParams, SUBSTITUTE_750W,
                      UncertaintyBox)
+from .descriptor import UNCERTAINTY_FORMS
 from .plant import CONTROL_PERIOD_S
 
 __all__ = ['EstimatorConfig', 'ESTIMATOR_KINDS', 'SPEED_LAWS']
@@ -22,12 +25,13 @@ __all__ = ['EstimatorConfig', 'ESTIMATOR_KINDS', 'SPEED_LAWS']
 ESTIMATOR_KINDS = ('rdkf', 'dkf', 'ekf', 'mras')
 SPEED_LAWS = ('tls', 'rls')
 _CHOICES = {'kind': ESTIMATOR_KINDS, 'speed_law': SPEED_LAWS,
-            'uncertainty_form': ('paper', 'full'), 'lambda_rule': ('fixed', 'optimal')}
+            'uncertainty_form': UNCERTAINTY_FORMS, 'lambda_rule': ('fixed', 'optimal')}
 # fields that must be > 0 (and finite)
 _POSITIVE = ('T_s', 'q_current', 'q_flux', 'r', 'p0', 'tls_mu', 'tls_scale_rad_s', 'tls_eps',
              'rls_p0', 'psi_min_wb', 'w_max_el_rad_s', 'i_max_a', 'ekf_q_current',
              'ekf_q_flux', 'ekf_q_speed', 'ekf_r', 'ekf_p0_current', 'ekf_p0_flux',
-             'ekf_p0_speed', 'mras_kp', 'mras_ki', 'mras_cutoff_rad_s', 'nis_upper')
+             'ekf_p0_speed', 'mras_kp', 'mras_ki', 'mras_cutoff_rad_s', 'nis_upper',
+             'rs_adaptation_time_s', 'rs_adaptation_min_current_a')
 
 
 @dataclass(frozen=True)
@@ -40,8 +44,17 @@ class EstimatorConfig:
     motor : nominal motor parameters the estimator is designed on.
     q_current, q_flux, r, p0 : ``Q = diag{q_current x2, q_flux x2}``, ``R = r I2``,
         ``P0 = p0 I4`` (the machine is isotropic: one value per 2-vector).
-    uncertainty, uncertainty_form : the box and the bound form ('paper': N_e = 0; 'full').
+    uncertainty, uncertainty_form : the design box and the bound's form: 'structured' (one
+        signed channel per parameter, scaled to cover the box) or 'elementwise' (the first
+        reading of eq. (12); no valid bound, kept for comparison).
+    data_uncertainty : whether the model uncertainty also acts on the data of the robust LS
+        step, ``db = dF x^`` as in eq. (32) (True: the paper's min-max, which pulls the
+        estimate toward the states the uncertainty cannot act on, zero rotor current and zero
+        flux, and so biases the slip under load), or only on the correction ``x_k - x^``
+        (False, the default: ``N_b = 0``, no such pull).
     lambda_rule, lambda_factor : eq. (36) ``lam = factor lam_l`` or 'optimal' (min G(lam)).
+        The paper's factor is 1.5; the default 3 keeps ``Q^ = Q - M_f M_f'/lam`` nearer ``Q``
+        (with exact data the larger ``lam`` costs no bias; README, findings).
     speed_law : 'tls' (TLS EXIN, eqs. (39)-(40)) or 'rls' (eqs. (37)-(38)).
     tls_mu, tls_scale_rad_s, tls_eps : normalised step, speed scaling s (el. rad/s), regulariser.
     rls_forgetting, rls_p0 : forgetting factor tau (< 1) and initial P.
@@ -53,6 +66,12 @@ class EstimatorConfig:
     nis_window, nis_upper, nis_persist : NIS averaged over windows of ``nis_window`` samples;
         ``nis_persist`` consecutive windows above ``nis_upper`` flag divergence.
     auto_reset : reset the estimator automatically when divergence is flagged.
+    rs_adaptation, rs_adaptation_time_s, rs_adaptation_after_s, rs_adaptation_min_current_a :
+        online stator-resistance adaptation for 'rdkf'/'dkf' (off by default): the gradient
+        law of Kubota, Matsuse, Nakano (IEEE TIA 29(2), 1993), ``dR_s/dt ~ -Re(e_i conj(i^))``
+        with the filter's innovation as the current error ``e_i``, normalised by ``|i^|^2`` so
+        that an R_s error decays with this time constant (s); frozen this long after a reset
+        (s) and while the estimated current is below this (A).
     ekf_* : EKF covariances (A^2, Wb^2, (el. rad/s)^2 per sample) and initial variances.
     mras_kp, mras_ki, mras_cutoff_rad_s : MRAS PI gains (el. rad/s per rad, per rad s) and the
         cut-off of the drift-free integrators (rad/s).
@@ -66,9 +85,10 @@ class EstimatorConfig:
     r: float = 1.0
     p0: float = 50.0
     uncertainty: UncertaintyBox = field(default_factory=UncertaintyBox)
-    uncertainty_form: str = 'paper'
+    uncertainty_form: str = 'structured'
+    data_uncertainty: bool = False
     lambda_rule: str = 'fixed'
-    lambda_factor: float = 1.5
+    lambda_factor: float = 3.0
     speed_law: str = 'tls'
     tls_mu: float = 0.05
     tls_scale_rad_s: float = 300.0
@@ -83,6 +103,10 @@ class EstimatorConfig:
     nis_upper: float = 50.0
     nis_persist: int = 5
     auto_reset: bool = False
+    rs_adaptation: bool = False
+    rs_adaptation_time_s: float = 0.5
+    rs_adaptation_after_s: float = 0.2
+    rs_adaptation_min_current_a: float = 0.5
     ekf_q_current: float = 1e-2
     ekf_q_flux: float = 1e-4
     ekf_q_speed: float = 2.0
@@ -128,6 +152,15 @@ class EstimatorConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f'EstimatorConfig.{name} must be an integer >= 1, got '
                                  f'{value!r}')
+        if isinstance(self.rs_adaptation_after_s, bool) or not isinstance(
+                self.rs_adaptation_after_s, (int, float)) or not (
+                math.isfinite(self.rs_adaptation_after_s) and self.rs_adaptation_after_s >= 0.0):
+            raise ValueError(f'EstimatorConfig.rs_adaptation_after_s must be finite and >= 0, '
+                             f'got {self.rs_adaptation_after_s!r}')
+        for name in ('data_uncertainty', 'rs_adaptation'):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f'EstimatorConfig.{name} must be true or false, got '
+                                 f'{getattr(self, name)!r}')
         if not isinstance(self.auto_reset, bool):
             raise ValueError(f'EstimatorConfig.auto_reset must be true or false, got '
                              f'{self.auto_reset!r}')

@@ -3,16 +3,17 @@ Fast DKF / RDKF for the motor: the same recursion as :mod:`.kalman` in 2x2 compl
 
 The machine is isotropic in the stationary frame: ``E``, ``F(w)``, ``B``, ``H``, the paper's
 ``Q = diag{q_i, q_i, q_psi, q_psi}``, ``R = r I2``, ``P0 = p0 I4`` and the bounds ``N_e``,
-``N_f`` all commute with the rotation of each 2-vector block. Such a real 4x4 matrix is a complex
+``N_f`` (Kronecker products with ``I2``) all commute with the rotation of each 2-vector block. Such a real 4x4 matrix is a complex
 2x2 one (``a I + b J -> a + jb``; transpose -> conjugate transpose), the covariance stays a
 Hermitian 2x2 matrix, and the state is ``[i_s, psi_r]`` in complex numbers.
 
 The augmented RDKF recursion (33)-(35) is evaluated through the Woodbury identity on
-``Q^ + F^ P F^'`` with ``D = blkdiag(Q - I/lam, I)``, which leaves 2x2 matrices only::
+``Q^ + F^ P F^'`` with ``D = blkdiag(D1, I)``, ``D1 = Q - M_f M_f'/lam``, which leaves 2x2
+matrices only (``R^ = R``: ``M_h = 0``, reading notes section 2)::
 
     K  = P^-1 + F' D1^-1 F + lam N_f'N_f            G  = E' D1^-1 F + lam N_e'N_f
-    P+ = [E' D1^-1 E + lam N_e'N_e - G K^-1 G' + H' R^^-1 H]^-1
-    x+ = P+ [a1 - G K^-1 a2 + H' R^^-1 z],  v = F x + B u,
+    P+ = [E' D1^-1 E + lam N_e'N_e - G K^-1 G' + H' R^-1 H]^-1
+    x+ = P+ [a1 - G K^-1 a2 + H' R^-1 z],  v = F x + B u,
     a1 = E' D1^-1 v + lam N_e'N_f x,        a2 = F' D1^-1 v + lam N_f'N_f x
 
 ``lam = 0`` (no uncertainty) is the DKF, eqs. (21)-(22); ``N_e = 0`` is the compact form of the
@@ -25,16 +26,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
-from .descriptor import DescriptorModel
+from .descriptor import DescriptorModel, UncertaintyBound
 
 __all__ = ['FluxFilterConstants', 'flux_filter_step', 'flux_filter_init', 'lambda_fixed']
 
 
-def lambda_fixed(q_i: float, q_psi: float, r: float, factor: float = 1.5) -> float:
-    """Eq. (36): ``lam = factor ||blkdiag(Q^-1, R^-1)||_2 = factor max(1/q_min, 1/r)``."""
-    return factor * max(1.0 / q_i, 1.0 / q_psi, 1.0 / r)
+def lambda_fixed(bound: UncertaintyBound, q_i: float, q_psi: float, factor: float = 1.5
+                 ) -> float:
+    """Eq. (36): ``lam = factor ||M' W M|| = factor ||M_f' Q^-1 M_f||`` (``M_h = 0``), else 0."""
+    return factor * bound.lambda_lower(q_i, q_psi) if bound.robust else 0.0
 
 
 @dataclass(frozen=True)
@@ -59,74 +60,101 @@ class FluxFilterConstants:
     aff11: float
     aff12: float
     aff22: float
-    r_hat: float
-    r_hat0: float
     q_i: float
     q_psi: float
     r: float
     p0: float
+    bef11: float
+    bef12: float
+    bef21: float
+    bef22: float
+    bff11: float
+    bff12: float
+    bff22: float
     lam: float
 
     @classmethod
     def build(cls, model: DescriptorModel, q_i: float, q_psi: float, r: float, p0: float,
-              N_e: NDArray, N_f: NDArray, lam: float) -> FluxFilterConstants:
-        """Constants for covariances ``Q = diag{q_i, q_i, q_psi, q_psi}``, ``R = r I``, bounds."""
+              bound: UncertaintyBound, lam: float, data_weights=None
+              ) -> FluxFilterConstants:
+        """
+        Constants for ``Q = diag{q_i, q_i, q_psi, q_psi}``, ``R = r I``, a bound and ``lam``.
+
+        ``D1 = Q - M_f M_f' / lam`` (``M_f M_f'`` must be diagonal, as both forms are),
+        ``R^ = R`` (``M_h = 0``); ``lam = 0`` is the DKF. ``data_weights`` (one per channel,
+        default all 1): ``N_b = diag(data_weights) N_f x^``; 1 is eq. (32), 0 exact data for
+        that channel (see :mod:`.kalman`).
+        """
         c = model.complex_form()
-        # the complex 2x2 of an isotropic real 4x4: entries at the even rows/columns
-        ne = np.asarray(N_e, float)[0::2, 0::2]
-        nf = np.asarray(N_f, float)[0::2, 0::2]
         if lam > 0.0:
-            q1i, q1p, r_hat = q_i - 1.0 / lam, q_psi - 1.0 / lam, r - 1.0 / lam
-            lam0 = 1.5 / r                                 # init: lam_-1 = 1.5 ||R^-1||
-            r_hat0 = r - 1.0 / lam0
+            mm = bound.MMt
+            if mm[0, 1] != 0.0 or mm[1, 0] != 0.0:
+                raise ValueError(f'the complex filter needs a diagonal M_f M_f\', got {mm}')
+            q1i, q1p = q_i - mm[0, 0] / lam, q_psi - mm[1, 1] / lam
+            ne, nf = bound.N_e, bound.N_f
         else:
-            q1i, q1p, r_hat, r_hat0 = q_i, q_psi, r, r
-            ne = np.zeros((2, 2))
-            nf = np.zeros((2, 2))
-        if min(q1i, q1p, r_hat) <= 0.0:
-            raise ValueError(f'lambda={lam!r} leaves Q - I/lambda or R - I/lambda not positive '
-                             f'(q_i={q_i!r}, q_psi={q_psi!r}, r={r!r}); use lambda > '
-                             f'max(1/q, 1/r)')
+            q1i, q1p = q_i, q_psi
+            ne = nf = np.zeros((0, 2))
+        if min(q1i, q1p) <= 0.0:
+            raise ValueError(f'lambda={lam!r} leaves Q - M_f M_f\'/lambda not positive '
+                             f'(q_i={q_i!r}, q_psi={q_psi!r}); use lambda > '
+                             f'||M_f\' Q^-1 M_f||')
         d1, d2 = 1.0 / q1i, 1.0 / q1p
         e11, e12 = c['e11'], c['e12']
         aee = lam * ne.T @ ne
         aef = lam * ne.T @ nf
         aff = lam * nf.T @ nf
+        w = np.ones(nf.shape[0]) if data_weights is None else np.asarray(data_weights, float)
+        if w.shape != (nf.shape[0],) and lam > 0.0:
+            raise ValueError(f'data_weights: one per channel {bound.channels}, got {w.shape}')
+        w = w[:nf.shape[0]]
+        bef = lam * ne.T @ (w[:, None] * nf)
+        bff = lam * nf.T @ (w[:, None] * nf)
         # Python floats, not numpy scalars: the scalar filter's arithmetic then stays in
         # Python's float/complex (about twice as fast per operation); arrays work the same
-        aee, aef, aff = aee.tolist(), aef.tolist(), aff.tolist()
+        aee, aef, aff, bef, bff = (a.tolist() for a in (aee, aef, aff, bef, bff))
         return cls(e11=e11, e12=e12, f11=c['f11'], f21=c['f21'], f22=c['f22'],
                    T_s=model.T_s, d1=d1, d2=d2,
                    y11=d1 * e11 * e11 + aee[0][0], y12=d1 * e11 * e12 + aee[0][1],
                    y22=d1 * e12 * e12 + d2 + aee[1][1],
                    aef11=aef[0][0], aef12=aef[0][1], aef21=aef[1][0], aef22=aef[1][1],
                    aff11=aff[0][0], aff12=aff[0][1], aff22=aff[1][1],
-                   r_hat=r_hat, r_hat0=r_hat0, q_i=q_i, q_psi=q_psi, r=r, p0=p0, lam=lam)
+                   bef11=bef[0][0], bef12=bef[0][1], bef21=bef[1][0], bef22=bef[1][1],
+                   bff11=bff[0][0], bff12=bff[0][1], bff22=bff[1][1],
+                   q_i=q_i, q_psi=q_psi, r=r, p0=p0, lam=lam)
 
 
 def flux_filter_init(c: FluxFilterConstants, z0):
     """
-    Eq. (19): ``P0|0 = (P0^-1 + H' R^^-1 H)^-1``, ``x0|0 = P0|0 H' R^^-1 z0``.
+    Eq. (19): ``P0|0 = (P0^-1 + H' R^-1 H)^-1``, ``x0|0 = P0|0 H' R^-1 z0``.
+
+    With ``N_a = N_b = 0`` at ``k = 0`` (reading notes 4.2) the robust step is the nominal one:
+    ``R``, not ``R - I/lam_-1``.
 
     Returns ``(x_i, x_psi, p11, p12, p22)``; ``z0`` is the first measured current (complex).
     """
-    p11 = 1.0 / (1.0 / c.p0 + 1.0 / c.r_hat0)
-    return p11 * z0 / c.r_hat0, 0.0 * z0, p11 + 0.0 * z0.real, 0.0 * z0, c.p0 + 0.0 * z0.real
+    p11 = 1.0 / (1.0 / c.p0 + 1.0 / c.r)
+    return p11 * z0 / c.r, 0.0 * z0, p11 + 0.0 * z0.real, 0.0 * z0, c.p0 + 0.0 * z0.real
 
 
-def flux_filter_step(c: FluxFilterConstants, xi, xp, p11, p12, p22, u, z, w_el, zw=None):
+def flux_filter_step(c: FluxFilterConstants, xi, xp, p11, p12, p22, u, z, w_el, zw=None,
+                     f11=None):
     """
     Advance ``{x^_k|k, P_k|k}`` to ``k+1`` with ``u_k``, ``z_{k+1}`` at ``w_el``, eqs. (33)-(34).
 
     Returns ``(xi, xp, p11, p12, p22, nu, s)``: new current and flux estimates, the Hermitian
     covariance entries, the innovation ``nu = z - H E^-1 (F x + B u)`` of the nominal model and
     its variance ``s`` (per component), so that ``|nu|^2 / s`` is the NIS (2 degrees of freedom).
-    ``zw`` is the measurement weight ``1 / r^`` (default); ``zw = 0`` drops the measurement
-    (prediction only, for a rejected sample; ``z`` must then be finite, e.g. 0).
+    ``zw`` is the measurement weight ``1 / r`` (default); ``zw = 0`` drops the measurement
+    (prediction only, for a rejected sample; ``z`` must then be finite, e.g. 0). ``f11``
+    replaces ``c.f11 = sigma L_s - T_s R_s`` (an adapted stator resistance; the bound stays
+    the design's).
     """
     if zw is None:
-        zw = 1.0 / c.r_hat
-    f11, f12, f21 = c.f11, c.e12, c.f21
+        zw = 1.0 / c.r
+    if f11 is None:
+        f11 = c.f11
+    f12, f21 = c.e12, c.f21
     g = c.f22 + 1j * (c.T_s * w_el)
     gc = g.conjugate()
     d1, d2 = c.d1, c.d2
@@ -160,10 +188,10 @@ def flux_filter_step(c: FluxFilterConstants, xi, xp, p11, p12, p22, u, z, w_el, 
     # right-hand side
     v1 = f11 * xi + f12 * xp + c.T_s * u
     v2 = f21 * xi + g * xp
-    a11 = c.e11 * d1 * v1 + c.aef11 * xi + c.aef12 * xp
-    a12 = c.e12 * d1 * v1 + d2 * v2 + c.aef21 * xi + c.aef22 * xp
-    a21 = f11 * d1 * v1 + f21 * d2 * v2 + c.aff11 * xi + c.aff12 * xp
-    a22 = f12 * d1 * v1 + gc * d2 * v2 + c.aff12 * xi + c.aff22 * xp
+    a11 = c.e11 * d1 * v1 + c.bef11 * xi + c.bef12 * xp            # + lam N_e' N_b
+    a12 = c.e12 * d1 * v1 + d2 * v2 + c.bef21 * xi + c.bef22 * xp
+    a21 = f11 * d1 * v1 + f21 * d2 * v2 + c.bff11 * xi + c.bff12 * xp   # + lam N_f' N_b
+    a22 = f12 * d1 * v1 + gc * d2 * v2 + c.bff12 * xi + c.bff22 * xp
     r1 = a11 - (M11 * a21 + M12 * a22) + z * zw
     r2 = a12 - (M21 * a21 + M22 * a22)
     xi_n = n11 * r1 + n12 * r2

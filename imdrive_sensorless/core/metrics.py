@@ -17,6 +17,8 @@ from .closed_loop import SimResult
 __all__ = ['run_metrics', 'window_metrics', 'settling_time', 'stable']
 
 FLUX_FROM_S = 0.3          # flux errors are measured once the machine is fluxed
+FLUX_BAND = (0.5, 2.0)     # a run keeps the true flux within this factor of its reference ...
+FLUX_BAND_FROM_S = 0.4     # ... from this time on (the flux loop builds it from t = 0)
 
 
 def _stats(prefix: str, e: np.ndarray) -> dict[str, float]:
@@ -47,16 +49,22 @@ def stable(r: SimResult) -> bool:
     """
     Whether the run stayed under control.
 
-    No trip, finite signals, the speed tracking the reference at the end (last 0.2 s) within
-    ``5 + 10 %`` of the largest reference; for a sensorless run also no divergence flag and the
-    estimate within ``10 + 20 %`` of the true speed after the start (for a sensored run the
-    estimator only runs alongside).
+    No trip, finite signals, the machine fluxed (the true rotor flux within
+    ``FLUX_BAND`` times the flux reference from ``FLUX_BAND_FROM_S`` on: a machine that never
+    fluxed, or that an estimator's low flux reading over-fluxed, is not under control), the
+    speed tracking the reference at the end (last 0.2 s) within ``5 + 10 %`` of the largest
+    reference; for a sensorless run also no divergence flag and the estimate within
+    ``10 + 20 %`` of the true speed after the start (for a sensored run the estimator only
+    runs alongside).
     """
     scale = float(np.max(np.abs(r.w_ref)))
     run = r.t_s >= 0.5
     tail = r.t_s >= r.t_s[-1] - 0.2
     finite = bool(np.all(np.isfinite(r.w_est)) and np.all(np.isfinite(r.w_mech)))
-    ok = finite and not r.tripped.any() \
+    flux = np.abs(r.psi_r[r.t_s >= FLUX_BAND_FROM_S]) / r.flux_reference_wb
+    fluxed = bool(flux.size == 0 or (np.all(flux >= FLUX_BAND[0])
+                                     and np.all(flux <= FLUX_BAND[1])))
+    ok = finite and fluxed and not r.tripped.any() \
         and np.max(np.abs(r.w_mech[tail] - r.w_ref[tail])) < 5.0 + 0.1 * scale
     if r.feedback == 'sensorless':
         ok = ok and not r.diverged.any() \

@@ -114,21 +114,27 @@ class RobustLSProblem:
 
 def descriptor_step_problem(E: NDArray, F: NDArray, B: NDArray, H: NDArray, Q: NDArray,
                             R: NDArray, P: NDArray, x: NDArray, u: NDArray, z: NDArray,
-                            N_e: NDArray, N_f: NDArray) -> RobustLSProblem:
+                            N_e: NDArray, N_f: NDArray, M_f: NDArray | None = None,
+                            data_uncertainty: bool = True) -> RobustLSProblem:
     """
     Identifications (32): one RDKF step as a robust LS problem in ``[x_k - x^, x_{k+1}]``.
 
-    With ``N_e = N_f = 0`` and ``M = 0`` it is the DKF step, identifications (25).
+    ``M = [M_f; 0]`` (``M_f`` default ``I``; no measurement uncertainty, ``M_h = 0``),
+    ``N_a = [-N_f, N_e]``, ``N_b = N_f x^`` (``db = dF x^``; ``data_uncertainty=False``:
+    ``N_b = 0``, exact data, an uncertain regressor only). With ``N_e = N_f = 0`` it is the DKF step,
+    identifications (25).
     """
-    n = E.shape[1]
+    r, n = E.shape
     m = H.shape[0]
+    k = N_f.shape[0]
+    M_f = np.eye(r, k) if M_f is None else np.asarray(M_f, float)
     A = np.block([[-F, E], [np.zeros((m, n)), H]])
     b = np.concatenate([F @ x + B @ u, z])
     Qreg = np.block([[np.linalg.inv(P), np.zeros((n, n))], [np.zeros((n, n)), np.zeros((n, n))]])
-    W = np.block([[np.linalg.inv(Q), np.zeros((E.shape[0], m))],
-                  [np.zeros((m, E.shape[0])), np.linalg.inv(R)]])
+    W = np.block([[np.linalg.inv(Q), np.zeros((r, m))],
+                  [np.zeros((m, r)), np.linalg.inv(R)]])
     robust = bool(np.any(N_e) or np.any(N_f))
-    M = np.eye(E.shape[0] + m) if robust else np.zeros((E.shape[0] + m, E.shape[0] + m))
-    N_a = np.block([[-N_f, N_e], [np.zeros((m, 2 * n))]])
-    N_b = np.concatenate([N_f @ x, np.zeros(m)])
+    M = np.vstack([M_f, np.zeros((m, k))]) if robust else np.zeros((r + m, k))
+    N_a = np.hstack([-N_f, N_e])
+    N_b = N_f @ x if data_uncertainty else np.zeros(k)
     return RobustLSProblem(Q=Qreg, A=A, W=W, b=b, M=M, N_a=N_a, N_b=N_b)

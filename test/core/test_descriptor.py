@@ -1,8 +1,8 @@
 """Descriptor model (eqs. 9-10) and uncertainty bounds (eqs. 11-14) against the reading notes."""
 
 from imdrive_sensorless.core.descriptor import (complex_to_real, DescriptorModel,
-                                                uncertainty_bounds)
-from imdrive_sensorless.core.params import SUBSTITUTE_750W, UncertaintyBox
+                                                uncertainty_bound)
+from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W, UncertaintyBox
 import numpy as np
 import pytest
 
@@ -33,18 +33,73 @@ def test_complex_form_is_the_real_matrix():
     assert np.allclose(complex_to_real(F), m.F(w), atol=1e-15)
 
 
-def test_uncertainty_bounds_match_the_notes_numbers():
-    N_e, N_f = uncertainty_bounds(SUBSTITUTE_750W, UncertaintyBox(), TS, 'full')
-    assert N_e[0, 0] == pytest.approx(3.3e-4, rel=0.05) and N_e[1, 1] == N_e[0, 0]
-    assert N_e[0, 2] == pytest.approx(2.29e-2, rel=0.01) and N_e[2, 0] == 0.0
-    dF = N_f - N_e
-    assert dF[0, 0] == pytest.approx(1.50e-4, rel=0.01)
-    assert dF[2, 0] == pytest.approx(9.44e-5, rel=0.01)
-    assert dF[2, 2] == pytest.approx(8.59e-4, rel=0.01)
-    assert dF[2, 3] == 0.0                                   # speed terms carry no uncertainty
-    N_e0, N_fp = uncertainty_bounds(SUBSTITUTE_750W, UncertaintyBox(), TS, 'paper')
-    assert not N_e0.any() and np.allclose(N_fp, dF)
+def _dF(dev):
+    """``T_s (F~(p + dp) - F~(p))`` in complex form, from the real model (independent path)."""
+    m0, m1 = DescriptorModel(SUBSTITUTE_750W, TS), DescriptorModel(detune(SUBSTITUTE_750W, **dev), TS)
+    d = (m1.F(0.0) - m1.E) - (m0.F(0.0) - m0.E)
+    return d[0::2, 0::2]
+
+
+def test_elementwise_bound_matches_the_notes_numbers_and_is_no_valid_bound():
+    b = uncertainty_bound(SUBSTITUTE_750W, UncertaintyBox(), TS, 'elementwise')
+    assert not b.N_e.any() and np.array_equal(b.M_f, np.eye(2))
+    assert b.N_f[0, 0] == pytest.approx(1.50e-4, rel=0.01)        # reading notes section 2
+    assert b.N_f[1, 0] == pytest.approx(9.44e-5, rel=0.01)
+    assert b.N_f[1, 1] == pytest.approx(8.59e-4, rel=0.01)
+    assert b.N_f[0, 1] == 0.0
+    M4, N_e4, N_f4 = b.real()
+    assert np.array_equal(M4, np.eye(4)) and N_f4[2, 3] == 0.0    # no uncertainty on speed terms
+    # the corners need ||Delta|| ~ 1.76 > 1 (the correction of the notes)
+    need = max(np.linalg.norm(np.linalg.solve(b.M_f, _dF(c)) @ np.linalg.inv(b.N_f), 2)
+               for c in UncertaintyBox().corners())
+    assert need == pytest.approx(1.76, abs=0.01)
     with pytest.raises(ValueError, match='form'):
-        uncertainty_bounds(SUBSTITUTE_750W, UncertaintyBox(), TS, 'exact')
-    zero = uncertainty_bounds(SUBSTITUTE_750W, UncertaintyBox(0.0, 0.0, 0.0), TS, 'full')
-    assert not zero[0].any() and not zero[1].any()
+        uncertainty_bound(SUBSTITUTE_750W, UncertaintyBox(), TS, 'paper')
+
+
+def test_structured_bound_is_the_signed_per_parameter_form():
+    p = SUBSTITUTE_750W
+    box = UncertaintyBox()
+    b = uncertainty_bound(p, box, TS)
+    assert b.form == 'structured' and b.channels == ('R_s', 'R_r', 'L_m')
+    assert np.allclose(b.M_f, [[1, 0, 0], [0, 1, 1]], atol=1e-12)
+    assert not b.N_e.any()
+    n = b.N_f / b.kappa
+    assert np.allclose(n[0], TS * np.array([-box.R_s * p.R_s, 0.0]), rtol=1e-9, atol=1e-18)
+    # n_Rr = T_s dR_r [L_m/L_r, -1/L_r]: the physical perturbation acts on L_m i_s - psi_r
+    assert np.allclose(n[1], TS * box.R_r * p.R_r * np.array([p.L_m / p.L_r, -1.0 / p.L_r]),
+                       rtol=1e-9)
+    q = detune(p, L_m=box.L_m)
+    assert np.allclose(n[2], TS * np.array([q.L_m / q.T_r - p.L_m / p.T_r,
+                                            -(1.0 / q.T_r - 1.0 / p.T_r)]), rtol=1e-9)
+    assert b.kappa == pytest.approx(1.49, abs=0.005)
+    assert b.lambda_lower(2e-2, 2e-3) == pytest.approx(2 / 2e-3)   # ||M_f' Q^-1 M_f||
+    M4, N_e4, N_f4 = b.real()
+    assert M4.shape == (4, 6) and N_f4.shape == (6, 4)
+    assert np.allclose(complex_to_real(b.N_f), N_f4) and np.allclose(complex_to_real(b.M_f), M4)
+
+
+@pytest.mark.parametrize('box', [UncertaintyBox(), UncertaintyBox(0.2, 0.3, 0.1),
+                                 UncertaintyBox(0.5, 0.0, 0.3), UncertaintyBox(0.0, 0.0, 0.6)])
+def test_structured_bound_covers_the_box_with_the_smallest_kappa(box):
+    """Every corner and 1000 random points: min-norm ``||Delta|| <= 1``; kappa minimal (1 %)."""
+    b = uncertainty_bound(SUBSTITUTE_750W, box, TS)
+    Mp, Np = np.linalg.pinv(b.M_f), np.linalg.pinv(b.N_f)
+    rng = np.random.default_rng(1)
+    points = list(box.corners()) + box.random_draws(rng, 1000)
+    worst = 0.0
+    for dev in points:
+        D = Mp @ _dF(dev) @ Np
+        assert np.allclose(b.M_f @ D @ b.N_f, _dF(dev), rtol=0, atol=1e-15)   # representable
+        worst = max(worst, np.linalg.norm(D, 2))
+        # the library's own minimum agrees with this one
+        assert np.linalg.norm(b.min_norm_delta(SUBSTITUTE_750W, TS, dev), 2) == \
+            pytest.approx(np.linalg.norm(D, 2), rel=1e-9)
+    assert worst <= 1.0 + 1e-9
+    assert worst >= 0.99                                             # a 1 % smaller kappa fails
+
+
+def test_no_uncertainty_is_no_bound():
+    for form in ('structured', 'elementwise'):
+        b = uncertainty_bound(SUBSTITUTE_750W, UncertaintyBox(0.0, 0.0, 0.0), TS, form)
+        assert not b.robust and b.lambda_lower(2e-2, 2e-3) == 0.0

@@ -1,7 +1,7 @@
 """The fast complex DKF/RDKF equals the general-matrix recursion (eqs. 21-22, 33-35)."""
 
 from imdrive_sensorless.core.descriptor import (complex_to_real, DescriptorModel,
-                                                uncertainty_bounds)
+                                                uncertainty_bound)
 from imdrive_sensorless.core.flux_filter import (flux_filter_init, flux_filter_step,
                                                  FluxFilterConstants, lambda_fixed)
 from imdrive_sensorless.core.kalman import DescriptorKF
@@ -15,20 +15,19 @@ Q4 = np.diag([2e-2, 2e-2, 2e-3, 2e-3])
 
 def _pair(form):
     m = DescriptorModel(SUBSTITUTE_750W, TS)
-    if form == 'dkf':
-        N_e = N_f = np.zeros((4, 4))
-        lam = 0.0
-    else:
-        N_e, N_f = uncertainty_bounds(SUBSTITUTE_750W, UncertaintyBox(), TS, form)
-        lam = lambda_fixed(2e-2, 2e-3, 1.0)
-    ref = DescriptorKF(m.E, m.B, m.H, Q4, np.eye(2), 50 * np.eye(4), N_e, N_f)
-    return m, ref, FluxFilterConstants.build(m, 2e-2, 2e-3, 1.0, 50.0, N_e, N_f, lam)
+    box = UncertaintyBox(0.0, 0.0, 0.0) if form == 'dkf' else UncertaintyBox()
+    bound = uncertainty_bound(SUBSTITUTE_750W, box, TS, 'structured' if form == 'dkf' else form)
+    lam = lambda_fixed(bound, 2e-2, 2e-3)
+    M_f, N_e, N_f = bound.real()
+    ref = DescriptorKF(m.E, m.B, m.H, Q4, np.eye(2), 50 * np.eye(4), N_e, N_f, M_f=M_f)
+    return m, ref, FluxFilterConstants.build(m, 2e-2, 2e-3, 1.0, 50.0, bound, lam)
 
 
-@pytest.mark.parametrize('form', ['dkf', 'paper', 'full'])
+@pytest.mark.parametrize('form', ['dkf', 'elementwise', 'structured'])
 def test_complex_form_equals_the_general_recursion(form):
     m, ref, c = _pair(form)
-    assert c.lam == (0.0 if form == 'dkf' else 750.0)           # notes 4.3: lambda = 750
+    # notes 4.3: lambda = 1.5 max(1/q) = 750 element-wise; structured 1.5 ||M_f' Q^-1 M_f||
+    assert c.lam == pytest.approx({'dkf': 0.0, 'elementwise': 750.0, 'structured': 1500.0}[form])
     rng = np.random.default_rng(7)
     z0 = 0.3 + 0.1j
     ref.initialise(np.array([z0.real, z0.imag]))
@@ -47,12 +46,14 @@ def test_complex_form_equals_the_general_recursion(form):
     assert worst < 1e-9
 
 
-def test_notes_numbers_of_the_robust_weights():
-    _, _, c = _pair('paper')
-    assert 1 / c.d1 == pytest.approx(0.018667, abs=1e-6)
-    assert 1 / c.d2 == pytest.approx(0.000667, abs=1e-6)
-    assert c.r_hat == pytest.approx(0.998667, abs=1e-6)
-    assert c.r_hat0 == pytest.approx(1 / 3)
+@pytest.mark.parametrize('form', ['elementwise', 'structured'])
+def test_notes_numbers_of_the_robust_weights(form):
+    _, _, c = _pair(form)
+    assert 1 / c.d1 == pytest.approx(0.02 - 1 / c.lam, abs=1e-12)
+    assert 1 / c.d2 == pytest.approx(0.000667, abs=1e-6)           # M_f M_f' = diag{1, 2}
+    assert 1 / c.d1 == pytest.approx({'elementwise': 0.018667, 'structured': 0.019333}[form],
+                                     abs=1e-6)
+    assert c.r == 1.0                                              # M_h = 0: R^ = R
 
 
 def test_zero_measurement_weight_is_the_prediction():
@@ -75,5 +76,5 @@ def test_zero_measurement_weight_is_the_prediction():
 def test_impossible_lambda_is_rejected():
     m = DescriptorModel(SUBSTITUTE_750W, TS)
     with pytest.raises(ValueError, match='lambda'):
-        FluxFilterConstants.build(m, 2e-2, 2e-3, 1.0, 50.0, np.zeros((4, 4)), np.ones((4, 4)),
-                                  100.0)
+        FluxFilterConstants.build(m, 2e-2, 2e-3, 1.0, 50.0,
+                                  uncertainty_bound(SUBSTITUTE_750W, UncertaintyBox(), TS), 100.0)

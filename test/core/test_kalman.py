@@ -78,6 +78,31 @@ def test_rdkf_recursion_equals_the_direct_robust_ls_solution(seed):
     assert np.max(np.abs(f.P - P_direct[n:, n:])) < 1e-9
 
 
+@pytest.mark.parametrize('seed', range(4))
+def test_structured_rdkf_recursion_equals_the_direct_robust_ls_solution(seed):
+    """Any ``M_f`` (here 4 x 3, channels entering several equations), ``M_h = 0``: 1e-9."""
+    rng = np.random.default_rng(40 + seed)
+    E, F, B, H, Q, R, _, _ = _random_problem(rng)
+    k = 3
+    M_f = rng.standard_normal((4, k))
+    N_e = 0.1 * rng.standard_normal((k, 4)) * (seed % 2)          # N_e = 0 and N_e != 0
+    N_f = 0.1 * rng.standard_normal((k, 4))
+    f = DescriptorKF(E, B, H, Q, R, np.eye(4), N_e, N_f, M_f=M_f)
+    assert f.lambda_l == pytest.approx(np.linalg.norm(M_f.T @ np.linalg.inv(Q) @ M_f, 2))
+    f.initialise(rng.standard_normal(2))
+    for _ in range(5):
+        u, z = rng.standard_normal(2), rng.standard_normal(2)
+        f.x = f.x + 0.1 * rng.standard_normal(4)
+        prob = f.problem(F, u, z)
+        assert prob.M.shape == (6, k) and not prob.M[4:].any()      # M = [M_f; 0]
+        lam = f.lambda_for(F, u, z)
+        assert lam == pytest.approx(1.5 * prob.lambda_lower)
+        x_direct, P_direct = prob.solve(lam)
+        f.step(F, u, z)
+        assert np.max(np.abs(f.x - x_direct[4:])) < 1e-9
+        assert np.max(np.abs(f.P - P_direct[4:, 4:])) < 1e-9
+
+
 def _misread_step(f, F, u, z, scale):
     """Run the augmented recursion with another scaling of the N rows (a misreading)."""
     lam = f.lambda_for(F, u, z)
@@ -86,7 +111,7 @@ def _misread_step(f, F, u, z, scale):
     F_h = np.vstack([F, scale(lam) * f.N_f])
     Q_h = np.block([[f.Q - np.eye(n) / lam, np.zeros((n, n))], [np.zeros((n, n)), np.eye(n)]])
     S_inv = np.linalg.inv(Q_h + F_h @ f.P @ F_h.T)
-    R_inv = np.linalg.inv(f.R - np.eye(2) / lam)
+    R_inv = np.linalg.inv(f.R)
     P = np.linalg.inv(E_h.T @ S_inv @ E_h + f.H.T @ R_inv @ f.H)
     return P @ (E_h.T @ S_inv @ (F_h @ f.x + np.vstack([f.B, np.zeros((n, 2))]) @ u)
                 + f.H.T @ R_inv @ z)
@@ -151,4 +176,6 @@ def test_bad_options():
     with pytest.raises(ValueError, match='lambda_factor'):
         DescriptorKF(E, B, H, Q, R, np.eye(4), lambda_factor=1.0)
     assert descriptor_step_problem(E, F, B, H, Q, R, np.eye(4), np.zeros(4), np.zeros(2),
-                                   np.zeros(2), N_e, N_f).M.shape == (6, 6)
+                                   np.zeros(2), N_e, N_f).M.shape == (6, 4)
+    with pytest.raises(ValueError, match='shapes'):
+        DescriptorKF(E, B, H, Q, R, np.eye(4), N_e, N_f, M_f=np.ones((4, 3)))

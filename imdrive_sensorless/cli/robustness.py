@@ -1,0 +1,186 @@
+"""
+``imdrive-robustness``: every estimator on every paper and stress scenario, nominal plant and
+the 8 corners of a mismatch cube (R_s +-20 %, R_r +-30 %, L_m +-10 %) at 150 rad/s with 5 N m
+and at 3 rad/s with 4 N m.
+
+Runs the closed loops in ``--workers`` processes (one run each), shows progress, and writes
+``OUT/results.json`` (one record per run), ``OUT/table.md`` (the README's tables) and
+``OUT/corners.png`` (mean speed error per corner per estimator).
+"""
+
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import as_completed, ProcessPoolExecutor
+import functools
+import json
+import math
+import os
+from pathlib import Path
+import sys
+from typing import Any
+
+from ._progress import Progress
+from ..config import load_scenario
+from ..core.robustness import (Case, cases, corner_label, CORNER_SCENARIOS, cube_corners,
+                               PAPER_SCENARIOS, run_case, VARIANTS)
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='imdrive-robustness',
+                                 description=__doc__.strip().split('\n\n')[0])
+    ap.add_argument('--estimator', action='append', choices=list(VARIANTS),
+                    help='estimator variant (repeat); default all')
+    ap.add_argument('--seed', action='append', type=int, help='noise seed (repeat); default 0')
+    ap.add_argument('--scenario', action='append', choices=PAPER_SCENARIOS,
+                    help='nominal-plant scenario (repeat); default all')
+    ap.add_argument('--no-corners', action='store_true', help='skip the mismatch-cube corners')
+    ap.add_argument('--workers', type=int, default=os.cpu_count() or 1,
+                    help='processes (default: the number of cores)')
+    ap.add_argument('--out', type=Path, default=Path('robustness_out'), help='output directory')
+    ap.add_argument('--no-plot', action='store_true', help='skip the PNG')
+    return ap
+
+
+@functools.lru_cache(maxsize=None)
+def _scenario(name: str):
+    return load_scenario(name)
+
+
+def _run(case: Case) -> dict[str, Any]:
+    return run_case(case, _scenario(case.scenario))
+
+
+def _cell(records: list[dict], window: str) -> str:
+    """Worst mean and max |error| over the seeds, and how many runs were unstable."""
+    ws = [r['windows'][window] for r in records]
+    mean = max((w['speed_error_mean_rad_s'] for w in ws), key=abs)
+    peak = max(w['speed_error_max_abs_rad_s'] for w in ws)
+    bad = sum(not r['stable'] for r in records)
+    text = f'{mean:+.2f} / {peak:.2f}'
+    return text + (f' (unstable {bad}/{len(records)})' if bad else '')
+
+
+def _table(results: list[dict], variants: list[str]) -> str:
+    seeds = sorted({r['seed'] for r in results})
+    head = '| case | ' + ' | '.join(variants) + ' |\n|---|' + '---|' * len(variants) + '\n'
+    lines = [f'Speed error (estimated - true, mechanical rad/s): worst mean / max |error| over '
+             f'the window and seeds {seeds}; "unstable k/n" counts the runs '
+             f'`metrics.stable()` rejects.', '', head.rstrip('\n')]
+    nominal = [r for r in results if not r['plant']]
+    for sc in PAPER_SCENARIOS:
+        rows = [r for r in nominal if r['scenario'] == sc]
+        if not rows:
+            continue
+        for window in rows[0]['windows']:
+            cells = [_cell([r for r in rows if r['variant'] == v], window)
+                     if any(r['variant'] == v for r in rows) else '-' for v in variants]
+            lines.append(f'| `{sc}` {window} | ' + ' | '.join(cells) + ' |')
+    pre = [r for r in nominal if r['scenario'] == 'paper-low-speed']
+    if pre:
+        cells = []
+        for v in variants:
+            vals = [r['preflux_flux_error'] for r in pre if r['variant'] == v]
+            cells.append(f'{100 * max(vals, key=abs):+.1f} %' if vals else '-')
+        lines.append('| `paper-low-speed` flux error at the end of pre-fluxing | '
+                     + ' | '.join(cells) + ' |')
+    corner = [r for r in results if r['plant']]
+    if corner:
+        lines += ['', 'Plant at a corner of the mismatch cube against the nominal design:', '',
+                  head.rstrip('\n')]
+        for sc in CORNER_SCENARIOS:
+            for dev in cube_corners():
+                label = corner_label(dev)
+                rows = [r for r in corner if r['scenario'] == sc and r['corner'] == label]
+                if not rows:
+                    continue
+                window = next(iter(rows[0]['windows']))
+                cells = [_cell([r for r in rows if r['variant'] == v], window)
+                         if any(r['variant'] == v for r in rows) else '-' for v in variants]
+                lines.append(f'| `{sc}` {label} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines) + '\n'
+
+
+def _plot(results: list[dict], variants: list[str], path: Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    import numpy as np
+    labels = [corner_label(d) for d in cube_corners()]
+    fig, axes = plt.subplots(len(CORNER_SCENARIOS), 1, figsize=(12, 8), sharex=True)
+    width = 0.8 / len(variants)
+    clip = 10.0
+    for ax, sc in zip(axes, CORNER_SCENARIOS):
+        for j, v in enumerate(variants):
+            vals, bad = [], []
+            for label in labels:
+                rows = [r for r in results if r['scenario'] == sc and r['corner'] == label
+                        and r['variant'] == v]
+                w = [next(iter(r['windows'].values()))['speed_error_mean_rad_s'] for r in rows]
+                vals.append(float(np.mean(w)) if w else math.nan)
+                bad.append(any(not r['stable'] for r in rows))
+            x = np.arange(len(labels)) + (j - (len(variants) - 1) / 2) * width
+            y = np.clip(vals, -clip, clip)
+            bars = ax.bar(x, y, width, label=v)
+            for b, is_bad in zip(bars, bad):
+                if is_bad:
+                    b.set_hatch('xx')
+        ax.axhline(0.0, color='k', lw=0.5)
+        for lim in (-2.0, 2.0):
+            ax.axhline(lim, color='grey', lw=0.5, ls='--')
+        ax.set_ylim(-clip, clip)
+        ax.set_ylabel('mean speed error (rad/s)')
+        ax.set_title(f'{sc} (hatched: unstable; clipped at +-{clip:g})')
+    axes[-1].set_xticks(np.arange(len(labels)), labels, rotation=20, fontsize=8)
+    axes[0].legend(ncol=len(variants), fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> list[dict]:
+    """Run the study; write results.json, table.md and corners.png; return the records."""
+    variants = args.estimator or list(VARIANTS)
+    todo = cases(variants, args.seed or [0], tuple(args.scenario or PAPER_SCENARIOS),
+                 () if args.no_corners else CORNER_SCENARIOS)
+    for name in {c.scenario for c in todo}:
+        _scenario(name)                                  # a bad name fails before any run
+    weights = [_scenario(c.scenario).duration_s for c in todo]
+    prog = Progress(int(sum(weights) * 10), f'imdrive-robustness ({len(todo)} runs)')
+    results: list[dict] = []
+    done = 0.0
+    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
+        futures = {pool.submit(_run, c): w for c, w in zip(todo, weights)}
+        for f in as_completed(futures):
+            results.append(f.result())
+            done += futures[f]
+            prog.update(int(done * 10))
+    prog.close()
+    order = {c: n for n, c in enumerate(todo)}
+    results.sort(key=lambda r: order[Case(r['scenario'], tuple(sorted(r['plant'].items())),
+                                          r['variant'], r['seed'])])
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / 'results.json').write_text(json.dumps(results, indent=1) + '\n')
+    table = _table(results, variants)
+    (args.out / 'table.md').write_text(table)
+    if not args.no_plot and any(r['plant'] for r in results):
+        _plot(results, variants, args.out / 'corners.png')
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point."""
+    args = _parser().parse_args(argv)
+    try:
+        results = run(args)
+    except ValueError as err:
+        print(f'imdrive-robustness: error: {err}', file=sys.stderr)
+        return 2
+    print((args.out / 'table.md').read_text(), end='')
+    print(f'{len(results)} runs; wrote {args.out}/results.json, table.md'
+          + ('' if args.no_plot else ', corners.png'))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

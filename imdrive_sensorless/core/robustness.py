@@ -1,0 +1,110 @@
+"""
+The robustness study: every estimator variant on every paper and stress scenario, on the nominal
+plant and on plants at the corners of a mismatch cube inside the design box.
+
+Pure data and one run function (no ROS, no files): ``imdrive-robustness`` spreads the cases over
+processes and writes the table and the plot. A case is (scenario, plant deviation, estimator
+variant, seed); its result is the speed error (estimated - true, mechanical rad/s) per metric
+window and the stability verdict of :func:`.metrics.stable`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from .closed_loop import simulate
+from .metrics import run_metrics
+from .scenario import Scenario
+
+__all__ = ['VARIANTS', 'PAPER_SCENARIOS', 'CORNER_SCENARIOS', 'MISMATCH_CUBE', 'Case',
+           'cube_corners', 'cases', 'run_case']
+
+# label -> (kind, estimator overrides). 'rdkf' is the shipped default; 'rdkf-paper-data' the
+# paper's data uncertainty (eq. (32), db = dF x^) with the structured bound, 'rdkf-elementwise'
+# the first, element-wise reading of eq. (12) (no valid bound), both with the paper's
+# lambda = 1.5 lambda_l; 'rdkf+rs' the default with the optional online R_s adaptation.
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    'rdkf': ('rdkf', {}),
+    'rdkf-paper-data': ('rdkf', {'data_uncertainty': True, 'lambda_factor': 1.5}),
+    'rdkf-elementwise': ('rdkf', {'uncertainty_form': 'elementwise', 'data_uncertainty': True,
+                                  'lambda_factor': 1.5}),
+    'rdkf+rs': ('rdkf', {'rs_adaptation': True}),
+    'dkf': ('dkf', {}),
+    'ekf': ('ekf', {}),
+    'mras': ('mras', {}),
+}
+PAPER_SCENARIOS = ('paper-trapezoid', 'paper-load', 'paper-low-speed', 'paper-low-speed-load',
+                   'paper-step-detuned', 'stress-zero-crossing', 'stress-low-speed-regen')
+CORNER_SCENARIOS = ('corner-high-speed-load', 'corner-low-speed-load')
+# plant against the nominal design: inside the design box (R_s, R_r +-50 %, L_m +-30 %)
+MISMATCH_CUBE = {'R_s': 0.2, 'R_r': 0.3, 'L_m': 0.1}
+
+
+def cube_corners(cube: dict[str, float] = MISMATCH_CUBE) -> list[dict[str, float]]:
+    """The 8 corners of the mismatch cube as plant deviations, in a fixed order."""
+    names = sorted(cube)
+    return [{n: s * cube[n] for n, s in zip(names, signs)}
+            for signs in itertools.product((-1.0, 1.0), repeat=len(names))]
+
+
+def corner_label(dev: dict[str, float]) -> str:
+    """``'R_s-20% R_r+30% L_m-10%'`` (``'nominal'`` for no deviation)."""
+    parts = [f'{n}{100 * v:+.0f}%' for n, v in sorted(dev.items()) if v]
+    return ' '.join(parts) or 'nominal'
+
+
+class Case(NamedTuple):
+    """One closed-loop run of the study."""
+
+    scenario: str
+    plant: tuple[tuple[str, float], ...]     # plant deviations (sorted items)
+    variant: str
+    seed: int
+
+
+def cases(variants: list[str], seeds: list[int], scenarios: tuple[str, ...] = PAPER_SCENARIOS,
+          corners: tuple[str, ...] = CORNER_SCENARIOS) -> list[Case]:
+    """The nominal-plant runs of ``scenarios`` and the cube-corner runs of ``corners``."""
+    for v in variants:
+        if v not in VARIANTS:
+            raise ValueError(f'unknown estimator variant {v!r}; known: {list(VARIANTS)}')
+    out = [Case(s, (), v, seed) for seed in seeds for s in scenarios for v in variants]
+    out += [Case(s, tuple(sorted(d.items())), v, seed) for seed in seeds for s in corners
+            for d in cube_corners() for v in variants]
+    return out
+
+
+def run_case(case: Case, scenario: Scenario) -> dict[str, Any]:
+    """Simulate one case (``scenario`` is the loaded scenario of ``case.scenario``)."""
+    kind, overrides = VARIANTS[case.variant]
+    sc = scenario
+    if case.plant:
+        sc = dataclasses.replace(scenario, plant_deviations={**scenario.plant_deviations,
+                                                             **dict(case.plant)})
+    r = simulate(sc, kind, 'sensorless', seed=case.seed, estimator_overrides=overrides)
+    m = run_metrics(r, sc.windows)
+    windows = {name: {k: w[k] for k in ('speed_error_mean_rad_s', 'speed_error_max_abs_rad_s',
+                                          'speed_error_rms_rad_s', 'paper_error_min_rad_s',
+                                          'paper_error_max_rad_s', 'paper_error_mean_rad_s',
+                                          'flux_magnitude_error_mean_wb') if k in w}
+               for name, w in m['windows'].items()}
+    return {'scenario': case.scenario, 'plant': dict(case.plant),
+            'corner': corner_label(dict(case.plant)), 'variant': case.variant,
+            'seed': case.seed, 'stable': m['stable'], 'windows': windows,
+            'preflux_flux_error': preflux_flux_error(r)}
+
+
+def preflux_flux_error(r) -> float:
+    """
+    Relative rotor-flux magnitude error ``|psi^| / |psi| - 1`` at the end of pre-fluxing.
+
+    The end of pre-fluxing is the last sample before the speed reference leaves zero.
+    """
+    moving = np.nonzero(r.w_ref != 0.0)[0]
+    k = int(moving[0]) - 1 if moving.size and moving[0] > 0 else r.t_s.size - 1
+    true = abs(r.psi_r[k])
+    return float(abs(r.psi_est[k]) / true - 1.0) if true > 0 else float('nan')
