@@ -1,7 +1,8 @@
 """
-``imdrive-robustness``: every estimator on every paper and stress scenario, nominal plant and
-the 8 corners of a mismatch cube (R_s +-20 %, R_r +-30 %, L_m +-10 %) at 150 rad/s with 5 N m
-and at 3 rad/s with 4 N m.
+``imdrive-robustness``: every estimator on the paper's scenarios and a mismatch cube's corners.
+
+The paper and stress scenarios on the nominal plant, and plants at the 8 corners of a mismatch
+cube (R_s +-20 %, R_r +-30 %, L_m +-10 %) at 150 rad/s with 5 N m and at 3 rad/s with 4 N m.
 
 Runs the closed loops in ``--workers`` processes (one run each), shows progress, and writes
 ``OUT/results.json`` (one record per run), ``OUT/table.md`` (the README's tables) and
@@ -32,8 +33,12 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--estimator', action='append', choices=list(VARIANTS),
                     help='estimator variant (repeat); default all')
     ap.add_argument('--seed', action='append', type=int, help='noise seed (repeat); default 0')
-    ap.add_argument('--scenario', action='append', choices=PAPER_SCENARIOS,
-                    help='nominal-plant scenario (repeat); default all')
+    ap.add_argument('--scenario', action='append', metavar='NAME',
+                    help='nominal-plant scenario, name or .yaml (repeat); default the paper '
+                         'and stress scenarios')
+    ap.add_argument('--corner-scenario', action='append', metavar='NAME',
+                    help='scenario run on the cube corners (repeat); default '
+                         + ', '.join(CORNER_SCENARIOS))
     ap.add_argument('--no-corners', action='store_true', help='skip the mismatch-cube corners')
     ap.add_argument('--workers', type=int, default=os.cpu_count() or 1,
                     help='processes (default: the number of cores)')
@@ -68,7 +73,7 @@ def _table(results: list[dict], variants: list[str]) -> str:
              f'the window and seeds {seeds}; "unstable k/n" counts the runs '
              f'`metrics.stable()` rejects.', '', head.rstrip('\n')]
     nominal = [r for r in results if not r['plant']]
-    for sc in PAPER_SCENARIOS:
+    for sc in dict.fromkeys(r['scenario'] for r in nominal):
         rows = [r for r in nominal if r['scenario'] == sc]
         if not rows:
             continue
@@ -88,7 +93,7 @@ def _table(results: list[dict], variants: list[str]) -> str:
     if corner:
         lines += ['', 'Plant at a corner of the mismatch cube against the nominal design:', '',
                   head.rstrip('\n')]
-        for sc in CORNER_SCENARIOS:
+        for sc in dict.fromkeys(r['scenario'] for r in corner):
             for dev in cube_corners():
                 label = corner_label(dev)
                 rows = [r for r in corner if r['scenario'] == sc and r['corner'] == label]
@@ -107,10 +112,13 @@ def _plot(results: list[dict], variants: list[str], path: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
     labels = [corner_label(d) for d in cube_corners()]
-    fig, axes = plt.subplots(len(CORNER_SCENARIOS), 1, figsize=(12, 8), sharex=True)
+    scenarios = list(dict.fromkeys(r['scenario'] for r in results if r['plant']))
+    fig, axes = plt.subplots(len(scenarios), 1, figsize=(12, 4 * len(scenarios)), sharex=True,
+                             squeeze=False)
+    axes = axes[:, 0]
     width = 0.8 / len(variants)
     clip = 10.0
-    for ax, sc in zip(axes, CORNER_SCENARIOS):
+    for ax, sc in zip(axes, scenarios):
         for j, v in enumerate(variants):
             vals, bad = [], []
             for label in labels:
@@ -142,23 +150,22 @@ def run(args: argparse.Namespace) -> list[dict]:
     """Run the study; write results.json, table.md and corners.png; return the records."""
     variants = args.estimator or list(VARIANTS)
     todo = cases(variants, args.seed or [0], tuple(args.scenario or PAPER_SCENARIOS),
-                 () if args.no_corners else CORNER_SCENARIOS)
+                 () if args.no_corners else tuple(args.corner_scenario or CORNER_SCENARIOS))
     for name in {c.scenario for c in todo}:
         _scenario(name)                                  # a bad name fails before any run
     weights = [_scenario(c.scenario).duration_s for c in todo]
     prog = Progress(int(sum(weights) * 10), f'imdrive-robustness ({len(todo)} runs)')
-    results: list[dict] = []
+    slots: list[dict | None] = [None] * len(todo)
     done = 0.0
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        futures = {pool.submit(_run, c): w for c, w in zip(todo, weights)}
+        futures = {pool.submit(_run, c): n for n, c in enumerate(todo)}
         for f in as_completed(futures):
-            results.append(f.result())
-            done += futures[f]
+            n = futures[f]
+            slots[n] = f.result()
+            done += weights[n]
             prog.update(int(done * 10))
     prog.close()
-    order = {c: n for n, c in enumerate(todo)}
-    results.sort(key=lambda r: order[Case(r['scenario'], tuple(sorted(r['plant'].items())),
-                                          r['variant'], r['seed'])])
+    results = [r for r in slots if r is not None]
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / 'results.json').write_text(json.dumps(results, indent=1) + '\n')
     table = _table(results, variants)

@@ -155,7 +155,7 @@ class UncertaintyBound:
     def min_norm_delta(self, params: MotorParams, T_s: float,
                        deviation: dict[str, float]) -> NDArray[np.float64]:
         """
-        The smallest ``Delta`` with ``M_f Delta N_f = T_s (F~(p + dp) - F~(p))``.
+        Return the smallest ``Delta`` with ``M_f Delta N_f = T_s (F~(p + dp) - F~(p))``.
 
         ``pinv(M_f) dF pinv(N_f)`` is the minimum in the spectral norm (the projections
         ``pinv(M) M`` and ``N pinv(N)`` shrink any solution to it); ``ValueError`` when ``dF``
@@ -205,7 +205,7 @@ def _grid(box: UncertaintyBox, n: int = 5) -> list[dict[str, float]]:
 def uncertainty_bound(params: MotorParams, box: UncertaintyBox, T_s: float,
                       form: str = 'structured') -> UncertaintyBound:
     """
-    The uncertainty bound of the box for the filter designed on ``params``.
+    Return the uncertainty bound of the box for the filter designed on ``params``.
 
     ``form='structured'`` (the default; reading notes section 2, correction): one signed
     channel per uncertain parameter, ``n_p = T_s (F~(p at its upper bound) - F~(p))`` with the

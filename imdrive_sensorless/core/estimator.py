@@ -75,7 +75,7 @@ class EstimateSeries(NamedTuple):
 
 
 def design_bound(config: EstimatorConfig) -> UncertaintyBound:
-    """The RDKF's uncertainty bound for this configuration (none for the other kinds)."""
+    """Return the RDKF's uncertainty bound for this configuration (none for other kinds)."""
     box = config.uncertainty if config.kind == 'rdkf' else UncertaintyBox(0.0, 0.0, 0.0)
     return uncertainty_bound(config.motor, box, config.T_s, config.uncertainty_form)
 
@@ -213,6 +213,7 @@ class SensorlessEstimator(EstimatorBase):
         self._rs_gain = p.sigma_L_s / config.rs_adaptation_time_s
         self._rs_k = int(math.ceil(config.rs_adaptation_after_s / config.T_s))
         self._rs_bounds = (0.25 * p.R_s, 4.0 * p.R_s)
+        self._rs_w_fade = p.n_p * config.rs_adaptation_speed_max_rad_s
         if not config.rs_adaptation or not hasattr(self, 'R_s_hat'):
             self.R_s_hat = p.R_s
         self._general: DescriptorKF | None = None
@@ -327,12 +328,15 @@ class SensorlessEstimator(EstimatorBase):
         Kubota et al. (1993) R_s law on the innovation: ``R^ -= g Re(nu conj(i^)) / |i^|^2``.
 
         The innovation of an R_s error ``dR`` is ``nu ~ T_s dR i^ / (sigma L_s)``, so with
-        ``g = sigma L_s / tau`` the error decays as ``exp(-t / tau)``.
+        ``g = sigma L_s / tau`` the error decays as ``exp(-t / tau)``; ``g`` fades to zero at
+        ``rs_adaptation_speed_max_rad_s``.
         """
         a2 = i_hat.real * i_hat.real + i_hat.imag * i_hat.imag
-        if a2 < self.config.rs_adaptation_min_current_a ** 2:
+        fade = 1.0 - abs(self.w_el) / self._rs_w_fade
+        if a2 < self.config.rs_adaptation_min_current_a ** 2 or fade <= 0.0:
             return
-        r = self.R_s_hat - self._rs_gain * (nu.real * i_hat.real + nu.imag * i_hat.imag) / a2
+        r = self.R_s_hat - fade * self._rs_gain * (nu.real * i_hat.real
+                                                   + nu.imag * i_hat.imag) / a2
         lo, hi = self._rs_bounds
         self.R_s_hat = lo if r < lo else hi if r > hi else r
 

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 import math
 from typing import Any, Mapping
 
+from .descriptor import UNCERTAINTY_FORMS
 from .params import (dataclass_from, motor_from, MotorParams, SUBSTITUTE_750W,
                      UncertaintyBox)
-from .descriptor import UNCERTAINTY_FORMS
 from .plant import CONTROL_PERIOD_S
 
 __all__ = ['EstimatorConfig', 'ESTIMATOR_KINDS', 'SPEED_LAWS']
@@ -31,7 +31,8 @@ _POSITIVE = ('T_s', 'q_current', 'q_flux', 'r', 'p0', 'tls_mu', 'tls_scale_rad_s
              'rls_p0', 'psi_min_wb', 'w_max_el_rad_s', 'i_max_a', 'ekf_q_current',
              'ekf_q_flux', 'ekf_q_speed', 'ekf_r', 'ekf_p0_current', 'ekf_p0_flux',
              'ekf_p0_speed', 'mras_kp', 'mras_ki', 'mras_cutoff_rad_s', 'nis_upper',
-             'rs_adaptation_time_s', 'rs_adaptation_min_current_a')
+             'rs_adaptation_time_s', 'rs_adaptation_min_current_a',
+             'rs_adaptation_speed_max_rad_s')
 
 
 @dataclass(frozen=True)
@@ -66,12 +67,16 @@ class EstimatorConfig:
     nis_window, nis_upper, nis_persist : NIS averaged over windows of ``nis_window`` samples;
         ``nis_persist`` consecutive windows above ``nis_upper`` flag divergence.
     auto_reset : reset the estimator automatically when divergence is flagged.
-    rs_adaptation, rs_adaptation_time_s, rs_adaptation_after_s, rs_adaptation_min_current_a :
+    rs_adaptation, rs_adaptation_time_s, rs_adaptation_after_s, rs_adaptation_min_current_a,
+    rs_adaptation_speed_max_rad_s :
         online stator-resistance adaptation for 'rdkf'/'dkf' (off by default): the gradient
         law of Kubota, Matsuse, Nakano (IEEE TIA 29(2), 1993), ``dR_s/dt ~ -Re(e_i conj(i^))``
         with the filter's innovation as the current error ``e_i``, normalised by ``|i^|^2`` so
         that an R_s error decays with this time constant (s); frozen this long after a reset
-        (s) and while the estimated current is below this (A).
+        (s) and while the estimated current is below this (A); the gain fades linearly to zero
+        at this estimated mechanical speed (rad/s): R_s acts on the stator voltage against a
+        back-EMF that grows with speed, so above a few Hz it is weakly observable and the
+        model's other errors (Euler discretisation) would drive it.
     ekf_* : EKF covariances (A^2, Wb^2, (el. rad/s)^2 per sample) and initial variances.
     mras_kp, mras_ki, mras_cutoff_rad_s : MRAS PI gains (el. rad/s per rad, per rad s) and the
         cut-off of the drift-free integrators (rad/s).
@@ -107,6 +112,7 @@ class EstimatorConfig:
     rs_adaptation_time_s: float = 0.5
     rs_adaptation_after_s: float = 0.2
     rs_adaptation_min_current_a: float = 0.5
+    rs_adaptation_speed_max_rad_s: float = 20.0
     ekf_q_current: float = 1e-2
     ekf_q_flux: float = 1e-4
     ekf_q_speed: float = 2.0

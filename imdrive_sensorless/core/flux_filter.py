@@ -3,7 +3,8 @@ Fast DKF / RDKF for the motor: the same recursion as :mod:`.kalman` in 2x2 compl
 
 The machine is isotropic in the stationary frame: ``E``, ``F(w)``, ``B``, ``H``, the paper's
 ``Q = diag{q_i, q_i, q_psi, q_psi}``, ``R = r I2``, ``P0 = p0 I4`` and the bounds ``N_e``,
-``N_f`` (Kronecker products with ``I2``) all commute with the rotation of each 2-vector block. Such a real 4x4 matrix is a complex
+``N_f`` (Kronecker products with ``I2``) all commute with the rotation of each 2-vector block.
+Such a real 4x4 matrix is a complex
 2x2 one (``a I + b J -> a + jb``; transpose -> conjugate transpose), the covariance stays a
 Hermitian 2x2 matrix, and the state is ``[i_s, psi_r]`` in complex numbers.
 
@@ -89,16 +90,16 @@ class FluxFilterConstants:
         if lam > 0.0:
             mm = bound.MMt
             if mm[0, 1] != 0.0 or mm[1, 0] != 0.0:
-                raise ValueError(f'the complex filter needs a diagonal M_f M_f\', got {mm}')
+                raise ValueError(f"the complex filter needs a diagonal M_f M_f', got {mm}")
             q1i, q1p = q_i - mm[0, 0] / lam, q_psi - mm[1, 1] / lam
             ne, nf = bound.N_e, bound.N_f
         else:
             q1i, q1p = q_i, q_psi
             ne = nf = np.zeros((0, 2))
         if min(q1i, q1p) <= 0.0:
-            raise ValueError(f'lambda={lam!r} leaves Q - M_f M_f\'/lambda not positive '
+            raise ValueError(f"lambda={lam!r} leaves Q - M_f M_f'/lambda not positive "
                              f'(q_i={q_i!r}, q_psi={q_psi!r}); use lambda > '
-                             f'||M_f\' Q^-1 M_f||')
+                             f"||M_f' Q^-1 M_f||")
         d1, d2 = 1.0 / q1i, 1.0 / q1p
         e11, e12 = c['e11'], c['e12']
         aee = lam * ne.T @ ne

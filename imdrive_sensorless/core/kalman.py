@@ -60,7 +60,8 @@ class DescriptorKF:
 
     def __init__(self, E: NDArray, B: NDArray, H: NDArray, Q: NDArray, R: NDArray,
                  P0: NDArray, N_e: NDArray | None = None, N_f: NDArray | None = None,
-                 M_f: NDArray | None = None, data_uncertainty: bool = True, lambda_rule: Literal['fixed', 'optimal'] = 'fixed',
+                 M_f: NDArray | None = None, data_uncertainty: bool = True,
+                 lambda_rule: Literal['fixed', 'optimal'] = 'fixed',
                  lambda_factor: float = 1.5) -> None:
         if lambda_rule not in LAMBDA_RULES:
             raise ValueError(f'lambda_rule must be one of {LAMBDA_RULES}, got {lambda_rule!r}')

@@ -121,8 +121,8 @@ def descriptor_step_problem(E: NDArray, F: NDArray, B: NDArray, H: NDArray, Q: N
 
     ``M = [M_f; 0]`` (``M_f`` default ``I``; no measurement uncertainty, ``M_h = 0``),
     ``N_a = [-N_f, N_e]``, ``N_b = N_f x^`` (``db = dF x^``; ``data_uncertainty=False``:
-    ``N_b = 0``, exact data, an uncertain regressor only). With ``N_e = N_f = 0`` it is the DKF step,
-    identifications (25).
+    ``N_b = 0``, exact data, an uncertain regressor only). With ``N_e = N_f = 0`` it is the DKF
+    step, identifications (25).
     """
     r, n = E.shape
     m = H.shape[0]

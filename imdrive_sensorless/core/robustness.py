@@ -1,6 +1,8 @@
 """
-The robustness study: every estimator variant on every paper and stress scenario, on the nominal
-plant and on plants at the corners of a mismatch cube inside the design box.
+The robustness study: estimators x scenarios x plants at the corners of a mismatch cube.
+
+Every estimator variant on every paper and stress scenario, on the nominal plant and on plants
+at the corners of a mismatch cube inside the design box.
 
 Pure data and one run function (no ROS, no files): ``imdrive-robustness`` spreads the cases over
 processes and writes the table and the plot. A case is (scenario, plant deviation, estimator
@@ -45,7 +47,7 @@ MISMATCH_CUBE = {'R_s': 0.2, 'R_r': 0.3, 'L_m': 0.1}
 
 
 def cube_corners(cube: dict[str, float] = MISMATCH_CUBE) -> list[dict[str, float]]:
-    """The 8 corners of the mismatch cube as plant deviations, in a fixed order."""
+    """Return the 8 corners of the mismatch cube as plant deviations, in a fixed order."""
     names = sorted(cube)
     return [{n: s * cube[n] for n, s in zip(names, signs)}
             for signs in itertools.product((-1.0, 1.0), repeat=len(names))]
@@ -68,7 +70,7 @@ class Case(NamedTuple):
 
 def cases(variants: list[str], seeds: list[int], scenarios: tuple[str, ...] = PAPER_SCENARIOS,
           corners: tuple[str, ...] = CORNER_SCENARIOS) -> list[Case]:
-    """The nominal-plant runs of ``scenarios`` and the cube-corner runs of ``corners``."""
+    """Return the nominal-plant runs of ``scenarios`` and the cube-corner runs of ``corners``."""
     for v in variants:
         if v not in VARIANTS:
             raise ValueError(f'unknown estimator variant {v!r}; known: {list(VARIANTS)}')
@@ -87,12 +89,12 @@ def run_case(case: Case, scenario: Scenario) -> dict[str, Any]:
                                                              **dict(case.plant)})
     r = simulate(sc, kind, 'sensorless', seed=case.seed, estimator_overrides=overrides)
     m = run_metrics(r, sc.windows)
-    windows = {name: {k: w[k] for k in ('speed_error_mean_rad_s', 'speed_error_max_abs_rad_s',
-                                          'speed_error_rms_rad_s', 'paper_error_min_rad_s',
-                                          'paper_error_max_rad_s', 'paper_error_mean_rad_s',
-                                          'flux_magnitude_error_mean_wb') if k in w}
+    keep = ('speed_error_mean_rad_s', 'speed_error_max_abs_rad_s', 'speed_error_rms_rad_s',
+            'paper_error_min_rad_s', 'paper_error_max_rad_s', 'paper_error_mean_rad_s',
+            'flux_magnitude_error_mean_wb')
+    windows = {name: {k: w[k] for k in keep if k in w}
                for name, w in m['windows'].items()}
-    return {'scenario': case.scenario, 'plant': dict(case.plant),
+    return {'scenario': scenario.name, 'plant': dict(case.plant),
             'corner': corner_label(dict(case.plant)), 'variant': case.variant,
             'seed': case.seed, 'stable': m['stable'], 'windows': windows,
             'preflux_flux_error': preflux_flux_error(r)}

@@ -4,6 +4,7 @@ from imdrive_sensorless.config import load_scenario
 from imdrive_sensorless.core.closed_loop import Run, simulate, simulate_batch
 from imdrive_sensorless.core.metrics import run_metrics, settling_time
 from imdrive_sensorless.core.reference import SpeedProfile
+from imdrive_sensorless.core.robustness import preflux_flux_error, VARIANTS
 from imdrive_sensorless.core.scenario import Scenario
 from imdrive_sensorless.core.sensors import CurrentSensorConfig
 import numpy as np
@@ -58,12 +59,36 @@ def test_paper_scenario_sensorless_rdkf(name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('name', LOW_SPEED)
-def test_rdkf_at_3_rad_s_is_flagged_unstable(name):
-    # Finding (README): with the paper's uncertainty box the RDKF's robust shrinkage biases
-    # its flux low where the flux is weakly observable (standstill, 3 rad/s); the flux loop
-    # then over-fluxes the machine and the sensorless loop is lost. The metrics must say so.
-    r = simulate(load_scenario(name), 'rdkf', 'sensorless')
+@pytest.mark.parametrize('name', LOW_SPEED + ('stress-zero-crossing', 'stress-low-speed-regen'))
+def test_rdkf_holds_low_speed_load_and_regeneration(name):
+    # where the paper shows the RDKF best: stable; in every window |mean| <= 0.5 and
+    # max <= 2 rad/s (the paper's band is [-2, 2]); the flux read to 2 % at the end of
+    # pre-fluxing
+    sc = load_scenario(name)
+    r = simulate(sc, 'rdkf', 'sensorless')
+    m = run_metrics(r, sc.windows)
+    assert m['stable']
+    for window, w in m['windows'].items():
+        assert abs(w['speed_error_mean_rad_s']) <= 0.5, (window, w)
+        assert w['speed_error_max_abs_rad_s'] <= 2.0, (window, w)
+    assert abs(preflux_flux_error(r)) <= 0.02, preflux_flux_error(r)
+
+
+@pytest.mark.slow
+def test_detuned_step_transient_of_the_rdkf_is_no_worse_than_the_dkf():
+    sc = load_scenario('paper-step-detuned')
+    peak = {k: run_metrics(simulate(sc, k), sc.windows)['windows']['transient'][
+        'speed_error_max_abs_rad_s'] for k in ('rdkf', 'dkf')}
+    assert peak['rdkf'] <= peak['dkf'], peak
+
+
+@pytest.mark.slow
+def test_elementwise_bound_loses_the_loop_at_3_rad_s():
+    # Finding (README): the element-wise reading of eq. (12) is no valid bound and pulls the
+    # flux estimate toward zero; the flux loop then over-fluxes the machine and the loop is
+    # lost at 3 rad/s. The metrics must say so.
+    r = simulate(load_scenario('paper-low-speed'), 'rdkf', 'sensorless',
+                 estimator_overrides=VARIANTS['rdkf-elementwise'][1])
     assert not run_metrics(r)['stable']
     assert np.max(np.abs(r.psi_r)) > 1.0                     # Wb: over-fluxed (ref 0.5)
 

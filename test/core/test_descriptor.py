@@ -35,7 +35,8 @@ def test_complex_form_is_the_real_matrix():
 
 def _dF(dev):
     """``T_s (F~(p + dp) - F~(p))`` in complex form, from the real model (independent path)."""
-    m0, m1 = DescriptorModel(SUBSTITUTE_750W, TS), DescriptorModel(detune(SUBSTITUTE_750W, **dev), TS)
+    m0 = DescriptorModel(SUBSTITUTE_750W, TS)
+    m1 = DescriptorModel(detune(SUBSTITUTE_750W, **dev), TS)
     d = (m1.F(0.0) - m1.E) - (m0.F(0.0) - m0.E)
     return d[0::2, 0::2]
 

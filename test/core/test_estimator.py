@@ -40,29 +40,71 @@ def test_baselines_track(vf_data, kind):
     assert rms < 2.0 and peak < 5.0, (rms, peak)
 
 
-@pytest.mark.parametrize('kind', ['dkf', 'rdkf'])
-def test_flux_with_the_true_speed_fed_in(vf_data, kind):
-    est = SensorlessEstimator(EstimatorConfig(kind=kind))
+def _flux_with_true_speed(data, cfg):
+    est = SensorlessEstimator(cfg.replace(adapt_after_s=1e9))         # no adaptation
     est.reset(0j)
     psi = []
-    for k, (u, i) in enumerate(zip(vf_data.u_s_ab, vf_data.i_s_ab_meas)):
-        est.w_el = 2.0 * (vf_data.w_mech[k - 1] if k else 0.0)      # speed at sample k
-        est.config = est.config.replace(adapt_after_s=1e9)           # no adaptation
-        est._adapt_k = 10 ** 12
+    for k, (u, i) in enumerate(zip(data.u_s_ab, data.i_s_ab_meas)):
+        est.w_el = 2.0 * (data.w_mech[k - 1] if k else 0.0)          # speed at sample k
         psi.append(est.step(u, i).psi_r_ab)
-    psi = np.array(psi)
+    return np.array(psi)
+
+
+RDKF_PAPER_DATA = {'kind': 'rdkf', 'data_uncertainty': True, 'lambda_factor': 1.5}
+RDKF_ELEMENTWISE = {**RDKF_PAPER_DATA, 'uncertainty_form': 'elementwise'}
+
+
+@pytest.mark.parametrize('settings', [{'kind': 'dkf'}, {'kind': 'rdkf'}, RDKF_PAPER_DATA,
+                                      RDKF_ELEMENTWISE],
+                         ids=['dkf', 'rdkf', 'rdkf-paper-data', 'rdkf-elementwise'])
+def test_flux_with_the_true_speed_fed_in(vf_data, settings):
+    psi = _flux_with_true_speed(vf_data, EstimatorConfig(**settings))
     m = vf_data.t_s >= 1.5
     err = np.abs(psi[m] - vf_data.psi_r_ab[m])
-    assert np.max(err) < 0.03, np.max(err)                   # Wb, against about 0.6 Wb
+    # Wb, against about 0.6 Wb; the DKF itself reads ~3.5 % high at 125 rad/s (the Euler
+    # model against the plant's exact discretisation)
+    assert np.max(err) < 0.04, np.max(err)
     assert np.max(np.abs(np.angle(psi[m] / vf_data.psi_r_ab[m]))) < 0.02
-    # at standstill (end of the DC pre-flux) the flux is weakly observable: the DKF is exact,
-    # the RDKF's robust shrinkage (lambda N_f'N_f against a large P_psi) holds it ~30 % low
+    # at standstill (end of the DC pre-flux) the flux is weakly observable: the DKF and the
+    # exact-data RDKF are exact; with the data uncertainty of eq. (32) the min-max pulls the
+    # estimate toward the states the uncertain parameters cannot act on (zero flux): a few %
+    # low with the structured bound, ~30 % low with the element-wise one
     k = int(0.5 / (vf_data.t_s[1] - vf_data.t_s[0])) - 1
     ratio = abs(psi[k]) / abs(vf_data.psi_r_ab[k])
-    if kind == 'dkf':
-        assert ratio == pytest.approx(1.0, abs=0.01)
-    else:
+    if settings is RDKF_ELEMENTWISE:
         assert 0.6 < ratio < 0.85, ratio
+    elif settings is RDKF_PAPER_DATA:
+        assert 0.95 < ratio < 0.99, ratio
+    else:
+        assert ratio == pytest.approx(1.0, abs=0.01), ratio
+
+
+def test_rs_adaptation_finds_the_plant_resistance(vf_data):
+    """
+    An RDKF designed on R_s +-20 % adapts to the plant's R_s (Kubota et al. 1993 law).
+
+    The DC pre-flux (0.2-0.5 s, 6 time constants of 0.05 s) identifies it to 2 %. Through the
+    V/f ramp (the default 0.5 s) the speed estimate's lag in acceleration leaks into it (it
+    drifts ~5 % low below ``rs_adaptation_speed_max_rad_s``; frozen above).
+    """
+    k_pre = int(0.5 / (vf_data.t_s[1] - vf_data.t_s[0]))
+    for dev in (0.2, -0.2):
+        cfg = EstimatorConfig(kind='rdkf', motor=detune(SUBSTITUTE_750W, R_s=dev),
+                              rs_adaptation=True, rs_adaptation_time_s=0.05)
+        est = SensorlessEstimator(cfg)
+        est.run(vf_data.u_s_ab[:k_pre], vf_data.i_s_ab_meas[:k_pre], i0=0j)
+        assert est.R_s_hat == pytest.approx(SUBSTITUTE_750W.R_s, rel=0.02), (dev, est.R_s_hat)
+        est.reconfigure(cfg.replace(rs_adaptation_time_s=0.5))     # keeps R_s^
+        series = est.run(vf_data.u_s_ab[k_pre:], vf_data.i_s_ab_meas[k_pre:])
+        assert est.R_s_hat == pytest.approx(SUBSTITUTE_750W.R_s, rel=0.06), (dev, est.R_s_hat)
+        m = vf_data.t_s[k_pre:] >= 1.5
+        e = series.w_mech[m] - vf_data.w_mech[k_pre:][m]
+        assert np.sqrt(np.mean(e ** 2)) < RMS_BOUND and abs(np.mean(e)) < MEAN_BOUND
+        off = SensorlessEstimator(cfg.replace(rs_adaptation=False))
+        off.run(vf_data.u_s_ab[:k_pre], vf_data.i_s_ab_meas[:k_pre], i0=0j)
+        assert off.R_s_hat == cfg.motor.R_s                         # off: the design value
+    est.reset(0j)
+    assert est.R_s_hat == cfg.motor.R_s                             # a reset restarts it
 
 
 def test_run_equals_repeated_step(vf_data):
@@ -134,18 +176,19 @@ def test_reconfigure_keeps_the_state(vf_data):
 
 
 def test_divergence_is_flagged(vf_data_low_preflux):
-    # With an 8 V pre-flux the RDKF's robust shrinkage leaves the flux 30 % low at standstill
-    # and its speed starts the wrong way and locks onto the spurious solution (flux -> 0);
-    # the health checks must say so.
-    series = SensorlessEstimator(EstimatorConfig(kind='rdkf')).run(
+    # With an 8 V pre-flux the element-wise RDKF's pull toward zero flux leaves the flux 30 %
+    # low at standstill; its speed starts the wrong way and locks onto the spurious solution
+    # (flux -> 0). The health checks must say so.
+    series = SensorlessEstimator(EstimatorConfig(**RDKF_ELEMENTWISE)).run(
         vf_data_low_preflux.u_s_ab, vf_data_low_preflux.i_s_ab_meas, i0=0j)
     assert series.diverged[-1]
     k = int(np.argmax(series.diverged))
     assert 0.5 < vf_data_low_preflux.t_s[k] < 1.0
-    # the DKF on the same data is fine
-    ok = SensorlessEstimator(EstimatorConfig(kind='dkf')).run(
-        vf_data_low_preflux.u_s_ab, vf_data_low_preflux.i_s_ab_meas, i0=0j)
-    assert not ok.diverged[-1]
+    # the DKF and the default RDKF on the same data are fine
+    for kind in ('dkf', 'rdkf'):
+        ok = SensorlessEstimator(EstimatorConfig(kind=kind)).run(
+            vf_data_low_preflux.u_s_ab, vf_data_low_preflux.i_s_ab_meas, i0=0j)
+        assert not ok.diverged[-1], kind
 
 
 def test_speed_beyond_bound_and_auto_reset(vf_data):
@@ -160,7 +203,9 @@ def test_speed_beyond_bound_and_auto_reset(vf_data):
 @pytest.mark.parametrize('field,value', [
     ('kind', 'ukf'), ('speed_law', 'lms'), ('q_flux', 0.0), ('r', float('nan')),
     ('lambda_factor', 1.0), ('rls_forgetting', 1.5), ('nis_window', 0), ('tls_mu', 2.0),
-    ('adapt_after_s', -1.0), ('auto_reset', 'yes')])
+    ('adapt_after_s', -1.0), ('auto_reset', 'yes'), ('data_uncertainty', 1),
+    ('rs_adaptation', 'on'), ('rs_adaptation_time_s', 0.0), ('rs_adaptation_after_s', -1.0),
+    ('uncertainty_form', 'paper')])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         EstimatorConfig(**{field: value})

@@ -13,19 +13,22 @@ TS = 1 / 12000
 Q4 = np.diag([2e-2, 2e-2, 2e-3, 2e-3])
 
 
-def _pair(form):
+def _pair(form, data=True):
     m = DescriptorModel(SUBSTITUTE_750W, TS)
     box = UncertaintyBox(0.0, 0.0, 0.0) if form == 'dkf' else UncertaintyBox()
     bound = uncertainty_bound(SUBSTITUTE_750W, box, TS, 'structured' if form == 'dkf' else form)
     lam = lambda_fixed(bound, 2e-2, 2e-3)
     M_f, N_e, N_f = bound.real()
-    ref = DescriptorKF(m.E, m.B, m.H, Q4, np.eye(2), 50 * np.eye(4), N_e, N_f, M_f=M_f)
-    return m, ref, FluxFilterConstants.build(m, 2e-2, 2e-3, 1.0, 50.0, bound, lam)
+    ref = DescriptorKF(m.E, m.B, m.H, Q4, np.eye(2), 50 * np.eye(4), N_e, N_f, M_f=M_f,
+                       data_uncertainty=data, lambda_factor=1.5)
+    weights = None if data else np.zeros(len(bound.channels))
+    return m, ref, FluxFilterConstants.build(m, 2e-2, 2e-3, 1.0, 50.0, bound, lam, weights)
 
 
-@pytest.mark.parametrize('form', ['dkf', 'elementwise', 'structured'])
-def test_complex_form_equals_the_general_recursion(form):
-    m, ref, c = _pair(form)
+@pytest.mark.parametrize('form,data', [('dkf', True), ('elementwise', True),
+                                       ('structured', True), ('structured', False)])
+def test_complex_form_equals_the_general_recursion(form, data):
+    m, ref, c = _pair(form, data)
     # notes 4.3: lambda = 1.5 max(1/q) = 750 element-wise; structured 1.5 ||M_f' Q^-1 M_f||
     assert c.lam == pytest.approx({'dkf': 0.0, 'elementwise': 750.0, 'structured': 1500.0}[form])
     rng = np.random.default_rng(7)

@@ -78,16 +78,21 @@ def test_rdkf_recursion_equals_the_direct_robust_ls_solution(seed):
     assert np.max(np.abs(f.P - P_direct[n:, n:])) < 1e-9
 
 
+@pytest.mark.parametrize('data', [True, False])
 @pytest.mark.parametrize('seed', range(4))
-def test_structured_rdkf_recursion_equals_the_direct_robust_ls_solution(seed):
-    """Any ``M_f`` (here 4 x 3, channels entering several equations), ``M_h = 0``: 1e-9."""
+def test_structured_rdkf_recursion_equals_the_direct_robust_ls_solution(seed, data):
+    """
+    Any ``M_f`` (here 4 x 3, channels entering several equations), ``M_h = 0``: 1e-9.
+
+    ``data=False``: ``N_b = 0`` (exact data) in both the recursion and the direct problem.
+    """
     rng = np.random.default_rng(40 + seed)
     E, F, B, H, Q, R, _, _ = _random_problem(rng)
     k = 3
     M_f = rng.standard_normal((4, k))
     N_e = 0.1 * rng.standard_normal((k, 4)) * (seed % 2)          # N_e = 0 and N_e != 0
     N_f = 0.1 * rng.standard_normal((k, 4))
-    f = DescriptorKF(E, B, H, Q, R, np.eye(4), N_e, N_f, M_f=M_f)
+    f = DescriptorKF(E, B, H, Q, R, np.eye(4), N_e, N_f, M_f=M_f, data_uncertainty=data)
     assert f.lambda_l == pytest.approx(np.linalg.norm(M_f.T @ np.linalg.inv(Q) @ M_f, 2))
     f.initialise(rng.standard_normal(2))
     for _ in range(5):
@@ -95,6 +100,7 @@ def test_structured_rdkf_recursion_equals_the_direct_robust_ls_solution(seed):
         f.x = f.x + 0.1 * rng.standard_normal(4)
         prob = f.problem(F, u, z)
         assert prob.M.shape == (6, k) and not prob.M[4:].any()      # M = [M_f; 0]
+        assert prob.N_b.any() == data
         lam = f.lambda_for(F, u, z)
         assert lam == pytest.approx(1.5 * prob.lambda_lower)
         x_direct, P_direct = prob.solve(lam)

@@ -8,7 +8,7 @@ import pytest
 
 
 def _run(psi_abs, n=24000, T_s=1 / 12000, w_ref=30.0, w_err=0.0):
-    """A synthetic run that tracks its reference perfectly, with the given true |psi_r|."""
+    """Return a synthetic run that tracks its reference perfectly, with the given true |psi_r|."""
     t = np.arange(1, n + 1) * T_s
     ref = np.where(t >= 0.5, w_ref, 0.0)
     psi = np.broadcast_to(np.asarray(psi_abs, float), (n,)) * np.exp(1j * 2 * t)

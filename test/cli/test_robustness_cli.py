@@ -1,0 +1,63 @@
+"""``imdrive-robustness``: the cases, a short study's table, records and plot, bad input."""
+
+import json
+
+from imdrive_sensorless.cli import robustness
+from imdrive_sensorless.core.robustness import cases, cube_corners, MISMATCH_CUBE, VARIANTS
+import pytest
+
+SHORT = """
+name: short-step
+description: a short step for the CLI test
+duration_s: 1.0
+speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.5, 20.0], [1.0, 20.0]]
+load: {steps: [[0.7, 2.0]], mode: brake}
+estimator:
+  overrides: {q_flux: 2.0e-2}
+windows:
+  after_step: [0.6, 1.0]
+"""
+
+
+def test_cube_corners_and_cases():
+    corners = cube_corners()
+    assert len({tuple(sorted(c.items())) for c in corners}) == 8
+    for c in corners:
+        assert {k: abs(v) for k, v in c.items()} == MISMATCH_CUBE
+    todo = cases(['rdkf', 'dkf'], [0, 1])
+    assert len(todo) == 2 * 2 * (7 + 16)
+    with pytest.raises(ValueError, match='variant'):
+        cases(['rdkf-best'], [0])
+
+
+def test_short_study_writes_table_records_and_plot(tmp_path, capsys):
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    out = tmp_path / 'out'
+    assert robustness.main(['--scenario', str(path), '--corner-scenario', str(path),
+                            '--estimator', 'rdkf', '--estimator', 'dkf', '--workers', '2',
+                            '--out', str(out)]) == 0
+    records = json.loads((out / 'results.json').read_text())
+    assert len(records) == 2 * (1 + 8)
+    assert {r['variant'] for r in records} == {'rdkf', 'dkf'}
+    for r in records:
+        w = r['windows']['after_step']
+        assert abs(w['speed_error_mean_rad_s']) < 5.0 and isinstance(r['stable'], bool)
+    table = (out / 'table.md').read_text()
+    assert '| case | rdkf | dkf |' in table and 'R_s-20% R_r+30%' not in table.split('corner')[0]
+    assert table.count('short-step') == 1 + 8
+    assert (out / 'corners.png').stat().st_size > 10000
+    assert 'runs; wrote' in capsys.readouterr().out
+
+
+def test_bad_scenario_is_one_line_and_exit_2(tmp_path, capsys):
+    assert robustness.main(['--scenario', 'no-such-scenario', '--no-corners',
+                            '--out', str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('imdrive-robustness: error: unknown scenario') and err.count('\n') == 1
+
+
+def test_variants_are_valid_configs():
+    from imdrive_sensorless.core.estimator_config import EstimatorConfig
+    for kind, overrides in VARIANTS.values():
+        EstimatorConfig(kind=kind, **overrides)
