@@ -9,7 +9,7 @@ Run: ``.venv/bin/python bench/openloop_table.py``.
 from imdrive_sensorless.core.estimator_config import EstimatorConfig
 from imdrive_sensorless.core.estimators import make_estimator
 from imdrive_sensorless.core.load import LoadProfile
-from imdrive_sensorless.core.openloop import VfProfile, vf_run
+from imdrive_sensorless.core.openloop import vf_run, VfProfile
 from imdrive_sensorless.core.plant import PlantConfig
 from imdrive_sensorless.core.sensors import CurrentSensorConfig
 import numpy as np

@@ -142,11 +142,12 @@ class EstimatorConfig:
         if not self.lambda_factor > 1.0 or not math.isfinite(self.lambda_factor):
             raise ValueError(f'EstimatorConfig.lambda_factor must be > 1 (lambda strictly '
                              f'above lambda_l), got {self.lambda_factor!r}')
-        if isinstance(self.adapt_after_s, bool) or not isinstance(self.adapt_after_s,
-                                                                  (int, float)) \
-                or not (math.isfinite(self.adapt_after_s) and self.adapt_after_s >= 0.0):
-            raise ValueError(f'EstimatorConfig.adapt_after_s must be finite and >= 0, got '
-                             f'{self.adapt_after_s!r}')
+        for name in ('adapt_after_s', 'rs_adaptation_after_s'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'EstimatorConfig.{name} must be finite and >= 0, got '
+                                 f'{value!r}')
         if not 0.0 < self.rls_forgetting <= 1.0:
             raise ValueError(f'EstimatorConfig.rls_forgetting must be in (0, 1], got '
                              f'{self.rls_forgetting!r}')
@@ -158,18 +159,10 @@ class EstimatorConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f'EstimatorConfig.{name} must be an integer >= 1, got '
                                  f'{value!r}')
-        if isinstance(self.rs_adaptation_after_s, bool) or not isinstance(
-                self.rs_adaptation_after_s, (int, float)) or not (
-                math.isfinite(self.rs_adaptation_after_s) and self.rs_adaptation_after_s >= 0.0):
-            raise ValueError(f'EstimatorConfig.rs_adaptation_after_s must be finite and >= 0, '
-                             f'got {self.rs_adaptation_after_s!r}')
-        for name in ('data_uncertainty', 'rs_adaptation'):
+        for name in ('data_uncertainty', 'rs_adaptation', 'auto_reset'):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f'EstimatorConfig.{name} must be true or false, got '
                                  f'{getattr(self, name)!r}')
-        if not isinstance(self.auto_reset, bool):
-            raise ValueError(f'EstimatorConfig.auto_reset must be true or false, got '
-                             f'{self.auto_reset!r}')
 
     def replace(self, **changes: Any) -> EstimatorConfig:
         """Return a copy with fields replaced (validated again)."""
