@@ -44,6 +44,9 @@ def _parser() -> argparse.ArgumentParser:
                     help='processes (default: the number of cores)')
     ap.add_argument('--out', type=Path, default=Path('robustness_out'), help='output directory')
     ap.add_argument('--no-plot', action='store_true', help='skip the PNG')
+    ap.add_argument('--report', type=Path, metavar='RESULTS.json',
+                    help='run nothing: write table.md and corners.png of an earlier '
+                         'results.json into --out')
     return ap
 
 
@@ -62,8 +65,11 @@ def _cell(records: list[dict], window: str) -> str:
     mean = max((w['speed_error_mean_rad_s'] for w in ws), key=abs)
     peak = max(w['speed_error_max_abs_rad_s'] for w in ws)
     bad = sum(not r['stable'] for r in records)
+    trips = sum(bool(r.get('tripped')) for r in records)
     text = f'{mean:+.2f} / {peak:.2f}'
-    return text + (f' (unstable {bad}/{len(records)})' if bad else '')
+    if bad:
+        text += f' (unstable {bad}/{len(records)}' + (f', tripped {trips})' if trips else ')')
+    return text
 
 
 def _table(results: list[dict], variants: list[str]) -> str:
@@ -71,7 +77,8 @@ def _table(results: list[dict], variants: list[str]) -> str:
     head = '| case | ' + ' | '.join(variants) + ' |\n|---|' + '---|' * len(variants) + '\n'
     lines = [f'Speed error (estimated - true, mechanical rad/s): worst mean / max |error| over '
              f'the window and seeds {seeds}; "unstable k/n" counts the runs '
-             f'`metrics.stable()` rejects.', '', head.rstrip('\n')]
+             f'`metrics.stable()` rejects ("tripped": the inverter tripped on over-current and '
+             f'the machine stopped).', '', head.rstrip('\n')]
     nominal = [r for r in results if not r['plant']]
     for sc in dict.fromkeys(r['scenario'] for r in nominal):
         rows = [r for r in nominal if r['scenario'] == sc]
@@ -103,6 +110,39 @@ def _table(results: list[dict], variants: list[str]) -> str:
                 cells = [_cell([r for r in rows if r['variant'] == v], window)
                          if any(r['variant'] == v for r in rows) else '-' for v in variants]
                 lines.append(f'| `{sc}` {label} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines) + '\n'
+
+
+def _paper_table(results: list[dict], variants: list[str]) -> str:
+    """The paper's own figure, measured (encoder) - estimated, first seed, nominal plant."""
+    nominal = [r for r in results if not r['plant']]
+    if not nominal:
+        return ''
+    seed = min(r['seed'] for r in nominal)
+    lines = [f'Measured (encoder) minus estimated speed, rad/s, `[min, max], mean` over the '
+             f'window as the paper reports it (seed {seed}):', '',
+             '| scenario, window | paper | ' + ' | '.join(variants) + ' |',
+             '|---|---|' + '---|' * len(variants)]
+    for sc in dict.fromkeys(r['scenario'] for r in nominal):
+        rows = {r['variant']: r for r in nominal if r['scenario'] == sc and r['seed'] == seed}
+        try:
+            paper = _scenario(sc).paper
+        except ValueError:
+            paper = {}
+        claim = ' / '.join(f'{k.upper()}: {v}' for k, v in paper.items()
+                           if k in ('rdkf', 'dkf')).replace('|', '\\|') or '-'
+        for window in next(iter(rows.values()))['windows']:
+            cells = []
+            for v in variants:
+                if v not in rows:
+                    cells.append('-')
+                    continue
+                w = rows[v]['windows'][window]
+                cells.append(f"[{w['paper_error_min_rad_s']:.1f}, "
+                             f"{w['paper_error_max_rad_s']:.1f}], "
+                             f"{w['paper_error_mean_rad_s']:+.2f}"
+                             + ('' if rows[v]['stable'] else ' (unstable)'))
+            lines.append(f'| `{sc}` {window} | {claim} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines) + '\n'
 
 
@@ -146,8 +186,25 @@ def _plot(results: list[dict], variants: list[str], path: Path) -> None:
     plt.close(fig)
 
 
+def _write_report(results: list[dict], variants: list[str], args: argparse.Namespace) -> None:
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / 'table.md').write_text(_table(results, variants) + '\n'
+                                       + _paper_table(results, variants))
+    if not args.no_plot and any(r['plant'] for r in results):
+        _plot(results, variants, args.out / 'corners.png')
+
+
 def run(args: argparse.Namespace) -> list[dict]:
     """Run the study; write results.json, table.md and corners.png; return the records."""
+    if args.report is not None:
+        try:
+            results = json.loads(args.report.read_text())
+        except (OSError, ValueError) as err:
+            raise ValueError(f'{args.report}: {err}') from None
+        present = list(dict.fromkeys(r['variant'] for r in results))
+        variants = [v for v in (args.estimator or present) if v in present]
+        _write_report(results, variants, args)
+        return results
     variants = args.estimator or list(VARIANTS)
     todo = cases(variants, args.seed or [0], tuple(args.scenario or PAPER_SCENARIOS),
                  () if args.no_corners else tuple(args.corner_scenario or CORNER_SCENARIOS))
@@ -168,10 +225,7 @@ def run(args: argparse.Namespace) -> list[dict]:
     results = [r for r in slots if r is not None]
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / 'results.json').write_text(json.dumps(results, indent=1) + '\n')
-    table = _table(results, variants)
-    (args.out / 'table.md').write_text(table)
-    if not args.no_plot and any(r['plant'] for r in results):
-        _plot(results, variants, args.out / 'corners.png')
+    _write_report(results, variants, args)
     return results
 
 
@@ -184,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f'imdrive-robustness: error: {err}', file=sys.stderr)
         return 2
     print((args.out / 'table.md').read_text(), end='')
-    print(f'{len(results)} runs; wrote {args.out}/results.json, table.md'
+    what = 'table.md' if args.report else 'results.json, table.md'
+    print(f'{len(results)} runs; wrote {args.out}/{what}'
           + ('' if args.no_plot else ', corners.png'))
     return 0
 

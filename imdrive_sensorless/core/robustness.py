@@ -96,7 +96,8 @@ def run_case(case: Case, scenario: Scenario) -> dict[str, Any]:
                for name, w in m['windows'].items()}
     return {'scenario': scenario.name, 'plant': dict(case.plant),
             'corner': corner_label(dict(case.plant)), 'variant': case.variant,
-            'seed': case.seed, 'stable': m['stable'], 'windows': windows,
+            'seed': case.seed, 'stable': m['stable'], 'tripped': m['tripped'],
+            'windows': windows,
             'preflux_flux_error': preflux_flux_error(r)}
 
 

@@ -45,7 +45,11 @@ def test_short_study_writes_table_records_and_plot(tmp_path, capsys):
         assert abs(w['speed_error_mean_rad_s']) < 5.0 and isinstance(r['stable'], bool)
     table = (out / 'table.md').read_text()
     assert '| case | rdkf | dkf |' in table and 'R_s-20% R_r+30%' not in table.split('corner')[0]
-    assert table.count('short-step') == 1 + 8
+    assert table.count('short-step') == 1 + 8 + 1               # the paper's table: nominal
+    assert '| scenario, window | paper | rdkf | dkf |' in table
+    again = tmp_path / 'again'
+    assert robustness.main(['--report', str(out / 'results.json'), '--out', str(again)]) == 0
+    assert (again / 'table.md').read_text() == table                # re-rendered, not re-run
     assert (out / 'corners.png').stat().st_size > 10000
     assert 'runs; wrote' in capsys.readouterr().out
 
