@@ -219,3 +219,17 @@ def test_config_from_mapping():
         EstimatorConfig.from_mapping({'q_fluxx': 1.0})
     with pytest.raises(ValueError, match='estimator: .*r must be'):
         EstimatorConfig.from_mapping({'r': -1.0})
+
+
+def test_optimal_lambda_innovation_is_of_the_prior_state(vf_data):
+    """``lambda_rule='optimal'``: the innovation is ``z - H E^-1 (F x^_k|k + B u)``."""
+    from imdrive_sensorless.core.descriptor import DescriptorModel
+    est = SensorlessEstimator(EstimatorConfig(kind='rdkf', lambda_rule='optimal'))
+    est.run(vf_data.u_s_ab[:3], vf_data.i_s_ab_meas[:3], i0=0j)
+    model = DescriptorModel(est.config.motor, est.config.T_s)
+    x = np.array([est.xi.real, est.xi.imag, est.xp.real, est.xp.imag])
+    u, z = vf_data.u_s_ab[3], vf_data.i_s_ab_meas[3]
+    pred = np.linalg.solve(model.E, model.F(est.w_el) @ x + model.B @ np.array([u.real, u.imag]))
+    e = est.step(u, z)
+    assert e.innovation == pytest.approx(complex(z.real - pred[0], z.imag - pred[1]), abs=1e-12)
+    assert e.i_s_ab != pytest.approx(complex(*pred[:2]), abs=1e-9)   # the state did move on
