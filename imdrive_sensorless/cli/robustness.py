@@ -23,8 +23,8 @@ from typing import Any
 
 from ._progress import Progress
 from ..config import load_scenario
-from ..core.robustness import (Case, cases, corner_label, CORNER_SCENARIOS, cube_corners,
-                               PAPER_SCENARIOS, run_case, VARIANTS)
+from ..core.robustness import (Case, cases, CORNER_SCENARIOS, PAPER_SCENARIOS, run_case,
+                               VARIANTS)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -39,7 +39,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--corner-scenario', action='append', metavar='NAME',
                     help='scenario run on the cube corners (repeat); default '
                          + ', '.join(CORNER_SCENARIOS))
+    ap.add_argument('--no-nominal', action='store_true', help='skip the nominal-plant runs')
     ap.add_argument('--no-corners', action='store_true', help='skip the mismatch-cube corners')
+    ap.add_argument('--plant', action='append', metavar='NAME=FRACTION[,...]',
+                    help="plant deviation run instead of the cube's corners (repeat), e.g. "
+                         "'R_s=0.2' or 'R_s=-0.2,R_r=0.3'")
     ap.add_argument('--workers', type=int, default=os.cpu_count() or 1,
                     help='processes (default: the number of cores)')
     ap.add_argument('--out', type=Path, default=Path('robustness_out'), help='output directory')
@@ -57,6 +61,22 @@ def _scenario(name: str):
 
 def _run(case: Case) -> dict[str, Any]:
     return run_case(case, _scenario(case.scenario))
+
+
+def _deviation(text: str) -> dict[str, float]:
+    out = {}
+    for item in text.split(','):
+        name, sep, value = item.partition('=')
+        name = name.strip()
+        try:
+            frac = float(value)
+        except ValueError:
+            frac = float('nan')
+        if not sep or name not in ('R_s', 'R_r', 'L_m') or not -1.0 < frac < 10.0:
+            raise ValueError(f'--plant expects NAME=FRACTION with NAME in R_s, R_r, L_m and a '
+                             f'fraction above -1, got {item!r}')
+        out[name] = frac
+    return out
 
 
 def _cell(records: list[dict], window: str) -> str:
@@ -98,11 +118,11 @@ def _table(results: list[dict], variants: list[str]) -> str:
                      + ' | '.join(cells) + ' |')
     corner = [r for r in results if r['plant']]
     if corner:
-        lines += ['', 'Plant at a corner of the mismatch cube against the nominal design:', '',
+        lines += ['', 'Plant deviated from the nominal design (by default the corners of the '
+                      'mismatch cube):', '',
                   head.rstrip('\n')]
         for sc in dict.fromkeys(r['scenario'] for r in corner):
-            for dev in cube_corners():
-                label = corner_label(dev)
+            for label in dict.fromkeys(r['corner'] for r in corner):
                 rows = [r for r in corner if r['scenario'] == sc and r['corner'] == label]
                 if not rows:
                     continue
@@ -151,7 +171,7 @@ def _plot(results: list[dict], variants: list[str], path: Path) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     import numpy as np
-    labels = [corner_label(d) for d in cube_corners()]
+    labels = list(dict.fromkeys(r['corner'] for r in results if r['plant']))
     scenarios = list(dict.fromkeys(r['scenario'] for r in results if r['plant']))
     fig, axes = plt.subplots(len(scenarios), 1, figsize=(12, 4 * len(scenarios)), sharex=True,
                              squeeze=False)
@@ -206,8 +226,10 @@ def run(args: argparse.Namespace) -> list[dict]:
         _write_report(results, variants, args)
         return results
     variants = args.estimator or list(VARIANTS)
-    todo = cases(variants, args.seed or [0], tuple(args.scenario or PAPER_SCENARIOS),
-                 () if args.no_corners else tuple(args.corner_scenario or CORNER_SCENARIOS))
+    nominal = () if args.no_nominal else tuple(args.scenario or PAPER_SCENARIOS)
+    todo = cases(variants, args.seed or [0], nominal,
+                 () if args.no_corners else tuple(args.corner_scenario or CORNER_SCENARIOS),
+                 [_deviation(p) for p in args.plant] if args.plant else None)
     for name in {c.scenario for c in todo}:
         _scenario(name)                                  # a bad name fails before any run
     weights = [_scenario(c.scenario).duration_s for c in todo]

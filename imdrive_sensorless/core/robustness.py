@@ -69,14 +69,20 @@ class Case(NamedTuple):
 
 
 def cases(variants: list[str], seeds: list[int], scenarios: tuple[str, ...] = PAPER_SCENARIOS,
-          corners: tuple[str, ...] = CORNER_SCENARIOS) -> list[Case]:
-    """Return the nominal-plant runs of ``scenarios`` and the cube-corner runs of ``corners``."""
+          corners: tuple[str, ...] = CORNER_SCENARIOS,
+          deviations: list[dict[str, float]] | None = None) -> list[Case]:
+    """
+    Return the nominal-plant runs of ``scenarios`` and the deviated-plant runs of ``corners``.
+
+    ``deviations`` are the plants of the second part (default: the cube's 8 corners).
+    """
     for v in variants:
         if v not in VARIANTS:
             raise ValueError(f'unknown estimator variant {v!r}; known: {list(VARIANTS)}')
     out = [Case(s, (), v, seed) for seed in seeds for s in scenarios for v in variants]
+    plants = cube_corners() if deviations is None else deviations
     out += [Case(s, tuple(sorted(d.items())), v, seed) for seed in seeds for s in corners
-            for d in cube_corners() for v in variants]
+            for d in plants for v in variants]
     return out
 
 

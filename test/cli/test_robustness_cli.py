@@ -61,6 +61,25 @@ def test_bad_scenario_is_one_line_and_exit_2(tmp_path, capsys):
     assert err.startswith('imdrive-robustness: error: unknown scenario') and err.count('\n') == 1
 
 
+def test_plant_deviations_replace_the_cube(tmp_path):
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    out = tmp_path / 'out'
+    assert robustness.main(['--no-nominal', '--corner-scenario', str(path), '--plant', 'R_s=0.2',
+                            '--plant', 'R_s=-0.2,R_r=0.3', '--estimator', 'dkf',
+                            '--workers', '1', '--no-plot', '--out', str(out)]) == 0
+    records = json.loads((out / 'results.json').read_text())
+    assert [r['plant'] for r in records] == [{'R_s': 0.2}, {'R_r': 0.3, 'R_s': -0.2}]
+    table = (out / 'table.md').read_text()
+    assert '`short-step` R_s+20% |' in table and '`short-step` R_r+30% R_s-20% |' in table
+
+
+@pytest.mark.parametrize('bad', ['R_x=0.2', 'R_s', 'R_s=-1.5', 'R_s=abc'])
+def test_bad_plant_deviation_is_one_line(tmp_path, capsys, bad):
+    assert robustness.main(['--no-nominal', '--plant', bad, '--out', str(tmp_path)]) == 2
+    assert '--plant expects NAME=FRACTION' in capsys.readouterr().err
+
+
 def test_variants_are_valid_configs():
     from imdrive_sensorless.core.estimator_config import EstimatorConfig
     for kind, overrides in VARIANTS.values():
