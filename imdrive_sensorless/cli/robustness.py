@@ -134,7 +134,7 @@ def _table(results: list[dict], variants: list[str]) -> str:
 
 
 def _paper_table(results: list[dict], variants: list[str]) -> str:
-    """The paper's own figure, measured (encoder) - estimated, first seed, nominal plant."""
+    """Tabulate the paper's own figure (measured - estimated), first seed, nominal plant."""
     nominal = [r for r in results if not r['plant']]
     if not nominal:
         return ''
