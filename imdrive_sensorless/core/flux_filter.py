@@ -91,7 +91,7 @@ class FluxFilterConstants:
             mm = bound.MMt
             if mm[0, 1] != 0.0 or mm[1, 0] != 0.0:
                 raise ValueError(f"the complex filter needs a diagonal M_f M_f', got {mm}")
-            q1i, q1p = q_i - mm[0, 0] / lam, q_psi - mm[1, 1] / lam
+            q1i, q1p = q_i - float(mm[0, 0]) / lam, q_psi - float(mm[1, 1]) / lam
             ne, nf = bound.N_e, bound.N_f
         else:
             q1i, q1p = q_i, q_psi

@@ -81,3 +81,15 @@ def test_impossible_lambda_is_rejected():
     with pytest.raises(ValueError, match='lambda'):
         FluxFilterConstants.build(m, 2e-2, 2e-3, 1.0, 50.0,
                                   uncertainty_bound(SUBSTITUTE_750W, UncertaintyBox(), TS), 100.0)
+
+
+@pytest.mark.parametrize('settings', [{'kind': 'dkf'}, {'kind': 'rdkf'},
+                                      {'kind': 'rdkf', 'data_uncertainty': True},
+                                      {'kind': 'rdkf', 'uncertainty_form': 'elementwise'}])
+def test_constants_are_python_floats(settings):
+    """Numpy scalars among them would turn every operation of the scalar step into a slow one."""
+    import dataclasses
+    from imdrive_sensorless.core.estimator import filter_constants
+    from imdrive_sensorless.core.estimator_config import EstimatorConfig
+    c = filter_constants(EstimatorConfig(**settings))
+    assert [f.name for f in dataclasses.fields(c) if type(getattr(c, f.name)) is not float] == []
