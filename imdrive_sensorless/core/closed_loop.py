@@ -207,6 +207,13 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
         progress(n, n)
     if not record:
         return wall
+    return _batch_results(rf, rc, rb, wall, runs, ctrl_cfgs)
+
+
+def _batch_results(rf: NDArray, rc: NDArray, rb: NDArray, wall: float, runs: Sequence[Run],
+                   ctrl_cfgs: Sequence) -> list[SimResult]:
+    """Split the recorded batch arrays (sample, signal, run) into one result per run."""
+    B = len(runs)
     return [SimResult(t_s=rf[:, 0, j], w_ref=rf[:, 1, j], w_mech=rf[:, 2, j],
                       w_encoder=rf[:, 3, j], w_est=rf[:, 4, j], psi_r=rc[:, 0, j],
                       psi_est=rc[:, 1, j], i_meas=rc[:, 2, j], i_est=rc[:, 3, j],

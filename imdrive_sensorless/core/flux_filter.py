@@ -105,10 +105,10 @@ class FluxFilterConstants:
         aee = lam * ne.T @ ne
         aef = lam * ne.T @ nf
         aff = lam * nf.T @ nf
-        w = np.ones(nf.shape[0]) if data_weights is None else np.asarray(data_weights, float)
-        if w.shape != (nf.shape[0],) and lam > 0.0:
+        w = np.ones(nf.shape[0]) if data_weights is None or lam == 0.0 \
+            else np.asarray(data_weights, float)
+        if w.shape != (nf.shape[0],):
             raise ValueError(f'data_weights: one per channel {bound.channels}, got {w.shape}')
-        w = w[:nf.shape[0]]
         bef = lam * ne.T @ (w[:, None] * nf)
         bff = lam * nf.T @ (w[:, None] * nf)
         # Python floats, not numpy scalars: the scalar filter's arithmetic then stays in
