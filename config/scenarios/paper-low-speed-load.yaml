@@ -5,7 +5,7 @@ speed_reference: [[0.0, 0.0], [1.0, 0.0], [1.0, 3.0], [15.0, 3.0], [15.0, 0.0], 
 load: {steps: [[2.0, 4.0], [13.0, 0.0]], mode: brake}
 estimator:
   # Simulation tuning: Q = diag{2e-2 x4}. With the paper's q_flux = 2e-3 the detuned 70 rad/s
-  # step loses the loop in this simulator, RDKF and DKF alike (README: scenarios); the paper's
+  # step loses the loop in this simulator, RDKF and DKF alike (docs/design.md: scenarios); the paper's
   # value is one override away: imdrive-sim ... --estimator-set q_flux=0.002
   overrides: {q_flux: 2.0e-2}
 windows:

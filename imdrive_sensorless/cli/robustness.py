@@ -5,7 +5,7 @@ The paper and stress scenarios on the nominal plant, and plants at the 8 corners
 cube (R_s +-20 %, R_r +-30 %, L_m +-10 %) at 150 rad/s with 5 N m and at 3 rad/s with 4 N m.
 
 Runs the closed loops in ``--workers`` processes (one run each), shows progress, and writes
-``OUT/results.json`` (one record per run), ``OUT/table.md`` (the README's tables) and
+``OUT/results.json`` (one record per run), ``OUT/table.md`` (the tables of docs/findings.md) and
 ``OUT/corners.png`` (mean speed error per corner per estimator).
 """
 

@@ -4,8 +4,8 @@ Configuration of the sensorless estimators: one validated, frozen dataclass for 
 Defaults are the paper's design (Section VII): ``P0 = 50 I4``, ``x0 = 0``, ``R = I2``,
 ``Q = diag{2e-2, 2e-2, 2e-3, 2e-3}``, uncertainty R_s, R_r +-50 %, L_m +-30 %, TLS EXIN speed
 adaptation with the reading notes' scaling; the RDKF's bound is the structured one, its data
-exact (``N_b = 0``) and ``lambda = 3 lambda_l`` (the paper: ``db = dF x^``, 1.5; README,
-findings, for why).
+exact (``N_b = 0``) and ``lambda = 3 lambda_l`` (the paper: ``db = dF x^``, 1.5;
+docs/findings.md for why).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ class EstimatorConfig:
         (False, the default: ``N_b = 0``, no such pull).
     lambda_rule, lambda_factor : eq. (36) ``lam = factor lam_l`` or 'optimal' (min G(lam)).
         The paper's factor is 1.5; the default 3 keeps ``Q^ = Q - M_f M_f'/lam`` nearer ``Q``
-        (with exact data the larger ``lam`` costs no bias; README, findings).
+        (with exact data the larger ``lam`` costs no bias; docs/findings.md).
     speed_law : 'tls' (TLS EXIN, eqs. (39)-(40)) or 'rls' (eqs. (37)-(38)).
     tls_mu, tls_scale_rad_s, tls_eps : normalised step, speed scaling s (el. rad/s), regulariser.
     rls_forgetting, rls_p0 : forgetting factor tau (< 1) and initial P.

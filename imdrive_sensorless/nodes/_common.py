@@ -99,7 +99,7 @@ def diagnostic(stamp: Time, name: str, hardware_id: str, level: bytes, message: 
 # -- the loop path: serialized messages ------------------------------------------------------
 # The loop topics are published and taken as serialized CDR (``bag.cdr``'s one-message codecs):
 # rclpy's conversion between Python message objects and C structs costs about twice the DDS
-# hop itself for these small messages (README, benchmarks). Every reader still sees standard
+# hop itself for these small messages (docs/benchmarks.md). Every reader still sees standard
 # messages of the declared type; a message the fast decoder does not take (another CDR
 # encapsulation) is deserialized by rclpy instead.
 V3_ABC = cdr.Vector3StampedCodec('stator_abc')
