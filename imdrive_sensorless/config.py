@@ -8,6 +8,7 @@ that names the file and the offending key.
 from __future__ import annotations
 
 from pathlib import Path
+import re
 from typing import Any
 
 import yaml
@@ -16,7 +17,7 @@ from .core.params import MotorParams
 from .core.plant import PlantConfig
 from .core.scenario import Scenario
 
-__all__ = ['load_yaml', 'motor_from_yaml', 'plant_from_yaml', 'package_config_dir',
+__all__ = ['load_yaml', 'parse_yaml', 'motor_from_yaml', 'plant_from_yaml', 'package_config_dir',
            'load_scenario', 'list_scenarios', 'scenario_from_yaml', 'estimator_values_from_yaml']
 
 
@@ -33,17 +34,43 @@ def package_config_dir() -> Path:
         return source
 
 
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 floats: ``2e-3`` and ``1e12`` are numbers."""
+
+
+# YAML 1.1 (PyYAML) wants a dot and a signed exponent, so 2e-3 came back as the string '2e-3';
+# integers (also 0x.., 0o..) keep their own resolver, which is tried first
+_FLOAT = re.compile(r'''^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                       |[-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
+                       |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+                       |[-+]?\.(?:inf|Inf|INF)
+                       |\.(?:nan|NaN|NAN))$''', re.X)
+_Loader.yaml_implicit_resolvers = {
+    ch: [(tag, rx) for tag, rx in rs if tag != 'tag:yaml.org,2002:float']
+    for ch, rs in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_Loader.add_implicit_resolver('tag:yaml.org,2002:float', _FLOAT, list('-+0123456789.'))
+
+
+def parse_yaml(text: str) -> Any:
+    """Parse YAML text (safe, YAML 1.2 floats); bad syntax raises ``ValueError``."""
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as err:
+        raise ValueError(f'not valid YAML: {err}') from None
+
+
 def load_yaml(path: str | Path) -> Any:
     """Parse a YAML file; a missing file or bad syntax raises ``ValueError`` naming it."""
     path = Path(path)
     try:
         text = path.read_text(encoding='utf-8')
-    except OSError as err:
-        raise ValueError(f'{path}: cannot read: {err.strerror or err}') from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f'{path}: cannot read: {getattr(err, "strerror", None) or err}'
+                         ) from None
     try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ValueError(f'{path}: not valid YAML: {err}') from None
+        return parse_yaml(text)
+    except ValueError as err:
+        raise ValueError(f'{path}: {err}') from None
 
 
 def motor_from_yaml(path: str | Path, key: str = 'motor') -> MotorParams:

@@ -19,6 +19,7 @@ import numpy as np
 from .cdr import decode_joint_state, decode_vector3_stamped, JOINT_STATE, VECTOR3_STAMPED
 from .reader import BagData, BagError, read_bag, resolve_topic
 from .topics import REPLAY_INPUTS, REPLAY_TRUTH
+from ..config import parse_yaml
 from ..core.closed_loop import SimResult
 from ..core.estimator_config import EstimatorConfig
 from ..core.estimator_params import config_from_values
@@ -132,7 +133,6 @@ def parse_spec_settings(items: list[str], labels: list[str]) -> dict[str, dict]:
     Motor keys (R_s, R_r, L_m, L_s, L_r) take a relative change with ``%`` (``R_s=+30%``) or
     an absolute value; other keys are EstimatorConfig fields (``q_flux=2e-3``, ``tls_mu``).
     """
-    import yaml
     out: dict[str, dict] = {lab: {} for lab in labels}
     for item in items:
         target, sep, rest = item.partition(':')
@@ -145,7 +145,7 @@ def parse_spec_settings(items: list[str], labels: list[str]) -> dict[str, dict]:
             raise ValueError(f'--set {item!r}: no estimator labelled {target!r} '
                              f'(have {", ".join(labels)})')
         value = value.strip()
-        parsed: Any = value if value.endswith('%') else yaml.safe_load(value)
+        parsed: Any = value if value.endswith('%') else parse_yaml(value)
         for lab in ([target] if target else labels):
             out[lab][key.strip()] = parsed
     return out

@@ -15,11 +15,10 @@ from pathlib import Path
 import sys
 from typing import Any
 
-import yaml
-
 from ._progress import Progress
+from .faults import print_fault_table, run_fault_study
 from .plots import plot_runs
-from ..config import list_scenarios, load_scenario
+from ..config import list_scenarios, load_scenario, parse_yaml
 from ..core.closed_loop import Run, simulate, simulate_batch
 from ..core.estimator_config import ESTIMATOR_KINDS
 from ..core.metrics import run_metrics
@@ -46,6 +45,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--no-plot', action='store_true', help='skip the PNG')
     ap.add_argument('--bag', type=Path, metavar='DIR',
                     help="also write the first run as a rosbag2 MCAP bag of the nodes' topics")
+    ap.add_argument('--faults', type=Path, metavar='FILE',
+                    help="run the nodes' loop rules offline, fault-free and with the faults "
+                         'of FILE (e.g. config/faults/paper-load-faults.yaml), and report '
+                         'whether the loop held through each (first --estimator)')
     return ap
 
 
@@ -55,7 +58,7 @@ def _overrides(items: list[str]) -> dict[str, Any]:
         key, sep, value = item.partition('=')
         if not sep or not key:
             raise ValueError(f'--estimator-set expects KEY=VALUE, got {item!r}')
-        out[key.strip()] = yaml.safe_load(value)
+        out[key.strip()] = parse_yaml(value)
     return out
 
 
@@ -180,6 +183,14 @@ def main(argv: list[str] | None = None) -> int:
         if not args.scenario:
             print('imdrive-sim: error: give --scenario NAME (see --list)', file=sys.stderr)
             return 2
+        if args.faults:
+            scenario = load_scenario(args.scenario)
+            doc = run_fault_study(scenario, args.faults, (args.estimator or ['rdkf'])[0],
+                                  args.seed, args.out, plot=not args.no_plot)
+            print_fault_table(doc)
+            print(f'wrote {args.out}/faults.json' + ('' if args.no_plot else
+                  f' and {args.out}/{scenario.name}-faults.png'))
+            return 0 if doc['held_all'] else 1
         doc = run(args)
     except ValueError as err:
         print(f'imdrive-sim: error: {err}', file=sys.stderr)

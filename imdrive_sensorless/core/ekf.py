@@ -62,11 +62,25 @@ class SpeedEKF(EstimatorBase):
         self.P = np.diag([cfg.ekf_p0_current] * 2 + [cfg.ekf_p0_flux] * 2 + [cfg.ekf_p0_speed])
         self.last_u = 0j
         self.k = 0
+        self._held: float | None = None
+        self._adapt_k = int(math.ceil(cfg.adapt_after_s / cfg.T_s))
         self.health.reset()
 
-    def preset_speed(self, w_el: float) -> None:
-        """Start the speed state at ``w_el`` (rad/s, electrical); used by a flying start."""
+    def preset_speed(self, w_el: float, hold: bool = False) -> None:
+        """
+        Start the speed state at ``w_el`` (rad/s, electrical); used by a flying start.
+
+        The start-up freeze is lifted; with ``hold`` the speed stays at ``w_el`` until
+        ``release_speed``.
+        """
         self.x[4] = w_el
+        self._adapt_k = self.k
+        self._held = w_el if hold else None
+
+    def release_speed(self) -> None:
+        """Let the speed state move from the held speed (the flying start's hand-over)."""
+        self._held = None
+        self._adapt_k = self.k
 
     def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
         """Predict with ``u_k``, update with ``i_{k+1}``; return the estimate."""
@@ -76,9 +90,11 @@ class SpeedEKF(EstimatorBase):
         self.k += 1
         T = cfg.T_s
         ia, ib, pa, pb, w = self.x
-        speed_free = self.k > self._adapt_k and math.hypot(pa, pb) > cfg.psi_min_wb
+        held = self._held
+        speed_free = (held is None and self.k > self._adapt_k
+                      and math.hypot(pa, pb) > cfg.psi_min_wb)
         if not speed_free:
-            w = 0.0
+            w = 0.0 if held is None else held
         F = self._F0.copy()
         F[2, 3] = -T * w
         F[3, 2] = T * w
@@ -90,7 +106,7 @@ class SpeedEKF(EstimatorBase):
         x[:4] = A[:4, :4] @ self.x[:4] + self._Einv @ (self._B @ np.array([u.real, u.imag]))
         x[4] = w
         P = A @ self.P @ A.T + self._Q
-        if not speed_free:                        # speed held at zero during pre-fluxing
+        if not speed_free:                  # speed held (at zero during pre-fluxing)
             P[4, :] = 0.0
             P[:, 4] = 0.0
             P[4, 4] = cfg.ekf_p0_speed

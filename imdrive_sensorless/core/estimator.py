@@ -204,6 +204,7 @@ class SensorlessEstimator(EstimatorBase):
     def _configure(self, config: EstimatorConfig) -> None:
         self.config = config
         self._adapt_k = int(math.ceil(config.adapt_after_s / config.T_s))
+        self._gap_max = int(round(0.1 / config.T_s))
         self.health.config = config
         self.c = filter_constants(config)
         p = config.motor
@@ -239,14 +240,21 @@ class SensorlessEstimator(EstimatorBase):
         if self._general is not None:
             self._sync_general()
 
-    def preset_speed(self, w_el: float) -> None:
+    def preset_speed(self, w_el: float, hold: bool = False) -> None:
         """
         Start the speed adaptation at ``w_el`` (rad/s, electrical); used by a flying start.
 
         The start-up freeze (``adapt_after_s``, meant for pre-fluxing from rest) is lifted: a
         machine caught turning must be tracked as soon as the flux is there (``psi_min_wb``).
+        With ``hold`` the speed stays at ``w_el`` (no adaptation) until ``release_speed``.
         """
         self.w_el = w_el
+        self._adapt_k = self.k
+        self.speed_held = hold
+
+    def release_speed(self) -> None:
+        """Let the speed adaptation run from the held speed (the flying start's hand-over)."""
+        self.speed_held = False
         self._adapt_k = self.k
 
     def reset(self, i_s_ab: complex = 0j) -> None:
@@ -259,6 +267,8 @@ class SensorlessEstimator(EstimatorBase):
         self.k = 0
         self._adapt_k = int(math.ceil(self.config.adapt_after_s / self.config.T_s))
         self.R_s_hat = self.config.motor.R_s
+        self.speed_held = False
+        self._gap = 0
         self.health.reset()
         if self._general is not None:
             self._general.initialise(np.array([i_s_ab.real, i_s_ab.imag]))
@@ -301,7 +311,16 @@ class SensorlessEstimator(EstimatorBase):
             h.diverged = True
         self.xi, self.xp, self.p11, self.p12, self.p22 = xi, xp, p11, p12, p22
         self.k += 1
-        adapting = accepted and abs(xp0) > cfg.psi_min_wb and self.k > self._adapt_k
+        if not accepted:
+            self._gap += 1
+        elif self._gap:
+            # after a run of rejected samples (prediction only) the filter re-converges on the
+            # measurements first: the speed law waits as many samples (at most 0.1 s); measured
+            # with imdrive-sim --faults, 200 NaN samples at 90 rad/s drove the TLS to its clip
+            self._adapt_k = max(self._adapt_k, self.k + min(self._gap, self._gap_max))
+            self._gap = 0
+        adapting = (accepted and abs(xp0) > cfg.psi_min_wb and self.k > self._adapt_k
+                    and not self.speed_held)
         if adapting:
             if cfg.speed_law == 'tls':
                 scale = cfg.tls_scale_rad_s

@@ -25,14 +25,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
 from ..bag import cdr
 
-__all__ = ['LOOP_QOS', 'RECORD_QOS', 'stamp_of', 'stamp_ns', 'sample_of', 'sample_of_ns',
+__all__ = ['LOOP_QOS', 'RECORD_QOS', 'REFERENCE_QOS', 'stamp_of', 'stamp_ns', 'sample_of',
+           'sample_of_ns',
            'vector3', 'joint', 'V3_ABC', 'V3_AB', 'subscribe_values', 'SamplePublisher',
            'refresh_readers', 'ParamSpec',
-           'declare_params', 'ParamValidator', 'spin_nodes', 'diagnostic', 'SampleSync',
-           'guarded']
+           'declare_params', 'ParamValidator', 'spin_nodes', 'diagnostic', 'guarded',
+           'log_events', 'DRIVE_RESET_QOS', 'subscribe_drive_reset']
 
 # Every sample-carrying topic: reliable, volatile, keep-last with a deep history (12000 samples,
 # 1 s at 12 kHz), so a reader that falls behind (a recorder, a plot) is served from the
@@ -40,6 +42,11 @@ __all__ = ['LOOP_QOS', 'RECORD_QOS', 'stamp_of', 'stamp_ns', 'sample_of', 'sampl
 LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       depth=12000, durability=DurabilityPolicy.VOLATILE)
 RECORD_QOS = LOOP_QOS
+# Inputs that are not the loop's (a speed reference): the newest only, so a burst of them is
+# dropped by the reader's history instead of queueing callbacks ahead of the loop's samples
+REFERENCE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                           history=HistoryPolicy.KEEP_LAST, depth=1,
+                           durability=DurabilityPolicy.VOLATILE)
 
 
 def stamp_ns(k: int, T_s: float) -> int:
@@ -264,58 +271,58 @@ class ParamValidator:
 
 
 def guarded(node: Node, fn: Callable) -> Callable:
-    """Wrap a callback so that a publish racing the shutdown (context gone) is ignored."""
+    """
+    Wrap a callback so that a stop never ends in a traceback.
+
+    A publish racing the shutdown (context gone) is ignored; a SIGINT that lands inside the
+    callback (Python raises ``KeyboardInterrupt`` there, and the executor's C++ loop would print
+    it as ``[FATAL] Exception in 'subscriptions' callback``) ends the callback quietly: rclpy's
+    signal handler has already shut the context down, so the spin ends.
+    """
     def call(*args):
         try:
             return fn(*args)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            return None
         except Exception as err:  # noqa: B902 - re-raised unless the context is shutting down
             if node.context.ok() and 'context is invalid' not in str(err):
                 raise
     return call
 
 
-class SampleSync:
-    """
-    Pairs the messages of one sample that arrive on several topics.
+def log_events(node: Node, log) -> None:
+    """Log the pending state changes of a :class:`~imdrive_sensorless.core.loop.EventLog`."""
+    # one call site per severity: rclpy refuses a call site whose severity changes
+    logger = node.get_logger()
+    for event in log.drain():
+        if event.level == 'error':
+            logger.error(event.text)
+        elif event.level == 'warn':
+            logger.warning(event.text)
+        else:
+            logger.info(event.text)
 
-    ``put(k, key, value)`` returns the complete slot (a dict) when every required key of
-    sample ``k`` is present, else ``None`` (a key outside ``keys`` raises ``KeyError``).
-    Samples older than the last completed one are dropped (counted in ``dropped``: a late
-    message after a restart); at most ``limit`` incomplete samples are kept.
-    """
 
-    def __init__(self, keys: Sequence[str], limit: int = 24000) -> None:
-        self.keys = tuple(keys)
-        self._known = frozenset(self.keys)
-        self.limit = limit
-        self.slots: dict[int, dict] = {}
-        self.last = -1
-        self.dropped = 0
+# plant/drive_reset: the sample a fault reset restarts the drive at, as a std_msgs/Header whose
+# stamp is that sample's time; transient-local so a node that (re)joins later still hears it
+DRIVE_RESET_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                             history=HistoryPolicy.KEEP_LAST, depth=1,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-    def put(self, k: int, key: str, value: Any) -> dict | None:
-        """Store one value; return the slot of ``k`` once it is complete."""
-        if key not in self._known:
-            raise KeyError(f'{key!r} is not one of the keys {self.keys}')
-        if k <= self.last:
-            self.dropped += 1
-            return None
-        slot = self.slots.get(k)
-        if slot is None:
-            slot = self.slots[k] = {}
-        slot[key] = value
-        if len(slot) == len(self.keys):                 # only known keys get in
-            del self.slots[k]
-            self.last = k
-            if self.slots:
-                for old in [j for j in self.slots if j < k]:
-                    del self.slots[old]
-                    self.dropped += 1
-            return slot
-        if len(self.slots) > self.limit:
-            for old in sorted(self.slots)[:len(self.slots) - self.limit]:
-                del self.slots[old]
-                self.dropped += 1
-        return None
+
+def subscribe_drive_reset(node: Node, T_s: float, request: Callable[[int], None]):
+    """Subscribe to ``plant/drive_reset``; call ``request(k)`` with the announced sample."""
+    seen: list[int] = []
+
+    def on_reset(msg: Header) -> None:
+        k = sample_of(msg.stamp, T_s)
+        if msg.frame_id == 'reset_fault' and (not seen or seen[-1] != k):
+            seen[:] = [k]
+            node.get_logger().warn(f'plant announced a drive reset at sample {k}')
+            request(k)
+
+    return node.create_subscription(Header, 'plant/drive_reset', guarded(node, on_reset),
+                                    DRIVE_RESET_QOS)
 
 
 def make_executor(kind: str = 'events'):

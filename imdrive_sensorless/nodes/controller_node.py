@@ -18,11 +18,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from ._common import (declare_params, diagnostic, guarded, LOOP_QOS, ParamSpec,
-                      ParamValidator, sample_of_ns, SampleSync, spin_nodes, stamp_ns, stamp_of,
-                      subscribe_values, V3_AB)
+from ._common import (declare_params, diagnostic, guarded, log_events, LOOP_QOS, ParamSpec,
+                      ParamValidator, REFERENCE_QOS, sample_of_ns, spin_nodes, stamp_ns,
+                      stamp_of, subscribe_drive_reset, subscribe_values, V3_AB)
 from ..config import load_scenario
-from ..core.controller import ControllerConfig, CurrentModelFlux, PICascade
+from ..core.controller import ControllerConfig
+from ..core.loop import ControllerLoop
 from ..core.sensors import phase_currents_to_ab
 
 STRUCTURAL = [
@@ -53,7 +54,7 @@ def controller_config(base: ControllerConfig, values: dict) -> ControllerConfig:
 
 
 class ControllerNode(Node):
-    """Adapter: messages <-> :class:`~imdrive_sensorless.core.controller.PICascade`."""
+    """Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.ControllerLoop`."""
 
     def __init__(self) -> None:
         super().__init__('controller')
@@ -76,18 +77,10 @@ class ControllerNode(Node):
         self.params = ParamValidator(self, specs, values,
                                      lambda vals: (controller_config(self._base, vals), vals))
         self.values = values
-        self.core = PICascade(self.config)
-        self.sensored = v['feedback'] == 'sensored'
-        self.flux_model = CurrentModelFlux(self.config.motor, self.T_s)
-        self.topic_reference: float | None = None
-        self.sync = SampleSync(('i', 'ua', 'enc') if v['feedback'] == 'sensored'
-                               else ('i', 'ua', 'w', 'psi'))
-        self.limited_count = 0
-        self.samples = 0
-        self.latest_current = -1      # newest sample whose currents arrived
-        self.skipped = 0              # samples the plant had already left when complete
-        self.unapplied = 0            # commands the plant did not apply (PI step undone)
-        self._sent: tuple[int, complex, list] | None = None   # (k, command, PI state before)
+        ref_spec = next(s for s in specs if s.name == 'speed_reference_rad_s')
+        self.loop = ControllerLoop(self.config, v['feedback'] == 'sensored', self._profile,
+                                   reference_limit=ref_spec.hi)
+        self._period_samples = 0
         self.pub_u = self.create_publisher(Vector3Stamped, 'controller/voltage_command',
                                            LOOP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -95,17 +88,25 @@ class ControllerNode(Node):
                          LOOP_QOS)
         subscribe_values(self, Vector3Stamped, 'plant/applied_voltage', self._on_applied,
                          LOOP_QOS)
-        if self.sensored:
+        if self.loop.sensored:
             subscribe_values(self, JointState, 'plant/encoder', self._on_encoder, LOOP_QOS)
         else:
             subscribe_values(self, JointState, 'estimator/speed', self._on_speed, LOOP_QOS)
             subscribe_values(self, Vector3Stamped, 'estimator/rotor_flux', self._on_flux,
                              LOOP_QOS)
+        # the reference is not part of the loop: keep only the newest (a burst of them is
+        # dropped by DDS, not queued ahead of the loop's samples)
         self.create_subscription(Float64, 'controller/speed_reference',
-                                 guarded(self, self._on_reference), 10)
+                                 guarded(self, self._on_reference), REFERENCE_QOS)
+        subscribe_drive_reset(self, self.T_s, self.loop.request_reset)
         self.create_timer(1.0, guarded(self, self._diagnostics))
         self.get_logger().info(f'controller up: {v["feedback"]}, scenario '
                                f'{v["scenario"] or "(none)"}')
+
+    def _profile(self, t: float) -> float:
+        if self.scenario is not None:
+            return self.scenario.speed_reference(t)
+        return self.values['speed_reference_rad_s']
 
     def _on_current(self, t_ns: int, i_a: float, i_b: float, _i_c: float) -> None:
         self._put(t_ns, 'i', phase_currents_to_ab(i_a, i_b))
@@ -114,82 +115,59 @@ class ControllerNode(Node):
         self._put(t_ns, 'ua', complex(u_a, u_b))
 
     def _on_speed(self, t_ns: int, _position, velocity, _effort) -> None:
-        self._put(t_ns, 'w', velocity[0])
+        self._put(t_ns, 'w', velocity[0] if velocity else float('nan'))
 
     def _on_flux(self, t_ns: int, x: float, y: float, _z: float) -> None:
         self._put(t_ns, 'psi', complex(x, y))
 
     def _on_encoder(self, t_ns: int, _position, velocity, _effort) -> None:
-        self._put(t_ns, 'enc', velocity[0])
+        self._put(t_ns, 'enc', velocity[0] if velocity else float('nan'))
 
     def _put(self, t_ns: int, key: str, value) -> None:
-        k = sample_of_ns(t_ns, self.T_s)
+        loop = self.loop
         if key == 'i':
-            self.latest_current = max(self.latest_current, k)
-        slot = self.sync.put(k, key, value)
-        if slot is not None:
-            self._control(k, slot)
+            staged = self.params.take()
+            if staged is not None:
+                self.config, self.values = staged
+                loop.reconfigure(self.config)
+        out = loop.put(sample_of_ns(t_ns, self.T_s), key, value)
+        if loop.log.events:
+            log_events(self, loop.log)
+        if out is not None:
+            k, u = out
+            self.pub_u.publish(V3_AB.encode(stamp_ns(k, self.T_s), u.real, u.imag, 0.0))
 
     def _on_reference(self, msg: Float64) -> None:
-        self.topic_reference = float(msg.data)
-
-    def _reference(self, t: float) -> float:
-        if self.topic_reference is not None:
-            return self.topic_reference
-        if self.scenario is not None:
-            return self.scenario.speed_reference(t)
-        return self.values['speed_reference_rad_s']
-
-    def _undo_unapplied(self, k: int, u_applied: complex) -> None:
-        # sample k reports the voltage applied over (k-1, k]: if that is not the command sent
-        # for k-1, the plant did not take it (its watchdog stepped on with the inverter off
-        # while the command was in flight, or before the plant subscribed to a restarted
-        # controller); the PI step of k-1 then acted on nothing, and it is undone, so the
-        # integrators do not wind up against an undriven plant
-        sent = self._sent
-        if sent is not None and sent[0] == k - 1 and u_applied != sent[1]:
-            self.core.state = sent[2]
-            self.unapplied += 1
-        self._sent = None
-
-    def _control(self, k: int, slot: dict) -> None:
-        self._undo_unapplied(k, slot['ua'])
-        if k < self.latest_current:
-            # the plant has moved on (its watchdog stepped with the inverter off while this
-            # sample waited for its estimate, e.g. after a restart): a command for it would be
-            # ignored, and running the PI on it would wind the loops up against a plant that
-            # was not driven. Only the newest sample is controlled. (In lockstep the next
-            # currents come only after this command, so this never skips there.)
-            self.skipped += 1
-            return
-        staged = self.params.take()
-        if staged is not None:
-            self.config, self.values = staged
-            self.core.reconfigure(self.config)
-        i = slot['i']
-        if self.sensored:
-            w_fb, psi_fb = slot['enc'], self.flux_model.psi
-        else:
-            w_fb, psi_fb = slot['w'], slot['psi']
-        before = list(self.core.state)
-        u = self.core.step(self._reference(k * self.T_s), w_fb, psi_fb, i)
-        self._sent = (k, u, before)
-        if self.sensored:
-            self.flux_model.step(i, slot['enc'])
-        self.samples += 1
-        self.limited_count += bool(self.core.limited)
-        self.pub_u.publish(V3_AB.encode(stamp_ns(k, self.T_s), u.real, u.imag, 0.0))
+        self.loop.set_reference(float(msg.data))
+        if self.loop.log.events:
+            log_events(self, self.loop.log)
 
     def _diagnostics(self) -> None:
-        frac = self.limited_count / max(self.samples, 1)
-        level = DiagnosticStatus.WARN if frac > 0.5 else DiagnosticStatus.OK
+        loop = self.loop
+        loop.log.period()
+        log_events(self, loop.log)
+        n = loop.samples - self._period_samples
+        self._period_samples = loop.samples
+        frac = loop.limited_count / max(n, 1)
+        loop.limited_count = 0
+        if loop.bad_commands:
+            level, msg = DiagnosticStatus.ERROR, 'non-finite commands replaced by 0 V'
+        elif n == 0 and loop.last_k >= 0:
+            level, msg = DiagnosticStatus.WARN, 'no complete sample in the last period'
+        elif frac > 0.5:
+            level, msg = DiagnosticStatus.WARN, 'current limit most of the time'
+        else:
+            level, msg = DiagnosticStatus.OK, 'running' if loop.last_k >= 0 else 'waiting'
         self.pub_diag.publish(diagnostic(
-            stamp_of(0, self.T_s), 'controller', 'imdrive_sensorless/controller', level,
-            'current limit most of the time' if frac > 0.5 else 'running',
-            {'samples': self.samples, 'current_limited_fraction': f'{frac:.4f}',
-             'skipped_stale_samples': self.skipped, 'unapplied_commands': self.unapplied,
-             'i_d_ref_a': f'{self.core.i_d_ref:.3f}', 'i_q_ref_a': f'{self.core.i_q_ref:.3f}'}))
-        self.limited_count = self.samples = 0
+            stamp_of(max(loop.last_k, 0), self.T_s), 'controller',
+            'imdrive_sensorless/controller', level, msg,
+            {'sample': loop.last_k, 'samples': n, 'current_limited_fraction': f'{frac:.4f}',
+             'skipped_stale_samples': loop.skipped, 'unapplied_commands': loop.unapplied,
+             'held_inputs': loop.held_inputs, 'nonfinite_commands': loop.bad_commands,
+             'rejected': ' '.join(f'{r}={c}' for r, c in sorted(loop.log.counts.items()))
+             or 'none',
+             'speed_reference_rad_s': f'{loop.reference(max(loop.last_k, 0) * self.T_s):.4f}',
+             'i_d_ref_a': f'{loop.core.i_d_ref:.3f}', 'i_q_ref_a': f'{loop.core.i_q_ref:.3f}'}))
 
 
 def main(args=None) -> None:

@@ -17,15 +17,16 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ._common import (declare_params, diagnostic, guarded, LOOP_QOS, ParamSpec,
-                      ParamValidator, refresh_readers, sample_of_ns, SamplePublisher, SampleSync,
-                      spin_nodes, stamp_ns, stamp_of, subscribe_values, V3_AB)
+from ._common import (declare_params, diagnostic, guarded, log_events, LOOP_QOS, ParamSpec,
+                      ParamValidator, refresh_readers, sample_of_ns, SamplePublisher,
+                      spin_nodes, stamp_ns, stamp_of, subscribe_drive_reset, subscribe_values,
+                      V3_AB)
 from ..bag.cdr import JointStateCodec
 from ..config import load_scenario
 from ..core.estimator_config import EstimatorConfig
 from ..core.estimator_params import config_from_values, LIVE, live_default
-from ..core.estimators import make_estimator
-from ..core.flying_start import candidate_speeds, FlyingStart
+from ..core.flying_start import candidate_speeds
+from ..core.loop import EstimatorLoop, FlyingStartSettings
 from ..core.params import UncertaintyBox
 from ..core.sensors import phase_currents_to_ab
 
@@ -57,7 +58,7 @@ def base_config(kind: str, speed_law: str, scenario: str, T_s: float) -> Estimat
 
 
 class EstimatorNode(Node):
-    """Adapter: messages <-> the core estimator (``make_estimator``)."""
+    """Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.EstimatorLoop`."""
 
     def __init__(self) -> None:
         super().__init__('estimator')
@@ -72,11 +73,11 @@ class EstimatorNode(Node):
         self._base = base
         self.params = ParamValidator(self, specs, values,
                                      lambda vals: config_from_values(self._base, vals))
-        self.core = make_estimator(self.config)
-        self.search: FlyingStart | None = None
-        self.k = None
-        self.sync = SampleSync(('i', 'u'))
-        self.last = None
+        flying = FlyingStartSettings(v['flying_start'], v['flying_start_window'],
+                                     v['flying_start_speed_max'], v['flying_start_speed_step'])
+        candidate_speeds(flying.speed_max, flying.speed_step)          # checked at start-up
+        self.loop = EstimatorLoop(self.config, flying)
+        self._k_t = self.config.motor.k_t
         self.pub_speed = SamplePublisher(self, JointState, 'estimator/speed', LOOP_QOS)
         self.pub_flux = SamplePublisher(self, Vector3Stamped, 'estimator/rotor_flux', LOOP_QOS)
         self.pub_cur = SamplePublisher(self, Vector3Stamped, 'estimator/stator_current',
@@ -88,62 +89,35 @@ class EstimatorNode(Node):
                          LOOP_QOS)
         subscribe_values(self, Vector3Stamped, 'plant/applied_voltage', self._on_voltage,
                          LOOP_QOS)
+        subscribe_drive_reset(self, self.T_s, self.loop.request_reset)
         self.create_timer(1.0, guarded(self, self._diagnostics))
         self.get_logger().info(f'estimator up: {self.config.kind} + {self.config.speed_law}')
 
     def _on_current(self, t_ns: int, i_a: float, i_b: float, _i_c: float) -> None:
-        k = sample_of_ns(t_ns, self.T_s)
-        slot = self.sync.put(k, 'i', phase_currents_to_ab(i_a, i_b))
-        if slot is not None:
-            self._estimate(k, slot)
+        self._take(sample_of_ns(t_ns, self.T_s), 'i', phase_currents_to_ab(i_a, i_b))
 
     def _on_voltage(self, t_ns: int, u_a: float, u_b: float, _z: float) -> None:
-        k = sample_of_ns(t_ns, self.T_s)
-        slot = self.sync.put(k, 'u', complex(u_a, u_b))
-        if slot is not None:
-            self._estimate(k, slot)
+        self._take(sample_of_ns(t_ns, self.T_s), 'u', complex(u_a, u_b))
 
-    def _estimate(self, k: int, slot: dict) -> None:
-        i, u = slot['i'], slot['u']
-        staged = self.params.take() if self.search is None else None   # after a search
+    def _take(self, k: int, key: str, value: complex) -> None:
+        staged = self.params.take()
         if staged is not None:
-            self.core.reconfigure(staged)
+            self.loop.reconfigure(staged)
             self.config = staged
-        if self.k is None:                                  # first sample: initialise
-            self.core.reset(i)
-            self._maybe_fly(k, i)
-            est = None
-        elif self.search is not None:
-            est = self.search.step(u, i)
-            if self.search.done:
-                self.core, self.search = self.search.chosen, None
-                self.get_logger().info(f'flying start done at sample {k}: '
-                                       f'{est.w_mech:.2f} rad/s')
-        else:
-            est = self.core.step(u, i)
-        self.k = k
-        self._publish(k, est, i)
+        out = self.loop.put(k, key, value)
+        if self.loop.log.events:
+            log_events(self, self.loop.log)
+        if out is not None:
+            self._publish(*out)
 
-    def _maybe_fly(self, k: int, i: complex) -> None:
-        v = self.structural
-        if k == 0 or not v['flying_start'] or self.config.kind == 'mras':
-            return
-        speeds = candidate_speeds(v['flying_start_speed_max'], v['flying_start_speed_step'])
-        self.search = FlyingStart(self.config, i, speeds, v['flying_start_window'])
-        self.get_logger().info(f'joined a running loop at sample {k}: flying start over '
-                               f'{len(speeds)} candidate speeds')
-
-    def _publish(self, k: int, est, i: complex) -> None:
+    def _publish(self, k: int, est) -> None:
         t = stamp_ns(k, self.T_s)
         if est is None:                                     # the initial state, eq. (19)
-            core = self.core
-            psi = getattr(core, 'xp', 0j)
-            i_hat = getattr(core, 'xi', i)
+            psi, i_hat = self.loop.initial(0j)
             w_mech, theta, torque = 0.0, 0.0, 0.0
         else:
             psi, i_hat, w_mech, theta = est.psi_r_ab, est.i_s_ab, est.w_mech, est.theta_psi
-            torque = self.config.motor.k_t * (psi.real * i_hat.imag - psi.imag * i_hat.real)
-            self.last = est
+            torque = self._k_t * (psi.real * i_hat.imag - psi.imag * i_hat.real)
         if self.pub_speed.read:
             self.pub_speed.publish(self._speed.encode(t, (theta,), (w_mech,), (torque,)))
         if self.pub_flux.read:
@@ -152,16 +126,31 @@ class EstimatorNode(Node):
             self.pub_cur.publish(V3_AB.encode(t, i_hat.real, i_hat.imag, 0.0))
 
     def _diagnostics(self) -> None:
-        e = self.last
-        h = self.core.health
-        level = DiagnosticStatus.ERROR if h.diverged else DiagnosticStatus.OK
+        loop = self.loop
+        loop.log.period()
+        log_events(self, loop.log)
+        e = loop.last
+        h = loop.health
+        if loop.diverged:
+            level, msg = DiagnosticStatus.ERROR, 'diverged: recovering with a flying start'
+        elif loop.search is not None:
+            level, msg = DiagnosticStatus.WARN, 'flying start: searching the speed'
+        elif loop.k is None:
+            level, msg = DiagnosticStatus.OK, 'waiting for data'
+        else:
+            level, msg = DiagnosticStatus.OK, 'running'
+        rejected = loop.log.counts
         self.pub_diag.publish(diagnostic(
-            stamp_of(self.k or 0, self.T_s), 'estimator', 'imdrive_sensorless/estimator', level,
-            'diverged' if h.diverged else ('running' if e is not None else 'waiting for data'),
-            {'kind': self.config.kind, 'sample': self.k, 'nis_window_mean': f'{h.nis_mean:.4g}',
-             'rejected_samples': h.rejected_count, 'diverged': h.diverged,
-             'resets': h.reset_count, 'adapting': e.adapting if e is not None else False,
-             'speed_mech_rad_s': f'{e.w_mech:.4f}' if e is not None else 'n/a'}))
+            stamp_of(loop.k or 0, self.T_s), 'estimator', 'imdrive_sensorless/estimator', level,
+            msg, {'kind': self.config.kind, 'sample': loop.k,
+                  'nis_window_mean': f'{h.nis_mean:.4g}',
+                  'rejected_samples': h.rejected_count, 'diverged': loop.diverged,
+                  'rejected_stamps': ' '.join(f'{r}={n}' for r, n in sorted(rejected.items()))
+                  or 'none',
+                  'flying_starts': loop.searches, 'failed_flying_starts': loop.failed_searches,
+                  'recoveries': loop.recoveries,
+                  'resets': h.reset_count, 'adapting': e.adapting if e is not None else False,
+                  'speed_mech_rad_s': f'{e.w_mech:.4f}' if e is not None else 'n/a'}))
 
 
 def main(args=None) -> None:

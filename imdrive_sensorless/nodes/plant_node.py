@@ -20,14 +20,17 @@ import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from ._common import (declare_params, diagnostic, guarded, LOOP_QOS, ParamSpec,
-                      ParamValidator, RECORD_QOS, refresh_readers, sample_of_ns, SamplePublisher,
-                      spin_nodes, stamp_ns, stamp_of, subscribe_values, V3_AB, V3_ABC)
+from ._common import (declare_params, diagnostic, DRIVE_RESET_QOS, guarded, log_events,
+                      LOOP_QOS, ParamSpec, ParamValidator, RECORD_QOS, refresh_readers,
+                      sample_of_ns, SamplePublisher, spin_nodes, stamp_ns, stamp_of,
+                      subscribe_values, V3_AB, V3_ABC)
 from ..bag.cdr import JointStateCodec
 from ..config import load_scenario
 from ..core.inverter import inverse_clarke
+from ..core.loop import PlantLoop
 from ..core.plant import DrivePlant, PlantConfig
 
 SPECS_STRUCTURAL = [
@@ -64,10 +67,14 @@ SPECS_LIVE = [
 
 
 class PlantNode(Node):
-    """Adapter: messages <-> :class:`~imdrive_sensorless.core.plant.DrivePlant`."""
+    """Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.PlantLoop`."""
 
     def __init__(self) -> None:
         super().__init__('plant')
+        if self.get_parameter('use_sim_time').value:
+            raise ValueError('plant_node publishes /clock itself and runs on the wall clock: '
+                             'use_sim_time:=true would make it wait for its own clock; set '
+                             'use_sim_time only on the nodes that consume /clock')
         v = declare_params(self, SPECS_STRUCTURAL)
         if v['mode'] not in ('lockstep', 'free_run'):
             raise ValueError(f"parameter mode must be 'lockstep' or 'free_run', got "
@@ -89,15 +96,11 @@ class PlantNode(Node):
         self.mode = v['mode']
         self.structural = v
         self.params = ParamValidator(self, SPECS_LIVE, live, self._build_live)
+        self.loop = PlantLoop(self.plant, self.mode, n_end=self.n_end,
+                              before_step=self._take_params)
         self._apply_live(live)
         self.done = False
-        self.timeouts = 0
-        self.late = 0
-        self.stale = 0
-        self.inverter_off = False
-        self._cmd: tuple[int, complex] | None = None
-        self._u_applied = 0j
-        self._started = False
+        self._reported_done = False
         self.pub_i = SamplePublisher(self, Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
         self.pub_u = SamplePublisher(self, Vector3Stamped, 'plant/applied_voltage', LOOP_QOS)
         self.pub_enc = SamplePublisher(self, JointState, 'plant/encoder', LOOP_QOS)
@@ -108,21 +111,18 @@ class PlantNode(Node):
                                        RECORD_QOS)
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pub_reset = self.create_publisher(Header, 'plant/drive_reset', DRIVE_RESET_QOS)
         self._enc = JointStateCodec('', ['rotor'])
         self._rotor = JointStateCodec('', ['rotor', 'load'])
         subscribe_values(self, Vector3Stamped, 'controller/voltage_command', self._on_command,
                          LOOP_QOS)
         self.create_service(Trigger, 'plant/reset_fault', guarded(self, self._on_reset_fault))
-        self._last_pub = time.monotonic()
-        self._alive_at = -1e9
-        self._cmd_wall = -1e9
         self._refresh_readers = refresh_readers(
             self, (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
                    self.pub_psi))
         self.create_timer(0.01, guarded(self, self._watchdog))
         self.create_timer(1.0, guarded(self, self._diagnostics))
         if self.mode == 'free_run':
-            self._free_next = time.monotonic()
             self.create_timer(0.001, guarded(self, self._free_tick))
         self.get_logger().info(
             f'plant up: {self.mode}, scenario {v["scenario"] or "(none)"}, '
@@ -133,23 +133,29 @@ class PlantNode(Node):
         # validated by ranges; the plant takes them as they are (between samples)
         return dict(values)
 
+    def _take_params(self) -> None:
+        staged = self.params.take()
+        if staged is not None:
+            self._apply_live(staged)
+
     def _apply_live(self, values: dict) -> None:
         self.plant.load_scale = values['load_torque_scale']
         self.plant.load_offset = values['load_torque_offset_n_m']
         self.plant.set_resistance_scales(values['stator_resistance_scale'],
                                          values['rotor_resistance_scale'])
         self.plant.set_sensor_noise(values['current_noise_std_a'])
-        self.realtime_factor = values['realtime_factor']
-        self.command_timeout_s = values['command_timeout_s']
+        self.loop.realtime_factor = values['realtime_factor']
+        self.loop.timeout_s = values['command_timeout_s']
 
     def _on_reset_fault(self, request: Trigger.Request, response: Trigger.Response):
         # a service callback runs between samples on this node's executor, never mid-step
         k = self.plant.k
-        if self.plant.inverter.clear_trip():
+        if self.loop.reset_fault():
             response.success = True
-            response.message = (f'over-current trip cleared at sample {k}; the inverter follows '
-                                f'the commands again')
-            self.get_logger().warn(response.message)
+            response.message = (f'over-current trip cleared at sample {k}; estimator and '
+                                f'controller restart from it (plant/drive_reset)')
+            self.pub_reset.publish(Header(stamp=stamp_of(k, self.T_s), frame_id='reset_fault'))
+            self._log()
             self._diagnostics()
         else:
             response.success = False
@@ -166,7 +172,7 @@ class PlantNode(Node):
         s = self.plant.sample
         k = s.k
         t = stamp_ns(k, self.T_s)
-        i_a, i_b, u = float(s.i_a_meas), float(s.i_b_meas), self._u_applied
+        i_a, i_b, u = float(s.i_a_meas), float(s.i_b_meas), self.loop.u_applied
         # (a topic nobody subscribes to is skipped: SamplePublisher.read)
         if self.pub_i.read:
             self.pub_i.publish(V3_ABC.encode(t, i_a, i_b, -i_a - i_b))
@@ -186,25 +192,23 @@ class PlantNode(Node):
                                                   abs(s.psi_r)))
         if k % self.structural['clock_every_n'] == 0:
             self.pub_clock.publish(Clock(clock=stamp_of(k, self.T_s)))
-        self._last_pub = time.monotonic()
-
-    def _advance(self, u: complex) -> None:
-        staged = self.params.take()
-        if staged is not None:
-            self._apply_live(staged)
-        self._u_applied = u
-        self.plant.step(u)
-        if self.n_end is not None and self.plant.k >= self.n_end:
-            self._publish_sample()
+        if self.loop.finished and not self._reported_done:
             self._finish()
-            return
-        self._publish_sample()
+
+    def _stepped(self, n: int) -> None:
+        if n:
+            self._publish_sample()
+        if self.loop.log.events:
+            self._log()
+
+    def _log(self) -> None:
+        log_events(self, self.loop.log)
 
     def _finish(self) -> None:
+        self._reported_done = True
         self._diagnostics()
         self.get_logger().info(f'scenario complete at sample {self.plant.k} '
                                f'({self.plant.k * self.T_s:.3f} s)')
-        self.n_end = -1
         if self.structural['exit_when_done']:
             # linger a moment so the reliable writers deliver the last samples before exit
             self._linger = self.create_timer(1.0, self._end)
@@ -212,97 +216,53 @@ class PlantNode(Node):
     def _end(self) -> None:
         self.done = True
 
-    def _finished(self) -> bool:
-        return self.n_end == -1
-
     def _on_command(self, t_ns: int, x: float, y: float, _z: float) -> None:
-        if self._finished() or not self.context.ok():
-            return
-        k = sample_of_ns(t_ns, self.T_s)
-        u = complex(x, y)
-        if self.mode == 'free_run':
-            self._cmd = (k, u)
-            self._cmd_wall = time.monotonic()
-            return
-        if not self._started:
-            return
-        if k != self.plant.k:
-            self.stale += 1
-            if k < self.plant.k:
-                self._alive_at = time.monotonic()   # a controller answers: wait for it
-            return
-        if self.inverter_off:
-            self.inverter_off = False
-            self.get_logger().info(f'commands are back at sample {k}: inverter on')
-        self._advance(u)
-
-    def _watchdog(self) -> None:
         if not self.context.ok():
             return
-        if self._finished():
+        self._stepped(self.loop.command(sample_of_ns(t_ns, self.T_s), complex(x, y),
+                                        time.monotonic()))
+
+    def _watchdog(self) -> None:
+        if not self.context.ok() or self.loop.finished:
             return
-        if not self._started:
+        if not self.loop.started:
             if self._ready():
-                self._started = True
+                self.loop.start(time.monotonic())
                 self._refresh_readers()
                 self.get_logger().info('subscribers and controller present: starting')
                 self._publish_sample()
             return
-        if self.mode != 'lockstep':
-            return
-        now = time.monotonic()
-        if self.inverter_off and now - self._alive_at < 0.2:
-            return                # a controller is back and catching up: hold the sample
-        if now - self._last_pub > self.command_timeout_s:
-            if not self.inverter_off:
-                self.inverter_off = True
-                self.timeouts += 1
-                self.get_logger().warn(f'no command for sample {self.plant.k} in '
-                                       f'{self.command_timeout_s} s: inverter off')
-                self._diagnostics()
-            # keep the simulation going slowly with the inverter off (the motor coasts): one
-            # sample per 10 ms tick, so a returning controller has a tick to answer it
-            self._advance(0j)
-            self._last_pub = time.monotonic() - self.command_timeout_s
+        if self.mode == 'lockstep':
+            self._stepped(self.loop.tick(time.monotonic()))
 
     def _free_tick(self) -> None:
-        if not self.context.ok():
-            return
-        if not self._started or self._finished():
-            return
-        now = time.monotonic()
-        period = self.T_s / self.realtime_factor
-        steps = 0
-        while now >= self._free_next and steps < 100 and not self._finished():
-            u = 0j
-            if self._cmd is not None and now - self._cmd_wall <= self.command_timeout_s:
-                k_cmd, u = self._cmd
-                if k_cmd != self.plant.k:
-                    self.late += 1                      # held: the last command, counted
-                if self.inverter_off:
-                    self.inverter_off = False
-            elif not self.inverter_off:
-                self.inverter_off = True
-                self.timeouts += 1
-            self._advance(u)
-            self._free_next += period
-            steps += 1
-        if now - self._free_next > 1.0:
-            self._free_next = now                        # do not try to catch up forever
+        if self.context.ok() and self.loop.started:
+            now = time.monotonic()
+            for _ in range(100):                 # each sample is published
+                n = self.loop.tick(now)
+                self._stepped(n)
+                if not n:
+                    break
 
     def _diagnostics(self) -> None:
         if not self.context.ok():
             return
+        loop = self.loop
+        loop.log.period()
+        self._log()
         s = self.plant.sample
-        level = DiagnosticStatus.ERROR if s.tripped else (
-            DiagnosticStatus.WARN if self.inverter_off else DiagnosticStatus.OK)
-        msg = ('over-current trip' if s.tripped else 'inverter off: command timeout'
-               if self.inverter_off else 'running' if not self._finished() else 'done')
+        level = {'error': DiagnosticStatus.ERROR, 'warn': DiagnosticStatus.WARN,
+                 'info': DiagnosticStatus.OK}[loop.level]
+        if level == DiagnosticStatus.OK and loop.log.rejecting:
+            level = DiagnosticStatus.WARN
         self.pub_diag.publish(diagnostic(
-            stamp_of(s.k, self.T_s), 'plant', 'imdrive_sensorless/plant', level, msg,
+            stamp_of(s.k, self.T_s), 'plant', 'imdrive_sensorless/plant', level, loop.state,
             {'sample': s.k, 'sim_time_s': f'{s.t_s:.6f}', 'mode': self.mode,
-             'tripped': s.tripped, 'timeouts': self.timeouts, 'late_commands': self.late,
-             'stale_commands': self.stale, 'inverter_off': self.inverter_off,
+             'tripped': s.tripped, 'timeouts': loop.timeouts, 'late_commands': loop.late,
+             'stale_commands': loop.log.counts.get('stale', 0),
+             'rejected_commands': ' '.join(f'{r}={n}' for r, n in
+                                           sorted(loop.log.counts.items())) or 'none',
+             'inverter_off': loop.inverter_off,
              'phase_currents_a': ' '.join(f'{x:.3f}' for x in inverse_clarke(s.i_s))}))
 
 

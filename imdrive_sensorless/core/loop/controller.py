@@ -1,0 +1,168 @@
+"""The controller's side of the loop: pairing, held inputs, skips, unapplied commands."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+from .events import ERROR, EventLog, WARN
+from .pairing import finite, SamplePairing
+from ..controller import ControllerConfig, CurrentModelFlux, PICascade
+
+__all__ = ['ControllerLoop']
+
+
+class ControllerLoop:
+    """
+    The controller's side: pairs the inputs of a sample, runs the cascade (see the rules).
+
+    ``put(k, key, value)`` returns ``(k, u)`` (the command to publish) once sample ``k`` is
+    complete and still current, else ``None``. Keys: 'i' (measured current), 'ua' (the
+    voltage the plant applied over ``(k-1, k]``) and 'w', 'psi' (sensorless feedback) or
+    'enc' (encoder speed, sensored). ``reference`` gives the speed reference at a time (s).
+    """
+
+    def __init__(self, config: ControllerConfig, sensored: bool,
+                 reference: Callable[[float], float], reference_limit: float = 500.0,
+                 max_gap: int = 24, confirm: int = 24) -> None:
+        self.config = config
+        self.sensored = sensored
+        self.reference_fn = reference
+        self.reference_limit = reference_limit
+        self.log = EventLog('controller')
+        keys = ('i', 'ua', 'enc') if sensored else ('i', 'ua', 'w', 'psi')
+        self.pairing = SamplePairing(keys, self.log, max_gap=max_gap, confirm=confirm)
+        self.core = PICascade(config)
+        self.flux_model = CurrentModelFlux(config.motor, config.T_s)
+        self.topic_reference: float | None = None
+        self.samples = 0
+        self.limited_count = 0
+        self.skipped = 0
+        self.unapplied = 0
+        self.held_inputs = 0
+        self.bad_commands = 0
+        self.last_k = -1
+        self._held = {'i': 0j, 'ua': 0j, 'w': 0.0, 'psi': 0j, 'enc': 0.0}
+        self._sent: tuple[int, complex, list] | None = None
+        self._u_last = 0j              # the last command and its rotation per sample
+        self._rot = 1.0 + 0j
+        self._reset_at: int | None = None
+        self._staged: ControllerConfig | None = None
+
+    def reconfigure(self, config: ControllerConfig) -> None:
+        """Stage a new configuration; it lands before the next controlled sample."""
+        self._staged = config
+
+    def request_reset(self, k: int) -> None:
+        """Zero the integrators at sample ``k`` (a fault reset restarts the drive there)."""
+        self._reset_at = k
+
+    def set_reference(self, w_mech: float) -> str | None:
+        """Take a speed reference from the topic; return why it was rejected, or ``None``."""
+        if not math.isfinite(w_mech):
+            reason = 'not finite'
+        elif abs(w_mech) > self.reference_limit:
+            reason = f'outside +-{self.reference_limit:g} rad/s'
+        else:
+            self.topic_reference = w_mech
+            return None
+        self.log.reject(reason, max(self.last_k, 0), f'speed reference {w_mech!r}')
+        return reason
+
+    def reference(self, t: float) -> float:
+        """Return the speed reference in force at time ``t`` (s)."""
+        if self.topic_reference is not None:
+            return self.topic_reference
+        return self.reference_fn(t)
+
+    def put(self, k: int, key: str, value: Any) -> tuple[int, complex] | None:
+        """Store one value; return ``(k, u)`` to publish once sample ``k`` is complete."""
+        slot = self.pairing.put(k, key, value)
+        if slot is None:
+            return None
+        return self._control(k, slot)
+
+    def _undo_unapplied(self, k: int, u_applied: complex) -> None:
+        # sample k reports the voltage applied over (k-1, k]: if that is not the command sent
+        # for k-1, the plant did not take it (its watchdog stepped on with the inverter off
+        # while the command was in flight, a trip, or a plant that did not hear this
+        # controller yet); the PI step of k-1 then acted on nothing and is undone, so the
+        # integrators do not wind up against an undriven plant
+        sent = self._sent
+        if sent is not None and sent[0] == k - 1 and u_applied != sent[1]:
+            self.core.state = sent[2]
+            self.unapplied += 1
+        self._sent = None
+
+    def _inputs(self, slot: dict) -> tuple[dict, bool]:
+        """Return the slot with non-finite values replaced by the last finite ones, and ok."""
+        held = self._held
+        out = {}
+        ok = True
+        for key, v in slot.items():
+            if finite(v):
+                held[key] = v
+                out[key] = v
+            else:
+                ok = False
+                out[key] = held[key]
+        return out, ok
+
+    def _hold(self) -> complex:
+        """
+        Return the last command advanced by its last rotation (a sample with bad inputs).
+
+        The PI cascade does not step on stale inputs (it would integrate a frozen error: 200
+        held samples at 150 rad/s and 5 N m tripped the inverter, ``imdrive-sim --faults``);
+        the voltage vector goes on turning at the synchronous speed, as the machine does.
+        """
+        self.held_inputs += 1
+        self._u_last = self._u_last * self._rot
+        return self._u_last
+
+    def _control(self, k: int, slot: dict) -> tuple[int, complex] | None:
+        v, ok = self._inputs(slot)
+        self._undo_unapplied(k, v['ua'])
+        if self.pairing.has(k + 1, 'i'):
+            # the plant has moved on (its watchdog stepped with the inverter off while this
+            # sample waited for its estimate): a command for k would be ignored, and a PI step
+            # on it would wind the loops up against a plant that was not driven
+            self.skipped += 1
+            return None
+        if self._reset_at is not None and k >= self._reset_at:
+            self._reset_at = None
+            self.core.reset()
+            self.flux_model.psi = 0j
+            self.log.add(WARN, k, f'controller: drive reset at sample {k}: integrators zeroed')
+        if self._staged is not None:
+            self.config, self._staged = self._staged, None
+            self.core.reconfigure(self.config)
+        if not ok:
+            u = self._hold()
+            self._sent = (k, u, list(self.core.state))
+            self.last_k = k
+            return k, u
+        i = v['i']
+        if self.sensored:
+            w_fb, psi_fb = v['enc'], self.flux_model.psi
+        else:
+            w_fb, psi_fb = v['w'], v['psi']
+        before = list(self.core.state)
+        u = self.core.step(self.reference(k * self.config.T_s), w_fb, psi_fb, i)
+        if not finite(u):
+            self.bad_commands += 1
+            self.log.add(ERROR, k, f'controller: the cascade gave a non-finite command at '
+                                   f'sample {k}: integrators reset, 0 V sent')
+            self.core.reset()
+            before = list(self.core.state)
+            u = 0j
+        self._sent = (k, u, before)
+        m = abs(u) * abs(self._u_last)
+        self._rot = (u * self._u_last.conjugate()) / m if m > 1e-9 else 1.0 + 0j
+        self._u_last = u
+        if self.sensored:
+            self.flux_model.step(i, v['enc'])
+        self.samples += 1
+        self.limited_count += bool(self.core.limited)
+        self.last_k = k
+        return k, u

@@ -1,0 +1,154 @@
+"""The estimator's side of the loop: pairing, flying starts, recovery, drive reset."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from .events import ERROR, EventLog, INFO, WARN
+from .pairing import finite, SamplePairing
+from ..estimator import Estimate
+from ..estimator_config import EstimatorConfig
+from ..estimators import AnyEstimator, make_estimator
+from ..flying_start import candidate_speeds, FlyingStart
+
+__all__ = ['FlyingStartSettings', 'EstimatorLoop']
+
+
+class FlyingStartSettings(NamedTuple):
+    """The estimator's flying start: on/off, window, range, spacing (mechanical rad/s)."""
+
+    enabled: bool = True
+    window: int = 600
+    speed_max: float = 150.0
+    speed_step: float = 15.0
+    verify: int = 3000           # samples the hand-over is watched for
+
+
+class EstimatorLoop:
+    """
+    The estimator's side: pairs currents and voltage, runs the estimator (see the rules).
+
+    ``put(k, key, value)`` with key 'i' (A, alpha-beta) or 'u' (V) returns ``(k, estimate)``
+    once sample ``k`` is complete (``estimate`` is ``None`` for the initial state, eq. (19),
+    whose flux and current are ``initial()``), else ``None``.
+    """
+
+    def __init__(self, config: EstimatorConfig,
+                 flying: FlyingStartSettings = FlyingStartSettings(), max_gap: int = 24,
+                 confirm: int = 24) -> None:
+        self.config = config
+        self.flying = flying
+        self.log = EventLog('estimator')
+        self.pairing = SamplePairing(('i', 'u'), self.log, max_gap=max_gap, confirm=confirm)
+        self.core: AnyEstimator = make_estimator(config)
+        self.search: FlyingStart | None = None
+        self.k: int | None = None
+        self.last: Estimate | None = None
+        self.searches = 0
+        self.failed_searches = 0
+        self.recoveries = 0
+        self.diverged = False
+        self._verify_until = -1
+        self._search_range = 0.0
+        self._next_recovery = -1
+        self._reset_at: int | None = None
+        self._staged: EstimatorConfig | None = None
+
+    def reconfigure(self, config: EstimatorConfig) -> None:
+        """Stage a new configuration; it lands between samples (not during a search)."""
+        self._staged = config
+
+    def request_reset(self, k: int) -> None:
+        """Restart at sample ``k`` (the drive restarts there after a fault reset)."""
+        self._reset_at = k
+
+    def put(self, k: int, key: str, value: complex) -> tuple[int, Estimate | None] | None:
+        """Store one value; return ``(k, estimate)`` once sample ``k`` is complete."""
+        slot = self.pairing.put(k, key, value)
+        if slot is None:
+            return None
+        return k, self._estimate(k, slot['i'], slot['u'])
+
+    def initial(self, i: complex) -> tuple[complex, complex]:
+        """Flux and current of the initial state (eq. (19))."""
+        return getattr(self.core, 'xp', 0j), getattr(self.core, 'xi', i)
+
+    def _estimate(self, k: int, i: complex, u: complex) -> Estimate | None:
+        if self._staged is not None and self.search is None:
+            self.core.reconfigure(self._staged)
+            self.config, self._staged = self._staged, None
+        restart = self._reset_at is not None and k >= self._reset_at
+        # k <= self.k only on a new time line (the pairing re-anchored); a long gap means the
+        # machine went on without this estimator
+        if self.k is None or restart or k <= self.k or k > self.k + self.flying.verify:
+            if restart:
+                self._reset_at = None
+                self.log.add(WARN, k, f'estimator: drive reset at sample {k}: restarting')
+            elif self.k is not None:
+                self.log.add(WARN, k, f'estimator: no sample between {self.k} and {k}: '
+                                      f'restarting')
+            self.k = k
+            i0 = i if finite(i) else 0j
+            self.core = make_estimator(self.config)
+            self.core.reset(i0)
+            self.diverged = False
+            if k > 0:
+                self._fly(k, i0, 'joined a running loop')
+            return None
+        self.k = k
+        if self.search is not None:
+            est = self.search.step(u, i)
+            if self.search.done:
+                self._hand_over(k, est)
+        else:
+            est = self.core.step(u, i)
+            self._watch(k, est, i)
+        self.last = est
+        return est
+
+    def _fly(self, k: int, i: complex, why: str) -> None:
+        f = self.flying
+        if not f.enabled or self.config.kind == 'mras':
+            return
+        speeds = candidate_speeds(f.speed_max, f.speed_step)
+        self.search = FlyingStart(self.config, i, speeds, f.window)
+        self._search_range = self.search.speed_bound
+        self.searches += 1
+        self.log.add(INFO, k, f'estimator: {why} at sample {k}: flying start over '
+                              f'{len(speeds)} candidate speeds')
+
+    def _hand_over(self, k: int, est: Estimate) -> None:
+        s = self.search
+        self.core, self.search = s.chosen, None
+        self._verify_until = k + self.flying.verify
+        how = 'conclusive' if s.conclusive else f'inconclusive after {s.retries_used} retries'
+        self.log.add(INFO if s.conclusive else WARN, k,
+                     f'estimator: flying start done at sample {k}: {est.w_mech:.2f} rad/s '
+                     f'({how})')
+
+    def _watch(self, k: int, est: Estimate, i: complex) -> None:
+        bad = est.diverged or not math.isfinite(est.w_mech)
+        if k <= self._verify_until and not bad and abs(est.w_mech) > 1.5 * self._search_range:
+            bad = True
+        if bad and not self.diverged:
+            self.diverged = True
+            self.log.add(ERROR, k, f'estimator: diverged at sample {k} (speed '
+                                   f'{est.w_mech:.1f} rad/s, |psi| {abs(est.psi_r_ab):.3f} Wb)')
+        if bad and k >= self._next_recovery and self.flying.enabled \
+                and self.config.kind != 'mras':
+            if k <= self._verify_until:
+                self.failed_searches += 1
+            self.recoveries += 1
+            self._next_recovery = k + self.flying.verify
+            i0 = i if finite(i) else 0j
+            self._fly(k, i0, 'recovering from divergence')
+        elif not bad and self.diverged:
+            self.diverged = False
+            self.log.add(INFO, k, f'estimator: healthy again at sample {k} '
+                                  f'({est.w_mech:.2f} rad/s)')
+
+    @property
+    def health(self):
+        """Counters and flags of the running estimator."""
+        return self.core.health

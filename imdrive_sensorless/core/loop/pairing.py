@@ -1,0 +1,145 @@
+"""Stamps and pairing: which samples a reader takes, and the slots of one sample."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+from .events import EventLog, WARN
+
+__all__ = ['finite', 'StampGate', 'SamplePairing']
+
+
+def finite(value: Any) -> bool:
+    """Return whether a float, complex or tuple of them is finite throughout."""
+    if isinstance(value, tuple):
+        return all(finite(v) for v in value)
+    if isinstance(value, complex):
+        return math.isfinite(value.real) and math.isfinite(value.imag)
+    return math.isfinite(value)
+
+
+class StampGate:
+    """
+    A reader's notion of "now" on one time line (see the module's rules).
+
+    ``check(k, last)`` returns ``None`` to take sample ``k`` or the reason to reject it;
+    ``last`` is the reader's last completed sample (-1: none). ``newest`` is the newest sample
+    taken; ``reanchored`` counts the re-anchorings on a consistent new time line.
+    """
+
+    def __init__(self, max_gap: int = 24, confirm: int = 24) -> None:
+        if max_gap < 1 or confirm < 2:
+            raise ValueError(f'StampGate needs max_gap >= 1 and confirm >= 2, got {max_gap} '
+                             f'and {confirm}')
+        self.max_gap = max_gap
+        self.confirm = confirm
+        self.newest: int | None = None
+        self.reanchored = 0
+        self._cand: tuple[int, int, int] | None = None    # (first, last, count)
+
+    def check(self, k: int, last: int) -> str | None:
+        """Return ``None`` (take ``k``) or the reason ('future', 'past')."""
+        newest = self.newest
+        if newest is None:
+            self.newest = k
+            return None
+        if k <= last:
+            reason = 'past'
+        elif k > max(newest, last) + self.max_gap:
+            reason = 'future'
+        else:
+            if k > newest:
+                self.newest = k
+            return None
+        if k < last - self.max_gap or reason == 'future':
+            if self._candidate(k):
+                return 'reanchor'
+        return reason
+
+    def _candidate(self, k: int) -> bool:
+        c = self._cand
+        if c is not None and c[1] < k <= c[1] + 2:
+            c = (c[0], k, c[2] + 1)
+        elif c is None or k != c[1]:
+            c = (k, k, 1)
+        self._cand = c
+        if c[2] >= self.confirm:
+            self._cand = None
+            self.newest = k
+            self.reanchored += 1
+            return True
+        return False
+
+
+class SamplePairing:
+    """
+    Pairs the messages of one sample that arrive on several streams (``keys``).
+
+    ``put(k, key, value)`` returns the complete slot (a dict) once every key of sample ``k`` is
+    in, else ``None``. Stamps go through a :class:`StampGate`; rejections are counted in
+    ``log``. When a slot completes, older incomplete ones are dropped (``dropped``); at most
+    ``limit`` incomplete slots are kept. ``reset()`` forgets the time line.
+    """
+
+    def __init__(self, keys: Sequence[str], log: EventLog, limit: int = 24000,
+                 max_gap: int = 24, confirm: int = 24) -> None:
+        self.keys = tuple(keys)
+        self._known = frozenset(self.keys)
+        self.log = log
+        self.limit = limit
+        self._gate_args = (max_gap, confirm)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every slot and the time line (the next sample anchors it)."""
+        self.gate = StampGate(*self._gate_args)
+        self.slots: dict[int, dict] = {}
+        self.last = -1
+        self.dropped = 0
+
+    def has(self, k: int, key: str) -> bool:
+        """Return whether ``key`` of sample ``k`` is waiting in its slot."""
+        slot = self.slots.get(k)
+        return slot is not None and key in slot
+
+    def put(self, k: int, key: str, value: Any) -> dict | None:
+        """Store one value; return the slot of ``k`` once it is complete."""
+        if key not in self._known:
+            raise KeyError(f'{key!r} is not one of the keys {self.keys}')
+        verdict = self.gate.check(k, self.last)
+        if verdict == 'reanchor':
+            self.log.add(WARN, k, f'{self.log.name}: the loop time line moved to sample {k} '
+                                  f'({self.gate.confirm} successive samples): re-anchored')
+            self.slots.clear()
+            self.last = -1
+        elif verdict is not None:
+            self.log.reject(verdict, k, key)
+            return None
+        ok = finite(value)
+        if not ok:
+            self.log.reject('nonfinite', k, key)
+        slot = self.slots.get(k)
+        if slot is None:
+            slot = self.slots[k] = {}
+        elif key in slot:
+            old = slot[key]
+            if ok and not finite(old):
+                slot[key] = value                       # a finite value replaces a NaN
+                return None
+            self.log.reject('conflict' if old != value and ok else 'duplicate', k, key)
+            return None
+        slot[key] = value
+        if len(slot) == len(self.keys):                 # only known keys get in
+            del self.slots[k]
+            self.last = k
+            if self.slots:
+                for old_k in [j for j in self.slots if j < k]:
+                    del self.slots[old_k]
+                    self.dropped += 1
+            return slot
+        if len(self.slots) > self.limit:
+            for old_k in sorted(self.slots)[:len(self.slots) - self.limit]:
+                del self.slots[old_k]
+                self.dropped += 1
+        return None

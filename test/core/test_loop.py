@@ -1,0 +1,138 @@
+"""The loop's rules (core.loop), offline: stamps, pairing, commands, references, NaN inputs."""
+
+import math
+
+from imdrive_sensorless.core.controller import ControllerConfig
+from imdrive_sensorless.core.loop import (CommandGate, ControllerLoop, EventLog, PlantLoop,
+                                          SamplePairing, StampGate)
+from imdrive_sensorless.core.plant import DrivePlant, PlantConfig
+import numpy as np
+import pytest
+
+NAN = float('nan')
+
+
+def test_pairing_pairs_by_sample_and_drops_the_stale():
+    sync = SamplePairing(('i', 'u'), EventLog('t'), limit=3)
+    assert sync.put(5, 'i', 1.0) is None
+    assert sync.put(6, 'u', 2.0) is None                 # another sample: kept apart
+    assert sync.put(5, 'u', 3.0) == {'i': 1.0, 'u': 3.0}
+    assert sync.put(4, 'i', 0.0) is None and sync.log.counts['past'] == 1
+    assert sync.put(7, 'i', 4.0) is None
+    assert sync.put(7, 'u', 5.0) == {'i': 4.0, 'u': 5.0}
+    assert sync.dropped == 1 and not sync.slots          # 6 never completed: dropped at 7
+    for k in range(10, 15):
+        sync.put(k, 'i', float(k))
+    assert sorted(sync.slots) == [12, 13, 14] and sync.dropped == 3
+    with pytest.raises(KeyError, match='psi'):
+        sync.put(20, 'psi', 1.0)
+
+
+def test_a_stamp_far_ahead_is_rejected_and_does_not_move_now():
+    log = EventLog('t')
+    sync = SamplePairing(('i', 'u'), log)
+    for k in range(100):
+        assert sync.put(k, 'i', 1.0) is None
+        if k == 50:                                     # one message from 2e9 s ahead
+            assert sync.put(k + 24_000_000_000_000, 'i', 9.0) is None
+        assert sync.put(k, 'u', 2.0) == {'i': 1.0, 'u': 2.0}
+    assert log.counts == {'future': 1}
+    assert sync.last == 99
+    assert [e.level for e in log.drain()] == ['warn']    # logged once, with its sample
+
+
+def test_duplicates_conflicts_and_a_nan_replaced_by_the_real_value():
+    log = EventLog('t')
+    sync = SamplePairing(('i', 'u', 'w'), log)
+    sync.put(1, 'i', 1.0)
+    sync.put(1, 'i', 1.0)                                # duplicate
+    sync.put(1, 'i', 3.0)                                # duplicate with another value
+    sync.put(1, 'u', NAN)                                # a NaN first ...
+    sync.put(1, 'u', 2.0)                                # ... replaced by the real one
+    slot = sync.put(1, 'w', 5.0)
+    assert slot == {'i': 1.0, 'u': 2.0, 'w': 5.0}
+    assert log.counts == {'duplicate': 1, 'conflict': 1, 'nonfinite': 1}
+
+
+def test_a_consistent_new_time_line_reanchors():
+    # a plant restarted from 0: its samples are "past" until `confirm` successive ones came
+    log = EventLog('t')
+    sync = SamplePairing(('i',), log, confirm=24)
+    for k in range(5000, 5100):
+        assert sync.put(k, 'i', 1.0) is not None
+    taken = [k for k in range(0, 40) if sync.put(k, 'i', 1.0) is not None]
+    assert taken == list(range(23, 40))
+    assert any('re-anchored' in e.text for e in log.drain())
+
+
+def test_stamp_gate_rejects_bad_settings():
+    with pytest.raises(ValueError, match='max_gap'):
+        StampGate(max_gap=0)
+
+
+def test_command_gate_reasons():
+    g = CommandGate(325.0)
+    assert g.check(10, 10, 1 + 1j) is None
+    assert g.check(9, 10, 1 + 1j) == 'stale'
+    assert g.check(11, 10, 1 + 1j) == 'future'
+    assert g.check(10, 10, complex(NAN, 0.0)) == 'nonfinite'
+    assert g.check(10, 10, 400.0 + 0j) == 'out of range'
+
+
+def test_plant_treats_a_rejected_command_as_missing():
+    loop = PlantLoop(DrivePlant(PlantConfig(), np.random.default_rng(0)), timeout_s=1.0)
+    loop.start(0.0)
+    assert loop.command(0, 10.0 + 0j, 0.0) == 1 and loop.k == 1
+    for j in range(2000):                                # NaN commands: never applied
+        assert loop.command(1, complex(NAN, NAN), 0.1) == 0
+    assert loop.k == 1 and loop.log.counts['nonfinite'] == 2000
+    assert loop.tick(0.5) == 0                           # not yet timed out
+    assert loop.tick(1.2) == 1 and loop.inverter_off     # missing: inverter off, one step
+    assert loop.u_applied == 0j
+    assert loop.command(2, 5.0 + 0j, 1.25) == 1 and not loop.inverter_off
+    texts = [e.text for e in loop.log.drain()]
+    assert any('nonfinite' in t for t in texts) and any('inverter off' in t for t in texts)
+
+
+def _controller():
+    cfg = ControllerConfig()
+    return ControllerLoop(cfg, False, lambda t: 50.0)
+
+
+def test_speed_reference_obeys_the_parameter_range():
+    c = _controller()
+    for bad in (NAN, math.inf, -math.inf, 1e9, -500.1):
+        assert c.set_reference(bad) is not None
+    assert c.topic_reference is None and c.reference(0.0) == 50.0
+    assert c.set_reference(-120.0) is None and c.reference(0.0) == -120.0
+    assert sum(c.log.counts.values()) == 5
+
+
+def test_controller_never_sends_a_nan_and_holds_the_voltage_through_bad_inputs():
+    c = _controller()
+    psi = 0.5 + 0j
+    out = []
+    for k in range(200):
+        bad = 100 <= k < 110
+        psi = psi * complex(math.cos(0.01), math.sin(0.01))
+        c.put(k, 'ua', out[-1] if out else 0j)
+        c.put(k, 'w', 50.0)
+        c.put(k, 'psi', psi)
+        r = c.put(k, 'i', complex(NAN, NAN) if bad else 0.2 * psi / abs(psi))
+        assert r is not None and r[0] == k
+        out.append(r[1])
+    u = np.array(out)
+    assert np.all(np.isfinite(u))
+    assert c.held_inputs == 10
+    # the held vectors keep turning by the last rotation and keep their magnitude
+    rot = u[99] / u[98]
+    rot /= abs(rot)
+    assert np.allclose(u[100:110], u[99] * rot ** np.arange(1, 11))
+
+
+def test_controller_skips_a_sample_the_plant_has_left():
+    c = _controller()
+    for key, v in (('i', 0j), ('ua', 0j), ('w', 0.0)):
+        c.put(0, key, v)
+    c.put(1, 'i', 0j)                                    # the plant stepped on to 1
+    assert c.put(0, 'psi', 0j) is None and c.skipped == 1
