@@ -1,5 +1,5 @@
 # Parameters of the controller node.
-controller:
+/**/controller:                       # any namespace (-r __ns:=/drive1)
   ros__parameters:
     scenario: paper-step-detuned      # read-only: speed profile, overrides, nominal motor
     feedback: sensorless              # read-only: sensorless | sensored

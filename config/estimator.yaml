@@ -1,6 +1,6 @@
 # Parameters of the estimator node. Values left out take the scenario's estimator design (or the
 # paper's defaults without a scenario).
-estimator:
+/**/estimator:                        # any namespace (-r __ns:=/drive1)
   ros__parameters:
     kind: rdkf                        # read-only: rdkf | dkf | ekf | mras
     speed_law: tls                    # read-only: tls | rls

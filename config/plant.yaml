@@ -1,6 +1,6 @@
 # Parameters of the plant node (ros2 run imdrive_sensorless plant_node --ros-args --params-file
 # config/plant.yaml). Units in the names; ranges in `ros2 param describe /plant <name>`.
-plant:
+/**/plant:                            # any namespace (-r __ns:=/drive1)
   ros__parameters:
     scenario: paper-step-detuned      # read-only: load profile, plant deviations, duration
     mode: lockstep                    # read-only: lockstep | free_run

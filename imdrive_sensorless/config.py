@@ -121,7 +121,7 @@ def estimator_values_from_yaml(path: str | Path, node: str = 'estimator') -> dic
     """
     Return the estimator parameters of a ROS parameter file (``--ros-args --params-file``).
 
-    Reads ``<node>: ros__parameters:`` (or ``/**:``); returns the tunable values (the names of
+    Reads ``<node>: ros__parameters:`` (or ``/**/<node>:``, ``/**:``); returns the tunable values (the names of
     ``core.estimator_params.LIVE``). Read-only node settings (kind, scenario, ...) are left out,
     an unknown name raises ``ValueError`` naming it.
     """
@@ -129,7 +129,7 @@ def estimator_values_from_yaml(path: str | Path, node: str = 'estimator') -> dic
     data = load_yaml(path)
     section = None
     if isinstance(data, dict):
-        for key in (node, f'/{node}', '/**'):
+        for key in (node, f'/{node}', f'/**/{node}', '/**'):
             if isinstance(data.get(key), dict) and 'ros__parameters' in data[key]:
                 section = data[key]['ros__parameters']
                 break

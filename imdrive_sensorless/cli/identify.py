@@ -103,7 +103,7 @@ def yaml_text(res: IdentificationResult, motor: MotorParams, source: str) -> str
              '# derived with sigma_r = 2 sigma_s (eqs. 45-48): '
              + ', '.join(f'{k} = {res.derived[k]:.6g} {UNITS[k]}' for k in DERIVED)]
     lines += [f'# WARNING: {w}' for w in res.warnings]
-    lines += ['estimator:', '  ros__parameters:']
+    lines += ['/**/estimator:', '  ros__parameters:']
     lines += [f'    {name}: {value!r}' for name, value in motor_values(motor).items()]
     return '\n'.join(lines) + '\n'
 

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import re
+import signal
+import sys
 from typing import Any, Callable, Iterable, Sequence
 
 from builtin_interfaces.msg import Time
@@ -17,6 +20,8 @@ from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -26,6 +31,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
+import yaml
 
 from ..bag import cdr
 
@@ -34,7 +40,8 @@ __all__ = ['LOOP_QOS', 'RECORD_QOS', 'REFERENCE_QOS', 'stamp_of', 'stamp_ns', 's
            'vector3', 'joint', 'V3_ABC', 'V3_AB', 'subscribe_values', 'SamplePublisher',
            'refresh_readers', 'ParamSpec',
            'declare_params', 'ParamValidator', 'spin_nodes', 'diagnostic', 'guarded',
-           'log_events', 'DRIVE_RESET_QOS', 'subscribe_drive_reset']
+           'log_events', 'DRIVE_RESET_QOS', 'subscribe_drive_reset', 'wall_timer',
+           'node_usage', 'check_overrides', 'check_params_files']
 
 # Every sample-carrying topic: reliable, volatile, keep-last with a deep history (12000 samples,
 # 1 s at 12 kHz), so a reader that falls behind (a recorder, a plot) is served from the
@@ -182,7 +189,7 @@ def refresh_readers(node: Node, pubs: Sequence[SamplePublisher],
         for p in pubs:
             p.refresh()
     refresh()
-    node.create_timer(period_s, guarded(node, refresh))
+    wall_timer(node, period_s, refresh)
     return refresh
 
 
@@ -292,9 +299,14 @@ def guarded(node: Node, fn: Callable) -> Callable:
 
 def log_events(node: Node, log) -> None:
     """Log the pending state changes of a :class:`~imdrive_sensorless.core.loop.EventLog`."""
-    # one call site per severity: rclpy refuses a call site whose severity changes
+    # one call site per severity: rclpy refuses a call site whose severity changes; nothing
+    # is logged once the context is shut down (the rosout publisher is gone, and rclpy turns
+    # that into an exception the executor reports as fatal)
+    events = log.drain()
+    if not node.context.ok():
+        return
     logger = node.get_logger()
-    for event in log.drain():
+    for event in events:
         if event.level == 'error':
             logger.error(event.text)
         elif event.level == 'warn':
@@ -334,21 +346,123 @@ def make_executor(kind: str = 'events'):
     return SingleThreadedExecutor()
 
 
+def wall_timer(node: Node, period_s: float, callback: Callable):
+    """
+    A timer on the steady (wall) clock, whatever ``use_sim_time`` says.
+
+    The nodes' watchdogs, reader refreshes and diagnostics are about the processes, not the
+    simulation: on sim time they would wait for ``/clock`` (the plant publishes it, so its
+    own timers would never start) and report once per simulated second.
+    """
+    return node.create_timer(period_s, guarded(node, callback),
+                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def _argv(args: Sequence[str] | None) -> list[str]:
+    return list(sys.argv if args is None else args)
+
+
+def _user_args(argv: list[str]) -> list[str]:
+    """The arguments before ``--ros-args`` (the program's own)."""
+    return argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+
+
+def _params_files(argv: list[str]) -> list[str]:
+    out = []
+    for i, a in enumerate(argv[:-1]):
+        if a == '--params-file':
+            out.append(argv[i + 1])
+    return out
+
+
+def _section_matches(key: str, name: str, namespace: str) -> bool:
+    fqn = (namespace.rstrip('/') + '/' + name) if namespace != '/' else '/' + name
+    if key in (name, fqn, '/**', '/' + name):
+        return True
+    pattern = re.escape(key if key.startswith('/') else '/' + key)
+    pattern = pattern.replace(r'/\*\*', '(/[^/]+)*').replace(r'\*', '[^/]+')
+    return re.fullmatch(pattern, fqn) is not None
+
+
+def check_params_files(argv: list[str], nodes: Sequence[Node]) -> None:
+    """
+    Refuse a params file that configures none of ``nodes`` (keyed for another node).
+
+    rcl applies the sections whose key matches a node (``plant``, ``/plant``, ``/**``,
+    ``/**/plant``, ...) and ignores the rest silently; a file with no section for this process
+    is a mistake worth one line.
+    """
+    for path in _params_files(argv):
+        try:
+            with open(path, encoding='utf-8') as f:
+                data = yaml.safe_load(f)
+        except (OSError, yaml.YAMLError) as err:
+            raise ValueError(f'params file {path}: cannot read it: {err}') from None
+        if not isinstance(data, dict):
+            raise ValueError(f'params file {path}: expected a mapping of node names')
+        keys = [str(k) for k in data]
+        if not any(_section_matches(k, n.get_name(), n.get_namespace())
+                   for k in keys for n in nodes):
+            names = ', '.join(n.get_fully_qualified_name() for n in nodes)
+            raise ValueError(f'params file {path}: no section for {names} (its sections: '
+                             f'{", ".join(keys) or "none"}; key them by node name, e.g. '
+                             f'/**/{nodes[0].get_name()}:)')
+
+
+def check_overrides(node: Node) -> None:
+    """Refuse parameter overrides (params files, ``-p``) this node does not declare."""
+    unknown = sorted(set(node._parameter_overrides) - set(node._parameters))
+    if unknown:
+        raise ValueError(f'node {node.get_fully_qualified_name()}: unknown parameter(s) '
+                         f'{", ".join(unknown)} (ros2 param list shows the known ones)')
+
+
+def node_usage(executable: str, doc: str, specs: Iterable[ParamSpec]) -> str:
+    """``--help`` text of a node executable: what it is, how to run it, its parameters."""
+    lines = [f'usage: {executable} [--ros-args [-p NAME:=VALUE] [--params-file FILE] '
+             f'[-r __ns:=/NS] ...]', '', doc.strip().split('\n\n')[0], '',
+             'parameters (ros2 param describe shows ranges; read-only ones are set at start):']
+    for sp in specs:
+        ro = ' (read-only)' if sp.read_only else ''
+        rng = f' [{sp.lo:g}, {sp.hi:g}]' if sp.lo is not None and sp.hi is not None \
+            and not isinstance(sp.default, (bool, str)) else ''
+        lines.append(f'  {sp.name} = {sp.default!r}{rng}{ro}: {sp.description}')
+    return '\n'.join(lines)
+
+
 def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
-               executor: str = 'events') -> int:
+               executor: str = 'events', usage: str | None = None) -> int:
     """
     Initialise rclpy, build the nodes, spin them on one executor until shutdown.
 
     A node may set ``node.done = True`` to end the spin (e.g. the plant at the end of its
-    scenario). A ``ValueError`` at start-up (bad parameter) is logged on one line and gives
-    exit status 2; SIGINT/SIGTERM end cleanly with 0.
+    scenario). ``-h``/``--help`` before ``--ros-args`` prints ``usage`` and returns 0. A bad
+    parameter, an unknown one, a params file for another node or an unparsable one is one
+    line and exit status 2; SIGINT/SIGTERM end cleanly with 0.
     """
-    rclpy.init(args=args)
+    argv = _argv(args)
+    if usage is not None and any(a in ('-h', '--help') for a in _user_args(argv)):
+        print(usage)
+        return 0
+    # A Python-level SIGINT handler that does not raise, installed before rclpy's: rclpy's
+    # handler chains to it after shutting the context down (the spin ends), and no
+    # KeyboardInterrupt lands inside a callback, where the executor's C++ loop reports it
+    # as "[FATAL] Exception in 'subscriptions' callback"
+    previous = signal.signal(signal.SIGINT, lambda *_: None)
+    try:
+        rclpy.init(args=argv)
+    except RCLError as err:
+        signal.signal(signal.SIGINT, previous)
+        first = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
+        print(f'[imdrive_sensorless] error: cannot start: {first}', flush=True)
+        return 2
     nodes: list[Node] = []
     status = 0
     try:
         for f in factories:
             nodes.append(f())
+            check_overrides(nodes[-1])
+        check_params_files(argv, nodes)
         ex = make_executor(executor)
         for n in nodes:
             ex.add_node(n)
@@ -378,4 +492,5 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, previous)
     return status

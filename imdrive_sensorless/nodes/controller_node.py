@@ -18,9 +18,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from ._common import (declare_params, diagnostic, guarded, log_events, LOOP_QOS, ParamSpec,
-                      ParamValidator, REFERENCE_QOS, sample_of_ns, spin_nodes, stamp_ns,
-                      stamp_of, subscribe_drive_reset, subscribe_values, V3_AB)
+from ._common import (declare_params, diagnostic, guarded, log_events, LOOP_QOS, node_usage,
+                      ParamSpec, ParamValidator, REFERENCE_QOS, sample_of_ns, spin_nodes,
+                      stamp_ns, stamp_of, subscribe_drive_reset, subscribe_values, V3_AB,
+                      wall_timer)
 from ..config import load_scenario
 from ..core.controller import ControllerConfig
 from ..core.loop import ControllerLoop
@@ -99,7 +100,7 @@ class ControllerNode(Node):
         self.create_subscription(Float64, 'controller/speed_reference',
                                  guarded(self, self._on_reference), REFERENCE_QOS)
         subscribe_drive_reset(self, self.T_s, self.loop.request_reset)
-        self.create_timer(1.0, guarded(self, self._diagnostics))
+        wall_timer(self, 1.0, self._diagnostics)
         self.get_logger().info(f'controller up: {v["feedback"]}, scenario '
                                f'{v["scenario"] or "(none)"}')
 
@@ -172,7 +173,19 @@ class ControllerNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run imdrive_sensorless controller_node``."""
-    raise SystemExit(spin_nodes([ControllerNode], args))
+    raise SystemExit(spin_nodes([ControllerNode], args, usage=usage()))
+
+
+def specs() -> list[ParamSpec]:
+    """Every parameter of the node, with the defaults of no scenario."""
+    base = ControllerConfig()
+    return STRUCTURAL + [ParamSpec(name, 0.0 if field is None else getattr(base, field), desc,
+                                   lo, hi) for name, field, desc, lo, hi in _LIVE]
+
+
+def usage() -> str:
+    """``controller_node --help``."""
+    return node_usage('controller_node', __doc__, specs())
 
 
 if __name__ == '__main__':

@@ -17,10 +17,10 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ._common import (declare_params, diagnostic, guarded, log_events, LOOP_QOS, ParamSpec,
-                      ParamValidator, refresh_readers, sample_of_ns, SamplePublisher,
+from ._common import (declare_params, diagnostic, guarded, log_events, LOOP_QOS, node_usage,
+                      ParamSpec, ParamValidator, refresh_readers, sample_of_ns, SamplePublisher,
                       spin_nodes, stamp_ns, stamp_of, subscribe_drive_reset, subscribe_values,
-                      V3_AB)
+                      V3_AB, wall_timer)
 from ..bag.cdr import JointStateCodec
 from ..config import load_scenario
 from ..core.estimator_config import EstimatorConfig
@@ -39,7 +39,9 @@ STRUCTURAL = [
               read_only=True),
     ParamSpec('flying_start', True, 'Joining a running loop (first sample > 0): search the '
               'speed before estimating (not for mras)', read_only=True),
-    ParamSpec('flying_start_window', 600, 'Flying start: samples the search lasts', 1, 120000,
+    ParamSpec('flying_start_window', 600, 'Flying start: samples the search lasts once the '
+              'flux is established (it waits for that up to 1 s, and retries an inconclusive '
+              'search up to 3 times)', 1, 120000,
               read_only=True),
     ParamSpec('flying_start_speed_max', 150.0, 'Flying start: candidates span +- this '
               'mechanical speed (rad/s)', 1.0, 1e4, read_only=True),
@@ -90,7 +92,7 @@ class EstimatorNode(Node):
         subscribe_values(self, Vector3Stamped, 'plant/applied_voltage', self._on_voltage,
                          LOOP_QOS)
         subscribe_drive_reset(self, self.T_s, self.loop.request_reset)
-        self.create_timer(1.0, guarded(self, self._diagnostics))
+        wall_timer(self, 1.0, self._diagnostics)
         self.get_logger().info(f'estimator up: {self.config.kind} + {self.config.speed_law}')
 
     def _on_current(self, t_ns: int, i_a: float, i_b: float, _i_c: float) -> None:
@@ -155,7 +157,19 @@ class EstimatorNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run imdrive_sensorless estimator_node``."""
-    raise SystemExit(spin_nodes([EstimatorNode], args))
+    raise SystemExit(spin_nodes([EstimatorNode], args, usage=usage()))
+
+
+def specs() -> list[ParamSpec]:
+    """Every parameter of the node, with the defaults of no scenario."""
+    base = EstimatorConfig()
+    return STRUCTURAL + [ParamSpec(name, live_default(base, path), desc, lo, hi)
+                         for name, path, desc, lo, hi in LIVE]
+
+
+def usage() -> str:
+    """``estimator_node --help``."""
+    return node_usage('estimator_node', __doc__, specs())
 
 
 if __name__ == '__main__':

@@ -24,9 +24,9 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from ._common import (declare_params, diagnostic, DRIVE_RESET_QOS, guarded, log_events,
-                      LOOP_QOS, ParamSpec, ParamValidator, RECORD_QOS, refresh_readers,
-                      sample_of_ns, SamplePublisher, spin_nodes, stamp_ns, stamp_of,
-                      subscribe_values, V3_AB, V3_ABC)
+                      LOOP_QOS, node_usage, ParamSpec, ParamValidator, RECORD_QOS,
+                      refresh_readers, sample_of_ns, SamplePublisher, spin_nodes, stamp_ns,
+                      stamp_of, subscribe_values, V3_AB, V3_ABC, wall_timer)
 from ..bag.cdr import JointStateCodec
 from ..config import load_scenario
 from ..core.inverter import inverse_clarke
@@ -120,10 +120,10 @@ class PlantNode(Node):
         self._refresh_readers = refresh_readers(
             self, (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
                    self.pub_psi))
-        self.create_timer(0.01, guarded(self, self._watchdog))
-        self.create_timer(1.0, guarded(self, self._diagnostics))
+        wall_timer(self, 0.01, self._watchdog)
+        wall_timer(self, 1.0, self._diagnostics)
         if self.mode == 'free_run':
-            self.create_timer(0.001, guarded(self, self._free_tick))
+            wall_timer(self, 0.001, self._free_tick)
         self.get_logger().info(
             f'plant up: {self.mode}, scenario {v["scenario"] or "(none)"}, '
             f'T_s {self.T_s:.3g} s, ' + (f'{self.n_end} samples' if self.n_end else 'no end'))
@@ -211,7 +211,7 @@ class PlantNode(Node):
                                f'({self.plant.k * self.T_s:.3f} s)')
         if self.structural['exit_when_done']:
             # linger a moment so the reliable writers deliver the last samples before exit
-            self._linger = self.create_timer(1.0, self._end)
+            self._linger = wall_timer(self, 1.0, self._end)
 
     def _end(self) -> None:
         self.done = True
@@ -268,7 +268,12 @@ class PlantNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run imdrive_sensorless plant_node``."""
-    raise SystemExit(spin_nodes([PlantNode], args))
+    raise SystemExit(spin_nodes([PlantNode], args, usage=usage()))
+
+
+def usage() -> str:
+    """``plant_node --help``."""
+    return node_usage('plant_node', __doc__, SPECS_STRUCTURAL + SPECS_LIVE)
 
 
 if __name__ == '__main__':

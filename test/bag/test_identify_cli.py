@@ -51,14 +51,14 @@ def test_identify_writes_a_yaml_the_estimator_loads(detuned_bag, tmp_path):
     assert (tmp_path / 'id.png').stat().st_size > 10000
     # the file is a ROS 2 parameter file of the estimator node ...
     raw = yaml.safe_load(out.read_text())
-    assert set(raw) == {'estimator'} and 'ros__parameters' in raw['estimator']
+    assert set(raw) == {'/**/estimator'} and 'ros__parameters' in raw['/**/estimator']
     # ... and round-trips into the estimator configuration
     motor = config_from_values(EstimatorConfig(), estimator_values_from_yaml(out)).motor
     assert abs(motor.R_r / plant.R_r - 1) < 0.02
     assert abs(motor.R_r / SUBSTITUTE_750W.R_r - 1) > 0.35
     assert motor.n_p == SUBSTITUTE_750W.n_p and motor.J == SUBSTITUTE_750W.J
     for k, v in doc['estimator_parameters'].items():
-        assert raw['estimator']['ros__parameters'][k] == pytest.approx(v, rel=1e-12)
+        assert raw['/**/estimator']['ros__parameters'][k] == pytest.approx(v, rel=1e-12)
 
 
 def test_replay_with_identified_parameters(detuned_bag, tmp_path):

@@ -136,3 +136,36 @@ def test_controller_skips_a_sample_the_plant_has_left():
         c.put(0, key, v)
     c.put(1, 'i', 0j)                                    # the plant stepped on to 1
     assert c.put(0, 'psi', 0j) is None and c.skipped == 1
+
+
+def test_nan_samples_stamped_ahead_wait_for_the_real_ones():
+    # a hostile participant sends NaN currents and voltages for later samples before the
+    # plant does: they wait in their slots, and the real values replace them
+    log = EventLog('t')
+    sync = SamplePairing(('i', 'u'), log)
+    assert sync.put(0, 'i', 0.5) is None and sync.put(0, 'u', 1.0) is not None
+    for k in range(2, 11):
+        assert sync.put(k, 'i', NAN) is None and sync.put(k, 'u', NAN) is None
+    for k in range(1, 11):                                  # the real samples
+        assert sync.put(k, 'i', 0.5) is None
+        assert sync.put(k, 'u', 1.0) == {'i': 0.5, 'u': 1.0}
+    # the next sample with a NaN is taken as it is (a sensor's NaN): the estimator predicts
+    slot = sync.put(11, 'i', NAN) or sync.put(11, 'u', 1.0)
+    assert slot['u'] == 1.0 and math.isnan(slot['i']) and sync.last == 11
+    assert log.counts['nonfinite'] == 19
+
+
+def test_controller_waits_for_the_real_values_of_nan_samples_stamped_ahead():
+    c = _controller()
+    for key, v in (('i', 0.1 + 0j), ('ua', 0j), ('w', 0.0), ('psi', 0.1 + 0j)):
+        r = c.put(0, key, v)
+    assert r is not None and c.last_k == 0
+    for key in ('i', 'ua'):                  # NaNs for sample 2 before the plant is at 1
+        c.put(2, key, complex(NAN, NAN))
+    for k in (1, 2):                         # the estimator has estimated 1 and 2 already
+        c.put(k, 'w', 0.0)
+        c.put(k, 'psi', 0.1 + 0j)
+    assert c.last_k == 0                     # sample 2 was not taken ahead of the loop
+    assert c.put(1, 'i', 0.1 + 0j) is None and c.put(1, 'ua', 0j)[0] == 1
+    assert c.put(2, 'i', 0.1 + 0j) is None and c.put(2, 'ua', 0j)[0] == 2
+    assert c.held_inputs == 0

@@ -48,10 +48,11 @@ def stop(*procs: subprocess.Popen, timeout: float = 15.0) -> list[int]:
 class Probe:
     """A node in the test process that records the loop's topics by sample index."""
 
-    def __init__(self, name: str = 'probe', topics: tuple = ('speed', 'flux', 'truth')) -> None:
+    def __init__(self, name: str = 'probe', topics: tuple = ('speed', 'flux', 'truth'),
+                 namespace: str | None = None) -> None:
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
-        self.node = Node(name, context=self.ctx)
+        self.node = Node(name, context=self.ctx, namespace=namespace)
         self.speed: dict[int, float] = {}
         self.flux: dict[int, complex] = {}
         self.truth: dict[int, float] = {}

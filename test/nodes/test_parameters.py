@@ -160,3 +160,20 @@ def test_identified_parameter_file_loads_into_the_node(tmp_path):
     finally:
         stop(proc)
         probe.close()
+
+
+def test_coupled_motor_change_applies_atomically(estimator):
+    """A consistent new motor is refused one parameter at a time but taken atomically."""
+    probe, client, proc = estimator
+    new = [Parameter('mutual_inductance_h', value=0.30), Parameter('stator_inductance_h',
+                                                                    value=0.32),
+           Parameter('rotor_inductance_h', value=0.32)]
+    # one at a time (as ros2 param load does), in file order: L_m = 0.30 > the present L_s
+    res = _call(probe, client.set_parameters(new)).results
+    assert not res[0].successful and 'L_m' in res[0].reason
+    res = _call(probe, client.set_parameters_atomically(new)).result
+    assert res.successful, res.reason
+    got = _call(probe, client.get_parameters(['mutual_inductance_h', 'stator_inductance_h',
+                                              'rotor_inductance_h'])).values
+    assert [g.double_value for g in got] == pytest.approx([0.30, 0.32, 0.32])
+    assert proc.poll() is None

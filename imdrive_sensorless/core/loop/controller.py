@@ -31,7 +31,10 @@ class ControllerLoop:
         self.reference_limit = reference_limit
         self.log = EventLog('controller')
         keys = ('i', 'ua', 'enc') if sensored else ('i', 'ua', 'w', 'psi')
-        self.pairing = SamplePairing(keys, self.log, max_gap=max_gap, confirm=confirm)
+        # a NaN sample is taken only once the command of the sample before was sent: before
+        # that the plant cannot be there, so NaNs stamped ahead wait for the real values
+        self.pairing = SamplePairing(keys, self.log, max_gap=max_gap, confirm=confirm,
+                                     nan_due=lambda k: self.last_k < 0 or k == self.last_k + 1)
         self.core = PICascade(config)
         self.flux_model = CurrentModelFlux(config.motor, config.T_s)
         self.topic_reference: float | None = None

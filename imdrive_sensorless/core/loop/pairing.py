@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from .events import EventLog, WARN
 
@@ -83,8 +83,10 @@ class SamplePairing:
     """
 
     def __init__(self, keys: Sequence[str], log: EventLog, limit: int = 24000,
-                 max_gap: int = 24, confirm: int = 24) -> None:
+                 max_gap: int = 24, confirm: int = 24,
+                 nan_due: Callable[[int], bool] | None = None) -> None:
         self.keys = tuple(keys)
+        self.nan_due = nan_due or self.next_due
         self._known = frozenset(self.keys)
         self.log = log
         self.limit = limit
@@ -95,16 +97,17 @@ class SamplePairing:
         """Forget every slot and the time line (the next sample anchors it)."""
         self.gate = StampGate(*self._gate_args)
         self.slots: dict[int, dict] = {}
+        self._replaced: set[int] = set()     # samples where a finite value replaced a NaN
         self.last = -1
         self.dropped = 0
 
     def has(self, k: int, key: str) -> bool:
-        """Return whether ``key`` of sample ``k`` is waiting in its slot."""
+        """Return whether a finite ``key`` of sample ``k`` is waiting in its slot."""
         slot = self.slots.get(k)
-        return slot is not None and key in slot
+        return slot is not None and key in slot and finite(slot[key])
 
     def put(self, k: int, key: str, value: Any) -> dict | None:
-        """Store one value; return the slot of ``k`` once it is complete."""
+        """Store one value; return the slot of ``k`` once it is complete and due."""
         if key not in self._known:
             raise KeyError(f'{key!r} is not one of the keys {self.keys}')
         verdict = self.gate.check(k, self.last)
@@ -112,6 +115,7 @@ class SamplePairing:
             self.log.add(WARN, k, f'{self.log.name}: the loop time line moved to sample {k} '
                                   f'({self.gate.confirm} successive samples): re-anchored')
             self.slots.clear()
+            self._replaced.clear()
             self.last = -1
         elif verdict is not None:
             self.log.reject(verdict, k, key)
@@ -124,22 +128,42 @@ class SamplePairing:
             slot = self.slots[k] = {}
         elif key in slot:
             old = slot[key]
-            if ok and not finite(old):
-                slot[key] = value                       # a finite value replaces a NaN
+            if not (ok and not finite(old)):
+                self.log.reject('conflict' if old != value and ok else 'duplicate', k, key)
                 return None
-            self.log.reject('conflict' if old != value and ok else 'duplicate', k, key)
-            return None
+            # a finite value replaces a NaN that came first (stamped ahead of the loop): the
+            # sample's other real values are on their way too, so it waits for them
+            self._replaced.add(k)
         slot[key] = value
-        if len(slot) == len(self.keys):                 # only known keys get in
-            del self.slots[k]
-            self.last = k
-            if self.slots:
-                for old_k in [j for j in self.slots if j < k]:
-                    del self.slots[old_k]
-                    self.dropped += 1
-            return slot
+        if len(slot) == len(self.keys) and (
+                all(finite(v) for v in slot.values())
+                or (k not in self._replaced and self.nan_due(k))):
+            return self._complete(k, slot)
         if len(self.slots) > self.limit:
             for old_k in sorted(self.slots)[:len(self.slots) - self.limit]:
                 del self.slots[old_k]
+                self._replaced.discard(old_k)
                 self.dropped += 1
         return None
+
+    def next_due(self, k: int) -> bool:
+        """
+        Return whether a complete slot holding a NaN is taken now (the default rule).
+
+        Only the next sample's: NaN messages stamped ahead of the loop wait in their slots,
+        where the sample's finite values replace them when they come. A reader that knows
+        more (the controller: the plant cannot be at ``k`` before the command of ``k - 1``
+        was sent) passes its own rule as ``nan_due``.
+        """
+        return self.last < 0 or k == self.last + 1
+
+    def _complete(self, k: int, slot: dict) -> dict:
+        self._replaced.discard(k)
+        del self.slots[k]
+        self.last = k
+        if self.slots:
+            for old_k in [j for j in self.slots if j < k]:
+                del self.slots[old_k]
+                self._replaced.discard(old_k)
+                self.dropped += 1
+        return slot

@@ -1,0 +1,173 @@
+"""
+The live loop over real DDS through bad input and faults (issue 15's cases).
+
+Each test runs the three installed executables on the default RDKF at 40 rad/s, injects from a
+probe what a broken or hostile participant would send, and checks that the loop went on (the
+plant never timed out), that each rejection was logged once with its reason, and that every
+node stops cleanly (exit 0, nothing fatal in its log).
+"""
+
+import math
+import re
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Vector3Stamped
+from imdrive_sensorless.nodes._common import LOOP_QOS, stamp_of, vector3
+import pytest
+from std_msgs.msg import Float64
+
+from .ros_harness import Probe, start, stop, T_S
+
+pytestmark = pytest.mark.ros
+
+LOOP_SCENARIO = """
+name: ros-bad-input
+description: 40 rad/s from 0.5 s, no load, for the bad-input tests
+duration_s: 60.0
+speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.5, 40.0], [60.0, 40.0]]
+estimator:
+  overrides: {q_flux: 2.0e-2}
+"""
+
+TRIP_SCENARIO = """
+name: ros-trip
+description: 40 rad/s; a 20 N m load from 0.8 s to 1.0 s trips a 13 A inverter
+duration_s: 60.0
+speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.5, 40.0], [60.0, 40.0]]
+load: {steps: [[0.8, 20.0], [1.0, 0.0]], mode: brake}
+plant:
+  inverter: {trip_current_a: 13.0}      # pre-fluxing peaks at 11.4 A, the load asks 15 A
+controller: {i_max_a: 15.0}
+estimator:
+  overrides: {q_flux: 2.0e-2}
+"""
+
+
+def _loop(tmp_path, text):
+    path = tmp_path / 'scenario.yaml'
+    path.write_text(text)
+    probe = Probe('bad_input_probe', topics=('speed', 'truth', 'currents'))
+    sc = f'scenario:={path}'
+    est = start('estimator_node', '-p', sc, log=tmp_path / 'estimator.log')
+    ctl = start('controller_node', '-p', sc, log=tmp_path / 'controller.log')
+    assert probe.wait_for_publishers({'estimator/speed': 1}, 30.0)
+    plant = start('plant_node', '-p', sc, '-p', 'command_timeout_s:=1.0', '-p',
+                  'wait_for_subscribers:=3', log=tmp_path / 'plant.log')
+    return probe, [est, ctl, plant]
+
+
+def _latest(d):
+    return max(d) if d else -1
+
+
+def _last_diag(probe, name):
+    d = probe.diag_values(name)
+    return d[-1] if d else {}
+
+
+def _stop_clean(tmp_path, procs):
+    codes = stop(*procs)
+    assert codes == [0, 0, 0], codes
+    for name in ('estimator', 'controller', 'plant'):
+        text = (tmp_path / f'{name}.log').read_text()
+        assert 'FATAL' not in text and 'Traceback' not in text, (name, text[-2000:])
+
+
+def _log(tmp_path, name):
+    return (tmp_path / f'{name}.log').read_text()
+
+
+def _tracks(probe, w=40.0):
+    k = max(set(probe.speed) & set(probe.truth))
+    return abs(probe.truth[k] - w) < 3.0 and abs(probe.speed[k] - probe.truth[k]) < 3.0
+
+
+def test_future_stamp_bad_references_and_a_burst_do_not_lose_the_loop(tmp_path):
+    probe, procs = _loop(tmp_path, LOOP_SCENARIO)
+    cur = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
+    ref = probe.node.create_publisher(Float64, 'controller/speed_reference', 10)
+    try:
+        assert probe.spin_until(lambda: _latest(probe.truth) > 9000, 120.0)
+        assert probe.spin_until(lambda: cur.get_subscription_count() >= 3, 10.0)
+        # case 1: one sample stamped 2e9 s ahead
+        msg = vector3(Time(sec=2_000_000_000, nanosec=0), 'stator_abc', 1.0, -0.5, -0.5)
+        cur.publish(msg)
+        # case 2: NaN, inf and out-of-range references; case 8: a burst of 100 000 valid ones
+        for bad in (math.nan, math.inf, 1e9):     # (the reader keeps the newest only)
+            ref.publish(Float64(data=bad))
+            probe.spin_until(lambda: False, 0.5)
+        for _ in range(100_000):
+            ref.publish(Float64(data=40.0))
+        k_inj = _latest(probe.truth)
+        assert probe.spin_until(lambda: _latest(probe.truth) > k_inj + 12000, 180.0)
+        assert probe.spin_until(lambda: int(_last_diag(probe, 'plant').get('sample', 0))
+                                > k_inj + 12000, 10.0)
+        assert _last_diag(probe, 'plant')['timeouts'] == '0'
+        assert _tracks(probe)
+        ctl, est = _log(tmp_path, 'controller'), _log(tmp_path, 'estimator')
+        assert re.search(r'rejected i at sample 24000000000000 \(future\)', ctl)
+        assert re.search(r'rejected i at sample 24000000000000 \(future\)', est)
+        assert ctl.count('rejected speed reference nan') == 1        # once per episode
+        assert 'not finite rejections stopped: 2 in the episode' in ctl    # nan, inf
+        assert 'rejected speed reference 1000000000.0' in ctl and 'outside +-500' in ctl
+    finally:
+        _stop_clean(tmp_path, procs)
+        probe.close()
+
+
+def test_nan_commands_and_nan_samples_ride_through(tmp_path):
+    probe, procs = _loop(tmp_path, LOOP_SCENARIO)
+    cmd = probe.node.create_publisher(Vector3Stamped, 'controller/voltage_command', LOOP_QOS)
+    cur = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
+    vol = probe.node.create_publisher(Vector3Stamped, 'plant/applied_voltage', LOOP_QOS)
+    nan = math.nan
+    try:
+        assert probe.spin_until(lambda: _latest(probe.truth) > 9000, 120.0)
+        assert probe.spin_until(lambda: cmd.get_subscription_count() >= 1
+                                and vol.get_subscription_count() >= 2, 10.0)
+        # case 3: 2000 NaN commands, stamped with the samples the plant is at or reaches next
+        k0 = _latest(probe.currents)
+        for j in range(2000):
+            cmd.publish(vector3(stamp_of(k0 + j // 4, T_S), 'stator_ab', nan, nan, 0.0))
+        # case 4: 200 NaN current + voltage pairs stamped ahead of the loop, so they come first
+        k1 = _latest(probe.currents) + 50
+        for k in range(k1, k1 + 200):
+            st = stamp_of(k, T_S)
+            cur.publish(vector3(st, 'stator_abc', nan, nan, nan))
+            vol.publish(vector3(st, 'stator_ab', nan, nan, 0.0))
+        assert probe.spin_until(lambda: _latest(probe.truth) > k1 + 12000, 180.0)
+        assert probe.spin_until(lambda: int(_last_diag(probe, 'plant').get('sample', 0))
+                                > k1 + 12000, 10.0)
+        assert _last_diag(probe, 'plant')['timeouts'] == '0'
+        assert _tracks(probe)
+        plant, ctl = _log(tmp_path, 'plant'), _log(tmp_path, 'controller')
+        assert 'rejected command at sample' in plant and '(nonfinite)' in plant
+        assert 'nonfinite' in _last_diag(probe, 'plant')['rejected_commands']
+        assert '(nonfinite)' in ctl
+        assert all(math.isfinite(w) for w in probe.speed.values())
+    finally:
+        _stop_clean(tmp_path, procs)
+        probe.close()
+
+
+def test_reset_fault_restarts_the_sensorless_drive(tmp_path):
+    from std_srvs.srv import Trigger
+    probe, procs = _loop(tmp_path, TRIP_SCENARIO)
+    client = probe.node.create_client(Trigger, 'plant/reset_fault')
+    try:
+        assert probe.spin_until(lambda: _last_diag(probe, 'plant').get('tripped') == 'True',
+                                180.0)
+        # the load is gone at 1.0 s and the machine has coasted: reset there
+        assert probe.spin_until(lambda: _latest(probe.truth) > int(1.3 / T_S), 120.0)
+        fut = client.call_async(Trigger.Request())
+        assert probe.spin_until(fut.done, 10.0) and fut.result().success
+        k_reset = _latest(probe.truth)
+        assert probe.spin_until(lambda: _latest(probe.truth) > k_reset + 24000, 240.0)
+        assert _last_diag(probe, 'plant')['tripped'] == 'False'
+        assert _tracks(probe)
+        assert 'drive reset at sample' in _log(tmp_path, 'estimator')
+        assert 'integrators zeroed' in _log(tmp_path, 'controller')
+        assert 'over-current trip at sample' in _log(tmp_path, 'plant')
+    finally:
+        _stop_clean(tmp_path, procs)
+        probe.close()

@@ -1,0 +1,82 @@
+"""The node executables as a user meets them: --help, bad params files, namespaces, sim time."""
+
+from pathlib import Path
+import subprocess
+
+import pytest
+from rclpy.parameter_client import AsyncParameterClient
+
+from .ros_harness import BIN, Probe, start, stop
+
+pytestmark = pytest.mark.ros
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
+EXECUTABLES = ('plant_node', 'estimator_node', 'controller_node', 'imdrive-stack')
+
+
+def _run(exe, *args, timeout=30):
+    return subprocess.run([str(BIN / exe), *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.parametrize('exe', EXECUTABLES)
+def test_help_prints_usage_and_exits(exe):
+    r = _run(exe, '--help')
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith('usage:') and 'parameters' in r.stdout
+    assert 'sample_period_s' in r.stdout
+
+
+@pytest.mark.parametrize('body, words', [
+    ('/**/estimator:\n  ros__parameters:\n    q_fluxx: 0.01\n', ['unknown parameter', 'q_fluxx']),
+    ('controller:\n  ros__parameters:\n    feedback: sensored\n', ['no section', 'controller']),
+    ('estimator: [1, 2\n', ['cannot']),
+    ('\x00\x01garbage: : :\n', ['cannot']),
+])
+def test_bad_params_files_are_one_line_and_exit_2(tmp_path, body, words):
+    f = tmp_path / 'bad.yaml'
+    f.write_text(body)
+    r = _run('estimator_node', '--ros-args', '--params-file', str(f))
+    out = r.stdout + r.stderr
+    assert r.returncode == 2, out
+    assert 'Traceback' not in out
+    for w in words:
+        assert w in out, out
+
+
+def test_plant_refuses_sim_time():
+    r = _run('plant_node', '--ros-args', '-p', 'use_sim_time:=true')
+    assert r.returncode == 2 and 'use_sim_time' in r.stdout and 'Traceback' not in r.stdout
+
+
+def test_namespaced_loop_reads_its_params_files_and_runs_on_sim_time(tmp_path, short_scenario):
+    ns = ['-r', '__ns:=/drive1']
+    files = {n: ['--params-file', str(CONFIG / f'{n}.yaml')]
+             for n in ('plant', 'estimator', 'controller')}
+    sc = ['-p', f'scenario:={short_scenario}']
+    sim = ['-p', 'use_sim_time:=true']
+    probe = Probe('ns_probe', topics=('truth', 'speed'), namespace='/drive1')
+    est = start('estimator_node', *files['estimator'], *sc, *sim, *ns,
+                log=tmp_path / 'estimator.log')
+    ctl = start('controller_node', *files['controller'], *sc, *sim, *ns,
+                log=tmp_path / 'controller.log')
+    procs = [est, ctl]
+    try:
+        client = AsyncParameterClient(probe.node, '/drive1/estimator')
+        assert probe.spin_until(lambda: client.services_are_ready(), 30.0)
+        fut = client.get_parameters(['q_flux', 'use_sim_time'])
+        assert probe.spin_until(fut.done, 10.0)
+        q, st = fut.result().values
+        assert q.double_value == pytest.approx(0.02) and st.bool_value     # the file's value
+        assert probe.wait_for_publishers({'estimator/speed': 1}, 30.0)
+        plant = start('plant_node', *files['plant'], *sc, '-p', 'duration_s:=0.3', *ns,
+                      log=tmp_path / 'plant.log')
+        procs.append(plant)
+        assert probe.spin_until(lambda: len(probe.truth) > 3000 and len(probe.speed) > 3000,
+                                120.0)
+        assert probe.spin_until(lambda: len(probe.diag_values('estimator')) >= 2, 5.0)
+        names = {st.name for arr in probe.diagnostics for st in arr.status}
+        assert {'plant', 'estimator', 'controller'} <= names
+    finally:
+        codes = stop(*procs)
+        probe.close()
+    assert codes == [0] * len(codes)
