@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from ._progress import Progress
+from .executables import executable
 from ..config import load_scenario
 from ..nodes.domain import free_domain_id
 
@@ -80,7 +81,6 @@ def run(args: argparse.Namespace) -> dict:
     ex.add_node(node)
     from rclpy.task import Future
     never = Future()                                     # spun on in slices, never completes
-    bindir = Path(sys.executable).parent
     sc = f'scenario:={args.scenario}'
     logs = {name: open(args.out / f'{name}.log', 'w') for name in
             ('estimator', 'controller', 'plant', 'recorder')}
@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> dict:
 
     def launch(name: str, *extra: str) -> None:
         procs[name] = subprocess.Popen(
-            [str(bindir / f'{name}_node'), '--ros-args', '-p', sc, *extra],
+            [str(executable(f'{name}_node')), '--ros-args', '-p', sc, *extra],
             stdout=logs[name], stderr=subprocess.STDOUT)
 
     n = int(round(scenario.duration_s / T_S))
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> dict:
         spin_until(lambda: node.count_publishers('estimator/speed')
                    and node.count_publishers('estimator/rotor_flux'), 60.0)
         procs['recorder'] = subprocess.Popen(
-            [str(bindir / 'imdrive-record'), '--out', str(bag), '--quiet'],
+            [str(executable('imdrive-record')), '--out', str(bag), '--quiet'],
             stdout=logs['recorder'], stderr=subprocess.STDOUT)
         # the recorder must be matched on every topic before the loop starts (volatile QoS):
         # on the graph, and then pair by pair with the estimator's and controller's writers,

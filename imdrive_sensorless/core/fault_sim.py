@@ -145,7 +145,7 @@ class FaultRun(NamedTuple):
     t_s: NDArray[np.float64]
     w_mech: NDArray[np.float64]
     w_ref: NDArray[np.float64]
-    w_est: NDArray[np.float64]
+    w_est: NDArray[np.float64]           # the estimate of that sample (NaN: none)
     tripped: NDArray[np.bool_]
     inverter_off: NDArray[np.bool_]
     events: list[tuple[float, Event]]     # (virtual wall time, event)
@@ -173,7 +173,7 @@ class _Sim:
         self._q: list = []
         self._seq = 0
         self._hits = [0] * len(self.faults)
-        self._w_est = 0.0
+        self.w_est: dict[int, float] = {}      # the estimator's speed by sample
         self._ticks = 0
         self.events: list[tuple[float, Event]] = []
         self.rec: list[tuple] = []
@@ -215,7 +215,7 @@ class _Sim:
     def publish_sample(self) -> None:
         s = self.plant.plant.sample
         k = s.k
-        self.rec.append((s.t_s, s.w_mech, self._ref(k), self._w_est, s.tripped,
+        self.rec.append((s.t_s, s.w_mech, self._ref(k), k, s.tripped,
                          self.plant.inverter_off))
         self.publish('currents', k, s.i_s_ab_meas, self._to_both('i', 'i'))
         self.publish('voltage', k, self.plant.u_applied, self._to_both('u', 'ua'))
@@ -250,7 +250,7 @@ class _Sim:
             w = 0.0
         else:
             psi, w = e.psi_r_ab, e.w_mech
-        self._w_est = w
+        self.w_est[k] = w
         self.publish('speed', k, w, lambda kk, vv: self._to_controller('w', kk, vv))
         self.publish('flux', k, psi, lambda kk, vv: self._to_controller('psi', kk, vv))
 
@@ -322,6 +322,10 @@ class _Sim:
                     self.trip(f.reset_after_s)
             self.now, _, fn, args = heapq.heappop(self._q)
             fn(*args)
+        end = self.now + 0.01                    # deliver what is in flight at the end
+        while self._q and self._q[0][0] <= end:
+            self.now, _, fn, args = heapq.heappop(self._q)
+            fn(*args)
         for loop in (self.plant, self.est, self.ctl):
             if loop is not None:
                 self.events.extend((self.now, e) for e in loop.log.drain())
@@ -348,6 +352,7 @@ def run_faults(scenario: Scenario, faults: Sequence[Fault], estimator: str = 'rd
     limit = max_virtual_s if max_virtual_s is not None else sim.n_end * 4 * hop_s + 60.0
     sim.run(limit)
     a = np.array(sim.rec, dtype=float).reshape(-1, 6)
+    a[:, 3] = [sim.w_est.get(int(k), math.nan) for k in a[:, 3]]
     ctl = sim.ctl
     est = sim.est
     counters = {

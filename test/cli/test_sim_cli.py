@@ -108,3 +108,30 @@ def test_bag_option_writes_the_nodes_topics(tmp_path, capsys):
     assert sim.main(['--scenario', str(path), '--estimator', 'dkf', '--out', str(tmp_path / 'o'),
                      '--no-plot', '--bag', str(bag)]) == 2
     assert 'exists and is not empty' in capsys.readouterr().err
+
+
+FAULTS = """
+faults:
+  - {kind: forge, topic: currents, at_s: 0.3, offset: 24000000000000}
+  - {kind: nan, topic: voltage, at_s: 0.3, samples: 20}
+  - {kind: reference, at_s: 0.3, value: .nan}
+"""
+
+
+def test_faults_option_reports_each_fault(tmp_path, capsys):
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT.replace('duration_s: 1.0', 'duration_s: 1.2'))
+    faults = tmp_path / 'faults.yaml'
+    faults.write_text(FAULTS)
+    out = tmp_path / 'out'
+    assert sim.main(['--scenario', str(path), '--faults', str(faults), '--out', str(out)]) == 0
+    text = capsys.readouterr().out
+    assert 'the loop held through every fault' in text
+    assert '(future)' in text and 'speed reference nan' in text
+    doc = json.loads((out / 'faults.json').read_text())
+    assert doc['held_all'] and len(doc['faults']) == 3
+    assert (out / 'short-step-faults.png').stat().st_size > 10000
+    faults.write_text('faults:\n  - {kind: nan, topic: torque, at_s: 0.3}\n')
+    assert sim.main(['--scenario', str(path), '--faults', str(faults), '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    assert 'faults[0]' in err and 'topic must be' in err and 'Traceback' not in err

@@ -10,20 +10,22 @@ import sys
 import time
 
 from geometry_msgs.msg import Vector3Stamped
+from imdrive_sensorless.cli.executables import executable
 from imdrive_sensorless.nodes._common import sample_of
 import rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-BIN = Path(sys.executable).parent
+
+
 T_S = 1.0 / 12000.0
 KEEP_ALL = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL)
 
 
 def start(exe: str, *ros_args: str, log: Path | None = None) -> subprocess.Popen:
     """Start an installed console script (as a user would) with ``--ros-args``."""
-    cmd = [str(BIN / exe)]
+    cmd = [str(executable(exe))]
     if ros_args:
         cmd += ['--ros-args', *ros_args]
     out = open(log, 'w') if log else subprocess.DEVNULL

@@ -171,3 +171,40 @@ def test_reset_fault_restarts_the_sensorless_drive(tmp_path):
     finally:
         _stop_clean(tmp_path, procs)
         probe.close()
+
+
+RESTART_SCENARIO = """
+name: ros-restart
+description: -100 rad/s from 0.5 s under a 3 N m brake, for the restart test
+duration_s: 60.0
+speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.8, -100.0], [60.0, -100.0]]
+load: {steps: [[0.0, 3.0]], mode: brake}
+estimator:
+  overrides: {q_flux: 2.0e-2}
+"""
+
+
+def test_estimator_killed_under_load_recovers_with_a_flying_start(tmp_path):
+    import signal
+    probe, procs = _loop(tmp_path, RESTART_SCENARIO)
+    try:
+        assert probe.spin_until(lambda: _latest(probe.truth) > 14000, 120.0)
+        procs[0].send_signal(signal.SIGKILL)
+        procs[0].wait(timeout=10)
+        k_kill = _latest(probe.truth)
+        procs[0] = start('estimator_node', '-p', f'scenario:={tmp_path / "scenario.yaml"}',
+                         log=tmp_path / 'estimator.log')
+        assert probe.spin_until(lambda: _latest(probe.speed) > k_kill + 100, 120.0)
+        k0 = min(k for k in probe.speed if k > k_kill)
+        assert probe.spin_until(lambda: _latest(probe.speed) > k0 + 18000, 300.0)
+        assert _tracks(probe, -100.0)
+        log = _log(tmp_path, 'estimator')
+        done = re.search(r'flying start done at sample \d+: (-?[0-9.]+) rad/s \((\w+)\)', log)
+        assert done and abs(float(done.group(1))) <= 150.0 and done.group(2) == 'conclusive'
+        assert probe.spin_until(lambda: int(_last_diag(probe, 'estimator').get('sample', 0))
+                                > k0 + 12000, 10.0)
+        d = _last_diag(probe, 'estimator')
+        assert d['diverged'] == 'False' and d['message'] == 'running'
+    finally:
+        _stop_clean(tmp_path, procs)
+        probe.close()

@@ -10,6 +10,8 @@ from imdrive_sensorless.core.params import SUBSTITUTE_750W
 import pytest
 import yaml
 
+from .ros_harness import executable
+
 pytestmark = pytest.mark.ros
 
 
@@ -19,15 +21,14 @@ def test_identify_a_recorded_bag(tmp_path):
     data.update(name='identification-short', duration_s=1.0, windows={})
     sc = tmp_path / 'identification-short.yaml'
     sc.write_text(yaml.safe_dump(data))
-    bindir = Path(sys.executable).parent
-    demo = subprocess.run([str(bindir / 'imdrive-demo'), '--scenario', str(sc), '--out',
+    demo = subprocess.run([str(executable('imdrive-demo')), '--scenario', str(sc), '--out',
                            str(tmp_path / 'demo'), '--replay', 'rdkf'],
                           capture_output=True, text=True, timeout=600)
     assert demo.returncode == 0, demo.stdout + demo.stderr
     bag = tmp_path / 'demo' / 'bag'
     assert (bag / 'metadata.yaml').is_file()                 # recorded by imdrive-record
     rep = tmp_path / 'id.json'
-    p = subprocess.run([str(bindir / 'imdrive-identify'), str(bag), '--out',
+    p = subprocess.run([str(executable('imdrive-identify')), str(bag), '--out',
                         str(tmp_path / 'id.yaml'), '--report', str(rep), '--no-plot'],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr

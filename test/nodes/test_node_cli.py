@@ -6,7 +6,7 @@ import subprocess
 import pytest
 from rclpy.parameter_client import AsyncParameterClient
 
-from .ros_harness import BIN, Probe, start, stop
+from .ros_harness import executable, Probe, start, stop
 
 pytestmark = pytest.mark.ros
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
@@ -14,7 +14,7 @@ EXECUTABLES = ('plant_node', 'estimator_node', 'controller_node', 'imdrive-stack
 
 
 def _run(exe, *args, timeout=30):
-    return subprocess.run([str(BIN / exe), *args], capture_output=True, text=True,
+    return subprocess.run([str(executable(exe)), *args], capture_output=True, text=True,
                           timeout=timeout)
 
 

@@ -11,7 +11,7 @@ import pytest
 from rclpy.duration import Duration
 import yaml
 
-from .ros_harness import BIN, Probe, T_S
+from .ros_harness import executable, Probe, T_S
 
 pytestmark = pytest.mark.ros
 
@@ -22,7 +22,7 @@ def _record(tmp_path, name, n, stop_signal):
     pub = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
     out = tmp_path / name
     log = open(tmp_path / f'{name}.log', 'w')
-    proc = subprocess.Popen([str(BIN / 'imdrive-record'), '--out', str(out), '--quiet',
+    proc = subprocess.Popen([str(executable('imdrive-record')), '--out', str(out), '--quiet',
                              '--topic', 'plant/phase_currents', '--flush-s', '0.2'],
                             stdout=log, stderr=subprocess.STDOUT)
     try:
@@ -71,7 +71,7 @@ def test_after_sigkill_the_flushed_data_is_recovered_with_a_warning(tmp_path):
     assert bag.topics['/plant/phase_currents'].count == 2000     # flushed before the kill
     # and imdrive-bag repair rewrites it as a clean bag with true counts
     import subprocess
-    p = subprocess.run([str(BIN / 'imdrive-bag'), 'repair', str(out), str(tmp_path / 'clean')],
+    p = subprocess.run([str(executable('imdrive-bag')), 'repair', str(out), str(tmp_path / 'clean')],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     clean = read_bag(tmp_path / 'clean')
