@@ -40,11 +40,11 @@ class _Loader(yaml.SafeLoader):
 
 # YAML 1.1 (PyYAML) wants a dot and a signed exponent, so 2e-3 came back as the string '2e-3';
 # integers (also 0x.., 0o..) keep their own resolver, which is tried first
-_FLOAT = re.compile(r'''^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+_FLOAT = re.compile(r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
                        |[-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
                        |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
                        |[-+]?\.(?:inf|Inf|INF)
-                       |\.(?:nan|NaN|NAN))$''', re.X)
+                       |\.(?:nan|NaN|NAN))$""", re.X)
 _Loader.yaml_implicit_resolvers = {
     ch: [(tag, rx) for tag, rx in rs if tag != 'tag:yaml.org,2002:float']
     for ch, rs in yaml.SafeLoader.yaml_implicit_resolvers.items()}
@@ -121,9 +121,9 @@ def estimator_values_from_yaml(path: str | Path, node: str = 'estimator') -> dic
     """
     Return the estimator parameters of a ROS parameter file (``--ros-args --params-file``).
 
-    Reads ``<node>: ros__parameters:`` (or ``/**/<node>:``, ``/**:``); returns the tunable values (the names of
-    ``core.estimator_params.LIVE``). Read-only node settings (kind, scenario, ...) are left out,
-    an unknown name raises ``ValueError`` naming it.
+    Reads ``<node>: ros__parameters:`` (or ``/**/<node>:``, ``/**:``); returns the tunable
+    values (the names of ``core.estimator_params.LIVE``). Read-only node settings (kind,
+    scenario, ...) are left out, an unknown name raises ``ValueError`` naming it.
     """
     from .core.estimator_params import LIVE_NAMES, STRUCTURAL_NAMES
     data = load_yaml(path)

@@ -348,7 +348,7 @@ def make_executor(kind: str = 'events'):
 
 def wall_timer(node: Node, period_s: float, callback: Callable):
     """
-    A timer on the steady (wall) clock, whatever ``use_sim_time`` says.
+    Create a timer on the steady (wall) clock, whatever ``use_sim_time`` says.
 
     The nodes' watchdogs, reader refreshes and diagnostics are about the processes, not the
     simulation: on sim time they would wait for ``/clock`` (the plant publishes it, so its
@@ -363,7 +363,7 @@ def _argv(args: Sequence[str] | None) -> list[str]:
 
 
 def _user_args(argv: list[str]) -> list[str]:
-    """The arguments before ``--ros-args`` (the program's own)."""
+    """Return the arguments before ``--ros-args`` (the program's own)."""
     return argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
 
 

@@ -17,7 +17,7 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ._common import (declare_params, diagnostic, guarded, log_events, LOOP_QOS, node_usage,
+from ._common import (declare_params, diagnostic, log_events, LOOP_QOS, node_usage,
                       ParamSpec, ParamValidator, refresh_readers, sample_of_ns, SamplePublisher,
                       spin_nodes, stamp_ns, stamp_of, subscribe_drive_reset, subscribe_values,
                       V3_AB, wall_timer)

@@ -1,9 +1,7 @@
 """``imdrive-identify`` on a bag that ``imdrive-record`` took from the three node processes."""
 
 import json
-from pathlib import Path
 import subprocess
-import sys
 
 from imdrive_sensorless.config import load_yaml, package_config_dir
 from imdrive_sensorless.core.params import SUBSTITUTE_750W

@@ -165,8 +165,8 @@ def test_identified_parameter_file_loads_into_the_node(tmp_path):
 def test_coupled_motor_change_applies_atomically(estimator):
     """A consistent new motor is refused one parameter at a time but taken atomically."""
     probe, client, proc = estimator
-    new = [Parameter('mutual_inductance_h', value=0.30), Parameter('stator_inductance_h',
-                                                                    value=0.32),
+    new = [Parameter('mutual_inductance_h', value=0.30),
+           Parameter('stator_inductance_h', value=0.32),
            Parameter('rotor_inductance_h', value=0.32)]
     # one at a time (as ros2 param load does), in file order: L_m = 0.30 > the present L_s
     res = _call(probe, client.set_parameters(new)).results

@@ -71,8 +71,8 @@ def test_after_sigkill_the_flushed_data_is_recovered_with_a_warning(tmp_path):
     assert bag.topics['/plant/phase_currents'].count == 2000     # flushed before the kill
     # and imdrive-bag repair rewrites it as a clean bag with true counts
     import subprocess
-    p = subprocess.run([str(executable('imdrive-bag')), 'repair', str(out), str(tmp_path / 'clean')],
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run([str(executable('imdrive-bag')), 'repair', str(out),
+                        str(tmp_path / 'clean')], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     clean = read_bag(tmp_path / 'clean')
     assert clean.complete and not clean.warnings
