@@ -2,12 +2,11 @@
 
 import re
 
-import numpy as np
-import pytest
-
 from imdrive_sensorless.core.closed_loop import simulate
 from imdrive_sensorless.core.fault_sim import Fault, faults_from_data, run_faults
 from imdrive_sensorless.core.scenario import Scenario
+import numpy as np
+import pytest
 
 # ten speeds over -150..150 rad/s, 2.1 s each; the estimator process is killed 0.6 s after
 # each level is reached and started again 2 s (virtual wall time) later
