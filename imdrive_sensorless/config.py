@@ -30,7 +30,7 @@ def package_config_dir() -> Path:
     try:
         from ament_index_python.packages import get_package_share_directory
         return Path(get_package_share_directory('imdrive_sensorless')) / 'config'
-    except (ImportError, LookupError, ValueError):      # not installed in an ament prefix
+    except (ImportError, LookupError, ValueError, OSError):   # not in an ament prefix
         return source
 
 

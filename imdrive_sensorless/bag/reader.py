@@ -3,8 +3,9 @@ Reading rosbag2 bags (MCAP storage) and bare ``.mcap`` files, recovering what a 
 
 ``read_bag(path)`` accepts a bag directory (``metadata.yaml`` + ``.mcap``), a directory with
 only ``.mcap`` files (warns), or one ``.mcap`` file. It streams the records (no summary
-needed), so a file cut short by a crash or a disk full, or with a corrupt chunk, gives every
-message before the damage and a warning saying where it stopped; a file that is not MCAP at
+needed), so a file cut short by a crash or a disk full gives every message before the cut and
+a warning saying where it stopped, and a corrupt chunk is skipped (the rest is read, and the
+warning counts what was lost); a file that is not MCAP at
 all, an empty bag or a missing path raise ``BagError`` with the reason. Nothing is dropped
 silently: counts that disagree with ``metadata.yaml`` are reported.
 """
@@ -15,8 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping
 
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Message, MessageIndex, Schema
+from mcap.stream_reader import breakup_chunk, StreamReader
 import numpy as np
 import yaml
 
@@ -87,6 +88,45 @@ def resolve_topic(name: str) -> str:
     return name if name.startswith('/') else '/' + name
 
 
+def _metadata(path: Path, meta_path: Path, data: BagData) -> list[Path]:
+    """Validate ``metadata.yaml``; return the files it lists (inside the bag directory)."""
+    try:
+        meta = yaml.safe_load(meta_path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        data.warnings.append(f'{meta_path}: unreadable ({type(err).__name__}: {err}); '
+                             f'reading the .mcap files directly')
+        return []
+    info = meta.get('rosbag2_bagfile_information') if isinstance(meta, dict) else None
+    if not isinstance(info, dict):
+        data.warnings.append(f'{meta_path}: rosbag2_bagfile_information is '
+                             f'{type(info).__name__}, not a mapping; reading the .mcap files '
+                             f'directly')
+        return []
+    storage = info.get('storage_identifier', 'mcap')
+    if storage != 'mcap':
+        raise BagError(f'{path}: storage {storage!r}; only mcap bags are read')
+    counts = info.get('topics_with_message_count', [])
+    if not isinstance(counts, list):
+        data.warnings.append(f'{meta_path}: topics_with_message_count is '
+                             f'{type(counts).__name__}, not a list: the counts are not checked')
+        info = {k: v for k, v in info.items() if k != 'topics_with_message_count'}
+    data.metadata = info
+    rel = info.get('relative_file_paths', [])
+    if not isinstance(rel, list) or not all(isinstance(f, str) for f in rel):
+        data.warnings.append(f'{meta_path}: relative_file_paths is not a list of file names; '
+                             f'reading the .mcap files of the directory')
+        return []
+    root = path.resolve()
+    files = []
+    for f in rel:
+        full = (path / f).resolve()
+        if root not in full.parents:
+            raise BagError(f'{path}: metadata.yaml lists {f!r}, outside the bag directory '
+                           f'(refused)')
+        files.append(path / f)
+    return files
+
+
 def _mcap_files(path: Path, data: BagData) -> list[Path]:
     if not path.exists():
         raise BagError(f'{path}: no such bag (directory or .mcap file)')
@@ -95,19 +135,7 @@ def _mcap_files(path: Path, data: BagData) -> list[Path]:
     meta_path = path / 'metadata.yaml'
     files: list[Path] = []
     if meta_path.is_file():
-        try:
-            meta = yaml.safe_load(meta_path.read_text())
-            info = meta['rosbag2_bagfile_information']
-            data.metadata = info
-            storage = info.get('storage_identifier', 'mcap')
-            if storage != 'mcap':
-                raise BagError(f'{path}: storage {storage!r}; only mcap bags are read')
-            files = [path / f for f in info.get('relative_file_paths', [])]
-        except BagError:
-            raise
-        except Exception as err:  # noqa: B902 - any YAML/shape problem is reported, not fatal
-            data.warnings.append(f'{meta_path}: unreadable ({type(err).__name__}: {err}); '
-                                 f'reading the .mcap files directly')
+        files = _metadata(path, meta_path, data)
         absent = [f for f in files if not f.is_file()]
         if absent:
             data.warnings.append('metadata.yaml lists missing file(s): '
@@ -122,11 +150,93 @@ def _mcap_files(path: Path, data: BagData) -> list[Path]:
     return files
 
 
+class _FileReader:
+    """
+    One ``.mcap`` file, record by record, chunk by chunk.
+
+    A chunk that does not decompress or fails its CRC is skipped with a warning, and reading
+    goes on with the next record; the message indexes after it say how many messages it held
+    (per topic). A cut or a damaged record header ends the file: what came before is kept.
+    """
+
+    def __init__(self, f: Path, data: BagData, topics: set | None) -> None:
+        self.f, self.data, self.topics = f, data, topics
+        self.schemas: dict[int, str] = {}
+        self.channels: dict[int, TopicData | None] = {}
+        self.orphans: dict[int, list] = {}          # messages before their channel record
+        self.n = 0
+        self.lost_chunks: list[tuple[int, str]] = []
+        self.lost: dict[int, int] = {}              # channel id -> messages in lost chunks
+        self._after_lost = False
+
+    def record(self, rec) -> None:
+        if isinstance(rec, Message):
+            td = self.channels.get(rec.channel_id)
+            if td is not None:
+                td.payloads.append(rec.data)
+                td.log_times.append(rec.log_time)
+            elif rec.channel_id not in self.channels:
+                self.orphans.setdefault(rec.channel_id, []).append(rec)
+            self.n += 1
+        elif isinstance(rec, Schema):
+            self.schemas[rec.id] = rec.name
+        elif isinstance(rec, Channel):
+            if rec.id in self.channels:
+                return
+            name = self.schemas.get(rec.schema_id, '')
+            if self.topics is not None and rec.topic not in self.topics:
+                self.channels[rec.id] = None
+                self.data.skipped[rec.topic] = name
+                self.orphans.pop(rec.id, None)
+                return
+            td = self.data.topics.get(rec.topic)
+            if td is None:
+                td = self.data.topics[rec.topic] = TopicData(rec.topic, name)
+            self.channels[rec.id] = td
+            for m in self.orphans.pop(rec.id, []):
+                td.payloads.append(m.data)
+                td.log_times.append(m.log_time)
+
+    def chunk(self, rec: Chunk, at: int) -> None:
+        try:
+            records = breakup_chunk(rec, validate_crc=True)
+        except Exception as err:  # noqa: B902 - a damaged chunk is skipped, not fatal
+            self.lost_chunks.append((at, f'{type(err).__name__}: {err}'))
+            self._after_lost = True
+            return
+        self._after_lost = False
+        for r in records:
+            self.record(r)
+
+    def index(self, rec: MessageIndex) -> None:
+        if self._after_lost:                        # the index of the chunk just lost
+            self.lost[rec.channel_id] = self.lost.get(rec.channel_id, 0) + len(rec.records)
+
+    def report(self) -> None:
+        data = self.data
+        if self.lost_chunks:
+            data.complete = False
+            per = {}
+            for cid, n in self.lost.items():
+                td = self.channels.get(cid)
+                key = td.name if td is not None else f'channel {cid}'
+                per[key] = per.get(key, 0) + n
+            where = ', '.join(f'byte {at}' for at, _ in self.lost_chunks[:5])
+            what = ', '.join(f'{t}: {n}' for t, n in sorted(per.items())) or 'count unknown'
+            data.warnings.append(
+                f'{self.f}: {len(self.lost_chunks)} damaged chunk(s) skipped (at {where}; '
+                f'{self.lost_chunks[0][1]}); {sum(per.values())} messages lost ({what}); '
+                f'everything else was read (imdrive-bag repair writes it as a clean bag)')
+        orphaned = sum(len(v) for v in self.orphans.values())
+        if orphaned:
+            data.complete = False
+            data.warnings.append(f'{self.f}: {orphaned} messages on channels whose definition '
+                                 f'was lost: dropped')
+
+
 def _read_file(f: Path, data: BagData, topics: set | None, progress: ProgressFn | None,
                done_bytes: int, total_bytes: int) -> None:
-    schemas: dict[int, str] = {}
-    channels: dict[int, TopicData | None] = {}
-    n = 0
+    r = _FileReader(f, data, topics)
     with open(f, 'rb') as fh:
         head = fh.read(8)
         if head[:5] != b'\x89MCAP':
@@ -134,40 +244,29 @@ def _read_file(f: Path, data: BagData, topics: set | None, progress: ProgressFn 
                 raise BagError(f'{f}: empty file (0 bytes)')
             raise BagError(f'{f}: not an MCAP file (starts with {head[:8]!r})')
         fh.seek(0)
-        reader = StreamReader(fh, validate_crcs=True)
+        size = f.stat().st_size
+        reader = StreamReader(fh, emit_chunks=True, record_size_limit=size)
+        before = sum(t.count for t in data.topics.values())
+        at = 8
         try:
             for rec in reader.records:
-                if isinstance(rec, Message):
-                    td = channels.get(rec.channel_id)
-                    if td is not None:
-                        td.payloads.append(rec.data)
-                        td.log_times.append(rec.log_time)
-                    elif rec.channel_id not in channels:
-                        raise BagError(f'{f}: message on unknown channel {rec.channel_id}')
-                    n += 1
-                    if progress is not None and n % 50000 == 0:
+                if isinstance(rec, Chunk):
+                    r.chunk(rec, at)
+                    if progress is not None:
                         progress(done_bytes + fh.tell(), total_bytes)
-                elif isinstance(rec, Schema):
-                    schemas[rec.id] = rec.name
-                elif isinstance(rec, Channel):
-                    name = schemas.get(rec.schema_id, '')
-                    if topics is not None and rec.topic not in topics:
-                        channels[rec.id] = None
-                        data.skipped[rec.topic] = name
-                        continue
-                    td = data.topics.get(rec.topic)
-                    if td is None:
-                        td = data.topics[rec.topic] = TopicData(rec.topic, name)
-                    channels[rec.id] = td
-        except BagError:
-            raise
+                elif isinstance(rec, MessageIndex):
+                    r.index(rec)
+                else:
+                    r.record(rec)
+                at = fh.tell()
         except Exception as err:  # noqa: B902 - truncation/corruption: keep what was read
             data.complete = False
-            kept = sum(t.count for t in data.topics.values())
+            kept = sum(t.count for t in data.topics.values()) - before
             data.warnings.append(
-                f'{f}: read stopped at byte {fh.tell()} of {f.stat().st_size} '
-                f'({type(err).__name__}: {err}); recovered {kept} messages before it '
+                f'{f}: read stopped at byte {at} of {size} ({type(err).__name__}: '
+                f'{str(err) or "cut short"}); recovered {kept} messages of this file before it '
                 f'(rewrite a clean bag with imdrive-bag repair)')
+        r.report()
 
 
 def read_bag(path: str | Path, topics: set | None = None,
@@ -193,6 +292,8 @@ def _check_counts(data: BagData) -> None:
     if not data.metadata:
         return
     for item in data.metadata.get('topics_with_message_count', []) or []:
+        if not isinstance(item, dict):
+            continue
         try:
             name = item['topic_metadata']['name']
             want = int(item['message_count'])

@@ -11,6 +11,7 @@ against the encoder always, against the simulation truth when the bag has it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 import time
 from typing import Any, Callable, Mapping
 
@@ -24,6 +25,8 @@ from ..core.closed_loop import SimResult
 from ..core.estimator_config import EstimatorConfig
 from ..core.estimator_params import config_from_values
 from ..core.estimators import make_estimator
+from ..core.flying_start import candidate_speeds, run_joined
+from ..core.loop import FlyingStartSettings
 from ..core.metrics import window_metrics
 from ..core.params import detune
 from ..core.sensors import phase_currents_to_ab
@@ -58,11 +61,59 @@ def _index(t: np.ndarray, T_s: float) -> np.ndarray:
 def _by_sample(k: np.ndarray, values: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """``values`` re-indexed on ``keys`` (NaN where the topic has no message of the sample)."""
     out = np.full((len(keys),) + values.shape[1:], np.nan, values.dtype)
+    if len(k) == 0:
+        return out
     order = np.argsort(k, kind='stable')
     ks = k[order]
     pos = np.searchsorted(ks, keys)
     ok = (pos < len(ks)) & (ks[np.minimum(pos, len(ks) - 1)] == keys)
     out[ok] = values[order][pos[ok]]
+    return out
+
+
+T_S_RANGE = (1e-6, 1.0)          # sample periods a replay accepts (s)
+MAX_SAMPLES = 10**9              # one second at 12 kHz is 12 000 samples; this is 23 hours
+FAR_GAP = 12000 * 3600           # a gap of more than this many samples splits the recording
+
+
+def _far_samples(k: np.ndarray) -> tuple[int, int] | None:
+    """Return the span of the largest cluster of stamps when some lie far from it, else None."""
+    u = np.unique(k)
+    if u.size < 2:
+        return None
+    cut = np.flatnonzero(np.diff(u) > FAR_GAP)
+    if cut.size == 0:
+        return None
+    edges = np.concatenate([[0], cut + 1, [u.size]])
+    sizes = np.diff(edges)
+    j = int(np.argmax(sizes))
+    return int(u[edges[j]]), int(u[edges[j + 1] - 1])
+
+
+def _keep(decoded, k: np.ndarray, lo: int, hi: int):
+    m = (k >= lo) & (k <= hi)
+    return decoded._replace(t=decoded.t[m], sec=decoded.sec[m], nanosec=decoded.nanosec[m],
+                            values=decoded.values[m]), k[m]
+
+
+def _stamp_warnings(label: str, t: np.ndarray, k: np.ndarray, values: np.ndarray) -> list[str]:
+    """Warnings for stamps that go backwards and for duplicated samples (first one is used)."""
+    out = []
+    back = int(np.count_nonzero(np.diff(t) < 0))
+    if back:
+        out.append(f'{label}: {back} stamp(s) go backwards (out of order): samples are '
+                   f'aligned by stamp')
+    order = np.argsort(k, kind='stable')
+    ks, vs = k[order], values[order]
+    dup = np.flatnonzero(ks[1:] == ks[:-1])
+    if dup.size:
+        a, b = vs[dup], vs[dup + 1]
+        differ = int(np.count_nonzero(np.any((a != b) & ~(np.isnan(a) & np.isnan(b)),
+                                             axis=tuple(range(1, a.ndim))) if a.ndim > 1
+                                      else (a != b)))
+        out.append(f'{label}: {dup.size} duplicated sample stamp(s)' +
+                   (f', {differ} with different values' if differ else '') +
+                   ': the first message of each is used')
     return out
 
 
@@ -84,13 +135,31 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
     if T_s is None:
         d = np.diff(np.unique(cur.t))
         T_s = float(np.median(d)) if d.size else 1.0 / 12000.0
-        T_s = 1.0 / round(1.0 / T_s)                     # a whole sample rate (Hz)
+        T_s = 1.0 / round(1.0 / T_s) if T_s > 0 else 0.0     # a whole sample rate (Hz)
+    if not (math.isfinite(T_s) and T_S_RANGE[0] <= T_s <= T_S_RANGE[1]):
+        raise BagError(f'{path}: sample period {T_s!r} s outside {T_S_RANGE[0]:g}..'
+                       f'{T_S_RANGE[1]:g} s (give --sample-period)')
     kc, kv = _index(cur.t, T_s), _index(volt.t, T_s)
+    far = _far_samples(np.concatenate([kc, kv]))
+    if far is not None:
+        lo, hi = far
+        n_far = int(np.sum((kc < lo) | (kc > hi)) + np.sum((kv < lo) | (kv > hi)))
+        warnings.append(f'{n_far} current/voltage message(s) stamped far outside the '
+                        f'recording ({(lo * T_s):.3f}..{(hi * T_s):.3f} s): ignored')
+        cur, kc = _keep(cur, kc, lo, hi)
+        volt, kv = _keep(volt, kv, lo, hi)
+    for label, t, kk, values in (('currents', cur.t, kc, cur.values),
+                                 ('voltages', volt.t, kv, volt.values)):
+        warnings.extend(_stamp_warnings(label, t, kk, values))
     keys = np.intersect1d(kc, kv)
     if keys.size < 2:
         raise BagError(f'{path}: currents and voltages share {keys.size} sample stamp(s)')
+    if keys[-1] - keys[0] + 1 > MAX_SAMPLES:
+        raise BagError(f'{path}: the stamps span {keys[-1] - keys[0] + 1} samples, more than '
+                       f'{MAX_SAMPLES}; check the stamps or --sample-period')
     for label, kk in (('currents', kc), ('voltages', kv)):
-        lost = np.setdiff1d(np.arange(kk.min(), kk.max() + 1), kk).size
+        u = np.unique(kk)
+        lost = int(u[-1] - u[0] + 1 - u.size)
         if lost:
             warnings.append(f'{label}: {lost} sample(s) missing between the first and last '
                             f'stamp; those samples are skipped')
@@ -112,6 +181,10 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
         fl = decode_vector3_stamped(bag.topics[name['flux']].payloads)
         xy = _by_sample(_index(fl.t, T_s), fl.values, keys)
         psi_true = xy[:, 0] + 1j * xy[:, 1]
+    if keys[0] > 0:
+        warnings.append(f'the recording starts at sample {keys[0]} ({keys[0] * T_s:.3f} s): it '
+                        f'joined a running loop, so each estimator (but mras) starts with a '
+                        f'flying start, as estimator_node does')
     return ReplayData(keys, keys * T_s, u, i, w_enc, theta_enc, w_true, psi_true, T_s, warnings,
                       bag)
 
@@ -227,9 +300,14 @@ def replay(d: ReplayData, base: Callable[[str], EstimatorConfig], specs: list[Es
     for j, spec in enumerate(specs):
         cfg = build_config(config_from_values(base(spec.kind).replace(T_s=d.T_s), spec.values),
                            spec.settings)
-        est = make_estimator(cfg)
         t0 = time.perf_counter()
-        ser = est.run(d.u[1:], d.i[1:], i0=d.i[0])
+        if d.k[0] > 0 and cfg.kind != 'mras':
+            # the recording joined a running loop: start as estimator_node does there
+            fs = FlyingStartSettings()
+            ser, _ = run_joined(cfg, d.u[1:], d.i[1:], d.i[0],
+                                candidate_speeds(fs.speed_max, fs.speed_step), fs.window)
+        else:
+            ser = make_estimator(cfg).run(d.u[1:], d.i[1:], i0=d.i[0])
         wall = time.perf_counter() - t0
         w = np.concatenate([[0.0], ser.w_mech])
         psi = np.concatenate([[0j], ser.psi_r_ab])

@@ -23,7 +23,7 @@ def executable(name: str) -> Path:
     try:
         from ament_index_python.packages import get_package_prefix
         candidates.append(Path(get_package_prefix(PACKAGE)) / 'lib' / PACKAGE)
-    except (ImportError, LookupError, ValueError):
+    except (ImportError, LookupError, ValueError, OSError):
         pass
     candidates.append(Path(sys.executable).parent)
     for where in candidates:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 import sys
 
@@ -33,6 +34,7 @@ from ..core.identify import (BETA, DERIVED, IdentificationResult, identify, MAX_
                              speed_from_angle)
 from ..core.params import MotorParams, SUBSTITUTE_750W
 
+FAILED_RESIDUAL = 10.0        # residual / noise floor above which the fit is refused
 UNITS = {'R_s': 'ohm', 'L_s': 'H', 'sigma_L_s': 'H', 'T_r': 's', 'L_m': 'H', 'L_r': 'H',
          'R_r': 'ohm'}
 
@@ -136,10 +138,34 @@ def _plot(path: Path, d, sl: slice, w: np.ndarray, res: IdentificationResult) ->
     plt.close(fig)
 
 
+class FitFailed(RuntimeError):
+    """The fit ran but did not identify the motor (the reason in the message)."""
+
+
+def _failure(res: IdentificationResult) -> str | None:
+    """Return why a fit is not an identification, or ``None`` for a usable one."""
+    if not math.isfinite(res.residual_rms_a):
+        return f'the residual is not finite ({res.residual_rms_a!r}); {res.message}'
+    bad = [k for k in BETA if not (math.isfinite(res.beta[k])
+                                   and math.isfinite(res.std.get(k, math.nan)))]
+    if bad:
+        return f'no finite estimate or standard error for {", ".join(bad)}'
+    if res.residual_rms_a > FAILED_RESIDUAL * res.noise_floor_a:
+        return (f'the model does not explain the data: residual {res.residual_rms_a:.3g} A '
+                f'rms, more than {FAILED_RESIDUAL:g} times the noise floor '
+                f'{res.noise_floor_a:.3g} A (wrong --pole-pairs, --speed, or window?)')
+    return None
+
+
 def run(args: argparse.Namespace) -> tuple[IdentificationResult, MotorParams, list[str]]:
     """Identify; write the outputs; return the result, the motor and the bag warnings."""
     if args.out.exists() and args.out.is_dir():
         raise ValueError(f'--out {args.out} is a directory; give a .yaml file name')
+    if not 1 <= args.pole_pairs <= 64:
+        raise ValueError(f'--pole-pairs must be an integer in 1..64, got {args.pole_pairs}')
+    if args.sample_period is not None and not (
+            math.isfinite(args.sample_period) and 1e-6 <= args.sample_period <= 1.0):
+        raise ValueError(f'--sample-period must be in 1e-6..1 s, got {args.sample_period!r}')
     base = _initial(args.initial)
     d = load_inputs(args.bag, args.remap, args.sample_period)
     sl = _window(d, args.start, args.end)
@@ -155,15 +181,19 @@ def run(args: argparse.Namespace) -> tuple[IdentificationResult, MotorParams, li
     if args.speed == 'encoder':
         res.warnings.append('the model speed is the encoder PLL velocity, which lags in '
                             'accelerations; --speed angle is the unbiased choice')
-    motor = res.motor(base)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(yaml_text(res, motor, str(args.bag)))
+    failed = _failure(res)
+    motor = res.motor(base) if failed is None else None
+    if failed is None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(yaml_text(res, motor, str(args.bag)))
     if args.report:
         args.report.parent.mkdir(parents=True, exist_ok=True)
         doc = {'bag': str(args.bag), 'speed': args.speed, 'sample_period_s': d.T_s,
-               'bag_warnings': d.warnings, **res.report(),
-               'estimator_parameters': motor_values(motor)}
-        args.report.write_text(json.dumps(doc, indent=2) + '\n')
+               'bag_warnings': d.warnings, **res.report(), 'failed': failed,
+               'estimator_parameters': motor_values(motor) if motor else None}
+        args.report.write_text(json.dumps(doc, indent=2, default=float) + '\n')
+    if failed is not None:
+        raise FitFailed(f'{failed}; no parameter file written')
     if not args.no_plot:
         _plot(args.plot or args.out.with_suffix('.png'), d, sl, w, res)
     return res, motor, d.warnings
@@ -177,6 +207,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as err:
         print(f'imdrive-identify: error: {err}', file=sys.stderr)
         return 2
+    except FitFailed as err:
+        print(f'imdrive-identify: fit failed: {err}', file=sys.stderr)
+        return 1
     for w in bag_warnings + res.warnings:
         print(f'imdrive-identify: warning: {w}', file=sys.stderr)
     print(f'{"parameter":<10}{"value":>12}{"std":>11}{"95 % interval":>26}  unit')

@@ -26,11 +26,11 @@ import math
 
 import numpy as np
 
-from .estimator import Estimate
+from .estimator import Estimate, EstimateSeries
 from .estimator_config import EstimatorConfig
 from .estimators import AnyEstimator, make_estimator
 
-__all__ = ['FlyingStart', 'candidate_speeds']
+__all__ = ['FlyingStart', 'candidate_speeds', 'run_joined']
 
 
 def candidate_speeds(w_max_mech: float, step: float) -> np.ndarray:
@@ -143,3 +143,29 @@ class FlyingStart:
             return
         self.retries_used += 1
         self._start(i_s_ab)
+
+
+def run_joined(config: EstimatorConfig, u: np.ndarray, i: np.ndarray, i0: complex,
+               speeds_mech: np.ndarray, window: int = 600) -> tuple[EstimateSeries, int]:
+    """
+    Estimate a record that begins with the machine already running (a recording joined late).
+
+    A flying start on the first samples, then the chosen estimator over the rest, as
+    ``estimator_node`` does when it joins a running loop. Returns the estimates (one per
+    sample, like ``run``) and the number of samples the search took.
+    """
+    search = FlyingStart(config, i0, speeds_mech, window)
+    u = np.asarray(u, complex)
+    i = np.asarray(i, complex)
+    head = []
+    n = 0
+    for a, b in zip(u.tolist(), i.tolist()):
+        head.append(search.step(a, b))
+        n += 1
+        if search.done:
+            break
+    first = EstimateSeries.stack(head)
+    if n == len(u):
+        return first, n
+    rest = search.chosen.run(u[n:], i[n:])
+    return EstimateSeries(*(np.concatenate([a, b]) for a, b in zip(first, rest))), n

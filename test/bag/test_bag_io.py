@@ -105,7 +105,8 @@ def test_damaged_files_give_errors_or_partial_reads_with_warnings(sim_bag, tmp_p
     (d / 'x_0.mcap').write_bytes(bytes(bad))
     r = read_bag(d)
     assert not r.complete and sum(t.count for t in r.topics.values()) < n_all
-    assert any('read stopped at byte' in w for w in r.warnings)
+    assert any('damaged chunk(s) skipped' in w or 'read stopped at byte' in w
+               for w in r.warnings)
     # empty file, not an MCAP file, missing path, empty directory
     d = tmp_path / 'empty'
     d.mkdir()
