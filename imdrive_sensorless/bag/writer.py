@@ -5,13 +5,15 @@ Writing rosbag2 bag directories with MCAP storage, as ``ros2 bag record -s mcap`
 schemas, ``cdr`` channels (channel metadata ``offered_qos_profiles`` and ``topic_type_hash``)
 and the serialized messages, in chunks. ``flush()`` closes the chunk in progress and flushes
 the file: after a crash the bag is readable up to the last flushed chunk (``reader`` recovers
-it and warns). ``metadata.yaml`` is written at ``close()`` with the counts actually written.
+it and warns), and ``metadata.yaml`` is refreshed with the counts on disk; ``close()`` writes
+the final one.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+import struct
 from typing import Sequence
 
 from mcap.writer import CompressionType, Writer
@@ -58,6 +60,47 @@ class _Topic:
     extra: dict = field(default_factory=dict)
 
 
+# A valid end of an MCAP file without a summary: DataEnd (crc 0), Footer (no summary), magic.
+# Readers that need an end (rosbags, ros2 bag) scan the data section when the summary is 0.
+_TAIL = (struct.pack('<BQI', 0x0F, 4, 0) + struct.pack('<BQQQI', 0x02, 20, 0, 0, 0)
+         + b'\x89MCAP0\r\n')
+
+
+class _TailedFile:
+    """
+    The MCAP file, kept ending in a valid ``_TAIL`` after every write of the writer.
+
+    The mcap writer writes a chunk (and its indexes) at a time; before each write the tail is
+    cut off, after it a new one is appended. A recording killed at any moment but during a
+    write leaves a file that every MCAP reader opens, holding every chunk written.
+    """
+
+    def __init__(self, f) -> None:
+        self.f = f
+        self.tail_at: int | None = None
+        self.tailing = True
+
+    def write(self, data) -> int:
+        if self.tail_at is not None:
+            self.f.seek(self.tail_at)
+            self.f.truncate()
+            self.tail_at = None
+        n = self.f.write(data)
+        if self.tailing:
+            self.tail_at = self.f.tell()
+            self.f.write(_TAIL)
+        return n
+
+    def tell(self) -> int:
+        return self.tail_at if self.tail_at is not None else self.f.tell()
+
+    def flush(self) -> None:
+        self.f.flush()
+
+    def close(self) -> None:
+        self.f.close()
+
+
 class BagWriter:
     """
     One rosbag2 bag directory with a single MCAP file.
@@ -76,7 +119,7 @@ class BagWriter:
         for old in self.path.glob('*.mcap'):
             old.unlink()
         self.file_name = f'{self.path.name}_0.mcap'
-        self._f = open(self.path / self.file_name, 'wb')
+        self._f = _TailedFile(open(self.path / self.file_name, 'wb'))
         comp = {'lz4': CompressionType.LZ4, 'zstd': CompressionType.ZSTD,
                 'none': CompressionType.NONE}
         if compression not in comp:
@@ -127,8 +170,21 @@ class BagWriter:
             self.write(name, data, int(t))
 
     def flush(self) -> None:
-        """Close the chunk in progress and flush the file (crash-safe up to here)."""
+        """
+        Close the chunk in progress, flush the file and refresh ``metadata.yaml``.
+
+        After a crash the bag is readable up to here, by this package and by any rosbag2
+        reader (``rosbags``, ``ros2 bag info``): the provisional metadata counts what is on
+        disk.
+        """
         self._w.flush()
+        self.write_metadata()
+
+    def write_metadata(self) -> None:
+        """Write ``metadata.yaml`` for what was written so far (atomically replaced)."""
+        tmp = self.path / 'metadata.yaml.tmp'
+        tmp.write_text(yaml.safe_dump(self.metadata(), sort_keys=False))
+        tmp.replace(self.path / 'metadata.yaml')
 
     @property
     def message_count(self) -> int:
@@ -170,11 +226,10 @@ class BagWriter:
         meta = self.metadata()
         self._w.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(
             meta['rosbag2_bagfile_information'], sort_keys=False), 'ROS_DISTRO': 'jazzy'})
+        self._f.tailing = False                  # the real end comes now
         self._w.finish()
         self._f.close()
-        tmp = self.path / 'metadata.yaml.tmp'
-        tmp.write_text(yaml.safe_dump(meta, sort_keys=False))
-        tmp.replace(self.path / 'metadata.yaml')
+        self.write_metadata()
 
     def __enter__(self) -> 'BagWriter':
         return self

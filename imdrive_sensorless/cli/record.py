@@ -101,9 +101,9 @@ def make_recorder(args: argparse.Namespace):
                 if stamped and len(data) >= 12:
                     sec, ns = struct.unpack_from('<iI', data, 4)
                     k = round((sec + 1e-9 * ns) / T_s)
-                    last = self._last_k.get(topic, -1)
-                    if k > last + 1:                 # a gap (or a late start) in the stamps
-                        self.gaps[topic] += k - last - 1
+                    last = self._last_k.get(topic)
+                    if last is not None and k > last + 1:     # a gap in the stamps (a late
+                        self.gaps[topic] += k - last - 1      # start is not one)
                     self._last_k[topic] = k
             return cb
 

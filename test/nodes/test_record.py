@@ -62,13 +62,18 @@ def test_sigint_or_sigterm_finishes_the_bag_with_true_counts(tmp_path, sig):
         assert sum(c.msgcount for c in r.connections) == 3000
 
 
-def test_after_sigkill_the_flushed_data_is_recovered_with_a_warning(tmp_path):
+def test_after_sigkill_the_flushed_data_opens_everywhere(tmp_path):
     out, code, log = _record(tmp_path, 'killed', 2000, signal.SIGKILL)
     assert code == -signal.SIGKILL
-    assert not (out / 'metadata.yaml').exists()
-    bag = read_bag(out)
-    assert any('no metadata.yaml' in w for w in bag.warnings)
+    meta = yaml.safe_load((out / 'metadata.yaml').read_text())   # provisional, at a flush
+    counts = {t['topic_metadata']['name']: t['message_count']
+              for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
+    assert counts['/plant/phase_currents'] == 2000
+    bag = read_bag(out)                                          # ends in a valid tail
     assert bag.topics['/plant/phase_currents'].count == 2000     # flushed before the kill
+    from rosbags.highlevel import AnyReader                      # opens the killed bag too
+    with AnyReader([out]) as r:
+        assert {c.topic: c.msgcount for c in r.connections}['/plant/phase_currents'] == 2000
     # and imdrive-bag repair rewrites it as a clean bag with true counts
     import subprocess
     p = subprocess.run([str(executable('imdrive-bag')), 'repair', str(out),
