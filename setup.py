@@ -28,6 +28,7 @@ setup(
     extras_require={
         'test': [
             'pytest',
+            'hypothesis',
             'rosbags',
             'flake8',
             'flake8-builtins',
