@@ -24,6 +24,8 @@ from .sensors import CurrentSensorConfig, EncoderConfig
 __all__ = ['Scenario', 'DEVIATION_KEYS']
 
 DEVIATION_KEYS = ('R_s', 'R_r', 'L_m')
+# the longest scenario: imdrive-sim keeps ~200 bytes per sample (12 kHz)
+MAX_DURATION_S = 1000.0
 _TOP = {'name', 'description', 'duration_s', 'speed_reference', 'load', 'plant', 'estimator',
         'controller', 'windows', 'paper', 'seed'}
 
@@ -81,9 +83,10 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.duration_s, (int, float)) and math.isfinite(self.duration_s)
-                and self.duration_s > 0.0):
-            raise ValueError(f'scenario {self.name!r}: duration_s must be > 0, got '
-                             f'{self.duration_s!r}')
+                and 0.0 < self.duration_s <= MAX_DURATION_S):
+            raise ValueError(f'scenario {self.name!r}: duration_s must be in (0, '
+                             f'{MAX_DURATION_S:g}] s, got {self.duration_s!r} (the simulator '
+                             f'records every sample: ~2.4 GB for {MAX_DURATION_S:g} s)')
         for wname, (t0, t1) in self.windows.items():
             if not (0.0 <= t0 < t1 <= self.duration_s):
                 raise ValueError(f'scenario {self.name!r}: windows.{wname} = [{t0}, {t1}] must '

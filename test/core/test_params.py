@@ -120,3 +120,19 @@ def test_uncertainty_box_helpers():
     with pytest.raises(ValueError, match='L_m'):
         UncertaintyBox(L_m=1.2)
     assert math.isclose(detune(SUBSTITUTE_750W, **corners[0]).R_s, 0.5 * SUBSTITUTE_750W.R_s)
+
+
+def test_yaml_numbers_follow_yaml_1_2():
+    from imdrive_sensorless.config import parse_yaml
+    assert parse_yaml('[2e-3, 1.0e12, 1e9, -3E+2, .5, 1., .inf, 12, 0x10]') == \
+        [0.002, 1e12, 1e9, -300.0, 0.5, 1.0, float('inf'), 12, 16]
+    assert parse_yaml('2e') == '2e' and parse_yaml('e5') == 'e5' and parse_yaml('.') == '.'
+    with pytest.raises(ValueError, match='not valid YAML'):
+        parse_yaml('a: [1, 2')
+
+
+def test_a_scenario_of_1e12_s_is_refused():
+    from imdrive_sensorless.core.scenario import Scenario
+    with pytest.raises(ValueError, match='duration_s must be in'):
+        Scenario.from_mapping({'name': 'x', 'duration_s': 1.0e12,
+                               'speed_reference': [[0.0, 0.0]]}, where='x')

@@ -82,6 +82,15 @@ def _tracks(probe, w=40.0):
     return abs(probe.truth[k] - w) < 3.0 and abs(probe.speed[k] - probe.truth[k]) < 3.0
 
 
+def _went_on_without_a_timeout(probe, k: int) -> None:
+    """Check that the loop ran 1 s past sample ``k``, no command timeout, at 40 rad/s."""
+    assert probe.spin_until(lambda: _latest(probe.truth) > k + 12000, 180.0)
+    assert probe.spin_until(lambda: int(_last_diag(probe, 'plant').get('sample', 0))
+                            > k + 12000, 10.0)
+    assert _last_diag(probe, 'plant')['timeouts'] == '0'
+    assert _tracks(probe)
+
+
 def test_future_stamp_bad_references_and_a_burst_do_not_lose_the_loop(tmp_path):
     probe, procs = _loop(tmp_path, LOOP_SCENARIO)
     cur = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
@@ -98,12 +107,7 @@ def test_future_stamp_bad_references_and_a_burst_do_not_lose_the_loop(tmp_path):
             probe.spin_until(lambda: False, 0.5)
         for _ in range(100_000):
             ref.publish(Float64(data=40.0))
-        k_inj = _latest(probe.truth)
-        assert probe.spin_until(lambda: _latest(probe.truth) > k_inj + 12000, 180.0)
-        assert probe.spin_until(lambda: int(_last_diag(probe, 'plant').get('sample', 0))
-                                > k_inj + 12000, 10.0)
-        assert _last_diag(probe, 'plant')['timeouts'] == '0'
-        assert _tracks(probe)
+        _went_on_without_a_timeout(probe, _latest(probe.truth))
         ctl, est = _log(tmp_path, 'controller'), _log(tmp_path, 'estimator')
         assert re.search(r'rejected i at sample 24000000000000 \(future\)', ctl)
         assert re.search(r'rejected i at sample 24000000000000 \(future\)', est)
@@ -135,11 +139,7 @@ def test_nan_commands_and_nan_samples_ride_through(tmp_path):
             st = stamp_of(k, T_S)
             cur.publish(vector3(st, 'stator_abc', nan, nan, nan))
             vol.publish(vector3(st, 'stator_ab', nan, nan, 0.0))
-        assert probe.spin_until(lambda: _latest(probe.truth) > k1 + 12000, 180.0)
-        assert probe.spin_until(lambda: int(_last_diag(probe, 'plant').get('sample', 0))
-                                > k1 + 12000, 10.0)
-        assert _last_diag(probe, 'plant')['timeouts'] == '0'
-        assert _tracks(probe)
+        _went_on_without_a_timeout(probe, k1)
         plant, ctl = _log(tmp_path, 'plant'), _log(tmp_path, 'controller')
         assert 'rejected command at sample' in plant and '(nonfinite)' in plant
         assert 'nonfinite' in _last_diag(probe, 'plant')['rejected_commands']

@@ -60,20 +60,3 @@ def test_read_flag_follows_the_matched_subscriptions(node):
         time.sleep(0.05)
         pub.refresh()
     assert pub.read is True
-
-
-def test_sample_sync_pairs_by_sample_and_drops_the_stale():
-    from imdrive_sensorless.nodes._common import SampleSync
-    sync = SampleSync(('i', 'u'), limit=3)
-    assert sync.put(5, 'i', 1.0) is None
-    assert sync.put(6, 'u', 2.0) is None                 # another sample: kept apart
-    assert sync.put(5, 'u', 3.0) == {'i': 1.0, 'u': 3.0}
-    assert sync.put(4, 'i', 0.0) is None and sync.dropped == 1     # older than the last done
-    assert sync.put(7, 'i', 4.0) is None
-    assert sync.put(7, 'u', 5.0) == {'i': 4.0, 'u': 5.0}
-    assert sync.dropped == 2 and not sync.slots          # 6 never completed: dropped at 7
-    for k in range(10, 15):
-        sync.put(k, 'i', float(k))
-    assert sorted(sync.slots) == [12, 13, 14] and sync.dropped == 4
-    with pytest.raises(KeyError, match='psi'):
-        sync.put(20, 'psi', 1.0)

@@ -95,6 +95,7 @@ class ControllerLoop:
         if sent is not None and sent[0] == k - 1 and u_applied != sent[1]:
             self.core.state = sent[2]
             self.unapplied += 1
+            self.log.reject('not applied by the plant: PI step undone', k - 1, 'command')
         self._sent = None
 
     def _inputs(self, slot: dict) -> tuple[dict, bool]:
@@ -131,6 +132,7 @@ class ControllerLoop:
             # sample waited for its estimate): a command for k would be ignored, and a PI step
             # on it would wind the loops up against a plant that was not driven
             self.skipped += 1
+            self.log.reject('the plant has moved on', k, 'sample')
             return None
         if self._reset_at is not None and k >= self._reset_at:
             self._reset_at = None

@@ -85,7 +85,9 @@ class PlantLoop:
         if self.before_step is not None:
             self.before_step()
         was = self.plant.sample.tripped
-        self.u_applied = u
+        # what the inverter applies over the period: nothing while a trip is latched (the
+        # estimator sees the currents decay, and the controller undoes its PI steps)
+        self.u_applied = 0j if was else u
         self.plant.step(u)
         self._last_step = now
         s = self.plant.sample
