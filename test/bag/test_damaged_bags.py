@@ -149,12 +149,18 @@ def test_stamps_far_away_duplicated_or_reversed_are_reported(sim_bag, tmp_path):
             q = bytearray(p)
             q[-24:-16] = struct.pack('<d', 3.0)
             return [(t, p), (t, bytes(q))]
+        if j == 7000:                                            # two samples swapped
+            return []
+        if j == 7001:
+            return [(t, p), (t, cur[7000])]
         return [(t, p)]
+    cur = read_bag(bag).topics[CURRENTS].payloads
     odd = _rewrite(bag, tmp_path / 'odd', edit)
     d = load_replay(odd)
     text = ' | '.join(d.warnings)
     assert 'stamped far outside the recording' in text
     assert 'duplicated sample stamp(s), 1 with different values' in text
+    assert 'currents: 1 stamp(s) go backwards' in text
     assert len(d.k) > 8000
     code, out = _cli('imdrive-replay', odd, '--out', tmp_path / 'o', '--no-plot')
     assert code == 0 and 'far outside' in out

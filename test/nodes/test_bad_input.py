@@ -114,6 +114,9 @@ def test_future_stamp_bad_references_and_a_burst_do_not_lose_the_loop(tmp_path):
         assert ctl.count('rejected speed reference nan') == 1        # once per episode
         assert 'not finite rejections stopped: 2 in the episode' in ctl    # nan, inf
         assert 'rejected speed reference 1000000000.0' in ctl and 'outside +-500' in ctl
+        stamps = [arr.header.stamp.sec * 10**9 + arr.header.stamp.nanosec
+                  for arr in probe.diagnostics for st in arr.status if st.name == 'controller']
+        assert stamps and stamps[-1] > 0             # the controller's diagnostics: its sample
     finally:
         _stop_clean(tmp_path, procs)
         probe.close()

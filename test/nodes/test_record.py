@@ -16,7 +16,7 @@ from .ros_harness import executable, Probe, T_S
 pytestmark = pytest.mark.ros
 
 
-def _record(tmp_path, name, n, stop_signal):
+def _record(tmp_path, name, n, stop_signal, k0=0):
     import subprocess
     probe = Probe(f'rec_probe_{name}', topics=())
     pub = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
@@ -28,7 +28,7 @@ def _record(tmp_path, name, n, stop_signal):
     try:
         assert probe.spin_until(lambda: pub.get_subscription_count() >= 1, 30.0)
         probe.spin_until(lambda: False, 0.5)
-        for k in range(n):
+        for k in range(k0, k0 + n):
             pub.publish(vector3(stamp_of(k, T_S), 'stator_abc', float(k), -float(k), 0.0))
             if k % 200 == 0:
                 probe.ex.spin_once(timeout_sec=0.0)
@@ -83,3 +83,11 @@ def test_after_sigkill_the_flushed_data_opens_everywhere(tmp_path):
     assert clean.complete and not clean.warnings
     meta = yaml.safe_load((tmp_path / 'clean' / 'metadata.yaml').read_text())
     assert meta['rosbag2_bagfile_information']['message_count'] == 2000
+
+
+def test_a_late_start_is_no_stamp_gap_but_a_gap_is(tmp_path):
+    out, code, log = _record(tmp_path, 'late', 1000, signal.SIGINT, k0=50_000)
+    assert code == 0, log
+    meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['custom_data']['stamp_gaps'] == '0'
+
