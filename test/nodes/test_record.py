@@ -90,4 +90,3 @@ def test_a_late_start_is_no_stamp_gap_but_a_gap_is(tmp_path):
     assert code == 0, log
     meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['custom_data']['stamp_gaps'] == '0'
-
