@@ -49,9 +49,9 @@ __all__ = ['LOOP_QOS', 'RECORD_QOS', 'REFERENCE_QOS', 'stamp_of', 'stamp_ns', 's
 LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       depth=12000, durability=DurabilityPolicy.VOLATILE)
 RECORD_QOS = LOOP_QOS
-# Inputs that are not the loop's (a speed reference): the newest only, so a burst of them is
-# dropped by the reader's history instead of queueing callbacks ahead of the loop's samples
-REFERENCE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+# Inputs that are not the loop's (a speed reference): best effort, the newest only, so a burst
+# of them is dropped by the reader instead of competing with the loop's samples (no repairs)
+REFERENCE_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                            history=HistoryPolicy.KEEP_LAST, depth=1,
                            durability=DurabilityPolicy.VOLATILE)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 import math
 from typing import Any, Callable
 
@@ -47,6 +48,7 @@ class ControllerLoop:
         self.last_k = -1
         self._held = {'i': 0j, 'ua': 0j, 'w': 0.0, 'psi': 0j, 'enc': 0.0}
         self._sent: tuple[int, complex, list] | None = None
+        self._recent: deque[complex] = deque(maxlen=24)   # the last commands sent
         self._u_last = 0j              # the last command and its rotation per sample
         self._rot = 1.0 + 0j
         self._reset_at: int | None = None
@@ -91,8 +93,12 @@ class ControllerLoop:
         # while the command was in flight, a trip, or a plant that did not hear this
         # controller yet); the PI step of k-1 then acted on nothing and is undone, so the
         # integrators do not wind up against an undriven plant
+        # integrators do not wind up against an undriven plant. A free-running plant applies
+        # the newest command it has: a late command of this controller (one of its recent
+        # ones) is applied, only later, and its step stands.
         sent = self._sent
-        if sent is not None and sent[0] == k - 1 and u_applied != sent[1]:
+        if sent is not None and sent[0] == k - 1 and u_applied != sent[1] \
+                and u_applied not in self._recent:
             self.core.state = sent[2]
             self.unapplied += 1
             self.log.reject('not applied by the plant: PI step undone', k - 1, 'command')
@@ -162,6 +168,7 @@ class ControllerLoop:
             before = list(self.core.state)
             u = 0j
         self._sent = (k, u, before)
+        self._recent.append(u)
         m = abs(u) * abs(self._u_last)
         self._rot = (u * self._u_last.conjugate()) / m if m > 1e-9 else 1.0 + 0j
         self._u_last = u
