@@ -164,9 +164,13 @@ class PlantNode(Node):
 
     # -- loop -------------------------------------------------------------------------------
     def _ready(self) -> bool:
+        # also the applied voltage's readers (estimator and controller): sample 0 is published
+        # only to readers matched by then, and an estimator that misses it joins "a running
+        # loop" (flying start) instead of starting at sample 0 (seen once in a colcon test)
         need = self.structural['wait_for_subscribers']
-        return self.pub_i.pub.get_subscription_count() >= need and (
-            need == 0 or self.count_publishers('controller/voltage_command') >= 1)
+        return (self.pub_i.pub.get_subscription_count() >= need
+                and self.pub_u.pub.get_subscription_count() >= min(need, 2)
+                and (need == 0 or self.count_publishers('controller/voltage_command') >= 1))
 
     def _publish_sample(self) -> None:
         s = self.plant.sample
