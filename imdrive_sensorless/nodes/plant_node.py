@@ -33,6 +33,8 @@ from ..core.inverter import inverse_clarke
 from ..core.loop import PlantLoop
 from ..core.plant import DrivePlant, PlantConfig
 
+START_SETTLE_S = 0.2       # how long the start conditions hold before sample 0 (wall s)
+
 SPECS_STRUCTURAL = [
     ParamSpec('scenario', '', 'Scenario name or path (load profile, plant deviations, '
               'duration); empty: nominal plant, no load, runs until stopped', read_only=True),
@@ -101,6 +103,7 @@ class PlantNode(Node):
         self._apply_live(live)
         self.done = False
         self._reported_done = False
+        self._ready_since = None
         self.pub_i = SamplePublisher(self, Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
         self.pub_u = SamplePublisher(self, Vector3Stamped, 'plant/applied_voltage', LOOP_QOS)
         self.pub_enc = SamplePublisher(self, JointState, 'plant/encoder', LOOP_QOS)
@@ -117,9 +120,9 @@ class PlantNode(Node):
         subscribe_values(self, Vector3Stamped, 'controller/voltage_command', self._on_command,
                          LOOP_QOS)
         self.create_service(Trigger, 'plant/reset_fault', guarded(self, self._on_reset_fault))
-        self._refresh_readers = refresh_readers(
-            self, (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
-                   self.pub_psi))
+        self._sample_pubs = (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
+                             self.pub_psi)
+        self._refresh_readers = refresh_readers(self, self._sample_pubs)
         wall_timer(self, 0.01, self._watchdog)
         wall_timer(self, 1.0, self._diagnostics)
         if self.mode == 'free_run':
@@ -167,10 +170,15 @@ class PlantNode(Node):
         # also the applied voltage's readers (estimator and controller): sample 0 is published
         # only to readers matched by then, and an estimator that misses it joins "a running
         # loop" (flying start) instead of starting at sample 0 (seen once in a colcon test)
+        # and every reader the graph shows on a sample topic matched (DDS matches each writer-
+        # reader pair on its own: a recorder matched on the currents but not yet on the encoder
+        # lost the first 74 encoder samples under suite load)
         need = self.structural['wait_for_subscribers']
         return (self.pub_i.pub.get_subscription_count() >= need
                 and self.pub_u.pub.get_subscription_count() >= min(need, 2)
-                and (need == 0 or self.count_publishers('controller/voltage_command') >= 1))
+                and (need == 0 or self.count_publishers('controller/voltage_command') >= 1)
+                and all(self.count_subscribers(p.pub.topic_name) <= p.pub.get_subscription_count()
+                        for p in self._sample_pubs))
 
     def _publish_sample(self) -> None:
         s = self.plant.sample
@@ -230,8 +238,16 @@ class PlantNode(Node):
         if not self.context.ok() or self.loop.finished:
             return
         if not self.loop.started:
-            if self._ready():
-                self.loop.start(time.monotonic())
+            now = time.monotonic()
+            if not self._ready():
+                self._ready_since = None
+                return
+            if self._ready_since is None:
+                self._ready_since = now
+            # the readers of one participant are discovered one by one: the conditions must
+            # hold for START_SETTLE_S before sample 0 goes out
+            if now - self._ready_since >= START_SETTLE_S:
+                self.loop.start(now)
                 self._refresh_readers()
                 self.get_logger().info('subscribers and controller present: starting')
                 self._publish_sample()
