@@ -16,6 +16,8 @@ import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
+import rclpy
+from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -98,18 +100,24 @@ class ControllerNode(Node):
             subscribe_values(self, JointState, 'estimator/speed', self._on_speed, LOOP_QOS)
             subscribe_values(self, Vector3Stamped, 'estimator/rotor_flux', self._on_flux,
                              LOOP_QOS)
-        # The reference is not part of the loop: it is taken on a node of its own, spun by a
-        # wait-set executor in a thread, best effort and keeping only the newest, and handed
-        # to the loop at the next sample. A burst of 100 000 references gave a command timeout
-        # in 2 of 2 runs on the loop's executor with a reliable reader, 2 of 3 on the thread
-        # with a reliable reader, 0 of 6 like this (test_bad_input).
+        # The reference is not part of the loop: it is taken on a node of its own, in a DDS
+        # participant (rclpy context) of its own, spun in a thread, best effort and keeping
+        # only the newest, and handed to the loop at the next sample. In one participant a
+        # burst of 100 000 messages on another topic overflows the transport queue the loop's
+        # samples share, and a reliable sample lost there waits for the next heartbeat, up to
+        # 3 s (docs/nodes.md, "the speed reference"). The node reads the topic this node
+        # resolves (its remaps), and takes no global arguments (no second node of this name).
         self._pending_reference: float | None = None
+        self._ref_context = Context()
+        rclpy.init(context=self._ref_context, args=[],
+                   domain_id=self.context.get_domain_id())
+        ref_topic = self.resolve_topic_name('controller/speed_reference')
         self._ref_node = Node(f'{self.get_name()}_speed_reference',
-                              namespace=self.get_namespace(), context=self.context,
-                              start_parameter_services=False)
-        self._ref_node.create_subscription(Float64, 'controller/speed_reference',
+                              namespace=self.get_namespace(), context=self._ref_context,
+                              use_global_arguments=False, start_parameter_services=False)
+        self._ref_node.create_subscription(Float64, ref_topic,
                                            guarded(self, self._on_reference), REFERENCE_QOS)
-        self._ref_executor = SingleThreadedExecutor(context=self.context)
+        self._ref_executor = SingleThreadedExecutor(context=self._ref_context)
         self._ref_executor.add_node(self._ref_node)
         self._ref_thread = threading.Thread(target=self._spin_reference, daemon=True,
                                             name='speed_reference')
@@ -158,12 +166,12 @@ class ControllerNode(Node):
 
     def _spin_reference(self) -> None:
         try:
-            while self.context.ok():
+            while self.context.ok() and self._ref_context.ok():
                 self._ref_executor.spin_once(timeout_sec=0.1)
         except (ExternalShutdownException, KeyboardInterrupt):
             pass
         except Exception:  # noqa: B902 - shutting down: the context went away mid-spin
-            if self.context.ok():
+            if self.context.ok() and self._ref_context.ok():
                 raise
 
     def _on_reference(self, msg: Float64) -> None:
@@ -174,6 +182,7 @@ class ControllerNode(Node):
         self._ref_executor.shutdown(timeout_sec=1.0)
         self._ref_thread.join(timeout=2.0)
         self._ref_node.destroy_node()
+        self._ref_context.try_shutdown()
         super().destroy_node()
 
     def _diagnostics(self) -> None:

@@ -120,9 +120,6 @@ def test_future_stamp_and_bad_references_do_not_lose_the_loop(tmp_path):
         probe.close()
 
 
-@pytest.mark.xfail(strict=False, reason='issue 15 case 8 is open: with the reference read '
-                   'best effort in a thread of its own, a burst of 100 000 references still '
-                   'gave a command timeout in 1 of 2 fresh-clone suite runs (0 of 6 alone)')
 def test_a_burst_of_references_does_not_starve_the_loop(tmp_path):
     probe, procs = _loop(tmp_path, LOOP_SCENARIO)
     ref = probe.node.create_publisher(Float64, 'controller/speed_reference', 10)
