@@ -12,7 +12,7 @@ faults:
   - {kind: nan, topic: voltage, at_s: 4.0, samples: 200}
   # 2000 NaN commands from a rogue publisher (case 3)
   - {kind: command, at_s: 5.0, value: .nan, samples: 2000}
-  # lost samples: the plant re-sends its sample every 0.1 s (the first two copies are lost too)
+  # lost samples: the plant waits for a command that never comes, turns the inverter off
   - {kind: drop, topic: currents, at_s: 7.0, samples: 3}
   # duplicated currents and delayed speed estimates
   - {kind: duplicate, topic: currents, at_s: 8.0, samples: 100}

@@ -212,16 +212,13 @@ class _Sim:
         for kk, v in copies:
             self.at(self.now + self.hop_s + delay, deliver, kk, v)
 
-    def publish_sample(self, again: bool = False) -> None:
+    def publish_sample(self) -> None:
         s = self.plant.plant.sample
         k = s.k
-        if not again:
-            self.rec.append((s.t_s, s.w_mech, self._ref(k), k, s.tripped,
-                             self.plant.inverter_off))
+        self.rec.append((s.t_s, s.w_mech, self._ref(k), k, s.tripped,
+                         self.plant.inverter_off))
         self.publish('currents', k, s.i_s_ab_meas, self._to_both('i', 'i'))
         self.publish('voltage', k, self.plant.u_applied, self._to_both('u', 'ua'))
-        if again:                                      # a re-sent sample: the loop's topics
-            return
         for j, f in enumerate(self.faults):                   # injected extra messages
             if self._hits[j] >= f.samples or k * self.T_s < f.at_s:
                 continue
@@ -281,8 +278,6 @@ class _Sim:
     def tick(self) -> None:
         if self.plant.tick(self.now):
             self._after_step()
-        elif self.plant.resend_due(self.now):
-            self.publish_sample(again=True)
         self._ticks += 1
         loops = [x for x in (self.plant, self.est, self.ctl) if x is not None]
         if self._ticks % 100 == 0:                  # the nodes' 1 s diagnostics period
@@ -362,7 +357,6 @@ def run_faults(scenario: Scenario, faults: Sequence[Fault], estimator: str = 'rd
     est = sim.est
     counters = {
         'plant_timeouts': sim.plant.timeouts,
-        'plant_resent_samples': sim.plant.resends,
         'plant_rejected_commands': sum(sim.plant.log.counts.values()),
         'controller_rejected': sum(ctl.log.counts.values()) if ctl else 0,
         'controller_held_inputs': ctl.held_inputs if ctl else 0,

@@ -180,8 +180,7 @@ class PlantNode(Node):
                 and all(self.count_subscribers(p.pub.topic_name) <= p.pub.get_subscription_count()
                         for p in self._sample_pubs))
 
-    def _publish_sample(self, loop_only: bool = False) -> None:
-        # loop_only: a re-sent sample, the loop's topics only (not truth or clock)
+    def _publish_sample(self) -> None:
         s = self.plant.sample
         k = s.k
         t = stamp_ns(k, self.T_s)
@@ -194,8 +193,6 @@ class PlantNode(Node):
         if self.pub_enc.read:
             self.pub_enc.publish(self._enc.encode(t, (s.encoder_angle,), (s.encoder_speed,),
                                                   (math.nan,)))
-        if loop_only:
-            return
         if k % self.structural['truth_every_n'] == 0:
             if self.pub_rotor.read:
                 th, w = s.theta_mech, s.w_mech
@@ -256,11 +253,7 @@ class PlantNode(Node):
                 self._publish_sample()
             return
         if self.mode == 'lockstep':
-            now = time.monotonic()
-            self._stepped(self.loop.tick(now))
-            if self.loop.resend_due(now):
-                self._publish_sample(loop_only=True)
-                self._log()
+            self._stepped(self.loop.tick(time.monotonic()))
 
     def _free_tick(self) -> None:
         if self.context.ok() and self.loop.started:
@@ -286,7 +279,6 @@ class PlantNode(Node):
             stamp_of(s.k, self.T_s), 'plant', 'imdrive_sensorless/plant', level, loop.state,
             {'sample': s.k, 'sim_time_s': f'{s.t_s:.6f}', 'mode': self.mode,
              'tripped': s.tripped, 'timeouts': loop.timeouts, 'late_commands': loop.late,
-             'resent_samples': loop.resends,
              'stale_commands': loop.log.counts.get('stale', 0),
              'rejected_commands': ' '.join(f'{r}={n}' for r, n in
                                            sorted(loop.log.counts.items())) or 'none',

@@ -76,16 +76,3 @@ def test_fault_files_are_validated():
         with pytest.raises(ValueError, match=words.replace('(', r'\(').replace(')', r'\)')
                            .replace('[', r'\[').replace(']', r'\]')):
             faults_from_data(data)
-
-
-@pytest.mark.parametrize('topic', ['currents', 'voltage', 'speed', 'flux', 'command'])
-def test_a_lost_message_is_sent_again_before_the_command_timeout(short_step_yaml, topic):
-    """A message lost anywhere in the ring: the plant re-sends its sample, the readers answer."""
-    import yaml
-    sc = Scenario.from_mapping(yaml.safe_load(short_step_yaml), where='short')
-    ref = run_faults(sc, [])
-    r = run_faults(sc, [Fault('drop', 0.1, topic=topic, samples=3)])
-    assert r.counters['plant_timeouts'] == 0
-    assert r.counters['plant_resent_samples'] == 3      # every copy lost until the fourth
-    assert np.max(np.abs(r.w_mech - ref.w_mech)) < 0.05
-    assert any('sample re-sent' in e.text for _, e in r.events)

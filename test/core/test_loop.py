@@ -4,7 +4,7 @@ import math
 
 from imdrive_sensorless.core.controller import ControllerConfig
 from imdrive_sensorless.core.loop import (CommandGate, ControllerLoop, EventLog, PlantLoop,
-                                          REPEAT, SamplePairing, StampGate)
+                                          SamplePairing, StampGate)
 from imdrive_sensorless.core.plant import DrivePlant, PlantConfig
 import numpy as np
 import pytest
@@ -54,23 +54,6 @@ def test_duplicates_conflicts_and_a_nan_replaced_by_the_real_value():
     assert log.counts == {'duplicate': 1, 'conflict': 1, 'nonfinite': 1}
 
 
-def test_a_resent_last_sample_is_a_repeat_that_the_loops_answer_again():
-    log = EventLog('t')
-    sync = SamplePairing(('i', 'u'), log)
-    assert sync.put(3, 'i', 1.0) is None
-    assert sync.put(3, 'u', 2.0) == {'i': 1.0, 'u': 2.0}
-    assert sync.put(3, 'i', 1.0) is REPEAT                # the plant re-sent sample 3
-    assert sync.put(3, 'u', 2.0) is None                 # (answered once, on the first key)
-    assert sync.put(3, 'i', 1.5) is None                 # not the same value: no repeat
-    assert log.counts == {'duplicate': 1, 'past': 2} and sync.last == 3
-    # the controller answers a re-sent sample with the command it sent for it
-    ctl = _controller()
-    for key, v in (('i', 1 + 1j), ('ua', 0j), ('w', 0.0), ('psi', 0.1 + 0j)):
-        out = ctl.put(0, key, v)
-    assert out is not None and ctl.put(0, 'i', 1 + 1j) == out
-    assert ctl.samples == 1                              # no second PI step
-
-
 def test_a_consistent_new_time_line_reanchors():
     # a plant restarted from 0: its samples are "past" until `confirm` successive ones came
     log = EventLog('t')
@@ -109,20 +92,6 @@ def test_plant_treats_a_rejected_command_as_missing():
     assert loop.command(2, 5.0 + 0j, 1.25) == 1 and not loop.inverter_off
     texts = [e.text for e in loop.log.drain()]
     assert any('nonfinite' in t for t in texts) and any('inverter off' in t for t in texts)
-
-
-def test_the_plant_resends_a_sample_whose_command_does_not_come():
-    loop = PlantLoop(DrivePlant(PlantConfig(), np.random.default_rng(0)), resend_s=0.1)
-    assert not loop.resend_due(1.0)                      # not started
-    loop.start(0.0)
-    assert not loop.resend_due(0.05)
-    assert loop.resend_due(0.11) and not loop.resend_due(0.15)
-    assert loop.resend_due(0.22) and loop.resends == 2
-    assert [e.text for e in loop.log.drain()] == [
-        'plant: no command for sample 0 in 0.1 s: sample re-sent']     # once per sample
-    assert loop.command(0, 1.0 + 0j, 0.25) == 1 and not loop.resend_due(0.3)
-    assert loop.tick(1.3) == 1 and loop.inverter_off     # timed out: stepping on, no resends
-    assert not loop.resend_due(1.5)
 
 
 def _controller():

@@ -23,11 +23,8 @@ Rules
   the controller does not step its PI on it and sends its last voltage vector turned on by
   its last rotation per sample.
 * Commands: the plant applies only a finite command within ``u_limit`` for its present sample;
-  any other is rejected, counted, and treated as missing. No command for ``resend_s``: the
-  plant publishes its sample again (every ``resend_s``), and the estimator and controller
-  answer a copy of their last completed sample with their output of it again (a message lost
-  anywhere in the ring is replaced). No command for ``timeout_s``: the inverter is off and the
-  plant steps on slowly (one sample per ``off_step_s``).
+  any other is rejected, counted, and treated as missing. No command for ``timeout_s``: the
+  inverter is off and the plant steps on slowly (one sample per ``off_step_s``).
 * The controller controls sample ``k`` unless the currents of ``k+1`` already came (the plant
   has left ``k``); a PI step whose command the plant did not apply is undone. A speed reference
   outside ``+-reference_limit`` or not finite is rejected. A non-finite command is never sent:
@@ -45,9 +42,9 @@ once; counters keep the totals for the diagnostics.
 from .controller import ControllerLoop
 from .estimator import EstimatorLoop, FlyingStartSettings
 from .events import ERROR, Event, EventLog, INFO, WARN
-from .pairing import finite, REPEAT, SamplePairing, StampGate
+from .pairing import finite, SamplePairing, StampGate
 from .plant import CommandGate, PlantLoop
 
-__all__ = ['Event', 'EventLog', 'StampGate', 'SamplePairing', 'REPEAT', 'CommandGate',
-           'PlantLoop', 'EstimatorLoop', 'ControllerLoop', 'FlyingStartSettings', 'finite', 'INFO',
-           'WARN', 'ERROR']
+__all__ = ['Event', 'EventLog', 'StampGate', 'SamplePairing', 'CommandGate', 'PlantLoop',
+           'EstimatorLoop', 'ControllerLoop', 'FlyingStartSettings', 'finite', 'INFO', 'WARN',
+           'ERROR']

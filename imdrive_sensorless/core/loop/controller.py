@@ -7,7 +7,7 @@ import math
 from typing import Any, Callable
 
 from .events import ERROR, EventLog, WARN
-from .pairing import finite, REPEAT, SamplePairing
+from .pairing import finite, SamplePairing
 from ..controller import ControllerConfig, CurrentModelFlux, PICascade
 
 __all__ = ['ControllerLoop']
@@ -85,9 +85,6 @@ class ControllerLoop:
         slot = self.pairing.put(k, key, value)
         if slot is None:
             return None
-        if slot is REPEAT:                  # the plant re-sent k: the command again, if sent
-            return (k, self._sent[1]) if self._sent is not None and self._sent[0] == k \
-                else None
         return self._control(k, slot)
 
     def _undo_unapplied(self, k: int, u_applied: complex) -> None:

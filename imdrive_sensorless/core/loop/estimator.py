@@ -6,7 +6,7 @@ import math
 from typing import NamedTuple
 
 from .events import ERROR, EventLog, INFO, WARN
-from .pairing import finite, REPEAT, SamplePairing
+from .pairing import finite, SamplePairing
 from ..estimator import Estimate
 from ..estimator_config import EstimatorConfig
 from ..estimators import AnyEstimator, make_estimator
@@ -54,7 +54,6 @@ class EstimatorLoop:
         self._next_recovery = -1
         self._reset_at: int | None = None
         self._staged: EstimatorConfig | None = None
-        self._out: tuple[int, Estimate | None] | None = None
 
     def reconfigure(self, config: EstimatorConfig) -> None:
         """Stage a new configuration; it lands between samples (not during a search)."""
@@ -69,10 +68,7 @@ class EstimatorLoop:
         slot = self.pairing.put(k, key, value)
         if slot is None:
             return None
-        if slot is REPEAT:                  # the plant re-sent k: the estimate again
-            return self._out
-        self._out = k, self._estimate(k, slot['i'], slot['u'])
-        return self._out
+        return k, self._estimate(k, slot['i'], slot['u'])
 
     def initial(self, i: complex) -> tuple[complex, complex]:
         """Flux and current of the initial state (eq. (19))."""

@@ -7,9 +7,7 @@ from typing import Any, Callable, Sequence
 
 from .events import EventLog, WARN
 
-__all__ = ['finite', 'StampGate', 'SamplePairing', 'REPEAT']
-
-REPEAT = 'repeat'   # what ``SamplePairing.put`` returns for a re-sent copy of the last sample
+__all__ = ['finite', 'StampGate', 'SamplePairing']
 
 
 def finite(value: Any) -> bool:
@@ -82,10 +80,6 @@ class SamplePairing:
     in, else ``None``. Stamps go through a :class:`StampGate`; rejections are counted in
     ``log``. When a slot completes, older incomplete ones are dropped (``dropped``); at most
     ``limit`` incomplete slots are kept. ``reset()`` forgets the time line.
-
-    A copy of the last completed sample's ``keys[0]`` value (the plant re-sends a sample whose
-    command did not come) returns :data:`REPEAT`, counted as a ``duplicate``: the reader sends
-    its output of that sample again, since that output may be what was lost.
     """
 
     def __init__(self, keys: Sequence[str], log: EventLog, limit: int = 24000,
@@ -106,21 +100,16 @@ class SamplePairing:
         self._replaced: set[int] = set()     # samples where a finite value replaced a NaN
         self.last = -1
         self.dropped = 0
-        self._done: dict | None = None       # the last completed slot
 
     def has(self, k: int, key: str) -> bool:
         """Return whether a finite ``key`` of sample ``k`` is waiting in its slot."""
         slot = self.slots.get(k)
         return slot is not None and key in slot and finite(slot[key])
 
-    def put(self, k: int, key: str, value: Any) -> dict | str | None:
-        """Store one value; return the slot of ``k`` once complete and due, or ``REPEAT``."""
+    def put(self, k: int, key: str, value: Any) -> dict | None:
+        """Store one value; return the slot of ``k`` once it is complete and due."""
         if key not in self._known:
             raise KeyError(f'{key!r} is not one of the keys {self.keys}')
-        if k == self.last and key == self.keys[0] and self._done is not None \
-                and self._done[key] == value:
-            self.log.reject('duplicate', k, key)
-            return REPEAT
         verdict = self.gate.check(k, self.last)
         if verdict == 'reanchor':
             self.log.add(WARN, k, f'{self.log.name}: the loop time line moved to sample {k} '
@@ -128,7 +117,6 @@ class SamplePairing:
             self.slots.clear()
             self._replaced.clear()
             self.last = -1
-            self._done = None
         elif verdict is not None:
             self.log.reject(verdict, k, key)
             return None
@@ -173,7 +161,6 @@ class SamplePairing:
         self._replaced.discard(k)
         del self.slots[k]
         self.last = k
-        self._done = slot
         if self.slots:
             for old_k in [j for j in self.slots if j < k]:
                 del self.slots[old_k]

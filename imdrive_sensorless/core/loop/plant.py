@@ -37,13 +37,10 @@ class PlantLoop:
     ``command(k, u, now)`` and ``tick(now)`` return how many samples the plant stepped (the
     node publishes the new sample after each). ``now`` is a monotonic time (s) passed in.
     ``mode`` is 'lockstep' or 'free_run' (``tick`` paces the plant at ``realtime_factor``).
-    In lockstep, ``resend_due(now)`` says when the present sample is to be published again:
-    its command has not come for ``resend_s`` (a message of the loop was lost on the way).
     """
 
     def __init__(self, plant: DrivePlant, mode: str = 'lockstep', timeout_s: float = 1.0,
-                 hold_s: float = 0.2, off_step_s: float = 0.01, resend_s: float = 0.1,
-                 realtime_factor: float = 0.1,
+                 hold_s: float = 0.2, off_step_s: float = 0.01, realtime_factor: float = 0.1,
                  u_limit: float | None = None, n_end: int | None = None,
                  before_step: Callable[[], None] | None = None) -> None:
         if mode not in ('lockstep', 'free_run'):
@@ -53,7 +50,6 @@ class PlantLoop:
         self.timeout_s = timeout_s
         self.hold_s = hold_s
         self.off_step_s = off_step_s
-        self.resend_s = resend_s
         self.realtime_factor = realtime_factor
         self.gate = CommandGate(u_limit if u_limit is not None
                                 else plant.config.inverter.V_dc)
@@ -65,8 +61,6 @@ class PlantLoop:
         self.inverter_off = False
         self.timeouts = 0
         self.late = 0
-        self.resends = 0
-        self._sent_at = 0.0               # when the present sample was last published
         self.u_applied = 0j
         self.reset_at: int | None = None     # sample of the last fault reset (announced)
         self._last_step = 0.0
@@ -83,7 +77,7 @@ class PlantLoop:
     def start(self, now: float) -> None:
         """Begin the run (the first sample is published by the node)."""
         self.started = True
-        self._last_step = self._sent_at = now
+        self._last_step = now
         self._free_next = now
         self._cmd_wall = now              # the first command has timeout_s to come
 
@@ -95,7 +89,7 @@ class PlantLoop:
         # estimator sees the currents decay, and the controller undoes its PI steps)
         self.u_applied = 0j if was else u
         self.plant.step(u)
-        self._last_step = self._sent_at = now
+        self._last_step = now
         s = self.plant.sample
         if s.tripped and not was:
             self.log.add(ERROR, s.k, f'plant: over-current trip at sample {s.k} (|i_s| = '
@@ -151,26 +145,6 @@ class PlantLoop:
             self._last_step = now - self.timeout_s + self.off_step_s
             return n
         return 0
-
-    def resend_due(self, now: float) -> bool:
-        """
-        Return whether to publish the present sample again (lockstep, waiting for its command).
-
-        A reliable message lost in the transport (a queue overflowing under a burst) is
-        repaired only at the writer's next heartbeat, up to 3 s later with Fast DDS: the
-        plant re-sends instead, every ``resend_s``, and the readers answer a re-sent sample
-        with their output again (``SamplePairing``'s ``REPEAT``).
-        """
-        if self.mode != 'lockstep' or not self.started or self.finished or self.inverter_off:
-            return False
-        if now - self._sent_at < self.resend_s:
-            return False
-        if self._sent_at == self._last_step:
-            self.log.add(WARN, self.plant.k, f'plant: no command for sample {self.plant.k} in '
-                                             f'{self.resend_s:g} s: sample re-sent')
-        self._sent_at = now
-        self.resends += 1
-        return True
 
     def _free(self, now: float) -> int:
         # one sample per call when it is due (the node calls again while it returns 1)
