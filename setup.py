@@ -8,8 +8,8 @@ from setuptools import find_packages, setup
 package_name = 'imdrive_sensorless'
 
 
-def _config_files(subdir: str) -> list[str]:
-    return sorted(glob(os.path.join('config', subdir, '*.yaml')))
+def _config_files(subdir: str, pattern: str = '*.yaml') -> list[str]:
+    return sorted(glob(os.path.join('config', subdir, pattern)))
 
 
 setup(
@@ -19,7 +19,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', _config_files('')),
+        ('share/' + package_name + '/config', _config_files('') + _config_files('', '*.xml')),
         ('share/' + package_name + '/config/scenarios', _config_files('scenarios')),
     ],
     package_data={package_name: ['py.typed']},

@@ -46,6 +46,7 @@ def test_installed_layout(workspace):
         installed = sorted(p.name for p in (prefix / 'share' / PKG / 'config' / sub)
                            .glob('*.yaml'))
         assert shipped and installed == shipped, sub
+    assert (prefix / 'share' / PKG / 'config' / 'fastdds_loop.xml').is_file()
 
 
 def _installed_env(workspace):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import os
 import re
 import signal
 import sys
@@ -430,6 +431,33 @@ def node_usage(executable: str, doc: str, specs: Iterable[ParamSpec]) -> str:
     return '\n'.join(lines)
 
 
+FASTDDS_PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def use_loop_profile(environ: dict | None = None) -> str | None:
+    """
+    Point Fast DDS at the shipped ``config/fastdds_loop.xml`` unless a profile file is set.
+
+    Its writers send a heartbeat every 50 ms instead of Fast DDS's 3 s: a reliable sample
+    lost in the transport (a queue overflowed under a burst of messages) is otherwise
+    repaired only at the next heartbeat, after the plant's 1 s command timeout. Called
+    before ``rclpy.init`` (the profiles load with the first participant); with another RMW or
+    a user's own profile file nothing changes. Return the file set, or ``None``.
+    """
+    env = os.environ if environ is None else environ
+    if any(env.get(v) for v in FASTDDS_PROFILE_VARS):
+        return None
+    if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') not in (
+            'rmw_fastrtps_cpp', 'rmw_fastrtps_dynamic_cpp', ''):
+        return None
+    from ..config import package_config_dir
+    path = package_config_dir() / 'fastdds_loop.xml'
+    if not path.is_file():
+        return None
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(path)
+    return str(path)
+
+
 def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
                executor: str = 'events', usage: str | None = None) -> int:
     """
@@ -449,6 +477,7 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     # KeyboardInterrupt lands inside a callback, where the executor's C++ loop reports it
     # as "[FATAL] Exception in 'subscriptions' callback"
     previous = signal.signal(signal.SIGINT, lambda *_: None)
+    profile = use_loop_profile()
     try:
         rclpy.init(args=argv)
     except RCLError as err:
@@ -462,6 +491,8 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         for f in factories:
             nodes.append(f())
             check_overrides(nodes[-1])
+        if profile is not None and nodes:
+            nodes[0].get_logger().info(f'Fast DDS writers: 50 ms heartbeats ({profile})')
         check_params_files(argv, nodes)
         ex = make_executor(executor)
         for n in nodes:

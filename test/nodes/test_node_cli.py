@@ -80,3 +80,32 @@ def test_namespaced_loop_reads_its_params_files_and_runs_on_sim_time(tmp_path, s
         codes = stop(*procs)
         probe.close()
     assert codes == [0] * len(codes)
+
+
+def test_the_loop_profile_is_used_unless_the_user_set_one(tmp_path):
+    import xml.etree.ElementTree as ET
+    from imdrive_sensorless.nodes._common import use_loop_profile
+    env = {}
+    path = use_loop_profile(env)
+    assert env == {'FASTRTPS_DEFAULT_PROFILES_FILE': path}
+    ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    writer = ET.parse(path).getroot().find('p:data_writer', ns)
+    assert writer.get('is_default_profile') == 'true'
+    hb = writer.find('p:times/p:heartbeatPeriod', ns)
+    assert (hb.findtext('p:sec', None, ns), hb.findtext('p:nanosec', None, ns)) == (
+        '0', '50000000')
+    for own in ({'FASTRTPS_DEFAULT_PROFILES_FILE': '/x.xml'},
+                {'FASTDDS_DEFAULT_PROFILES_FILE': '/x.xml'},
+                {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}):
+        before = dict(own)
+        assert use_loop_profile(own) is None and own == before
+    # a node process says which profile it loaded
+    log = tmp_path / 'plant.log'
+    p = start('plant_node', log=log)
+    try:
+        probe = Probe('profile_probe', topics=())
+        probe.spin_until(lambda: 'heartbeats' in log.read_text(), 20.0)
+        probe.close()
+    finally:
+        assert stop(p) == [0]
+    assert f'Fast DDS writers: 50 ms heartbeats ({path})' in log.read_text()
