@@ -54,6 +54,19 @@ def test_duplicates_conflicts_and_a_nan_replaced_by_the_real_value():
     assert log.counts == {'duplicate': 1, 'conflict': 1, 'nonfinite': 1}
 
 
+def test_nan_samples_stamped_far_ahead_never_reanchor():
+    log = EventLog('t')
+    sync = SamplePairing(('i', 'u'), log)
+    for k in range(100):
+        sync.put(k, 'i', 1.0)
+        assert sync.put(k, 'u', 2.0) is not None
+    for k in range(150, 350):                           # 200 NaN pairs, 50 samples ahead
+        assert sync.put(k, 'i', NAN) is None and sync.put(k, 'u', NAN) is None
+    assert sync.gate.reanchored == 0 and log.counts == {'future': 400}
+    sync.put(100, 'i', 1.0)
+    assert sync.put(100, 'u', 2.0) == {'i': 1.0, 'u': 2.0}   # the real loop goes on
+
+
 def test_a_consistent_new_time_line_reanchors():
     # a plant restarted from 0: its samples are "past" until `confirm` successive ones came
     log = EventLog('t')

@@ -133,9 +133,6 @@ def test_a_burst_of_references_does_not_starve_the_loop(tmp_path):
         probe.close()
 
 
-@pytest.mark.xfail(strict=False, reason='open with case 8: a burst of 2400 injected messages '
-                   'gave one 1 s command timeout in 1 of 4 fresh-clone suite runs (a DDS stall '
-                   'under load; every value was rejected as it should be)')
 def test_nan_commands_and_nan_samples_ride_through(tmp_path):
     probe, procs = _loop(tmp_path, LOOP_SCENARIO)
     cmd = probe.node.create_publisher(Vector3Stamped, 'controller/voltage_command', LOOP_QOS)

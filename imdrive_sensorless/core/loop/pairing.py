@@ -38,8 +38,13 @@ class StampGate:
         self.reanchored = 0
         self._cand: tuple[int, int, int] | None = None    # (first, last, count)
 
-    def check(self, k: int, last: int) -> str | None:
-        """Return ``None`` (take ``k``) or the reason ('future', 'past')."""
+    def check(self, k: int, last: int, evidence: bool = True) -> str | None:
+        """
+        Return ``None`` (take ``k``) or the reason ('future', 'past', 'reanchor').
+
+        ``evidence`` False (a non-finite value): a rejected stamp does not count towards a
+        new time line, so a run of NaN samples stamped ahead cannot move the readers there.
+        """
         newest = self.newest
         if newest is None:
             self.newest = k
@@ -52,7 +57,7 @@ class StampGate:
             if k > newest:
                 self.newest = k
             return None
-        if k < last - self.max_gap or reason == 'future':
+        if evidence and (k < last - self.max_gap or reason == 'future'):
             if self._candidate(k):
                 return 'reanchor'
         return reason
@@ -110,7 +115,8 @@ class SamplePairing:
         """Store one value; return the slot of ``k`` once it is complete and due."""
         if key not in self._known:
             raise KeyError(f'{key!r} is not one of the keys {self.keys}')
-        verdict = self.gate.check(k, self.last)
+        ok = finite(value)
+        verdict = self.gate.check(k, self.last, ok)
         if verdict == 'reanchor':
             self.log.add(WARN, k, f'{self.log.name}: the loop time line moved to sample {k} '
                                   f'({self.gate.confirm} successive samples): re-anchored')
@@ -120,7 +126,6 @@ class SamplePairing:
         elif verdict is not None:
             self.log.reject(verdict, k, key)
             return None
-        ok = finite(value)
         if not ok:
             self.log.reject('nonfinite', k, key)
         slot = self.slots.get(k)
