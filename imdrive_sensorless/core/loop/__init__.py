@@ -16,7 +16,8 @@ Rules
   sample and at most ``max_gap`` samples ahead of the newest it took; anything else is
   rejected and counted by reason (``future``, ``past``, ``duplicate``, ``conflict``). A rejected
   stamp never moves the reader's notion of "now". A *consistent* new time line (``confirm``
-  successive samples, e.g. a plant restarted from 0) re-anchors the reader, logged.
+  successive samples with finite values, e.g. a plant restarted from 0) re-anchors the reader,
+  logged; a NaN sample never counts towards a new time line.
 * Values: a non-finite value is counted (``nonfinite``); a finite value of the same sample
   and stream that arrives while the sample waits replaces it. The estimator treats a
   non-finite sample as missing (prediction only, then the speed law waits as many samples);
