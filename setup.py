@@ -21,6 +21,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', _config_files('') + _config_files('', '*.xml')),
         ('share/' + package_name + '/config/scenarios', _config_files('scenarios')),
+        ('share/' + package_name + '/config/faults', _config_files('faults')),
     ],
     package_data={package_name: ['py.typed']},
     python_requires='>=3.11',

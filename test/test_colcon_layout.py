@@ -41,7 +41,7 @@ def test_installed_layout(workspace):
         assert path.is_file() and os.access(path, os.X_OK), exe
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PKG).is_file()
     assert (prefix / 'share' / PKG / 'package.xml').is_file()
-    for sub in ('', 'scenarios'):
+    for sub in ('', 'scenarios', 'faults'):
         shipped = sorted(p.name for p in (ROOT / 'config' / sub).glob('*.yaml'))
         installed = sorted(p.name for p in (prefix / 'share' / PKG / 'config' / sub)
                            .glob('*.yaml'))
