@@ -1,6 +1,7 @@
 """The node executables as a user meets them: --help, bad params files, namespaces, sim time."""
 
 from pathlib import Path
+import re
 import subprocess
 
 import pytest
@@ -108,4 +109,6 @@ def test_the_loop_profile_is_used_unless_the_user_set_one(tmp_path):
         probe.close()
     finally:
         assert stop(p) == [0]
-    assert f'Fast DDS writers: 50 ms heartbeats ({path})' in log.read_text()
+    # (the source tree's file, or the installed copy under colcon test)
+    used = re.search(r'Fast DDS writers: 50 ms heartbeats \((.+)\)', log.read_text())
+    assert used and Path(used.group(1)).read_bytes() == Path(path).read_bytes()
