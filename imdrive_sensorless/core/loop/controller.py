@@ -92,7 +92,6 @@ class ControllerLoop:
         # for k-1, the plant did not take it (its watchdog stepped on with the inverter off
         # while the command was in flight, a trip, or a plant that did not hear this
         # controller yet); the PI step of k-1 then acted on nothing and is undone, so the
-        # integrators do not wind up against an undriven plant
         # integrators do not wind up against an undriven plant. A free-running plant applies
         # the newest command it has: a late command of this controller (one of its recent
         # ones) is applied, only later, and its step stands.
