@@ -90,3 +90,34 @@ def test_a_late_start_is_no_stamp_gap_but_a_gap_is(tmp_path):
     assert code == 0, log
     meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['custom_data']['stamp_gaps'] == '0'
+
+
+def test_what_the_readers_acknowledged_is_written_even_if_never_delivered(tmp_path):
+    # the recorder is never spun: every sample is acknowledged into its reader's queue and
+    # none reaches a callback (an executor that is slow or missed an event, at the end of the
+    # run); finishing the bag takes them from the queue, in order, also after the context has
+    # been shut down (SIGINT/SIGTERM do that before the node is destroyed)
+    import rclpy
+    from imdrive_sensorless.nodes.recorder import Recorder, RecordSettings
+    probe = Probe('rec_probe_queued', topics=())
+    pub = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    out = tmp_path / 'queued'
+    try:
+        rec = Recorder(RecordSettings(out=str(out), topics=('plant/phase_currents',),
+                                      quiet=True), context=ctx)
+        assert probe.spin_until(lambda: pub.get_subscription_count() >= 1, 30.0)
+        for k in range(500):
+            pub.publish(vector3(stamp_of(k, T_S), 'stator_abc', float(k), -float(k), 0.0))
+        assert pub.wait_for_all_acked(Duration(seconds=60))
+        ctx.shutdown()
+        rec.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        probe.close()
+    assert rec.late == 500
+    bag = read_bag(out)
+    assert bag.complete and not bag.warnings
+    d = decode_vector3_stamped(bag.topics['/plant/phase_currents'].payloads)
+    assert np.array_equal(d.values[:, 0], np.arange(500.0))

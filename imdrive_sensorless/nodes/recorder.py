@@ -1,0 +1,189 @@
+"""
+The ``recorder`` node of ``imdrive-record``: raw subscriptions written to a rosbag2 MCAP bag.
+
+Subscriptions are raw (the serialized CDR goes to the file untouched). Every flush period the
+node writes what the executor has not yet delivered, flushes a chunk, and at the end (SIGINT,
+SIGTERM, ``--duration``) takes every message still queued in its readers before it closes the
+file: a message the middleware has acknowledged is in the bag. Messages the middleware reports
+lost and gaps in the sample stamps are counted and stored in the bag's ``custom_data``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import importlib
+import struct
+import sys
+import time
+from typing import Callable
+
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..bag.cdr import JOINT_STATE, VECTOR3_STAMPED
+from ..bag.topics import NODE_TOPICS, QOS
+from ..bag.writer import BagWriter, QosSpec
+
+_STAMPED = {VECTOR3_STAMPED, JOINT_STATE}
+_STATUS_EVERY_S = 5.0
+
+
+@dataclass(frozen=True)
+class RecordSettings:
+    """What to record, where, and how often to flush (``imdrive-record``'s options)."""
+
+    out: str
+    topics: tuple[str, ...] = ()          # NAME[:TYPE]; empty: everything the nodes publish
+    duration: float = 0.0                 # wall seconds; 0: until SIGINT/SIGTERM
+    flush_s: float = 0.5
+    sample_period: float = 1.0 / 12000.0
+    quiet: bool = False
+
+
+def _msg_class(msgtype: str):
+    pkg, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+def _qos(spec: QosSpec) -> QoSProfile:
+    return QoSProfile(
+        reliability=(ReliabilityPolicy.BEST_EFFORT if spec.reliability == 'best_effort'
+                     else ReliabilityPolicy.RELIABLE),
+        history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+        durability=DurabilityPolicy.VOLATILE)
+
+
+class Recorder(Node):
+    """Record topics to a bag; ``done`` turns true after ``settings.duration``."""
+
+    def __init__(self, settings: RecordSettings, **node_options) -> None:
+        super().__init__('recorder', **node_options)
+        self.settings = settings
+        self.writer = BagWriter(settings.out)
+        self.lost: dict[str, int] = {}
+        self.gaps: dict[str, int] = {}
+        self.late = 0                      # messages taken by a drain, not by the executor
+        self._last_k: dict[str, int] = {}
+        self._subs: dict = {}
+        self._writes: dict[str, Callable[[bytes], None]] = {}
+        self._matched: tuple = ()
+        self.done = False
+        self.t0 = time.monotonic()
+        self._last_status = self.t0
+        topics = settings.topics or tuple(NODE_TOPICS)
+        for item in topics:
+            self._subscribe(item)
+        self.create_timer(settings.flush_s, self._flush)
+        self.create_timer(0.1, self._report_matches)
+        self.get_logger().info(f'recording {len(topics)} topics to {settings.out}')
+
+    def _subscribe(self, item: str) -> None:
+        name, _, typ = item.partition(':')
+        typ = typ or NODE_TOPICS.get(name) or NODE_TOPICS.get(name.lstrip('/'))
+        if not typ:
+            raise ValueError(f'topic {name}: give its type as NAME:pkg/msg/Type')
+        full = self.resolve_topic_name(name)
+        spec = QOS.get(full, QosSpec())
+        self.writer.add_topic(full, typ, spec)
+        self.lost[full] = 0
+        self.gaps[full] = 0
+        write = self._writes[full] = self._make_write(full, typ in _STAMPED)
+        ev = SubscriptionEventCallbacks(message_lost=lambda info, t=full: self._on_lost(t, info))
+        try:
+            sub = self.create_subscription(_msg_class(typ), full, write, _qos(spec), raw=True,
+                                           event_callbacks=ev)
+        except Exception:  # noqa: B902 - message-lost events unsupported: plain
+            sub = self.create_subscription(_msg_class(typ), full, write, _qos(spec), raw=True)
+        self._subs[full] = sub
+
+    def _make_write(self, topic: str, stamped: bool) -> Callable[[bytes], None]:
+        w = self.writer
+        T_s = self.settings.sample_period
+
+        def write(data: bytes) -> None:
+            w.write(topic, data, time.time_ns())
+            if stamped and len(data) >= 12:
+                sec, ns = struct.unpack_from('<iI', data, 4)
+                k = round((sec + 1e-9 * ns) / T_s)
+                last = self._last_k.get(topic)
+                if last is not None and k > last + 1:     # a gap in the stamps (a late
+                    self.gaps[topic] += k - last - 1      # start is not one)
+                self._last_k[topic] = k
+        return write
+
+    def drain(self) -> int:
+        """
+        Write every message waiting in the readers that the executor has not delivered.
+
+        It runs on the executor's thread (the flush timer) or after the spin, so the order of
+        each topic is kept. A reliable writer counts a message as delivered once it is in the
+        reader's queue; without this, the messages still queued when the spin ends (a slow or
+        missed executor event) would be acknowledged but never written.
+        """
+        n = 0
+        for topic, sub in self._subs.items():
+            write = self._writes[topic]
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                write(got[0])
+                n += 1
+        self.late += n
+        return n
+
+    def _report_matches(self) -> None:
+        # log the topics whose every publisher on the graph this recorder has matched
+        # (DDS matches each writer-reader pair on its own; a launcher that starts the
+        # loop only after this line loses no first samples, e.g. imdrive-demo)
+        matched = tuple(sorted(
+            t for t, sub in self._subs.items()
+            if 0 < self.count_publishers(t) <= sub.get_publisher_count()))
+        if matched != self._matched:
+            self._matched = matched
+            self.get_logger().info(f'matched every publisher of: {" ".join(matched)}')
+
+    def _on_lost(self, topic: str, info) -> None:
+        self.lost[topic] += int(getattr(info, 'total_count_change', 1) or 1)
+
+    def _flush(self) -> None:
+        self.drain()
+        self.writer.flush()
+        now = time.monotonic()
+        if self.settings.duration and now - self.t0 >= self.settings.duration:
+            self.done = True
+        if not self.settings.quiet and now - self._last_status >= _STATUS_EVERY_S:
+            self._last_status = now
+            n = self.writer.message_count
+            print(f'imdrive-record: {n} messages, {n / (now - self.t0):.0f}/s, lost '
+                  f'{sum(self.lost.values())}, stamp gaps {sum(self.gaps.values())}',
+                  file=sys.stderr, flush=True)
+
+    def _close(self) -> None:
+        try:
+            self.drain()
+        except Exception as err:  # noqa: B902 - the file must be finished whatever the reader
+            print(f'imdrive-record: could not take the last queued messages: {err}',
+                  file=sys.stderr, flush=True)
+        w = self.writer
+        w.custom_data['lost_messages'] = str(sum(self.lost.values()))
+        w.custom_data['stamp_gaps'] = str(sum(self.gaps.values()))
+        w.close()
+
+    def destroy_node(self) -> None:
+        """Take what is still queued, finish the bag, print the counts, destroy the node."""
+        self._close()
+        w = self.writer
+        wall = time.monotonic() - self.t0
+        late = (f"; {self.late} taken from the readers' queues (not delivered by the "
+                'executor)' if self.late else '')
+        print(f'imdrive-record: wrote {self.settings.out}: {w.message_count} messages in '
+              f'{wall:.1f} s; lost {sum(self.lost.values())}, stamp gaps '
+              f'{sum(self.gaps.values())}{late}', flush=True)
+        for t in w.topics.values():
+            extra = (f', LOST {self.lost[t.name]}' if self.lost[t.name] else '') + (
+                f', stamp gaps {self.gaps[t.name]}' if self.gaps[t.name] else '')
+            print(f'  {t.name}: {t.count}{extra}', flush=True)
+        super().destroy_node()
