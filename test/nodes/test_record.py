@@ -16,6 +16,14 @@ from .ros_harness import executable, Probe, T_S
 pytestmark = pytest.mark.ros
 
 
+def _flushed(out) -> int:
+    try:
+        meta = yaml.safe_load((out / 'metadata.yaml').read_text())
+        return meta['rosbag2_bagfile_information']['message_count']
+    except (OSError, TypeError, KeyError, yaml.YAMLError):
+        return 0
+
+
 def _record(tmp_path, name, n, stop_signal, k0=0):
     import subprocess
     probe = Probe(f'rec_probe_{name}', topics=())
@@ -35,7 +43,13 @@ def _record(tmp_path, name, n, stop_signal, k0=0):
         # every sample acknowledged by the recorder (reliable QoS: a lost one is repaired at
         # Fast DDS's heartbeat, up to 3 s later; a fixed wait raced that once), then flushed
         assert pub.wait_for_all_acked(Duration(seconds=60))
-        probe.spin_until(lambda: False, 1.0)
+        if stop_signal == signal.SIGKILL:
+            # killed once the provisional metadata counts every sample: the claim is that what
+            # was flushed survives the kill (under suite load the recorder's first flush with
+            # the samples came more than 1 s after the last acknowledgement once)
+            assert probe.spin_until(lambda: _flushed(out) >= n, 60.0), _flushed(out)
+        else:
+            probe.spin_until(lambda: False, 1.0)
         proc.send_signal(stop_signal)
         code = proc.wait(timeout=30)
     finally:
