@@ -23,6 +23,7 @@ from imdrive_sensorless.core.closed_loop import Run, simulate, simulate_batch  #
 from imdrive_sensorless.core.estimator_config import EstimatorConfig  # noqa: E402
 from imdrive_sensorless.core.estimators import make_estimator  # noqa: E402
 from imdrive_sensorless.core.openloop import vf_run, VfProfile  # noqa: E402
+from imdrive_sensorless.core.params import CONTROL_PERIOD_S  # noqa: E402
 from imdrive_sensorless.core.plant import DrivePlant, PlantConfig  # noqa: E402
 from imdrive_sensorless.core.reference import SpeedProfile  # noqa: E402
 from imdrive_sensorless.core.scenario import Scenario  # noqa: E402
@@ -176,7 +177,7 @@ def _replay_bag(duration_s: float = 2.0) -> Path:
     """Return a simulated bag of the bench scenario (made once per bench run)."""
     if not _REPLAY_BAG:
         import tempfile
-        from imdrive_sensorless.bag.topics import write_sim_bag
+        from imdrive_sensorless.bag.sim_bag import write_sim_bag
         sc = _bench_scenario(duration_s)
         res = simulate(sc, 'rdkf', 'sensorless')
         _REPLAY_BAG.append(write_sim_bag(Path(tempfile.mkdtemp()) / 'bag', res,
@@ -208,7 +209,7 @@ def record_messages_per_second(n: int = 24000) -> float:
     from geometry_msgs.msg import Vector3Stamped
     import rclpy
     from imdrive_sensorless.bag.reader import read_bag
-    from imdrive_sensorless.nodes._common import LOOP_QOS, stamp_of, vector3
+    from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
     out = Path(tempfile.mkdtemp()) / 'rec'
     proc = subprocess.Popen([str(Path(sys.executable).parent / 'imdrive-record'), '--out',
                              str(out), '--quiet', '--topic', 'plant/phase_currents'],
@@ -222,7 +223,8 @@ def record_messages_per_second(n: int = 24000) -> float:
         while pub.get_subscription_count() < 1 and time.monotonic() < end:
             time.sleep(0.05)
         time.sleep(0.5)
-        msgs = [vector3(stamp_of(k, 1 / 12000), 'stator_abc', k, 0.0, 0.0) for k in range(n)]
+        msgs = [vector3(stamp_of(k, CONTROL_PERIOD_S), 'stator_abc', k, 0.0, 0.0)
+                for k in range(n)]
         for m in msgs:
             pub.publish(m)
         time.sleep(3.0)

@@ -1,4 +1,4 @@
-"""``imdrive_sensorless.core`` imports with rclpy (and the bag libraries) unimportable."""
+"""``core`` and ``wire`` import with rclpy (and the bag libraries) unimportable."""
 
 from pathlib import Path
 import pkgutil
@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import imdrive_sensorless.core as core
+import imdrive_sensorless.wire as wire
 
 BLOCKER = r"""
 import importlib.abc, sys
@@ -23,16 +24,17 @@ for mod in MODULES:
 try:
     import rclpy
 except ImportError:
-    print('rclpy blocked; core imported:', len(MODULES), 'modules')
+    print('rclpy blocked; core and wire imported:', len(MODULES), 'modules')
 else:
     raise SystemExit('the blocker did not work')
 """
 
 
 def test_core_imports_without_ros():
-    modules = ['imdrive_sensorless.core'] + [
-        f'imdrive_sensorless.core.{m.name}' for m in pkgutil.iter_modules(core.__path__)]
-    assert len(modules) > 5
+    modules = [f'imdrive_sensorless.{pkg.__name__.rsplit(".", 1)[1]}.{m.name}'
+               for pkg in (core, wire) for m in pkgutil.iter_modules(pkg.__path__)]
+    modules = ['imdrive_sensorless.core', 'imdrive_sensorless.wire'] + modules
+    assert len(modules) > 5 and 'imdrive_sensorless.wire.codec' in modules
     code = f'MODULES = {modules!r}\n' + BLOCKER
     root = Path(core.__file__).resolve().parents[2]
     res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

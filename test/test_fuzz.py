@@ -18,10 +18,12 @@ from imdrive_sensorless.config import load_yaml, parse_yaml
 from imdrive_sensorless.core.fault_sim import faults_from_data
 from imdrive_sensorless.core.loop import EventLog, SamplePairing
 from imdrive_sensorless.core.scenario import Scenario
+from imdrive_sensorless.wire import codec
+from imdrive_sensorless.wire.topics import JOINT_STATE, VECTOR3_STAMPED
 import pytest
 
-V3 = cdr.Vector3StampedCodec('stator_abc')
-JS = cdr.JointStateCodec('', ['rotor'])
+V3 = codec.Vector3StampedCodec('stator_abc')
+JS = codec.JointStateCodec('', ['rotor'])
 GOOD_V3 = V3.encode(123_456_789, 1.0, -0.5, -0.5)
 GOOD_JS = JS.encode(987_654_321, (0.1,), (40.0,), (1.5,))
 FAST = settings(max_examples=2000, deadline=None)
@@ -49,20 +51,20 @@ EDITS = st.lists(st.tuples(st.integers(0, 2), st.integers(0, 10**7), st.integers
 @FAST
 @given(st.one_of(st.binary(max_size=200), EDITS.map(lambda e: _mutate(GOOD_V3, e))))
 def test_vector3_decoders_raise_only_cdr_errors(data):
-    for fn in (cdr.vector3_stamped_values, lambda d: cdr.decode_vector3_stamped([d])):
+    for fn in (codec.vector3_stamped_values, lambda d: cdr.decode_vector3_stamped([d])):
         try:
             fn(data)
-        except cdr.CdrError:
+        except codec.CdrError:
             pass
 
 
 @FAST
 @given(st.one_of(st.binary(max_size=300), EDITS.map(lambda e: _mutate(GOOD_JS, e))))
 def test_joint_state_decoders_raise_only_cdr_errors(data):
-    for fn in (cdr.joint_state_values, lambda d: cdr.decode_joint_state([d])):
+    for fn in (codec.joint_state_values, lambda d: cdr.decode_joint_state([d])):
         try:
             fn(data)
-        except cdr.CdrError:
+        except codec.CdrError:
             pass
 
 
@@ -70,8 +72,8 @@ def test_joint_state_decoders_raise_only_cdr_errors(data):
 def small_bag(tmp_path_factory):
     d = tmp_path_factory.mktemp('fuzzbag') / 'bag'
     with BagWriter(d, chunk_size=2048) as w:
-        w.add_topic('/plant/phase_currents', cdr.VECTOR3_STAMPED)
-        w.add_topic('/plant/encoder', cdr.JOINT_STATE)
+        w.add_topic('/plant/phase_currents', VECTOR3_STAMPED)
+        w.add_topic('/plant/encoder', JOINT_STATE)
         for k in range(300):
             t = k * 83_333
             w.write('/plant/phase_currents', V3.encode(t, 0.1 * k, 0.0, -0.1 * k), t)

@@ -17,9 +17,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .cdr import decode_joint_state, decode_vector3_stamped, JOINT_STATE, VECTOR3_STAMPED
+from .cdr import decode_joint_state, decode_vector3_stamped, Stamped
 from .reader import BagData, BagError, read_bag, resolve_topic
-from .topics import REPLAY_INPUTS, REPLAY_TRUTH
 from ..config import parse_yaml
 from ..core.closed_loop import SimResult
 from ..core.estimator_config import EstimatorConfig
@@ -28,8 +27,10 @@ from ..core.estimators import make_estimator
 from ..core.flying_start import candidate_speeds, run_joined
 from ..core.loop import FlyingStartSettings
 from ..core.metrics import window_metrics
-from ..core.params import detune
+from ..core.params import CONTROL_PERIOD_S, detune
 from ..core.sensors import phase_currents_to_ab
+from ..wire.stamps import sample_of_ns
+from ..wire.topics import JOINT_STATE, REPLAY_INPUTS, REPLAY_TRUTH, VECTOR3_STAMPED
 
 __all__ = ['ReplayData', 'load_replay', 'EstimatorSpec', 'parse_spec_settings', 'replay',
            'ReplayRun']
@@ -54,8 +55,8 @@ class ReplayData:
     bag: BagData
 
 
-def _index(t: np.ndarray, T_s: float) -> np.ndarray:
-    return np.round(t / T_s).astype(np.int64)
+def _index(d: Stamped, T_s: float) -> np.ndarray:
+    return sample_of_ns(d.t_ns, T_s)
 
 
 def _by_sample(k: np.ndarray, values: np.ndarray, keys: np.ndarray) -> np.ndarray:
@@ -134,12 +135,12 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
                        f'needs at least 2')
     if T_s is None:
         d = np.diff(np.unique(cur.t))
-        T_s = float(np.median(d)) if d.size else 1.0 / 12000.0
+        T_s = float(np.median(d)) if d.size else CONTROL_PERIOD_S
         T_s = 1.0 / round(1.0 / T_s) if T_s > 0 else 0.0     # a whole sample rate (Hz)
     if not (math.isfinite(T_s) and T_S_RANGE[0] <= T_s <= T_S_RANGE[1]):
         raise BagError(f'{path}: sample period {T_s!r} s outside {T_S_RANGE[0]:g}..'
                        f'{T_S_RANGE[1]:g} s (give --sample-period)')
-    kc, kv = _index(cur.t, T_s), _index(volt.t, T_s)
+    kc, kv = _index(cur, T_s), _index(volt, T_s)
     far = _far_samples(np.concatenate([kc, kv]))
     if far is not None:
         lo, hi = far
@@ -171,15 +172,15 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
     i = phase_currents_to_ab(iabc[:, 0], iabc[:, 1])
     uv = _by_sample(kv, volt.values, keys)
     u = uv[:, 0] + 1j * uv[:, 1]
-    enc_xy = _by_sample(_index(enc.t, T_s), enc.values[:, :2], keys)
+    enc_xy = _by_sample(_index(enc, T_s), enc.values[:, :2], keys)
     theta_enc, w_enc = enc_xy[:, 0], enc_xy[:, 1]
     w_true = psi_true = None
     if name['rotor'] in bag.topics and bag.topics[name['rotor']].msgtype == JOINT_STATE:
         tr = decode_joint_state(bag.topics[name['rotor']].payloads)
-        w_true = _by_sample(_index(tr.t, T_s), tr.values[:, 1], keys)
+        w_true = _by_sample(_index(tr, T_s), tr.values[:, 1], keys)
     if name['flux'] in bag.topics and bag.topics[name['flux']].msgtype == VECTOR3_STAMPED:
         fl = decode_vector3_stamped(bag.topics[name['flux']].payloads)
-        xy = _by_sample(_index(fl.t, T_s), fl.values, keys)
+        xy = _by_sample(_index(fl, T_s), fl.values, keys)
         psi_true = xy[:, 0] + 1j * xy[:, 1]
     if keys[0] > 0:
         warnings.append(f'the recording starts at sample {keys[0]} ({keys[0] * T_s:.3f} s): it '

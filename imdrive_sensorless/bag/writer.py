@@ -20,30 +20,13 @@ from mcap.writer import CompressionType, Writer
 import yaml
 
 from .msgdefs import message_definition, type_hash
+from ..wire.topics import QosSpec
 
 __all__ = ['BagWriter', 'QosSpec', 'RELIABLE_KEEP_LAST', 'BagExistsError']
 
 
 class BagExistsError(ValueError):
     """The output bag directory exists and is not empty."""
-
-
-@dataclass(frozen=True)
-class QosSpec:
-    """The offered QoS of a topic, as rosbag2 metadata version 9 records it."""
-
-    reliability: str = 'reliable'
-    durability: str = 'volatile'
-    history: str = 'keep_last'
-    depth: int = 12000
-
-    def as_dict(self) -> dict:
-        """Return the rosbag2 v9 mapping (``offered_qos_profiles`` list item)."""
-        inf = {'sec': 2147483647, 'nsec': 4294967295}
-        return {'history': self.history, 'depth': self.depth, 'reliability': self.reliability,
-                'durability': self.durability, 'deadline': dict(inf), 'lifespan': dict(inf),
-                'liveliness': 'automatic', 'liveliness_lease_duration': dict(inf),
-                'avoid_ros_namespace_conventions': False}
 
 
 RELIABLE_KEEP_LAST = QosSpec()

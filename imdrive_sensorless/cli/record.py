@@ -17,6 +17,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..core.params import CONTROL_PERIOD_S
+
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='imdrive-record', description=__doc__.split('\n')[1])
@@ -26,7 +28,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--duration', type=float, default=0.0,
                     help='stop after this many wall seconds (0: until SIGINT/SIGTERM)')
     ap.add_argument('--flush-s', type=float, default=0.5, help='flush a chunk this often (s)')
-    ap.add_argument('--sample-period', type=float, default=1.0 / 12000.0,
+    ap.add_argument('--sample-period', type=float, default=CONTROL_PERIOD_S,
                     help='T_s of the stamps, for the gap count (s)')
     ap.add_argument('--quiet', action='store_true', help='no periodic status line')
     return ap
@@ -40,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
         i = argv.index('--ros-args')
         argv, ros_args = argv[:i], argv[i:]
     args = _parser().parse_args(argv)
-    from ..nodes._common import spin_nodes
+    from ..nodes.spin import spin_nodes
     from ..nodes.recorder import Recorder, RecordSettings
     settings = RecordSettings(out=args.out, topics=tuple(args.topic or ()),
                               duration=args.duration, flush_s=args.flush_s,

@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         label, first = next(iter(results.items()))
         if first.sample0 is None:
             raise ValueError('--bag needs a single (not --batch) run first')
-        from ..bag.topics import write_sim_bag
+        from ..bag.sim_bag import write_sim_bag
         motor = scenario.controller_config('sensorless').motor
         bp = Progress(n + 1, f'bag {args.bag}')
         write_sim_bag(args.bag, first, scenario.plant_config().T_s, motor.k_t,

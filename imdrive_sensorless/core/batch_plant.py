@@ -9,19 +9,17 @@ saturation and thermal-drift effects are single-plant only.
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .inverter import clarke, inverse_clarke
 from .motor import advance, ElectricalCoefficients, TWO_PI
 from .plant import PlantConfig
 from .sensors import NOISE_BLOCK, NoiseBlock, phase_currents_to_ab, quantise
 
 __all__ = ['BatchPlant', 'BatchSample']
-
-_SQRT3 = math.sqrt(3.0)
 
 
 class BatchSample:
@@ -167,13 +165,11 @@ class BatchPlant:
         mag = np.abs(applied)
         over = mag > self._u_max
         u = np.where(over, applied * (self._u_max / np.where(over, mag, 1.0)), applied)
-        i_a = self.i_s.real
-        i_b = -0.5 * self.i_s.real + 0.5 * _SQRT3 * self.i_s.imag
-        i_c = -i_a - i_b
+        i_a, i_b, i_c = inverse_clarke(self.i_s)
         s_a = np.clip(i_a / self._band, -1.0, 1.0)
         s_b = np.clip(i_b / self._band, -1.0, 1.0)
         s_c = np.clip(i_c / self._band, -1.0, 1.0)
-        err = (2.0 * s_a - s_b - s_c) / 3.0 + 1j * ((s_b - s_c) / _SQRT3)
+        err = clarke(s_a, s_b, s_c)
         u = np.where(self._e_dt > 0.0, u - self._e_dt * err, u)
         u = np.where(off, 0j, u)
         self.u_applied = u
@@ -185,8 +181,7 @@ class BatchPlant:
             self._noise_k = 0
         n = self._noise_block[self._noise_k]
         self._noise_k += 1
-        i_a = self.i_s.real
-        i_b = -0.5 * self.i_s.real + 0.5 * _SQRT3 * self.i_s.imag
+        i_a, i_b, _ = inverse_clarke(self.i_s)
         m_a = self._ga * i_a + self._oa + self._nstd * n[:, 0]
         m_b = self._gb * i_b + self._ob + self._nstd * n[:, 1]
         m_a = np.where(self._adc, quantise(m_a, self._lsb, self._fs, np.floor, np.clip), m_a)

@@ -35,7 +35,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .params import dataclass_from, motor_from, MotorParams, SUBSTITUTE_750W
+from .params import (CONTROL_PERIOD_S, dataclass_from, motor_from, MotorParams,
+                     SUBSTITUTE_750W)
 
 __all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'SCALAR_OPS', 'ARRAY_OPS',
            'cascade_step', 'CurrentModelFlux', 'current_model_step', 'FEEDBACKS']
@@ -60,7 +61,7 @@ class ControllerConfig:
     """
 
     motor: MotorParams = SUBSTITUTE_750W
-    T_s: float = 1.0 / 12000.0
+    T_s: float = CONTROL_PERIOD_S
     current_bandwidth_hz: float = 40.0
     flux_bandwidth_hz: float = 10.0
     speed_bandwidth_hz: float = 10.0

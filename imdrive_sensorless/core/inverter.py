@@ -23,13 +23,13 @@ A_PHASOR = complex(-0.5, math.sqrt(3.0) / 2.0)       # a = exp(j 2 pi / 3)
 _SQRT3 = math.sqrt(3.0)
 
 
-def clarke(x_a: float, x_b: float, x_c: float) -> complex:
-    """Amplitude-invariant Clarke transform ``(2/3)(x_a + a x_b + a^2 x_c)``."""
-    return complex((2.0 * x_a - x_b - x_c) / 3.0, (x_b - x_c) / _SQRT3)
+def clarke(x_a, x_b, x_c):
+    """Amplitude-invariant Clarke transform ``(2/3)(x_a + a x_b + a^2 x_c)`` (arrays too)."""
+    return (2.0 * x_a - x_b - x_c) / 3.0 + 1j * ((x_b - x_c) / _SQRT3)
 
 
-def inverse_clarke(x_ab: complex) -> tuple[float, float, float]:
-    """Phase quantities of a space vector (zero-sequence free)."""
+def inverse_clarke(x_ab):
+    """Phase quantities ``(x_a, x_b, x_c)`` of a space vector, zero-sequence free (arrays too)."""
     x_a = x_ab.real
     x_b = -0.5 * x_ab.real + 0.5 * _SQRT3 * x_ab.imag
     return x_a, x_b, -x_a - x_b

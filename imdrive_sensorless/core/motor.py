@@ -30,7 +30,8 @@ from numpy.typing import NDArray
 from .params import MotorParams, require_positive
 
 __all__ = ['Saturation', 'ThermalDrift', 'ElectricalCoefficients', 'electrical_matrix',
-           'zoh_coefficients', 'continuous_rhs', 'torque', 'MotorState', 'InductionMotor']
+           'zoh_coefficients', 'continuous_rhs', 'torque', 'electromagnetic_torque',
+           'MotorState', 'InductionMotor']
 
 
 @dataclass(frozen=True)
@@ -180,9 +181,14 @@ def electrical_step(coef: ElectricalCoefficients, n_p, i0, psi0, u, w_mean, dw, 
     return p11 * i0 + p12 * psi0 + q1 * u, p21 * i0 + p22 * psi0 + q2 * u
 
 
+def electromagnetic_torque(k_t: float, i_s, psi_r):
+    """Electromagnetic torque ``k_t Im(conj(psi_r) i_s)`` (N m), eq. (5); arrays element-wise."""
+    return k_t * (psi_r.real * i_s.imag - psi_r.imag * i_s.real)
+
+
 def torque(params: MotorParams, i_s: complex, psi_r: complex) -> float:
-    """Electromagnetic torque ``k_t Im(conj(psi_r) i_s)`` (N m), eq. (5)."""
-    return params.k_t * (psi_r.real * i_s.imag - psi_r.imag * i_s.real)
+    """Electromagnetic torque of the motor ``params`` (N m), eq. (5)."""
+    return electromagnetic_torque(params.k_t, i_s, psi_r)
 
 
 def continuous_rhs(params: MotorParams, x: NDArray, u_s_ab: NDArray, T_L: float,

@@ -20,8 +20,10 @@ import numpy as np
 
 __all__ = [
     'MotorParams', 'UncertaintyBox', 'SUBSTITUTE_750W', 'detune', 'require_positive',
-    'dataclass_from', 'motor_from',
+    'dataclass_from', 'motor_from', 'CONTROL_PERIOD_S',
 ]
+
+CONTROL_PERIOD_S = 1.0 / 12000.0      # the paper's 12 kHz control and estimation rate
 
 
 def require_positive(owner: str, **values: float) -> None:

@@ -19,13 +19,12 @@ import numpy as np
 from .inverter import Inverter, InverterConfig
 from .load import LoadProfile
 from .motor import InductionMotor, MotorState, Saturation, ThermalDrift
-from .params import dataclass_from, MotorParams, require_positive, SUBSTITUTE_750W
+from .params import (CONTROL_PERIOD_S, dataclass_from, MotorParams, require_positive,
+                     SUBSTITUTE_750W)
 from .sensors import (CurrentSensorConfig, CurrentSensors, Encoder, EncoderConfig,
                       phase_currents_to_ab)
 
-__all__ = ['PlantConfig', 'PlantSample', 'DrivePlant', 'CONTROL_PERIOD_S']
-
-CONTROL_PERIOD_S = 1.0 / 12000.0      # the paper's 12 kHz control and estimation rate
+__all__ = ['PlantConfig', 'PlantSample', 'DrivePlant']
 
 
 @dataclass(frozen=True)

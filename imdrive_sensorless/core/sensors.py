@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from .inverter import inverse_clarke
 from .params import require_positive
 
 __all__ = ['CurrentSensorConfig', 'CurrentSensors', 'NoiseBlock', 'EncoderConfig', 'Encoder',
@@ -123,8 +124,7 @@ class CurrentSensors:
     def measure(self, i_s_ab: complex) -> tuple[float, float]:
         """Sample the true current vector; return the measured ``(i_a, i_b)`` (A)."""
         cfg = self.config
-        i_a = i_s_ab.real
-        i_b = -0.5 * i_s_ab.real + 0.5 * _SQRT3 * i_s_ab.imag
+        i_a, i_b, _ = inverse_clarke(i_s_ab)
         n_a, n_b = self._noise.pair()
         m_a = self._ga * i_a + cfg.offset_a[0] + cfg.noise_std_a * n_a
         m_b = self._gb * i_b + cfg.offset_a[1] + cfg.noise_std_a * n_b

@@ -23,21 +23,24 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from ._common import (declare_params, diagnostic, guarded, log_events, LOOP_QOS, node_usage,
-                      ParamSpec, ParamValidator, REFERENCE_QOS, sample_of_ns, spin_nodes,
-                      stamp_ns, stamp_of, subscribe_drive_reset, subscribe_values, V3_AB,
-                      wall_timer)
+from .messaging import (diagnostic, guarded, log_events, LOOP_QOS, qos_profile, REFERENCE_QOS,
+                        stamp_of, subscribe_drive_reset, subscribe_values, V3_AB, wall_timer)
+from .params import declare_params, node_usage, ParamSpec, ParamValidator
+from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.controller import ControllerConfig
 from ..core.loop import ControllerLoop
+from ..core.params import CONTROL_PERIOD_S
 from ..core.sensors import phase_currents_to_ab
+from ..wire import topics as T
+from ..wire.stamps import sample_of_ns, stamp_ns
 
 STRUCTURAL = [
     ParamSpec('scenario', '', 'Scenario: speed profile, controller overrides, nominal motor',
               read_only=True),
     ParamSpec('feedback', 'sensorless', "'sensorless' (estimator) or 'sensored' (encoder)",
               read_only=True),
-    ParamSpec('sample_period_s', 1.0 / 12000.0, 'Control period (s)', 1e-5, 1e-2,
+    ParamSpec('sample_period_s', CONTROL_PERIOD_S, 'Control period (s)', 1e-5, 1e-2,
               read_only=True),
 ]
 _LIVE = [
@@ -87,18 +90,19 @@ class ControllerNode(Node):
         self.loop = ControllerLoop(self.config, v['feedback'] == 'sensored', self._profile,
                                    reference_limit=ref_spec.hi)
         self._period_samples = 0
-        self.pub_u = self.create_publisher(Vector3Stamped, 'controller/voltage_command',
+        self.pub_u = self.create_publisher(Vector3Stamped, T.VOLTAGE_COMMAND.name,
                                            LOOP_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        subscribe_values(self, Vector3Stamped, 'plant/phase_currents', self._on_current,
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
+                                              qos_profile(T.DIAGNOSTICS.qos))
+        subscribe_values(self, Vector3Stamped, T.PHASE_CURRENTS.name, self._on_current,
                          LOOP_QOS)
-        subscribe_values(self, Vector3Stamped, 'plant/applied_voltage', self._on_applied,
+        subscribe_values(self, Vector3Stamped, T.APPLIED_VOLTAGE.name, self._on_applied,
                          LOOP_QOS)
         if self.loop.sensored:
-            subscribe_values(self, JointState, 'plant/encoder', self._on_encoder, LOOP_QOS)
+            subscribe_values(self, JointState, T.ENCODER.name, self._on_encoder, LOOP_QOS)
         else:
-            subscribe_values(self, JointState, 'estimator/speed', self._on_speed, LOOP_QOS)
-            subscribe_values(self, Vector3Stamped, 'estimator/rotor_flux', self._on_flux,
+            subscribe_values(self, JointState, T.ESTIMATED_SPEED.name, self._on_speed, LOOP_QOS)
+            subscribe_values(self, Vector3Stamped, T.ESTIMATED_FLUX.name, self._on_flux,
                              LOOP_QOS)
         # The reference is not part of the loop: it is taken on a node of its own, in a DDS
         # participant (rclpy context) of its own, spun in a thread, best effort and keeping
@@ -111,7 +115,7 @@ class ControllerNode(Node):
         self._ref_context = Context()
         rclpy.init(context=self._ref_context, args=[],
                    domain_id=self.context.get_domain_id())
-        ref_topic = self.resolve_topic_name('controller/speed_reference')
+        ref_topic = self.resolve_topic_name(T.SPEED_REFERENCE.name)
         self._ref_node = Node(f'{self.get_name()}_speed_reference',
                               namespace=self.get_namespace(), context=self._ref_context,
                               use_global_arguments=False, start_parameter_services=False)

@@ -17,25 +17,28 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ._common import (declare_params, diagnostic, log_events, LOOP_QOS, node_usage,
-                      ParamSpec, ParamValidator, refresh_readers, sample_of_ns, SamplePublisher,
-                      spin_nodes, stamp_ns, stamp_of, subscribe_drive_reset, subscribe_values,
-                      V3_AB, wall_timer)
-from ..bag.cdr import JointStateCodec
+from .messaging import (codec_of, diagnostic, log_events, LOOP_QOS, qos_profile, refresh_readers,
+                        SamplePublisher, stamp_of, subscribe_drive_reset, subscribe_values, V3_AB,
+                        wall_timer)
+from .params import declare_params, node_usage, ParamSpec, ParamValidator
+from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.estimator_config import EstimatorConfig
 from ..core.estimator_params import config_from_values, LIVE, live_default
 from ..core.flying_start import candidate_speeds
 from ..core.loop import EstimatorLoop, FlyingStartSettings
-from ..core.params import UncertaintyBox
+from ..core.motor import electromagnetic_torque
+from ..core.params import CONTROL_PERIOD_S, UncertaintyBox
 from ..core.sensors import phase_currents_to_ab
+from ..wire import topics as T
+from ..wire.stamps import sample_of_ns, stamp_ns
 
 STRUCTURAL = [
     ParamSpec('kind', 'rdkf', "Estimator: 'rdkf', 'dkf', 'ekf' or 'mras'", read_only=True),
     ParamSpec('speed_law', 'tls', "Speed law of rdkf/dkf: 'tls' or 'rls'", read_only=True),
     ParamSpec('scenario', '', 'Scenario whose estimator design (deviations, overrides) to use',
               read_only=True),
-    ParamSpec('sample_period_s', 1.0 / 12000.0, 'Estimation period (s)', 1e-5, 1e-2,
+    ParamSpec('sample_period_s', CONTROL_PERIOD_S, 'Estimation period (s)', 1e-5, 1e-2,
               read_only=True),
     ParamSpec('flying_start', True, 'Joining a running loop (first sample > 0): search the '
               'speed before estimating (not for mras)', read_only=True),
@@ -80,16 +83,17 @@ class EstimatorNode(Node):
         candidate_speeds(flying.speed_max, flying.speed_step)          # checked at start-up
         self.loop = EstimatorLoop(self.config, flying)
         self._k_t = self.config.motor.k_t
-        self.pub_speed = SamplePublisher(self, JointState, 'estimator/speed', LOOP_QOS)
-        self.pub_flux = SamplePublisher(self, Vector3Stamped, 'estimator/rotor_flux', LOOP_QOS)
-        self.pub_cur = SamplePublisher(self, Vector3Stamped, 'estimator/stator_current',
+        self.pub_speed = SamplePublisher(self, JointState, T.ESTIMATED_SPEED.name, LOOP_QOS)
+        self.pub_flux = SamplePublisher(self, Vector3Stamped, T.ESTIMATED_FLUX.name, LOOP_QOS)
+        self.pub_cur = SamplePublisher(self, Vector3Stamped, T.ESTIMATED_CURRENT.name,
                                        LOOP_QOS)
         refresh_readers(self, (self.pub_speed, self.pub_flux, self.pub_cur))
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._speed = JointStateCodec('', ['rotor'])
-        subscribe_values(self, Vector3Stamped, 'plant/phase_currents', self._on_current,
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
+                                              qos_profile(T.DIAGNOSTICS.qos))
+        self._speed = codec_of(T.ESTIMATED_SPEED)
+        subscribe_values(self, Vector3Stamped, T.PHASE_CURRENTS.name, self._on_current,
                          LOOP_QOS)
-        subscribe_values(self, Vector3Stamped, 'plant/applied_voltage', self._on_voltage,
+        subscribe_values(self, Vector3Stamped, T.APPLIED_VOLTAGE.name, self._on_voltage,
                          LOOP_QOS)
         subscribe_drive_reset(self, self.T_s, self.loop.request_reset)
         wall_timer(self, 1.0, self._diagnostics)
@@ -119,7 +123,7 @@ class EstimatorNode(Node):
             w_mech, theta, torque = 0.0, 0.0, 0.0
         else:
             psi, i_hat, w_mech, theta = est.psi_r_ab, est.i_s_ab, est.w_mech, est.theta_psi
-            torque = self._k_t * (psi.real * i_hat.imag - psi.imag * i_hat.real)
+            torque = electromagnetic_torque(self._k_t, i_hat, psi)
         if self.pub_speed.read:
             self.pub_speed.publish(self._speed.encode(t, (theta,), (w_mech,), (torque,)))
         if self.pub_flux.read:

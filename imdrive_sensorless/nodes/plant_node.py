@@ -23,15 +23,18 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from ._common import (declare_params, diagnostic, DRIVE_RESET_QOS, guarded, log_events,
-                      LOOP_QOS, node_usage, ParamSpec, ParamValidator, RECORD_QOS,
-                      refresh_readers, sample_of_ns, SamplePublisher, spin_nodes, stamp_ns,
-                      stamp_of, subscribe_values, V3_AB, V3_ABC, wall_timer)
-from ..bag.cdr import JointStateCodec
+from .messaging import (codec_of, diagnostic, DRIVE_RESET_QOS, guarded, log_events, LOOP_QOS,
+                        qos_profile, refresh_readers, SamplePublisher, stamp_of, subscribe_values,
+                        V3_AB, V3_ABC, wall_timer)
+from .params import declare_params, node_usage, ParamSpec, ParamValidator
+from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.inverter import inverse_clarke
 from ..core.loop import PlantLoop
+from ..core.params import CONTROL_PERIOD_S
 from ..core.plant import DrivePlant, PlantConfig
+from ..wire import topics as T
+from ..wire.stamps import sample_of_ns, stamp_ns
 
 START_SETTLE_S = 0.2       # how long the start conditions hold before sample 0 (wall s)
 
@@ -42,7 +45,7 @@ SPECS_STRUCTURAL = [
               'to the wall clock)', read_only=True),
     ParamSpec('seed', 0, "Seed of the sensor noise (-1: the scenario's)", -1, 2**31 - 1,
               read_only=True),
-    ParamSpec('sample_period_s', 1.0 / 12000.0, 'Control and simulation period (s)',
+    ParamSpec('sample_period_s', CONTROL_PERIOD_S, 'Control and simulation period (s)',
               1e-5, 1e-2, read_only=True),
     ParamSpec('duration_s', -1.0, "Simulated time to run (s); -1: the scenario's, 0: forever",
               -1.0, 1e6, read_only=True),
@@ -104,22 +107,23 @@ class PlantNode(Node):
         self.done = False
         self._reported_done = False
         self._ready_since = None
-        self.pub_i = SamplePublisher(self, Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
-        self.pub_u = SamplePublisher(self, Vector3Stamped, 'plant/applied_voltage', LOOP_QOS)
-        self.pub_enc = SamplePublisher(self, JointState, 'plant/encoder', LOOP_QOS)
-        self.pub_rotor = SamplePublisher(self, JointState, 'plant/truth/rotor', RECORD_QOS)
-        self.pub_is = SamplePublisher(self, Vector3Stamped, 'plant/truth/stator_current',
-                                      RECORD_QOS)
-        self.pub_psi = SamplePublisher(self, Vector3Stamped, 'plant/truth/rotor_flux',
-                                       RECORD_QOS)
-        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.pub_reset = self.create_publisher(Header, 'plant/drive_reset', DRIVE_RESET_QOS)
-        self._enc = JointStateCodec('', ['rotor'])
-        self._rotor = JointStateCodec('', ['rotor', 'load'])
-        subscribe_values(self, Vector3Stamped, 'controller/voltage_command', self._on_command,
+        self.pub_i = SamplePublisher(self, Vector3Stamped, T.PHASE_CURRENTS.name, LOOP_QOS)
+        self.pub_u = SamplePublisher(self, Vector3Stamped, T.APPLIED_VOLTAGE.name, LOOP_QOS)
+        self.pub_enc = SamplePublisher(self, JointState, T.ENCODER.name, LOOP_QOS)
+        self.pub_rotor = SamplePublisher(self, JointState, T.TRUTH_ROTOR.name, LOOP_QOS)
+        self.pub_is = SamplePublisher(self, Vector3Stamped, T.TRUTH_STATOR_CURRENT.name,
+                                      LOOP_QOS)
+        self.pub_psi = SamplePublisher(self, Vector3Stamped, T.TRUTH_ROTOR_FLUX.name,
+                                       LOOP_QOS)
+        self.pub_clock = self.create_publisher(Clock, T.CLOCK.name, qos_profile(T.CLOCK.qos))
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
+                                              qos_profile(T.DIAGNOSTICS.qos))
+        self.pub_reset = self.create_publisher(Header, T.DRIVE_RESET.name, DRIVE_RESET_QOS)
+        self._enc = codec_of(T.ENCODER)
+        self._rotor = codec_of(T.TRUTH_ROTOR)
+        subscribe_values(self, Vector3Stamped, T.VOLTAGE_COMMAND.name, self._on_command,
                          LOOP_QOS)
-        self.create_service(Trigger, 'plant/reset_fault', guarded(self, self._on_reset_fault))
+        self.create_service(Trigger, T.RESET_FAULT, guarded(self, self._on_reset_fault))
         self._sample_pubs = (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
                              self.pub_psi)
         self._refresh_readers = refresh_readers(self, self._sample_pubs)
@@ -157,7 +161,8 @@ class PlantNode(Node):
             response.success = True
             response.message = (f'over-current trip cleared at sample {k}; estimator and '
                                 f'controller restart from it (plant/drive_reset)')
-            self.pub_reset.publish(Header(stamp=stamp_of(k, self.T_s), frame_id='reset_fault'))
+            self.pub_reset.publish(Header(stamp=stamp_of(k, self.T_s),
+                                          frame_id=T.DRIVE_RESET.frame_id))
             self._log()
             self._diagnostics()
         else:
@@ -176,7 +181,7 @@ class PlantNode(Node):
         need = self.structural['wait_for_subscribers']
         return (self.pub_i.pub.get_subscription_count() >= need
                 and self.pub_u.pub.get_subscription_count() >= min(need, 2)
-                and (need == 0 or self.count_publishers('controller/voltage_command') >= 1)
+                and (need == 0 or self.count_publishers(T.VOLTAGE_COMMAND.name) >= 1)
                 and all(self.count_subscribers(p.pub.topic_name) <= p.pub.get_subscription_count()
                         for p in self._sample_pubs))
 

@@ -19,14 +19,18 @@ from typing import Callable
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
 
-from ..bag.cdr import JOINT_STATE, VECTOR3_STAMPED
-from ..bag.topics import NODE_TOPICS, QOS
-from ..bag.writer import BagWriter, QosSpec
+from .messaging import qos_profile
+from ..bag.writer import BagWriter
+from ..core.params import CONTROL_PERIOD_S
+from ..wire import topics as T
+from ..wire.stamps import join_ns, sample_of_ns
+from ..wire.topics import NODE_TOPICS, QosSpec, RECORDED, STAMPED_TYPES
 
-_STAMPED = {VECTOR3_STAMPED, JOINT_STATE}
+_QOS = {'/' + t.name.lstrip('/'): t.qos for t in RECORDED}
 _STATUS_EVERY_S = 5.0
+_STAMP = struct.Struct('<iI')              # the header stamp, first in both types
 
 
 @dataclass(frozen=True)
@@ -37,21 +41,13 @@ class RecordSettings:
     topics: tuple[str, ...] = ()          # NAME[:TYPE]; empty: everything the nodes publish
     duration: float = 0.0                 # wall seconds; 0: until SIGINT/SIGTERM
     flush_s: float = 0.5
-    sample_period: float = 1.0 / 12000.0
+    sample_period: float = CONTROL_PERIOD_S
     quiet: bool = False
 
 
 def _msg_class(msgtype: str):
     pkg, _, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{pkg}.msg'), name)
-
-
-def _qos(spec: QosSpec) -> QoSProfile:
-    return QoSProfile(
-        reliability=(ReliabilityPolicy.BEST_EFFORT if spec.reliability == 'best_effort'
-                     else ReliabilityPolicy.RELIABLE),
-        history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
-        durability=DurabilityPolicy.VOLATILE)
 
 
 class Recorder(Node):
@@ -74,6 +70,8 @@ class Recorder(Node):
         topics = settings.topics or tuple(NODE_TOPICS)
         for item in topics:
             self._subscribe(item)
+        self._matched_pub = self.create_publisher(String, T.RECORDER_MATCHED.name,
+                                                  qos_profile(T.RECORDER_MATCHED.qos))
         self.create_timer(settings.flush_s, self._flush)
         self.create_timer(0.1, self._report_matches)
         self.get_logger().info(f'recording {len(topics)} topics to {settings.out}')
@@ -84,17 +82,17 @@ class Recorder(Node):
         if not typ:
             raise ValueError(f'topic {name}: give its type as NAME:pkg/msg/Type')
         full = self.resolve_topic_name(name)
-        spec = QOS.get(full, QosSpec())
+        spec = _QOS.get(full, QosSpec())
         self.writer.add_topic(full, typ, spec)
         self.lost[full] = 0
         self.gaps[full] = 0
-        write = self._writes[full] = self._make_write(full, typ in _STAMPED)
+        write = self._writes[full] = self._make_write(full, typ in STAMPED_TYPES)
         ev = SubscriptionEventCallbacks(message_lost=lambda info, t=full: self._on_lost(t, info))
+        msg, qos = _msg_class(typ), qos_profile(spec)
         try:
-            sub = self.create_subscription(_msg_class(typ), full, write, _qos(spec), raw=True,
-                                           event_callbacks=ev)
+            sub = self.create_subscription(msg, full, write, qos, raw=True, event_callbacks=ev)
         except Exception:  # noqa: B902 - message-lost events unsupported: plain
-            sub = self.create_subscription(_msg_class(typ), full, write, _qos(spec), raw=True)
+            sub = self.create_subscription(msg, full, write, qos, raw=True)
         self._subs[full] = sub
 
     def _make_write(self, topic: str, stamped: bool) -> Callable[[bytes], None]:
@@ -104,8 +102,7 @@ class Recorder(Node):
         def write(data: bytes) -> None:
             w.write(topic, data, time.time_ns())
             if stamped and len(data) >= 12:
-                sec, ns = struct.unpack_from('<iI', data, 4)
-                k = round((sec + 1e-9 * ns) / T_s)
+                k = sample_of_ns(join_ns(*_STAMP.unpack_from(data, 4)), T_s)
                 last = self._last_k.get(topic)
                 if last is not None and k > last + 1:     # a gap in the stamps (a late
                     self.gaps[topic] += k - last - 1      # start is not one)
@@ -135,14 +132,15 @@ class Recorder(Node):
         return n
 
     def _report_matches(self) -> None:
-        # log the topics whose every publisher on the graph this recorder has matched
-        # (DDS matches each writer-reader pair on its own; a launcher that starts the
-        # loop only after this line loses no first samples, e.g. imdrive-demo)
+        # publish (and log) the topics whose every publisher on the graph this recorder has
+        # matched: DDS matches each writer-reader pair on its own, and a launcher that starts
+        # the loop once its topics are there loses no first samples (imdrive-demo)
         matched = tuple(sorted(
             t for t, sub in self._subs.items()
             if 0 < self.count_publishers(t) <= sub.get_publisher_count()))
         if matched != self._matched:
             self._matched = matched
+            self._matched_pub.publish(String(data=' '.join(matched)))
             self.get_logger().info(f'matched every publisher of: {" ".join(matched)}')
 
     def _on_lost(self, topic: str, info) -> None:

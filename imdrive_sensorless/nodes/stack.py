@@ -9,10 +9,10 @@ configure each, as for the separate processes. Both ways give the same numbers.
 from __future__ import annotations
 
 from . import controller_node, estimator_node, plant_node
-from ._common import spin_nodes
 from .controller_node import ControllerNode
 from .estimator_node import EstimatorNode
 from .plant_node import PlantNode
+from .spin import spin_nodes
 
 
 def usage() -> str:

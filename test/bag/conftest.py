@@ -1,6 +1,6 @@
 """A simulated bag of a short scenario, shared by the bag tests."""
 
-from imdrive_sensorless.bag.topics import write_sim_bag
+from imdrive_sensorless.bag.sim_bag import write_sim_bag
 from imdrive_sensorless.config import load_scenario
 from imdrive_sensorless.core.closed_loop import simulate
 import pytest

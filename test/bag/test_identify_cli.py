@@ -4,7 +4,7 @@ import json
 import subprocess
 import sys
 
-from imdrive_sensorless.bag.topics import write_sim_bag
+from imdrive_sensorless.bag.sim_bag import write_sim_bag
 from imdrive_sensorless.config import estimator_values_from_yaml, load_scenario
 from imdrive_sensorless.core.closed_loop import simulate
 from imdrive_sensorless.core.estimator_config import EstimatorConfig

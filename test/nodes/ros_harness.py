@@ -10,7 +10,7 @@ import time
 
 from geometry_msgs.msg import Vector3Stamped
 from imdrive_sensorless.cli.executables import executable
-from imdrive_sensorless.nodes._common import sample_of
+from imdrive_sensorless.nodes.messaging import sample_of
 import rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy

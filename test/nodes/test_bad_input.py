@@ -12,7 +12,7 @@ import re
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Vector3Stamped
-from imdrive_sensorless.nodes._common import LOOP_QOS, stamp_of, vector3
+from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
 import pytest
 from std_msgs.msg import Float64
 

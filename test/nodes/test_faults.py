@@ -9,7 +9,7 @@ from imdrive_sensorless.core.estimators import make_estimator
 from imdrive_sensorless.core.openloop import vf_run, VfProfile
 from imdrive_sensorless.core.plant import PlantConfig
 from imdrive_sensorless.core.sensors import CurrentSensorConfig
-from imdrive_sensorless.nodes._common import LOOP_QOS, stamp_of, vector3
+from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
 import numpy as np
 import pytest
 

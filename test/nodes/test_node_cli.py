@@ -85,7 +85,7 @@ def test_namespaced_loop_reads_its_params_files_and_runs_on_sim_time(tmp_path, s
 
 def test_the_loop_profile_is_used_unless_the_user_set_one(tmp_path):
     import xml.etree.ElementTree as ET
-    from imdrive_sensorless.nodes._common import use_loop_profile
+    from imdrive_sensorless.nodes.spin import use_loop_profile
     env = {}
     path = use_loop_profile(env)
     assert env == {'FASTRTPS_DEFAULT_PROFILES_FILE': path}

@@ -5,7 +5,7 @@ import signal
 from geometry_msgs.msg import Vector3Stamped
 from imdrive_sensorless.bag.cdr import decode_vector3_stamped
 from imdrive_sensorless.bag.reader import read_bag
-from imdrive_sensorless.nodes._common import LOOP_QOS, stamp_of, vector3
+from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
 import numpy as np
 import pytest
 from rclpy.duration import Duration

@@ -5,8 +5,7 @@ import struct
 import time
 
 from geometry_msgs.msg import Vector3Stamped
-from imdrive_sensorless.nodes._common import (LOOP_QOS, SamplePublisher, subscribe_values,
-                                              V3_AB)
+from imdrive_sensorless.nodes.messaging import LOOP_QOS, SamplePublisher, subscribe_values, V3_AB
 import pytest
 import rclpy
 from rclpy.serialization import deserialize_message

@@ -1,0 +1,254 @@
+"""
+The nodes' side of the message contract: QoS profiles, stamps, codecs, publishers, readers.
+
+Topic names, types, frames and QoS are ``wire.topics``'s; stamps are ``wire.stamps``'s. The
+loop topics are published and taken as serialized CDR (``wire.codec``), and a message the
+fast decoder does not take (another CDR encapsulation) is deserialized by rclpy instead.
+Callbacks are ``guarded``: a stop never ends in a traceback.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+
+from ..wire import codec, topics as T
+from ..wire.stamps import join_ns, sample_of_ns, split_ns, stamp_ns
+from ..wire.topics import JOINT_STATE, QosSpec, Topic
+
+__all__ = ['qos_profile', 'LOOP_QOS', 'REFERENCE_QOS', 'DRIVE_RESET_QOS', 'stamp_of',
+           'sample_of', 'codec_of', 'vector3', 'joint', 'diagnostic', 'V3_ABC', 'V3_AB',
+           'subscribe_values', 'SamplePublisher', 'refresh_readers', 'guarded', 'log_events',
+           'subscribe_drive_reset', 'wall_timer']
+
+
+def qos_profile(spec: QosSpec) -> QoSProfile:
+    """Return the rclpy profile of a topic's QoS (``wire.topics``)."""
+    return QoSProfile(
+        reliability=(ReliabilityPolicy.BEST_EFFORT if spec.reliability == 'best_effort'
+                     else ReliabilityPolicy.RELIABLE),
+        history=(HistoryPolicy.KEEP_ALL if spec.history == 'keep_all'
+                 else HistoryPolicy.KEEP_LAST), depth=spec.depth,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.durability == 'transient_local'
+                    else DurabilityPolicy.VOLATILE))
+
+
+# every sample-carrying topic (reliable, volatile, keep-last 12000: ``wire.topics``)
+LOOP_QOS = qos_profile(T.PHASE_CURRENTS.qos)
+# inputs that are not the loop's (a speed reference): best effort, the newest only, so a burst
+# of them is dropped by the reader instead of competing with the loop's samples (no repairs)
+REFERENCE_QOS = qos_profile(T.SPEED_REFERENCE.qos)
+# plant/drive_reset: the sample a fault reset restarts the drive at, as a std_msgs/Header whose
+# stamp is that sample's time; transient-local so a node that (re)joins later still hears it
+DRIVE_RESET_QOS = qos_profile(T.DRIVE_RESET.qos)
+
+
+def stamp_of(k: int, T_s: float) -> Time:
+    """Header stamp of sample ``k`` (simulation time ``k T_s``, integer nanoseconds)."""
+    sec, ns = split_ns(stamp_ns(k, T_s))
+    return Time(sec=sec, nanosec=ns)
+
+
+def sample_of(stamp: Time, T_s: float) -> int:
+    """Sample index of a header stamp."""
+    return sample_of_ns(join_ns(stamp.sec, stamp.nanosec), T_s)
+
+
+def vector3(stamp: Time, frame: str, x: float, y: float, z: float) -> Vector3Stamped:
+    """Build a stamped 3-vector."""
+    msg = Vector3Stamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame
+    msg.vector.x, msg.vector.y, msg.vector.z = float(x), float(y), float(z)
+    return msg
+
+
+def joint(stamp: Time, names: Sequence[str], position: Sequence[float],
+          velocity: Sequence[float], effort: Sequence[float]) -> JointState:
+    """Build a JointState with every array filled (no empty trailing array: rosbags)."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(names)
+    msg.position = [float(v) for v in position]
+    msg.velocity = [float(v) for v in velocity]
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def diagnostic(stamp: Time, name: str, hardware_id: str, level: bytes, message: str,
+               values: dict[str, Any]) -> DiagnosticArray:
+    """Build a one-status DiagnosticArray."""
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp
+    st = DiagnosticStatus(level=level, name=name, message=message,
+                          hardware_id=hardware_id)
+    st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    arr.status = [st]
+    return arr
+
+
+# -- the loop path: serialized messages ------------------------------------------------------
+# The loop topics are published and taken as serialized CDR (``wire.codec``):
+# rclpy's conversion between Python message objects and C structs costs about twice the DDS
+# hop itself for these small messages (docs/benchmarks.md). Every reader still sees standard
+# messages of the declared type; a message the fast decoder does not take (another CDR
+# encapsulation) is deserialized by rclpy instead.
+def codec_of(topic: Topic):
+    """Return the one-message encoder of a loop topic (its frame id, its joint names)."""
+    if topic.msgtype == JOINT_STATE:
+        return codec.JointStateCodec(topic.frame_id, topic.joints)
+    return codec.Vector3StampedCodec(topic.frame_id)
+
+
+V3_ABC = codec_of(T.PHASE_CURRENTS)
+
+
+V3_AB = codec_of(T.APPLIED_VOLTAGE)
+
+
+def _ns(header) -> int:
+    return join_ns(header.stamp.sec, header.stamp.nanosec)
+
+
+_DECODERS: dict[type, tuple[Callable, Callable]] = {
+    Vector3Stamped: (codec.vector3_stamped_values,
+                     lambda m: (_ns(m.header), m.vector.x, m.vector.y, m.vector.z)),
+    JointState: (codec.joint_state_values,
+                 lambda m: (_ns(m.header), tuple(m.position), tuple(m.velocity),
+                            tuple(m.effort))),
+}
+
+
+def subscribe_values(node: Node, msg_type: type, topic: str, callback: Callable,
+                     qos: QoSProfile):
+    """
+    Subscribe to serialized messages; call ``callback(t_ns, *values)`` for each.
+
+    ``Vector3Stamped`` gives ``(t_ns, x, y, z)``, ``JointState`` gives ``(t_ns, position,
+    velocity, effort)`` (tuples). A message that decodes neither way is logged and dropped.
+    """
+    fast, slow = _DECODERS[msg_type]
+
+    def on_bytes(data: bytes) -> None:
+        try:
+            values = fast(data)
+        except codec.CdrError:
+            try:
+                values = slow(deserialize_message(data, msg_type))
+            except Exception as err:  # noqa: B902 - a foreign message must not stop the node
+                node.get_logger().error(f'{topic}: undecodable message dropped: {err}')
+                return
+        callback(*values)
+
+    return node.create_subscription(msg_type, topic, guarded(node, on_bytes), qos, raw=True)
+
+
+class SamplePublisher:
+    """
+    A publisher of serialized samples that knows whether anybody reads its topic.
+
+    ``read`` is refreshed by :func:`refresh_readers` (every 10 ms on a node timer, and at the
+    start of a run); a node skips encoding and publishing a sample nobody would receive
+    (``if p.read: p.publish(...)``). A reader that matches later gets samples within 10 ms;
+    with volatile QoS it never gets the ones published before it matched anyway.
+    """
+
+    __slots__ = ('pub', 'read')
+
+    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
+        self.pub = node.create_publisher(msg_type, topic, qos)
+        self.read = True
+
+    def publish(self, data: bytes) -> None:
+        """Publish one serialized message."""
+        self.pub.publish(data)
+
+    def refresh(self) -> None:
+        """Update ``read`` from the matched subscription count."""
+        self.read = self.pub.get_subscription_count() > 0
+
+
+def refresh_readers(node: Node, pubs: Sequence[SamplePublisher],
+                    period_s: float = 0.01) -> Callable[[], None]:
+    """Refresh ``pubs``' ``read`` flags now and every ``period_s``; return the refresh."""
+    def refresh() -> None:
+        for p in pubs:
+            p.refresh()
+    refresh()
+    wall_timer(node, period_s, refresh)
+    return refresh
+
+
+def guarded(node: Node, fn: Callable) -> Callable:
+    """
+    Wrap a callback so that a stop never ends in a traceback.
+
+    A publish racing the shutdown (context gone) is ignored; a SIGINT that lands inside the
+    callback (Python raises ``KeyboardInterrupt`` there, and the executor's C++ loop would print
+    it as ``[FATAL] Exception in 'subscriptions' callback``) ends the callback quietly: rclpy's
+    signal handler has already shut the context down, so the spin ends.
+    """
+    def call(*args):
+        try:
+            return fn(*args)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            return None
+        except Exception as err:  # noqa: B902 - re-raised unless the context is shutting down
+            if node.context.ok() and 'context is invalid' not in str(err):
+                raise
+    return call
+
+
+def log_events(node: Node, log) -> None:
+    """Log the pending state changes of a :class:`~imdrive_sensorless.core.loop.EventLog`."""
+    # one call site per severity: rclpy refuses a call site whose severity changes; nothing
+    # is logged once the context is shut down (the rosout publisher is gone, and rclpy turns
+    # that into an exception the executor reports as fatal)
+    events = log.drain()
+    if not node.context.ok():
+        return
+    logger = node.get_logger()
+    for event in events:
+        if event.level == 'error':
+            logger.error(event.text)
+        elif event.level == 'warn':
+            logger.warning(event.text)
+        else:
+            logger.info(event.text)
+
+
+def subscribe_drive_reset(node: Node, T_s: float, request: Callable[[int], None]):
+    """Subscribe to ``plant/drive_reset``; call ``request(k)`` with the announced sample."""
+    seen: list[int] = []
+
+    def on_reset(msg: Header) -> None:
+        k = sample_of(msg.stamp, T_s)
+        if msg.frame_id == T.DRIVE_RESET.frame_id and (not seen or seen[-1] != k):
+            seen[:] = [k]
+            node.get_logger().warn(f'plant announced a drive reset at sample {k}')
+            request(k)
+
+    return node.create_subscription(Header, T.DRIVE_RESET.name, guarded(node, on_reset),
+                                    DRIVE_RESET_QOS)
+
+
+def wall_timer(node: Node, period_s: float, callback: Callable):
+    """
+    Create a timer on the steady (wall) clock, whatever ``use_sim_time`` says.
+
+    The nodes' watchdogs, reader refreshes and diagnostics are about the processes, not the
+    simulation: on sim time they would wait for ``/clock`` (the plant publishes it, so its
+    own timers would never start) and report once per simulated second.
+    """
+    return node.create_timer(period_s, guarded(node, callback),
+                             clock=Clock(clock_type=ClockType.STEADY_TIME))

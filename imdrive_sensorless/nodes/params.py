@@ -1,0 +1,175 @@
+"""
+ROS parameters of the nodes: declared with descriptors, validated on set, checked at start.
+
+A ``ParamSpec`` becomes a declared parameter with its range (``ros2 param describe``); the
+``ParamValidator`` validates a change through the core's own configuration; unknown
+overrides and params files keyed for another node are refused at start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import re
+from typing import Any, Callable, Iterable, Sequence
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+import yaml
+
+__all__ = ['ParamSpec', 'declare_params', 'ParamValidator', 'check_params_files',
+           'check_overrides', 'node_usage', 'user_args']
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """
+    One ROS parameter: name, default, description with units, bounds, read-only flag.
+
+    Bounds become a ``FloatingPointRange`` / ``IntegerRange`` (shown by ``ros2 param
+    describe``); ``read_only`` marks structural settings.
+    """
+
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        """Return the ``ParameterDescriptor`` to declare with."""
+        d = ParameterDescriptor(name=self.name, description=self.description,
+                                read_only=self.read_only)
+        if self.lo is not None and self.hi is not None:
+            if isinstance(self.default, bool):
+                pass
+            elif isinstance(self.default, int):
+                d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi),
+                                                step=1)]
+            elif isinstance(self.default, float):
+                d.floating_point_range = [FloatingPointRange(from_value=float(self.lo),
+                                                             to_value=float(self.hi))]
+        return d
+
+
+def declare_params(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Declare every spec; return ``{name: value}`` (a bad value in a params file raises)."""
+    values = {}
+    for spec in specs:
+        param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        values[spec.name] = param.value
+    return values
+
+
+class ParamValidator:
+    """
+    The on-set stage: validate owned parameters through the core's own config.
+
+    ``build(values)`` must return the new core configuration or raise ``ValueError``; names the
+    node does not own are accepted untouched. On success the configuration is staged for
+    ``take()``, which the node calls between samples (never mid-step).
+    """
+
+    def __init__(self, node: Node, specs: Sequence[ParamSpec], values: dict[str, Any],
+                 build: Callable[[dict[str, Any]], Any]) -> None:
+        self._owned = {s.name: s for s in specs}
+        self.values = dict(values)
+        self._build = build
+        self._staged: Any = None
+        node.add_on_set_parameters_callback(self._validate)
+
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in params if p.name in self._owned}
+        if not changes:
+            return SetParametersResult(successful=True)
+        for name, value in changes.items():
+            spec = self._owned[name]
+            if isinstance(value, float) and not math.isfinite(value):
+                return SetParametersResult(successful=False,
+                                           reason=f'{name} must be finite, got {value!r}')
+            if spec.read_only:
+                return SetParametersResult(successful=False, reason=f'{name} is read-only')
+        merged = {**self.values, **changes}
+        try:
+            staged = self._build(merged)
+        except (ValueError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.values = merged
+        self._staged = staged
+        return SetParametersResult(successful=True)
+
+    def take(self) -> Any:
+        """Return the staged configuration once (``None`` when nothing changed)."""
+        staged, self._staged = self._staged, None
+        return staged
+
+
+def user_args(argv: list[str]) -> list[str]:
+    """Return the arguments before ``--ros-args`` (the program's own)."""
+    return argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+
+
+def _params_files(argv: list[str]) -> list[str]:
+    out = []
+    for i, a in enumerate(argv[:-1]):
+        if a == '--params-file':
+            out.append(argv[i + 1])
+    return out
+
+
+def _section_matches(key: str, name: str, namespace: str) -> bool:
+    fqn = (namespace.rstrip('/') + '/' + name) if namespace != '/' else '/' + name
+    if key in (name, fqn, '/**', '/' + name):
+        return True
+    pattern = re.escape(key if key.startswith('/') else '/' + key)
+    pattern = pattern.replace(r'/\*\*', '(/[^/]+)*').replace(r'\*', '[^/]+')
+    return re.fullmatch(pattern, fqn) is not None
+
+
+def check_params_files(argv: list[str], nodes: Sequence[Node]) -> None:
+    """
+    Refuse a params file that configures none of ``nodes`` (keyed for another node).
+
+    rcl applies the sections whose key matches a node (``plant``, ``/plant``, ``/**``,
+    ``/**/plant``, ...) and ignores the rest silently; a file with no section for this process
+    is a mistake worth one line.
+    """
+    for path in _params_files(argv):
+        try:
+            with open(path, encoding='utf-8') as f:
+                data = yaml.safe_load(f)
+        except (OSError, yaml.YAMLError) as err:
+            raise ValueError(f'params file {path}: cannot read it: {err}') from None
+        if not isinstance(data, dict):
+            raise ValueError(f'params file {path}: expected a mapping of node names')
+        keys = [str(k) for k in data]
+        if not any(_section_matches(k, n.get_name(), n.get_namespace())
+                   for k in keys for n in nodes):
+            names = ', '.join(n.get_fully_qualified_name() for n in nodes)
+            raise ValueError(f'params file {path}: no section for {names} (its sections: '
+                             f'{", ".join(keys) or "none"}; key them by node name, e.g. '
+                             f'/**/{nodes[0].get_name()}:)')
+
+
+def check_overrides(node: Node) -> None:
+    """Refuse parameter overrides (params files, ``-p``) this node does not declare."""
+    unknown = sorted(set(node._parameter_overrides) - set(node._parameters))
+    if unknown:
+        raise ValueError(f'node {node.get_fully_qualified_name()}: unknown parameter(s) '
+                         f'{", ".join(unknown)} (ros2 param list shows the known ones)')
+
+
+def node_usage(executable: str, doc: str, specs: Iterable[ParamSpec]) -> str:
+    """``--help`` text of a node executable: what it is, how to run it, its parameters."""
+    lines = [f'usage: {executable} [--ros-args [-p NAME:=VALUE] [--params-file FILE] '
+             f'[-r __ns:=/NS] ...]', '', doc.strip().split('\n\n')[0], '',
+             'parameters (ros2 param describe shows ranges; read-only ones are set at start):']
+    for sp in specs:
+        ro = ' (read-only)' if sp.read_only else ''
+        rng = f' [{sp.lo:g}, {sp.hi:g}]' if sp.lo is not None and sp.hi is not None \
+            and not isinstance(sp.default, (bool, str)) else ''
+        lines.append(f'  {sp.name} = {sp.default!r}{rng}{ro}: {sp.description}')
+    return '\n'.join(lines)

@@ -1,0 +1,128 @@
+"""Running node executables: rclpy with the loop's Fast DDS profile, one executor, a clean end."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from typing import Callable, Sequence
+
+import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.task import Future
+
+from .params import check_overrides, check_params_files, user_args
+
+__all__ = ['make_executor', 'use_loop_profile', 'spin_nodes', 'FASTDDS_PROFILE_VARS']
+
+
+def make_executor(kind: str = 'events'):
+    """Return an executor: 'events' (rclpy.experimental.EventsExecutor) or 'single'."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+def _argv(args: Sequence[str] | None) -> list[str]:
+    return list(sys.argv if args is None else args)
+
+
+FASTDDS_PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def use_loop_profile(environ: dict | None = None) -> str | None:
+    """
+    Point Fast DDS at the shipped ``config/fastdds_loop.xml`` unless a profile file is set.
+
+    Its writers send a heartbeat every 50 ms instead of Fast DDS's 3 s: a reliable sample
+    lost in the transport (a queue overflowed under a burst of messages) is otherwise
+    repaired only at the next heartbeat, after the plant's 1 s command timeout. Called
+    before ``rclpy.init`` (the profiles load with the first participant); with another RMW or
+    a user's own profile file nothing changes. Return the file set, or ``None``.
+    """
+    env = os.environ if environ is None else environ
+    if any(env.get(v) for v in FASTDDS_PROFILE_VARS):
+        return None
+    if env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') not in (
+            'rmw_fastrtps_cpp', 'rmw_fastrtps_dynamic_cpp', ''):
+        return None
+    from ..config import package_config_dir
+    path = package_config_dir() / 'fastdds_loop.xml'
+    if not path.is_file():
+        return None
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(path)
+    return str(path)
+
+
+def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
+               executor: str = 'events', usage: str | None = None) -> int:
+    """
+    Initialise rclpy, build the nodes, spin them on one executor until shutdown.
+
+    A node may set ``node.done = True`` to end the spin (e.g. the plant at the end of its
+    scenario). ``-h``/``--help`` before ``--ros-args`` prints ``usage`` and returns 0. A bad
+    parameter, an unknown one, a params file for another node or an unparsable one is one
+    line and exit status 2; SIGINT/SIGTERM end cleanly with 0.
+    """
+    argv = _argv(args)
+    if usage is not None and any(a in ('-h', '--help') for a in user_args(argv)):
+        print(usage)
+        return 0
+    # A Python-level SIGINT handler that does not raise, installed before rclpy's: rclpy's
+    # handler chains to it after shutting the context down (the spin ends), and no
+    # KeyboardInterrupt lands inside a callback, where the executor's C++ loop reports it
+    # as "[FATAL] Exception in 'subscriptions' callback"
+    previous = signal.signal(signal.SIGINT, lambda *_: None)
+    profile = use_loop_profile()
+    try:
+        rclpy.init(args=argv)
+    except RCLError as err:
+        signal.signal(signal.SIGINT, previous)
+        first = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
+        print(f'[imdrive_sensorless] error: cannot start: {first}', flush=True)
+        return 2
+    nodes: list[Node] = []
+    status = 0
+    try:
+        for f in factories:
+            nodes.append(f())
+            check_overrides(nodes[-1])
+        if profile is not None and nodes:
+            nodes[0].get_logger().info(f'Fast DDS writers: 50 ms heartbeats ({profile})')
+        check_params_files(argv, nodes)
+        ex = make_executor(executor)
+        for n in nodes:
+            ex.add_node(n)
+        # EventsExecutor.spin() did not deliver in an early trial here; spinning on a future
+        # that never completes, 0.1 s at a time, stays in the executor's own C++ loop between
+        # the checks for the end. One spin_once per event instead cost ~30 us per sample in
+        # the composed stack (measured: RTF 0.47 with spin_once, 0.61 with this)
+        glitches = 0
+        never = Future()
+        while rclpy.ok() and not any(getattr(n, 'done', False) for n in nodes):
+            try:
+                ex.spin_until_future_complete(never, timeout_sec=0.1)
+            except RuntimeError as err:
+                # rclpy 7.1.6's EventsExecutor once raised "Unable to convert call argument
+                # '0' to Python object" here while a peer process was killed and restarted;
+                # one lost executor event must not take the node down: log, count, go on
+                if 'Unable to convert' not in str(err) or glitches >= 100:
+                    raise
+                glitches += 1
+                nodes[0].get_logger().warn(f'executor event dropped ({glitches}): {err}')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as err:
+        print(f'[imdrive_sensorless] error: {err}', flush=True)
+        status = 2
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, previous)
+    return status
