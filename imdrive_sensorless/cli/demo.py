@@ -23,10 +23,14 @@ import numpy as np
 
 from ._progress import Progress
 from .executables import executable
+from .replay import replay_bag, results_table
 from ..config import load_scenario
+from ..core.metrics import PRE_FLUX_S
+from ..core.params import CONTROL_PERIOD_S
 from ..nodes.domain import free_domain_id
+from ..wire import topics as T
 
-T_S = 1.0 / 12000.0
+T_S = CONTROL_PERIOD_S
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -41,140 +45,170 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def run(args: argparse.Namespace) -> dict:
-    """Run the loop; return the summary written to ``OUT/ros_demo.json``."""
-    scenario = load_scenario(args.scenario)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.setdefault('ROS_DOMAIN_ID', str(free_domain_id()))
-    from geometry_msgs.msg import Vector3Stamped
-    import rclpy
-    from rclpy.experimental import EventsExecutor
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
+class _Monitor:
+    """The demo's own node: estimated and true speed, estimated flux, the recorder's matches."""
 
-    from ..nodes._common import sample_of
-    args.out.mkdir(parents=True, exist_ok=True)
-    keep_all = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
-                          history=HistoryPolicy.KEEP_ALL)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node('demo_monitor', context=ctx)
-    est: dict[int, float] = {}
-    truth: dict[int, float] = {}
-    flux: dict[int, complex] = {}
-    node.create_subscription(JointState, 'estimator/speed',
-                             lambda m: est.__setitem__(sample_of(m.header.stamp, T_S),
-                                                       m.velocity[0]), keep_all)
-    latest = [0]                                         # newest truth sample (progress)
+    def __init__(self) -> None:
+        from geometry_msgs.msg import Vector3Stamped
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.task import Future
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+        from ..nodes.messaging import qos_profile, sample_of
+        self._k = lambda m: sample_of(m.header.stamp, T_S)
+        self.est: dict[int, float] = {}
+        self.truth: dict[int, float] = {}
+        self.flux: dict[int, complex] = {}
+        self.latest = 0                                  # newest truth sample (progress)
+        self.recorded: set[str] = set()                  # topics the recorder has matched
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node('demo_monitor', context=self.ctx)
+        keep_all = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                              history=HistoryPolicy.KEEP_ALL)
+        k, sub = self._k, self.node.create_subscription
+        self.estimates = (   # the estimator's topics (its writers exist before the plant's)
+            sub(JointState, T.ESTIMATED_SPEED.name,
+                lambda m: self.est.__setitem__(k(m), m.velocity[0]), keep_all),
+            sub(Vector3Stamped, T.ESTIMATED_FLUX.name,
+                lambda m: self.flux.__setitem__(k(m), complex(m.vector.x, m.vector.y)),
+                keep_all))
+        sub(JointState, T.TRUTH_ROTOR.name, self._on_truth, keep_all)
+        sub(String, T.RECORDER_MATCHED.name,
+            lambda m: setattr(self, 'recorded', set(m.data.split())),
+            qos_profile(T.RECORDER_MATCHED.qos))
+        self.ex = EventsExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self._never = Future()                           # spun on in slices, never completes
 
-    def on_truth(m: JointState) -> None:
-        k = sample_of(m.header.stamp, T_S)
-        truth[k] = m.velocity[0]
-        latest[0] = max(latest[0], k)
+    def _on_truth(self, m) -> None:
+        k = self._k(m)
+        self.truth[k] = m.velocity[0]
+        self.latest = max(self.latest, k)
 
-    node.create_subscription(JointState, 'plant/truth/rotor', on_truth, keep_all)
-    node.create_subscription(Vector3Stamped, 'estimator/rotor_flux',
-                             lambda m: flux.__setitem__(sample_of(m.header.stamp, T_S),
-                                                        complex(m.vector.x, m.vector.y)),
-                             keep_all)
-    ex = EventsExecutor(context=ctx)
-    ex.add_node(node)
-    from rclpy.task import Future
-    never = Future()                                     # spun on in slices, never completes
-    sc = f'scenario:={args.scenario}'
-    logs = {name: open(args.out / f'{name}.log', 'w') for name in
-            ('estimator', 'controller', 'plant', 'recorder')}
-    bag = args.out / 'bag'
-    if bag.exists():
-        import shutil
-        shutil.rmtree(bag)                               # this demo's own previous bag
-    procs: dict[str, subprocess.Popen] = {}
+    def spin(self, seconds: float = 0.05) -> None:
+        """Deliver what arrived, for up to ``seconds``."""
+        self.ex.spin_until_future_complete(self._never, timeout_sec=seconds)
 
-    def spin_until(cond, timeout: float) -> None:
+    def spin_until(self, cond, timeout: float) -> bool:
+        """Spin in 50 ms slices until ``cond()`` or the timeout; return ``cond()``."""
         end = time.monotonic() + timeout
         while time.monotonic() < end and not cond():
-            ex.spin_until_future_complete(never, timeout_sec=0.05)
+            self.spin()
+        return bool(cond())
 
-    def launch(name: str, *extra: str) -> None:
-        procs[name] = subprocess.Popen(
-            [str(executable(f'{name}_node')), '--ros-args', '-p', sc, *extra],
-            stdout=logs[name], stderr=subprocess.STDOUT)
+    def close(self) -> None:
+        """Destroy the node and its context."""
+        import rclpy
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
 
-    n = int(round(scenario.duration_s / T_S))
-    t0 = time.monotonic()
-    try:
-        launch('estimator', '-p', f'kind:={args.estimator}')
-        launch('controller')
-        spin_until(lambda: node.count_publishers('estimator/speed')
-                   and node.count_publishers('estimator/rotor_flux'), 60.0)
-        procs['recorder'] = subprocess.Popen(
+
+class _Processes:
+    """The demo's child processes, each with its log in the output directory."""
+
+    NAMES = ('estimator', 'controller', 'plant', 'recorder')
+
+    def __init__(self, out: Path, scenario: str) -> None:
+        self.scenario = scenario
+        self.logs = {name: open(out / f'{name}.log', 'w') for name in self.NAMES}
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def node(self, name: str, *extra: str) -> None:
+        """Start ``NAME_node`` with the scenario and ``extra`` ROS arguments."""
+        self.procs[name] = subprocess.Popen(
+            [str(executable(f'{name}_node')), '--ros-args', '-p', f'scenario:={self.scenario}',
+             *extra], stdout=self.logs[name], stderr=subprocess.STDOUT)
+
+    def recorder(self, bag: Path) -> None:
+        """Start ``imdrive-record`` into ``bag``."""
+        self.procs['recorder'] = subprocess.Popen(
             [str(executable('imdrive-record')), '--out', str(bag), '--quiet'],
-            stdout=logs['recorder'], stderr=subprocess.STDOUT)
-        # the recorder must be matched on every topic before the loop starts (volatile QoS):
-        # on the graph, and then pair by pair with the estimator's and controller's writers,
-        # which the recorder reports (without that wait it once missed the first 903 commands)
-        spin_until(lambda: node.count_subscribers('controller/voltage_command') >= 1
-                   and node.count_subscribers('estimator/speed') >= 3, 60.0)
-        spin_until(lambda: _recorder_matched(args.out / 'recorder.log'), 60.0)
-        spin_until(lambda: False, 0.5)                   # the monitor's own matching
-        # the plant starts once estimator, controller and recorder subscribe to its currents
-        launch('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=3')
-        prog = Progress(n, f'imdrive-demo {args.scenario} (3 processes, lockstep)')
-        deadline = time.monotonic() + args.timeout
-        started = done_at = None
-        while time.monotonic() < deadline:
-            # the checks run between 50 ms slices of spinning, not after every message: the
-            # monitor must keep up with the loop (a reader that falls behind loses samples)
-            ex.spin_until_future_complete(never, timeout_sec=0.05)
-            if started is None and truth:
-                started = time.monotonic()
-            prog.update(latest[0])
-            if n in est and n in truth:
-                break
-            if any(p.poll() not in (None, 0) for p in procs.values()):
-                break
-            if procs['plant'].poll() == 0:
-                # the scenario is complete; the monitor, not being in the loop, may still be
-                # owed (or have lost) the last samples: a short grace, then go on with what
-                # it saw (the recorder has the run)
-                done_at = time.monotonic()
-                spin_until(lambda: n in est and n in truth, 5.0)
-                break
-        prog.close()
-        wall = (done_at or time.monotonic()) - (started or t0)
-    finally:
+            stdout=self.logs['recorder'], stderr=subprocess.STDOUT)
+
+    def failed(self) -> bool:
+        """Whether a process has ended with an error."""
+        return any(p.poll() not in (None, 0) for p in self.procs.values())
+
+    def stop(self) -> dict[str, int]:
+        """SIGINT what still runs (the plant first), wait, kill what hangs; the exit codes."""
         for name in ('plant', 'controller', 'estimator', 'recorder'):
-            p = procs.get(name)
+            p = self.procs.get(name)
             if p is not None and p.poll() is None:
                 p.send_signal(signal.SIGINT)
         codes = {}
-        for name, p in procs.items():
+        for name, p in self.procs.items():
             try:
                 codes[name] = p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
                 codes[name] = p.wait()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
-        for fh in logs.values():
+        for fh in self.logs.values():
             fh.close()
-    seen = len(set(est) & set(truth))
-    if codes.get('plant') != 0 or seen < 0.9 * n:
-        raise RuntimeError(f'the loop did not finish: plant exit code {codes.get("plant")}, '
-                           f'{seen} of {n + 1} samples seen; exit codes {codes}; logs in '
-                           f'{args.out}')
+        return codes
+
+
+_RECORDER_NEEDS = {'/' + t.name for t in (T.VOLTAGE_COMMAND, T.ESTIMATED_SPEED, T.ESTIMATED_FLUX,
+                                          T.ESTIMATED_CURRENT)}
+
+
+def _launch(mon: _Monitor, procs: _Processes, estimator: str, bag: Path) -> None:
+    """Start estimator, controller and recorder, then the plant once all are matched."""
+    procs.node('estimator', '-p', f'kind:={estimator}')
+    procs.node('controller')
+    mon.spin_until(lambda: mon.node.count_publishers(T.ESTIMATED_SPEED.name)
+                   and mon.node.count_publishers(T.ESTIMATED_FLUX.name), 60.0)
+    procs.recorder(bag)
+    # the recorder must be matched on every topic before the loop starts (volatile QoS): on
+    # the graph, and then pair by pair with the estimator's and controller's writers, which
+    # it publishes (without that wait it once missed the first 903 commands)
+    mon.spin_until(lambda: mon.node.count_subscribers(T.VOLTAGE_COMMAND.name) >= 1
+                   and mon.node.count_subscribers(T.ESTIMATED_SPEED.name) >= 3, 60.0)
+    mon.spin_until(lambda: _RECORDER_NEEDS <= mon.recorded, 60.0)
+    mon.spin_until(lambda: all(s.get_publisher_count() for s in mon.estimates), 60.0)
+    # the plant starts once estimator, controller and recorder subscribe to its currents
+    procs.node('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=3')
+
+
+def _follow(mon: _Monitor, procs: _Processes, n: int, label: str, timeout: float) -> float:
+    """Follow the run to its end (or a failure, or the timeout); return its wall time (s)."""
+    prog = Progress(n, f'imdrive-demo {label} (3 processes, lockstep)')
+    t0 = time.monotonic()
+    deadline = t0 + timeout
+    started = done_at = None
+    while time.monotonic() < deadline:
+        # the checks run between 50 ms slices of spinning, not after every message: the
+        # monitor must keep up with the loop (a reader that falls behind loses samples)
+        mon.spin()
+        if started is None and mon.truth:
+            started = time.monotonic()
+        prog.update(mon.latest)
+        if (n in mon.est and n in mon.truth) or procs.failed():
+            break
+        if procs.procs['plant'].poll() == 0:
+            # the scenario is complete; the monitor, not being in the loop, may still be owed
+            # (or have lost) the last samples: a short grace, then go on with what it saw
+            # (the recorder has the run)
+            done_at = time.monotonic()
+            mon.spin_until(lambda: n in mon.est and n in mon.truth, 5.0)
+            break
+    prog.close()
+    return (done_at or time.monotonic()) - (started or t0)
+
+
+def _compare(mon: _Monitor, scenario, estimator: str, n: int) -> tuple[dict, tuple]:
+    """Compare the run with ``imdrive-sim`` of the same scenario; the figures, the plot data."""
     from ..core.closed_loop import simulate
-    ref = simulate(scenario, args.estimator, 'sensorless')
+    ref = simulate(scenario, estimator, 'sensorless')
     # the monitor is not in the loop: it may miss the first samples while DDS matches it
-    ks = np.array(sorted(set(range(1, n + 1)) & set(est) & set(truth)))
-    w_est = np.array([est[k] for k in ks])
-    w_true = np.array([truth[k] for k in ks])
-    m = ref.t_s[ks - 1] >= 0.5
+    ks = np.array(sorted(set(range(1, n + 1)) & set(mon.est) & set(mon.truth)))
+    w_est = np.array([mon.est[k] for k in ks])
+    w_true = np.array([mon.truth[k] for k in ks])
+    m = ref.t_s[ks - 1] >= PRE_FLUX_S
     err = w_est[m] - w_true[m]
-    summary = {
-        'scenario': args.scenario, 'estimator': args.estimator, 'samples': n,
-        'wall_s': wall, 'realtime_factor': scenario.duration_s / wall,
-        'exit_codes': codes,
+    figures = {
         'speed_error_rms_rad_s': float(np.sqrt(np.mean(err ** 2))),
         'speed_error_max_abs_rad_s': float(np.max(np.abs(err))),
         'speed_error_mean_rad_s': float(np.mean(err)),
@@ -184,31 +218,43 @@ def run(args: argparse.Namespace) -> dict:
         'samples_seen_by_the_monitor': int(len(ks)),
         'samples_missed_by_the_monitor': _ranges(sorted(set(range(1, n + 1)) - set(ks))),
     }
-    from . import replay as replay_cli
-    rargs = replay_cli._parser().parse_args(
-        [str(bag), '--scenario', args.scenario, '--out', str(args.out / 'replay')]
-        + [f'--estimator={k}' for k in (args.replay or ['rdkf', 'dkf', 'ekf'])])
-    rdoc = replay_cli.run(rargs)
-    summary['replay_table'] = rdoc.pop('_table')
-    summary['bag'] = str(bag)
-    summary['replay'] = rdoc
+    return figures, (ref.t_s[ks - 1], ref.w_ref[ks - 1], w_true, w_est)
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Run the loop; return the summary written to ``OUT/ros_demo.json``."""
+    scenario = load_scenario(args.scenario)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.setdefault('ROS_DOMAIN_ID', str(free_domain_id()))
+    args.out.mkdir(parents=True, exist_ok=True)
+    bag = args.out / 'bag'
+    if bag.exists():
+        import shutil
+        shutil.rmtree(bag)                               # this demo's own previous bag
+    n = int(round(scenario.duration_s / T_S))
+    mon = _Monitor()
+    procs = _Processes(args.out, args.scenario)
+    try:
+        _launch(mon, procs, args.estimator, bag)
+        wall = _follow(mon, procs, n, args.scenario, args.timeout)
+    finally:
+        codes = procs.stop()
+        mon.close()
+    seen = len(set(mon.est) & set(mon.truth))
+    if codes.get('plant') != 0 or seen < 0.9 * n:
+        raise RuntimeError(f'the loop did not finish: plant exit code {codes.get("plant")}, '
+                           f'{seen} of {n + 1} samples seen; exit codes {codes}; logs in '
+                           f'{args.out}')
+    figures, curves = _compare(mon, scenario, args.estimator, n)
+    summary = {'scenario': args.scenario, 'estimator': args.estimator, 'samples': n,
+               'wall_s': wall, 'realtime_factor': scenario.duration_s / wall,
+               'exit_codes': codes, **figures}
+    rdoc, runs = replay_bag(bag, args.out / 'replay', args.replay or ['rdkf', 'dkf', 'ekf'],
+                            scenario=args.scenario)
+    summary.update(replay_table=results_table(runs), bag=str(bag), replay=rdoc)
     (args.out / 'ros_demo.json').write_text(json.dumps(summary, indent=2, default=float) + '\n')
-    _plot(ref.t_s[ks - 1], ref.w_ref[ks - 1], w_true, w_est, args.out / 'ros_demo.png',
-          args.scenario)
+    _plot(*curves, args.out / 'ros_demo.png', args.scenario)
     return summary
-
-
-_RECORDER_NEEDS = ('/controller/voltage_command', '/estimator/speed', '/estimator/rotor_flux',
-                   '/estimator/stator_current')
-
-
-def _recorder_matched(log: Path) -> bool:
-    """Whether the recorder's log reports every estimator and controller topic matched."""
-    for line in reversed(log.read_text().splitlines()):
-        if 'matched every publisher of:' in line:
-            topics = line.split('matched every publisher of:')[1].split()
-            return all(t in topics for t in _RECORDER_NEEDS)
-    return False
 
 
 def _ranges(ks: list[int]) -> list[list[int]]:

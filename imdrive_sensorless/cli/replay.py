@@ -19,11 +19,13 @@ import json
 import math
 from pathlib import Path
 import sys
+from typing import Sequence
 
 import numpy as np
 
 from ._progress import Progress
-from ..bag.replay import EstimatorSpec, load_replay, parse_spec_settings, replay, ReplayData
+from ..bag.replay import (EstimatorSpec, load_replay, parse_spec_settings, replay, ReplayData,
+                          ReplayRun)
 from ..core.estimator_config import EstimatorConfig
 
 KINDS = ('rdkf', 'dkf', 'ekf', 'mras')
@@ -72,10 +74,10 @@ def _specs(items: list[str] | None) -> list[EstimatorSpec]:
     return specs
 
 
-def _base(args: argparse.Namespace):
-    if args.scenario:
+def _base(scenario: str | None):
+    if scenario:
         from ..config import load_scenario
-        sc = load_scenario(args.scenario)
+        sc = load_scenario(scenario)
         return lambda kind: sc.estimator_config(kind)
     return lambda kind: EstimatorConfig(kind=kind)
 
@@ -88,7 +90,8 @@ def _fmt(v) -> str:
     return f'{v:12.4f}' if math.isfinite(v) else f'{"n/a":>12}'
 
 
-def _table(runs) -> str:
+def results_table(runs) -> str:
+    """Return the comparison table of replay runs (one row per estimator), as printed."""
     rows = [f'{"estimator":<16}' + ''.join(f'{h:>12}' for _, h in TABLE)]
     for label, r in runs.items():
         rows.append(f'{label:<16}' + ''.join(_fmt(r.metrics.get(k, float('nan')))
@@ -142,21 +145,24 @@ def _plot(path: Path, title: str, d, runs, decimate: int = 12) -> None:
 def _bag_out(path: Path, d, runs) -> None:
     from ..bag.cdr import encode_joint_state, encode_vector3_stamped
     from ..bag.writer import BagWriter
-    t_ns = np.round(d.k * d.T_s * 1e9).astype(np.int64)
+    from ..wire import topics as T
+    from ..wire.stamps import stamp_ns
+    t_ns = stamp_ns(d.k, d.T_s)
     with BagWriter(path) as w:
         for name, td in d.bag.topics.items():
             w.add_topic(name, td.msgtype)
             w.write_many(name, td.payloads, td.log_times)
         for label, r in runs.items():
-            sp, fl = f'/replay/{label}/speed', f'/replay/{label}/rotor_flux'
-            w.add_topic(sp, 'sensor_msgs/msg/JointState')
-            w.add_topic(fl, 'geometry_msgs/msg/Vector3Stamped')
+            # each estimator's output as the estimator node publishes it, under /replay/LABEL
+            sp, fl = T.ESTIMATED_SPEED, T.ESTIMATED_FLUX
             n = len(t_ns)
-            w.write_many(sp, encode_joint_state(t_ns, '', ['rotor'], r.theta.reshape(n, 1),
-                                                r.w_mech.reshape(n, 1), np.full((n, 1), np.nan)),
-                         t_ns)
-            w.write_many(fl, encode_vector3_stamped(
-                t_ns, 'stator_ab', np.column_stack([r.psi.real, r.psi.imag, np.abs(r.psi)])),
+            w.add_topic(f'/replay/{label}/speed', sp.msgtype)
+            w.add_topic(f'/replay/{label}/rotor_flux', fl.msgtype)
+            w.write_many(f'/replay/{label}/speed', encode_joint_state(
+                t_ns, sp.frame_id, sp.joints, r.theta.reshape(n, 1), r.w_mech.reshape(n, 1),
+                np.full((n, 1), np.nan)), t_ns)
+            w.write_many(f'/replay/{label}/rotor_flux', encode_vector3_stamped(
+                t_ns, fl.frame_id, np.column_stack([r.psi.real, r.psi.imag, np.abs(r.psi)])),
                 t_ns)
 
 
@@ -188,45 +194,61 @@ def _apply_params(specs: list[EstimatorSpec], items: list[str]) -> None:
             s.values.update(values)
 
 
-def run(args: argparse.Namespace) -> dict:
-    """Replay, print nothing; return the metrics document (outputs written)."""
-    specs = _specs(args.estimator)
-    settings = parse_spec_settings(args.set, [s.label for s in specs])
+def replay_bag(bag: Path, out: Path, estimators: list[str] | None = None, *,
+               settings: Sequence[str] = (), params: Sequence[str] = (),
+               scenario: str | None = None, remap: Sequence[str] = (),
+               sample_period: float | None = None, bag_out: Path | None = None,
+               plot: bool = True) -> tuple[dict, dict[str, ReplayRun]]:
+    """
+    Replay ``bag`` through the estimators; write the outputs to ``out``; print only warnings.
+
+    The arguments are the command line's (``--estimator KIND[=LABEL]``, ``--set``,
+    ``--params``, ...). Return the metrics document (``metrics.json``) and the runs by label.
+    """
+    specs = _specs(estimators)
+    by_label = parse_spec_settings(list(settings), [s.label for s in specs])
     for s in specs:
-        s.settings = settings[s.label]
-    _apply_params(specs, args.params)
-    d = load_inputs(args.bag, args.remap, args.sample_period)
+        s.settings = by_label[s.label]
+    _apply_params(specs, list(params))
+    d = load_inputs(bag, list(remap), sample_period)
     for w in d.warnings:
         print(f'imdrive-replay: warning: {w}', file=sys.stderr)
     ep = Progress(len(specs), 'estimators')
-    runs = replay(d, _base(args), specs, progress=lambda k, _n: ep.update(k))
+    runs = replay(d, _base(scenario), specs, progress=lambda k, _n: ep.update(k))
     ep.close()
-    args.out.mkdir(parents=True, exist_ok=True)
-    doc = {'bag': str(args.bag), 'samples': int(len(d.k)), 'sample_period_s': d.T_s,
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {'bag': str(bag), 'samples': int(len(d.k)), 'sample_period_s': d.T_s,
            'duration_s': float(d.t[-1] - d.t[0]), 'truth_in_bag': d.w_true is not None,
            'complete': d.bag.complete, 'warnings': d.warnings,
            'estimators': {label: {'kind': s.kind, 'settings': s.settings, 'params': s.values,
                                   'metrics': runs[label].metrics}
                           for label, s in zip(runs, specs)}}
-    (args.out / 'metrics.json').write_text(json.dumps(doc, indent=2, default=float) + '\n')
-    _write_csv(args.out / 'estimates.csv', d, runs)
-    if not args.no_plot:
-        _plot(args.out / 'replay.png', f'replay of {args.bag}', d, runs)
-    if args.bag_out:
-        _bag_out(args.bag_out, d, runs)
-    doc['_table'] = _table(runs)
-    return doc
+    (out / 'metrics.json').write_text(json.dumps(doc, indent=2, default=float) + '\n')
+    _write_csv(out / 'estimates.csv', d, runs)
+    if plot:
+        _plot(out / 'replay.png', f'replay of {bag}', d, runs)
+    if bag_out:
+        _bag_out(bag_out, d, runs)
+    return doc, runs
+
+
+def run(args: argparse.Namespace) -> tuple[dict, dict[str, ReplayRun]]:
+    """Replay as the parsed command line says (:func:`replay_bag`)."""
+    return replay_bag(args.bag, args.out, args.estimator, settings=args.set,
+                      params=args.params, scenario=args.scenario, remap=args.remap,
+                      sample_period=args.sample_period, bag_out=args.bag_out,
+                      plot=not args.no_plot)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
     args = _parser().parse_args(argv)
     try:
-        doc = run(args)
+        doc, runs = run(args)
     except (ValueError, OSError) as err:
         print(f'imdrive-replay: error: {err}', file=sys.stderr)
         return 2
-    print(doc.pop('_table'))
+    print(results_table(runs))
     print(f'{doc["samples"]} samples ({doc["duration_s"]:.3f} s), truth in bag: '
           f'{doc["truth_in_bag"]}; wrote {args.out}/metrics.json, estimates.csv'
           + ('' if args.no_plot else ', replay.png')

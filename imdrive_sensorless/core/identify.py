@@ -194,24 +194,10 @@ def _check(name: str, x: np.ndarray, n: int) -> None:
                          f'first at index {int(np.argmax(bad))}; choose a window without them')
 
 
-def identify(u: np.ndarray, i: np.ndarray, w_mech: np.ndarray, T_s: float, n_p: int,
-             initial: Mapping[str, float] | MotorParams, t0: float = 0.0,
-             max_nfev: int = MAX_NFEV,
-             progress: Callable[[int], None] | None = None) -> IdentificationResult:
-    """
-    Identify ``beta = [R_s, L_s, sigma_L_s, T_r]`` from sample-aligned arrays.
-
-    ``u[k]`` voltage over ``(k-1, k]``, ``i[k]`` measured current at ``k`` (complex alpha-beta,
-    V and A), ``w_mech[k]`` measured mechanical speed (rad/s); ``initial`` the starting point
-    (a ``MotorParams`` or the four values). Non-finite currents are left out of the fit (a
-    warning counts them); non-finite voltages or speeds, a window shorter than
-    ``MIN_WINDOW_S`` or a non-physical starting point raise ``ValueError``. ``progress(n)``
-    is called with the number of model evaluations so far.
-    """
+def _checked_inputs(u, i, w_mech, T_s: float, initial) -> tuple:
+    """Return the arrays as complex/float and the start; ``ValueError`` names a bad input."""
     u, i, w_mech = (np.asarray(x) for x in (u, i, w_mech))
-    u = u.astype(complex)
-    i = i.astype(complex)
-    w_mech = w_mech.astype(float)
+    u, i, w_mech = u.astype(complex), i.astype(complex), w_mech.astype(float)
     n = len(i)
     if not (T_s > 0 and math.isfinite(T_s)):
         raise ValueError(f'identify: sample period must be positive, got {T_s!r}')
@@ -230,21 +216,97 @@ def identify(u: np.ndarray, i: np.ndarray, w_mech: np.ndarray, T_s: float, n_p: 
     if not (np.all(np.isfinite(beta0)) and np.all(beta0 > 0) and beta0[2] < beta0[1]):
         raise ValueError(f'identify: the starting point must be positive with sigma_L_s < L_s, '
                          f'got {dict(zip(BETA, beta0))}')
-    warnings: list[str] = []
-    ok = np.isfinite(i)
-    if not ok[0]:
+    if not np.isfinite(i[0]):
         raise ValueError('identify: the first current of the window is not finite')
-    if (~ok).any():
-        warnings.append(f'{int((~ok).sum())} non-finite current sample(s) left out of the fit')
+    return u, i, w_mech, duration, beta0
+
+
+def _covariance(sol, beta: np.ndarray) -> tuple:
+    """Return the fit's covariance, its scaled Jacobian's condition, the dead parameters."""
+    r = sol.fun
+    m_res, n_par = len(r), 6
+    s2 = float(r @ r) / max(m_res - n_par, 1)
+    J = sol.jac / np.concatenate([beta, [_PSI_SCALE, _PSI_SCALE]])     # d r / d(beta, psi0)
+    norms = np.linalg.norm(J, axis=0)
+    dead = [BETA[j] for j in range(4) if not norms[j] > 1e-12 * max(norms.max(), 1e-300)]
+    Js = J / np.where(norms > 0, norms, 1.0)
+    sv = np.linalg.svd(Js, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    # residuals of a model fit are not white (speed noise, the fit itself): inflate the
+    # covariance by the AR(1) effective-sample-size factor (1 + rho) / (1 - rho)
+    e_fit = r[:m_res // 2] + 1j * r[m_res // 2:]
+    power = max(float(np.vdot(e_fit, e_fit).real), 1e-300)
+    rho = float(np.real(np.vdot(e_fit[:-1], e_fit[1:]))) / power
+    rho = min(max(rho, 0.0), 0.999)
+    cov = s2 * (1.0 + rho) / (1.0 - rho) * np.linalg.pinv(J.T @ J)
+    return cov, cond, dead, rho
+
+
+def _derived_std(beta: np.ndarray, cov4: np.ndarray) -> dict[str, float]:
+    """Return the derived T-model values' standard errors (delta method, central differences)."""
+    grad = np.empty((len(DERIVED), 4))
+    for j in range(4):
+        h = 1e-6 * beta[j]
+        bp, bm = beta.copy(), beta.copy()
+        bp[j] += h
+        bm[j] -= h
+        dp, dm = derive_t_model(*bp), derive_t_model(*bm)
+        grad[:, j] = [(dp[k] - dm[k]) / (2 * h) for k in DERIVED]
+    dcov = grad @ cov4 @ grad.T
+    return {k: float(math.sqrt(max(dcov[a, a], 0.0))) for a, k in enumerate(DERIVED)}
+
+
+def _fit_warnings(dead: list[str], cond: float, beta_d: dict, std_d: dict, sol,
+                  rms: float, floor: float) -> list[str]:
+    """Return what makes the identified values doubtful, one sentence each."""
+    warnings = []
+    if dead:
+        warnings.append(f'the currents do not depend on {", ".join(dead)} in this window: '
+                        f'the data does not excite {"it" if len(dead) == 1 else "them"}')
+    if not math.isfinite(cond) or cond > COND_WARN:
+        warnings.append(f'poorly exciting data: the scaled Jacobian has condition number '
+                        f'{cond:.3g} (> {COND_WARN:g}); the parameters are not separately '
+                        f'identifiable from this window (excite with flux build-up, speed '
+                        f'steps and load)')
+    rel = {k: std_d[k] / abs(beta_d[k]) for k in BETA}
+    loose = [f'{k} +-{100 * v:.2g} %' for k, v in rel.items() if not v <= REL_STD_WARN]
+    if loose:
+        warnings.append(f'large standard errors: {", ".join(loose)} (above '
+                        f'{100 * REL_STD_WARN:g} %)')
+    if not sol.success:
+        warnings.append(f'the optimiser did not converge: {sol.message}')
+    if rms > RESIDUAL_WARN * floor:
+        warnings.append(f'the model does not explain the data: residual {rms:.3g} A rms against '
+                        f'a measurement noise floor of {floor:.3g} A (a lagging speed signal, '
+                        f'dead time, saturation or sensor errors bias the values)')
+    return warnings
+
+
+_PSI_SCALE = 0.5            # the initial flux is fitted as this times (theta_4 + j theta_5) Wb
+
+
+def identify(u: np.ndarray, i: np.ndarray, w_mech: np.ndarray, T_s: float, n_p: int,
+             initial: Mapping[str, float] | MotorParams, t0: float = 0.0,
+             max_nfev: int = MAX_NFEV,
+             progress: Callable[[int], None] | None = None) -> IdentificationResult:
+    """
+    Identify ``beta = [R_s, L_s, sigma_L_s, T_r]`` from sample-aligned arrays.
+
+    ``u[k]`` voltage over ``(k-1, k]``, ``i[k]`` measured current at ``k`` (complex alpha-beta,
+    V and A), ``w_mech[k]`` measured mechanical speed (rad/s); ``initial`` the starting point
+    (a ``MotorParams`` or the four values). Non-finite currents are left out of the fit (a
+    warning counts them); non-finite voltages or speeds, a window shorter than
+    ``MIN_WINDOW_S`` or a non-physical starting point raise ``ValueError``. ``progress(n)``
+    is called with the number of model evaluations so far.
+    """
+    u, i, w_mech, duration, beta0 = _checked_inputs(u, i, w_mech, T_s, initial)
+    ok = np.isfinite(i)
     w_el = n_p * 0.5 * (w_mech[1:] + w_mech[:-1])       # each period's mean speed
-    u_p = u[1:]
-    i_meas = i[1:]
-    mask = ok[1:]
-    psi_scale = 0.5
+    u_p, i_meas, mask = u[1:], i[1:], ok[1:]
 
     def model(theta: np.ndarray) -> np.ndarray:
         beta = beta0 * np.exp(theta[:4])
-        psi0 = psi_scale * complex(theta[4], theta[5])
+        psi0 = _PSI_SCALE * complex(theta[4], theta[5])
         return simulate_currents(beta, u_p, w_el, T_s, i[0], psi0)
 
     calls = [0]
@@ -261,70 +323,27 @@ def identify(u: np.ndarray, i: np.ndarray, w_mech: np.ndarray, T_s: float, n_p: 
     sol = least_squares(residual, np.zeros(6), method='lm', x_scale=1.0, max_nfev=max_nfev,
                         xtol=1e-12, ftol=1e-12, gtol=1e-12)
     beta = beta0 * np.exp(sol.x[:4])
-    r = sol.fun
-    m_res, n_par = len(r), 6
-    s2 = float(r @ r) / max(m_res - n_par, 1)
-    J = sol.jac / np.concatenate([beta, [psi_scale, psi_scale]])     # d r / d(beta, psi0)
-    norms = np.linalg.norm(J, axis=0)
-    dead = [BETA[j] for j in range(4) if not norms[j] > 1e-12 * max(norms.max(), 1e-300)]
-    Js = J / np.where(norms > 0, norms, 1.0)
-    sv = np.linalg.svd(Js, compute_uv=False)
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
-    # residuals of a model fit are not white (speed noise, the fit itself): inflate the
-    # covariance by the AR(1) effective-sample-size factor (1 + rho) / (1 - rho)
-    e_fit = r[:m_res // 2] + 1j * r[m_res // 2:]
-    power = max(float(np.vdot(e_fit, e_fit).real), 1e-300)
-    rho = float(np.real(np.vdot(e_fit[:-1], e_fit[1:]))) / power
-    rho = min(max(rho, 0.0), 0.999)
-    cov = s2 * (1.0 + rho) / (1.0 - rho) * np.linalg.pinv(J.T @ J)
+    cov, cond, dead, rho = _covariance(sol, beta)
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     with np.errstate(invalid='ignore', divide='ignore'):
         corr = cov / np.outer(std, std)
-    sl = slice(0, 4)
     beta_d = dict(zip(BETA, map(float, beta)))
-    std_d = dict(zip(BETA, map(float, std[sl])))
+    std_d = dict(zip(BETA, map(float, std[:4])))
     if beta_d['sigma_L_s'] >= beta_d['L_s']:
         raise ValueError(f'identify: the fit ended at sigma_L_s >= L_s ({beta_d}); the data '
                          f'does not identify the model')
-    derived = derive_t_model(**beta_d)
-    # delta method for the derived values
-    grad = np.empty((len(DERIVED), 4))
-    for j in range(4):
-        h = 1e-6 * beta[j]
-        bp, bm = beta.copy(), beta.copy()
-        bp[j] += h
-        bm[j] -= h
-        dp, dm = derive_t_model(*bp), derive_t_model(*bm)
-        grad[:, j] = [(dp[k] - dm[k]) / (2 * h) for k in DERIVED]
-    dcov = grad @ cov[sl, sl] @ grad.T
-    derived_std = {k: float(math.sqrt(max(dcov[a, a], 0.0))) for a, k in enumerate(DERIVED)}
-    if dead:
-        warnings.append(f'the currents do not depend on {", ".join(dead)} in this window: '
-                        f'the data does not excite {"it" if len(dead) == 1 else "them"}')
-    if not math.isfinite(cond) or cond > COND_WARN:
-        warnings.append(f'poorly exciting data: the scaled Jacobian has condition number '
-                        f'{cond:.3g} (> {COND_WARN:g}); the parameters are not separately '
-                        f'identifiable from this window (excite with flux build-up, speed '
-                        f'steps and load)')
-    rel = {k: std_d[k] / abs(beta_d[k]) for k in BETA}
-    loose = [f'{k} +-{100 * v:.2g} %' for k, v in rel.items() if not v <= REL_STD_WARN]
-    if loose:
-        warnings.append(f'large standard errors: {", ".join(loose)} (above '
-                        f'{100 * REL_STD_WARN:g} %)')
-    if not sol.success:
-        warnings.append(f'the optimiser did not converge: {sol.message}')
     i_hat = model(sol.x)
     rms = float(np.sqrt(np.mean(np.abs((i_meas - i_hat)[mask]) ** 2)))
     floor = noise_floor(i[ok])
-    if rms > RESIDUAL_WARN * floor:
-        warnings.append(f'the model does not explain the data: residual {rms:.3g} A rms against '
-                        f'a measurement noise floor of {floor:.3g} A (a lagging speed signal, '
-                        f'dead time, saturation or sensor errors bias the values)')
+    warnings = ([f'{int((~ok).sum())} non-finite current sample(s) left out of the fit']
+                if (~ok).any() else [])
+    warnings += _fit_warnings(dead, cond, beta_d, std_d, sol, rms, floor)
     return IdentificationResult(
-        beta=beta_d, std=std_d, derived=derived, derived_std=derived_std,
-        initial=dict(zip(BETA, map(float, beta0))), psi0=psi_scale * complex(*sol.x[4:6]),
-        residual_rms_a=rms, cost=rms * rms, noise_floor_a=floor, rho=rho, n_samples=n,
+        beta=beta_d, std=std_d, derived=derive_t_model(**beta_d),
+        derived_std=_derived_std(beta, cov[:4, :4]),
+        initial=dict(zip(BETA, map(float, beta0))), psi0=_PSI_SCALE * complex(*sol.x[4:6]),
+        residual_rms_a=rms, cost=rms * rms, noise_floor_a=floor, rho=rho, n_samples=len(i),
         window_s=(t0, t0 + duration),
-        condition=cond, correlation=np.round(corr[sl, sl], 4).tolist(), nfev=calls[0],
+        condition=cond, correlation=np.round(corr[:4, :4], 4).tolist(), nfev=calls[0],
         success=bool(sol.success), message=str(sol.message), warnings=warnings,
         i_fit=np.concatenate([[i[0]], i_hat]))

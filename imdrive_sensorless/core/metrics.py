@@ -17,6 +17,7 @@ from .closed_loop import SimResult
 __all__ = ['run_metrics', 'window_metrics', 'settling_time', 'stable']
 
 FLUX_FROM_S = 0.3          # flux errors are measured once the machine is fluxed
+PRE_FLUX_S = 0.5           # the scenarios flux the machine first; run figures start after
 FLUX_BAND = (0.5, 2.0)     # a run keeps the true flux within this factor of its reference ...
 FLUX_BAND_FROM_S = 0.4     # ... from this time on (the flux loop builds it from t = 0)
 
@@ -58,7 +59,7 @@ def stable(r: SimResult) -> bool:
     runs alongside).
     """
     scale = float(np.max(np.abs(r.w_ref)))
-    run = r.t_s >= 0.5
+    run = r.t_s >= PRE_FLUX_S
     tail = r.t_s >= r.t_s[-1] - 0.2
     finite = bool(np.all(np.isfinite(r.w_est)) and np.all(np.isfinite(r.w_mech)))
     flux = np.abs(r.psi_r[r.t_s >= FLUX_BAND_FROM_S]) / r.flux_reference_wb
@@ -111,8 +112,8 @@ def _load_steps(r: SimResult) -> list[float]:
 
 def run_metrics(r: SimResult, windows: Mapping[str, tuple[float, float]] | None = None
                 ) -> dict[str, Any]:
-    """Whole-run figures (after the 0.5 s pre-flux), per-window figures, transients, stability."""
-    start = min(0.5, float(r.t_s[-1]) / 2)
+    """Whole-run figures (after the pre-flux), per-window figures, transients, stability."""
+    start = min(PRE_FLUX_S, float(r.t_s[-1]) / 2)
     out: dict[str, Any] = window_metrics(r, start, float(r.t_s[-1]) + 1e-9)
     out['stable'] = stable(r)
     out['diverged'] = bool(r.diverged.any())
