@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from .descriptor import DescriptorModel
-from .estimator import Estimate, EstimatorBase, EstimatorHealth
+from .estimator import Estimate, EstimatorBase
 from .estimator_config import EstimatorConfig
 
 __all__ = ['SpeedEKF']
@@ -27,16 +27,9 @@ __all__ = ['SpeedEKF']
 class SpeedEKF(EstimatorBase):
     """EKF on ``[i_s, psi_r, w_el]`` (kind 'ekf')."""
 
-    def __init__(self, config: EstimatorConfig) -> None:
-        if config.kind != 'ekf':
-            raise ValueError(f'SpeedEKF is kind ekf, got {config.kind!r}')
-        self.health = EstimatorHealth(config)
-        self._configure(config)
-        self.reset()
+    KINDS = ('ekf',)
 
     def _configure(self, config: EstimatorConfig) -> None:
-        self.config = config
-        self.health.config = config
         p = config.motor
         model = DescriptorModel(p, config.T_s)
         self._Einv = np.linalg.inv(model.E)
@@ -47,13 +40,6 @@ class SpeedEKF(EstimatorBase):
         self._R = config.ekf_r * np.eye(2)
         self._n_p = p.n_p
         self._adapt_k = int(math.ceil(config.adapt_after_s / config.T_s))
-
-    def reconfigure(self, config: EstimatorConfig) -> None:
-        """Apply a new configuration between samples, keeping the state."""
-        if config.kind != 'ekf':
-            raise ValueError(f'reconfigure cannot change the estimator kind (ekf -> '
-                             f'{config.kind!r})')
-        self._configure(config)
 
     def reset(self, i_s_ab: complex = 0j) -> None:
         """Restart at ``x = [i_s_ab, 0, 0]`` with the configured initial variances."""

@@ -142,13 +142,38 @@ class EstimatorBase:
     """
     What every estimator kind shares: the input gate, the auto-reset and ``run``.
 
-    A subclass sets ``config``, ``health`` and ``last_u`` and implements ``step`` and
-    ``reset``.
+    A subclass names its ``KINDS``, derives its constants from a configuration in
+    ``_configure`` (called at construction and by ``reconfigure``, with ``config`` set), and
+    implements ``step`` and ``reset`` (which sets ``last_u``).
     """
 
+    KINDS: tuple[str, ...] = ()
     config: EstimatorConfig
     health: EstimatorHealth
     last_u: complex
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        if config.kind not in self.KINDS:
+            raise ValueError(f'{type(self).__name__} handles kind {" or ".join(self.KINDS)}, '
+                             f'got {config.kind!r}; use make_estimator()')
+        self.health = EstimatorHealth(config)
+        self._apply(config)
+        self.reset()
+
+    def _apply(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self.health.config = config
+        self._configure(config)
+
+    def _configure(self, config: EstimatorConfig) -> None:
+        raise NotImplementedError
+
+    def reconfigure(self, config: EstimatorConfig) -> None:
+        """Apply a new configuration between samples, keeping the state."""
+        if config.kind != self.config.kind:
+            raise ValueError(f'reconfigure cannot change the estimator kind '
+                             f'({self.config.kind!r} -> {config.kind!r}); build a new one')
+        self._apply(config)
 
     def _gate(self, u_s_ab: complex, i_s_ab: complex) -> tuple[bool, complex]:
         """Return ``(accepted, u)``: the measurement check and the voltage to use."""
@@ -192,20 +217,12 @@ class SensorlessEstimator(EstimatorBase):
     ``G(lambda)`` at every step (slow; for studies). Otherwise the complex form runs.
     """
 
-    def __init__(self, config: EstimatorConfig) -> None:
-        if config.kind not in ('rdkf', 'dkf'):
-            raise ValueError(f'SensorlessEstimator handles kinds rdkf and dkf, got '
-                             f'{config.kind!r}; use make_estimator()')
-        self.health = EstimatorHealth(config)
-        self._configure(config)
-        self.reset()
+    KINDS = ('rdkf', 'dkf')
 
     # -- configuration --------------------------------------------------------------------------
     def _configure(self, config: EstimatorConfig) -> None:
-        self.config = config
         self._adapt_k = int(math.ceil(config.adapt_after_s / config.T_s))
         self._gap_max = int(round(0.1 / config.T_s))
-        self.health.config = config
         self.c = filter_constants(config)
         p = config.motor
         self._w1 = 1.0 - config.T_s / p.T_r
@@ -233,10 +250,7 @@ class SensorlessEstimator(EstimatorBase):
 
     def reconfigure(self, config: EstimatorConfig) -> None:
         """Apply a new configuration between samples, keeping the state (x^, P, speed)."""
-        if config.kind != self.config.kind:
-            raise ValueError(f'reconfigure cannot change the estimator kind '
-                             f'({self.config.kind!r} -> {config.kind!r}); build a new one')
-        self._configure(config)
+        super().reconfigure(config)
         if self._general is not None:
             self._sync_general()
 

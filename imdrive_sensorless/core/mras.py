@@ -17,7 +17,7 @@ import math
 
 
 from .controller import current_model_step
-from .estimator import Estimate, EstimatorBase, EstimatorHealth
+from .estimator import Estimate, EstimatorBase
 from .estimator_config import EstimatorConfig
 
 __all__ = ['RotorFluxMRAS']
@@ -26,24 +26,10 @@ __all__ = ['RotorFluxMRAS']
 class RotorFluxMRAS(EstimatorBase):
     """Rotor-flux MRAS (kind 'mras'); the flux estimate is the current model's."""
 
-    def __init__(self, config: EstimatorConfig) -> None:
-        if config.kind != 'mras':
-            raise ValueError(f'RotorFluxMRAS is kind mras, got {config.kind!r}')
-        self.health = EstimatorHealth(config)
-        self._configure(config)
-        self.reset()
+    KINDS = ('mras',)
 
     def _configure(self, config: EstimatorConfig) -> None:
-        self.config = config
-        self.health.config = config
         self._adapt_k = int(math.ceil(config.adapt_after_s / config.T_s))
-
-    def reconfigure(self, config: EstimatorConfig) -> None:
-        """Apply a new configuration between samples, keeping the state."""
-        if config.kind != 'mras':
-            raise ValueError(f'reconfigure cannot change the estimator kind (mras -> '
-                             f'{config.kind!r})')
-        self._configure(config)
 
     def reset(self, i_s_ab: complex = 0j) -> None:
         """Restart with both models demagnetised and the speed at zero."""
