@@ -25,41 +25,23 @@ from std_msgs.msg import Float64
 
 from .messaging import (diagnostic, guarded, log_events, LOOP_QOS, qos_profile, REFERENCE_QOS,
                         stamp_of, subscribe_drive_reset, subscribe_values, V3_AB, wall_timer)
-from .params import declare_params, node_usage, ParamSpec, ParamValidator
+from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.controller import ControllerConfig
 from ..core.loop import ControllerLoop
-from ..core.params import CONTROL_PERIOD_S
+from ..core.param_specs import (apply_values, CONTROLLER, documented, live, structural,
+                                with_defaults)
 from ..core.sensors import phase_currents_to_ab
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
-STRUCTURAL = [
-    ParamSpec('scenario', '', 'Scenario: speed profile, controller overrides, nominal motor',
-              read_only=True),
-    ParamSpec('feedback', 'sensorless', "'sensorless' (estimator) or 'sensored' (encoder)",
-              read_only=True),
-    ParamSpec('sample_period_s', CONTROL_PERIOD_S, 'Control period (s)', 1e-5, 1e-2,
-              read_only=True),
-]
-_LIVE = [
-    ('speed_reference_rad_s', None, 'Speed reference without a scenario (mechanical rad/s)',
-     -500.0, 500.0),
-    ('current_bandwidth_hz', 'current_bandwidth_hz', 'Current-loop bandwidth (Hz)', 1.0, 2000.0),
-    ('flux_bandwidth_hz', 'flux_bandwidth_hz', 'Flux-loop bandwidth (Hz)', 0.1, 500.0),
-    ('speed_bandwidth_hz', 'speed_bandwidth_hz', 'Speed-loop bandwidth (Hz)', 0.1, 500.0),
-    ('flux_reference_wb', 'flux_reference_wb', 'Rotor-flux reference (Wb)', 0.01, 2.0),
-    ('current_limit_a', 'i_max_a', 'Stator current vector limit (A, peak)', 0.1, 100.0),
-    ('anti_windup', 'anti_windup', 'Back-calculation anti-windup on the speed loop', None, None),
-    ('decoupling', 'decoupling', 'Decoupling feed-forward of the current loops', None, None),
-]
+STRUCTURAL = structural(CONTROLLER)
 
 
 def controller_config(base: ControllerConfig, values: dict) -> ControllerConfig:
     """Core configuration of the parameter values (raises ``ValueError`` naming the field)."""
-    return base.replace(**{field: values[name] for name, field, *_ in _LIVE
-                           if field is not None and name in values})
+    return apply_values(base, CONTROLLER, values)
 
 
 class ControllerNode(Node):
@@ -78,8 +60,7 @@ class ControllerNode(Node):
         else:
             base = ControllerConfig(feedback=v['feedback'])
         base = base.replace(T_s=self.T_s)
-        specs = [ParamSpec(name, 0.0 if field is None else getattr(base, field), desc, lo, hi)
-                 for name, field, desc, lo, hi in _LIVE]
+        specs = with_defaults(live(CONTROLLER), base)
         values = declare_params(self, specs)
         self.config = controller_config(base, values)
         self._base = base
@@ -222,16 +203,9 @@ def main(args=None) -> None:
     raise SystemExit(spin_nodes([ControllerNode], args, usage=usage()))
 
 
-def specs() -> list[ParamSpec]:
-    """Every parameter of the node, with the defaults of no scenario."""
-    base = ControllerConfig()
-    return STRUCTURAL + [ParamSpec(name, 0.0 if field is None else getattr(base, field), desc,
-                                   lo, hi) for name, field, desc, lo, hi in _LIVE]
-
-
 def usage() -> str:
     """``controller_node --help``."""
-    return node_usage('controller_node', __doc__, specs())
+    return node_usage('controller_node', __doc__, documented('controller'))
 
 
 if __name__ == '__main__':

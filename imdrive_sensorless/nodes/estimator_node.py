@@ -20,37 +20,21 @@ from sensor_msgs.msg import JointState
 from .messaging import (codec_of, diagnostic, log_events, LOOP_QOS, qos_profile, refresh_readers,
                         SamplePublisher, stamp_of, subscribe_drive_reset, subscribe_values, V3_AB,
                         wall_timer)
-from .params import declare_params, node_usage, ParamSpec, ParamValidator
+from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.estimator_config import EstimatorConfig
-from ..core.estimator_params import config_from_values, LIVE, live_default
+from ..core.estimator_params import config_from_values
 from ..core.flying_start import candidate_speeds
 from ..core.loop import EstimatorLoop, FlyingStartSettings
 from ..core.motor import electromagnetic_torque
-from ..core.params import CONTROL_PERIOD_S, UncertaintyBox
+from ..core.param_specs import documented, ESTIMATOR, live, structural, with_defaults
+from ..core.params import UncertaintyBox
 from ..core.sensors import phase_currents_to_ab
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
-STRUCTURAL = [
-    ParamSpec('kind', 'rdkf', "Estimator: 'rdkf', 'dkf', 'ekf' or 'mras'", read_only=True),
-    ParamSpec('speed_law', 'tls', "Speed law of rdkf/dkf: 'tls' or 'rls'", read_only=True),
-    ParamSpec('scenario', '', 'Scenario whose estimator design (deviations, overrides) to use',
-              read_only=True),
-    ParamSpec('sample_period_s', CONTROL_PERIOD_S, 'Estimation period (s)', 1e-5, 1e-2,
-              read_only=True),
-    ParamSpec('flying_start', True, 'Joining a running loop (first sample > 0): search the '
-              'speed before estimating (not for mras)', read_only=True),
-    ParamSpec('flying_start_window', 600, 'Flying start: samples the search lasts once the '
-              'flux is established (it waits for that up to 1 s, and retries an inconclusive '
-              'search up to 3 times)', 1, 120000,
-              read_only=True),
-    ParamSpec('flying_start_speed_max', 150.0, 'Flying start: candidates span +- this '
-              'mechanical speed (rad/s)', 1.0, 1e4, read_only=True),
-    ParamSpec('flying_start_speed_step', 15.0, 'Flying start: candidate spacing (rad/s)', 0.1,
-              1e4, read_only=True),
-]
+STRUCTURAL = structural(ESTIMATOR)
 
 
 def base_config(kind: str, speed_law: str, scenario: str, T_s: float) -> EstimatorConfig:
@@ -71,8 +55,7 @@ class EstimatorNode(Node):
         self.T_s = v['sample_period_s']
         self.structural = v
         base = base_config(v['kind'], v['speed_law'], v['scenario'], self.T_s)
-        specs = [ParamSpec(name, live_default(base, path), desc, lo, hi)
-                 for name, path, desc, lo, hi in LIVE]
+        specs = with_defaults(live(ESTIMATOR), base)
         values = declare_params(self, specs)
         self.config = config_from_values(base, values)      # a bad file value fails here
         self._base = base
@@ -164,16 +147,9 @@ def main(args=None) -> None:
     raise SystemExit(spin_nodes([EstimatorNode], args, usage=usage()))
 
 
-def specs() -> list[ParamSpec]:
-    """Every parameter of the node, with the defaults of no scenario."""
-    base = EstimatorConfig()
-    return STRUCTURAL + [ParamSpec(name, live_default(base, path), desc, lo, hi)
-                         for name, path, desc, lo, hi in LIVE]
-
-
 def usage() -> str:
     """``estimator_node --help``."""
-    return node_usage('estimator_node', __doc__, specs())
+    return node_usage('estimator_node', __doc__, documented('estimator'))
 
 
 if __name__ == '__main__':

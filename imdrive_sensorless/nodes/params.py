@@ -1,14 +1,13 @@
 """
 ROS parameters of the nodes: declared with descriptors, validated on set, checked at start.
 
-A ``ParamSpec`` becomes a declared parameter with its range (``ros2 param describe``); the
+A ``core.param_specs.ParamSpec`` row becomes a declared parameter with its range; the
 ``ParamValidator`` validates a change through the core's own configuration; unknown
 overrides and params files keyed for another node are refused at start.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 import re
 from typing import Any, Callable, Iterable, Sequence
@@ -19,47 +18,35 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 import yaml
 
-__all__ = ['ParamSpec', 'declare_params', 'ParamValidator', 'check_params_files',
+from ..core.param_specs import ParamSpec
+
+__all__ = ['descriptor', 'declare_params', 'ParamValidator', 'check_params_files',
            'check_overrides', 'node_usage', 'user_args']
 
 
-@dataclass(frozen=True)
-class ParamSpec:
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     """
-    One ROS parameter: name, default, description with units, bounds, read-only flag.
+    Return the ``ParameterDescriptor`` to declare ``spec`` with.
 
     Bounds become a ``FloatingPointRange`` / ``IntegerRange`` (shown by ``ros2 param
-    describe``); ``read_only`` marks structural settings.
+    describe``); ``read_only`` marks the settings fixed at start.
     """
-
-    name: str
-    default: Any
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    read_only: bool = False
-
-    def descriptor(self) -> ParameterDescriptor:
-        """Return the ``ParameterDescriptor`` to declare with."""
-        d = ParameterDescriptor(name=self.name, description=self.description,
-                                read_only=self.read_only)
-        if self.lo is not None and self.hi is not None:
-            if isinstance(self.default, bool):
-                pass
-            elif isinstance(self.default, int):
-                d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi),
-                                                step=1)]
-            elif isinstance(self.default, float):
-                d.floating_point_range = [FloatingPointRange(from_value=float(self.lo),
-                                                             to_value=float(self.hi))]
-        return d
+    d = ParameterDescriptor(name=spec.name, description=spec.description,
+                            read_only=spec.read_only)
+    if spec.ranged and isinstance(spec.default, int):
+        d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi),
+                                        step=1)]
+    elif spec.ranged and isinstance(spec.default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.lo),
+                                                     to_value=float(spec.hi))]
+    return d
 
 
 def declare_params(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
     """Declare every spec; return ``{name: value}`` (a bad value in a params file raises)."""
     values = {}
     for spec in specs:
-        param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
         values[spec.name] = param.value
     return values
 
@@ -169,7 +156,6 @@ def node_usage(executable: str, doc: str, specs: Iterable[ParamSpec]) -> str:
              'parameters (ros2 param describe shows ranges; read-only ones are set at start):']
     for sp in specs:
         ro = ' (read-only)' if sp.read_only else ''
-        rng = f' [{sp.lo:g}, {sp.hi:g}]' if sp.lo is not None and sp.hi is not None \
-            and not isinstance(sp.default, (bool, str)) else ''
+        rng = f' [{sp.lo:g}, {sp.hi:g}]' if sp.ranged else ''
         lines.append(f'  {sp.name} = {sp.default!r}{rng}{ro}: {sp.description}')
     return '\n'.join(lines)

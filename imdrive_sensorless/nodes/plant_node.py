@@ -26,49 +26,20 @@ from std_srvs.srv import Trigger
 from .messaging import (codec_of, diagnostic, DRIVE_RESET_QOS, guarded, log_events, LOOP_QOS,
                         qos_profile, refresh_readers, SamplePublisher, stamp_of, subscribe_values,
                         V3_AB, V3_ABC, wall_timer)
-from .params import declare_params, node_usage, ParamSpec, ParamValidator
+from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.inverter import inverse_clarke
 from ..core.loop import PlantLoop
-from ..core.params import CONTROL_PERIOD_S
+from ..core.param_specs import documented, live, PLANT, structural, with_defaults
 from ..core.plant import DrivePlant, PlantConfig
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
 START_SETTLE_S = 0.2       # how long the start conditions hold before sample 0 (wall s)
 
-SPECS_STRUCTURAL = [
-    ParamSpec('scenario', '', 'Scenario name or path (load profile, plant deviations, '
-              'duration); empty: nominal plant, no load, runs until stopped', read_only=True),
-    ParamSpec('mode', 'lockstep', "'lockstep' (wait for each command) or 'free_run' (paced "
-              'to the wall clock)', read_only=True),
-    ParamSpec('seed', 0, "Seed of the sensor noise (-1: the scenario's)", -1, 2**31 - 1,
-              read_only=True),
-    ParamSpec('sample_period_s', CONTROL_PERIOD_S, 'Control and simulation period (s)',
-              1e-5, 1e-2, read_only=True),
-    ParamSpec('duration_s', -1.0, "Simulated time to run (s); -1: the scenario's, 0: forever",
-              -1.0, 1e6, read_only=True),
-    ParamSpec('wait_for_subscribers', 2, 'Start once this many nodes subscribe to '
-              'plant/phase_currents (and a controller publishes commands)', 0, 100,
-              read_only=True),
-    ParamSpec('exit_when_done', False, 'Shut the node down at the end of the scenario',
-              read_only=True),
-    ParamSpec('truth_every_n', 1, 'Publish the simulation truth every n samples', 1, 12000,
-              read_only=True),
-    ParamSpec('clock_every_n', 12, 'Publish /clock every n samples', 1, 12000, read_only=True),
-]
-SPECS_LIVE = [
-    ParamSpec('realtime_factor', 0.1, 'Free-running pace: simulated s per wall s', 1e-4, 10.0),
-    ParamSpec('command_timeout_s', 1.0, 'Wall time without a command before the inverter is '
-              'turned off (s)', 0.01, 600.0),
-    ParamSpec('load_torque_scale', 1.0, 'Multiplier on the scenario load profile (-)', 0.0, 5.0),
-    ParamSpec('load_torque_offset_n_m', 0.0, 'Extra load torque (N m); negative drives',
-              -20.0, 20.0),
-    ParamSpec('stator_resistance_scale', 1.0, 'Plant R_s drift factor (-)', 0.5, 2.0),
-    ParamSpec('rotor_resistance_scale', 1.0, 'Plant R_r drift factor (-)', 0.5, 2.0),
-    ParamSpec('current_noise_std_a', 0.02, 'Current-sensor noise std (A)', 0.0, 1.0),
-]
+SPECS_STRUCTURAL = structural(PLANT)
+SPECS_LIVE = live(PLANT)
 
 
 class PlantNode(Node):
@@ -86,9 +57,7 @@ class PlantNode(Node):
                              f"{v['mode']!r}")
         self.scenario = load_scenario(v['scenario']) if v['scenario'] else None
         base = self.scenario.plant_config() if self.scenario else PlantConfig()
-        live = declare_params(self, [ParamSpec(s.name, base.sensors.noise_std_a, s.description,
-                                               s.lo, s.hi) if s.name == 'current_noise_std_a'
-                                     else s for s in SPECS_LIVE])
+        live_values = declare_params(self, with_defaults(SPECS_LIVE, base))
         self.T_s = v['sample_period_s']
         self.config = PlantConfig(motor=base.motor, T_s=self.T_s, inverter=base.inverter,
                                   sensors=base.sensors, encoder=base.encoder, load=base.load)
@@ -100,10 +69,10 @@ class PlantNode(Node):
         self.n_end = int(round(dur / self.T_s)) if dur > 0 else None
         self.mode = v['mode']
         self.structural = v
-        self.params = ParamValidator(self, SPECS_LIVE, live, self._build_live)
+        self.params = ParamValidator(self, SPECS_LIVE, live_values, self._build_live)
         self.loop = PlantLoop(self.plant, self.mode, n_end=self.n_end,
                               before_step=self._take_params)
-        self._apply_live(live)
+        self._apply_live(live_values)
         self.done = False
         self._reported_done = False
         self._ready_since = None
@@ -298,7 +267,7 @@ def main(args=None) -> None:
 
 def usage() -> str:
     """``plant_node --help``."""
-    return node_usage('plant_node', __doc__, SPECS_STRUCTURAL + SPECS_LIVE)
+    return node_usage('plant_node', __doc__, documented('plant'))
 
 
 if __name__ == '__main__':

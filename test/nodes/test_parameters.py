@@ -123,14 +123,12 @@ def test_identified_parameter_file_loads_into_the_node(tmp_path):
     from imdrive_sensorless.cli.identify import yaml_text
     from imdrive_sensorless.config import load_yaml, package_config_dir
     from imdrive_sensorless.core.closed_loop import simulate
-    from imdrive_sensorless.core.estimator_params import motor_values, STRUCTURAL_NAMES
+    from imdrive_sensorless.core.estimator_params import motor_values
     from imdrive_sensorless.core.identify import identify, speed_from_angle
     from imdrive_sensorless.core.params import SUBSTITUTE_750W
     from imdrive_sensorless.core.scenario import Scenario
-    from imdrive_sensorless.nodes.estimator_node import STRUCTURAL
     import numpy as np
 
-    assert {s.name for s in STRUCTURAL} == STRUCTURAL_NAMES     # the file reader's list
     data = load_yaml(package_config_dir() / 'scenarios' / 'identification-hot-rotor.yaml')
     data['duration_s'] = 0.8
     data['windows'] = {}
