@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
   Fast DDS profile the imdrive_sensorless nodes load when no profile file is set
-  (nodes/_common.py, use_loop_profile): a reliable writer sends a heartbeat every 50 ms
+  (nodes/spin.py, use_loop_profile): a reliable writer sends a heartbeat every 50 ms
   instead of every 3 s, so a sample lost in the transport (a queue that overflowed under a
   burst of messages) is repaired within tens of milliseconds, well inside the plant's 1 s
   command timeout. Merge this data_writer element into your own file if you set

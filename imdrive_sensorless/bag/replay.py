@@ -118,21 +118,8 @@ def _stamp_warnings(label: str, t: np.ndarray, k: np.ndarray, values: np.ndarray
     return out
 
 
-def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None = None,
-                progress: Callable[[int, int], None] | None = None) -> ReplayData:
-    """Read and align the replay inputs; ``remap`` maps default topic -> the bag's topic."""
-    remap = {resolve_topic(a): resolve_topic(b) for a, b in (remap or {}).items()}
-    name = {role: remap.get(t, t) for role, t in {**REPLAY_INPUTS, **REPLAY_TRUTH}.items()}
-    bag = read_bag(path, topics=set(name.values()), progress=progress)
-    bag.require({name['currents']: VECTOR3_STAMPED, name['voltage']: VECTOR3_STAMPED,
-                 name['encoder']: JOINT_STATE})
-    warnings = list(bag.warnings)
-    cur = decode_vector3_stamped(bag.topics[name['currents']].payloads)
-    volt = decode_vector3_stamped(bag.topics[name['voltage']].payloads)
-    enc = decode_joint_state(bag.topics[name['encoder']].payloads)
-    if len(cur.t) < 2:
-        raise BagError(f'{path}: {name["currents"]} has {len(cur.t)} message(s); the replay '
-                       f'needs at least 2')
+def _sample_period(path, cur: Stamped, T_s: float | None) -> float:
+    """Return the given sample period, or the whole-rate median of the stamps; checked."""
     if T_s is None:
         d = np.diff(np.unique(cur.t))
         T_s = float(np.median(d)) if d.size else CONTROL_PERIOD_S
@@ -140,6 +127,11 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
     if not (math.isfinite(T_s) and T_S_RANGE[0] <= T_s <= T_S_RANGE[1]):
         raise BagError(f'{path}: sample period {T_s!r} s outside {T_S_RANGE[0]:g}..'
                        f'{T_S_RANGE[1]:g} s (give --sample-period)')
+    return T_s
+
+
+def _paired_samples(path, cur: Stamped, volt: Stamped, T_s: float, warnings: list) -> tuple:
+    """Return the samples both currents and voltages have, and each stream's indices."""
     kc, kv = _index(cur, T_s), _index(volt, T_s)
     far = _far_samples(np.concatenate([kc, kv]))
     if far is not None:
@@ -168,12 +160,11 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
     if unpaired:
         warnings.append(f'{unpaired} sample(s) have a current or a voltage but not both: '
                         f'skipped')
-    iabc = _by_sample(kc, cur.values, keys)
-    i = phase_currents_to_ab(iabc[:, 0], iabc[:, 1])
-    uv = _by_sample(kv, volt.values, keys)
-    u = uv[:, 0] + 1j * uv[:, 1]
-    enc_xy = _by_sample(_index(enc, T_s), enc.values[:, :2], keys)
-    theta_enc, w_enc = enc_xy[:, 0], enc_xy[:, 1]
+    return keys, cur, kc, volt, kv
+
+
+def _truth(bag: BagData, name: dict, keys: np.ndarray, T_s: float) -> tuple:
+    """Return the simulation truth (speed, flux) on ``keys`` where the bag has it."""
     w_true = psi_true = None
     if name['rotor'] in bag.topics and bag.topics[name['rotor']].msgtype == JOINT_STATE:
         tr = decode_joint_state(bag.topics[name['rotor']].payloads)
@@ -182,12 +173,38 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
         fl = decode_vector3_stamped(bag.topics[name['flux']].payloads)
         xy = _by_sample(_index(fl, T_s), fl.values, keys)
         psi_true = xy[:, 0] + 1j * xy[:, 1]
+    return w_true, psi_true
+
+
+def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None = None,
+                progress: Callable[[int, int], None] | None = None) -> ReplayData:
+    """Read and align the replay inputs; ``remap`` maps default topic -> the bag's topic."""
+    remap = {resolve_topic(a): resolve_topic(b) for a, b in (remap or {}).items()}
+    name = {role: remap.get(t, t) for role, t in {**REPLAY_INPUTS, **REPLAY_TRUTH}.items()}
+    bag = read_bag(path, topics=set(name.values()), progress=progress)
+    bag.require({name['currents']: VECTOR3_STAMPED, name['voltage']: VECTOR3_STAMPED,
+                 name['encoder']: JOINT_STATE})
+    warnings = list(bag.warnings)
+    cur = decode_vector3_stamped(bag.topics[name['currents']].payloads)
+    volt = decode_vector3_stamped(bag.topics[name['voltage']].payloads)
+    enc = decode_joint_state(bag.topics[name['encoder']].payloads)
+    if len(cur.t) < 2:
+        raise BagError(f'{path}: {name["currents"]} has {len(cur.t)} message(s); the replay '
+                       f'needs at least 2')
+    T_s = _sample_period(path, cur, T_s)
+    keys, cur, kc, volt, kv = _paired_samples(path, cur, volt, T_s, warnings)
+    iabc = _by_sample(kc, cur.values, keys)
+    i = phase_currents_to_ab(iabc[:, 0], iabc[:, 1])
+    uv = _by_sample(kv, volt.values, keys)
+    u = uv[:, 0] + 1j * uv[:, 1]
+    enc_xy = _by_sample(_index(enc, T_s), enc.values[:, :2], keys)
+    w_true, psi_true = _truth(bag, name, keys, T_s)
     if keys[0] > 0:
         warnings.append(f'the recording starts at sample {keys[0]} ({keys[0] * T_s:.3f} s): it '
                         f'joined a running loop, so each estimator (but mras) starts with a '
                         f'flying start, as estimator_node does')
-    return ReplayData(keys, keys * T_s, u, i, w_enc, theta_enc, w_true, psi_true, T_s, warnings,
-                      bag)
+    return ReplayData(keys, keys * T_s, u, i, enc_xy[:, 1], enc_xy[:, 0], w_true, psi_true, T_s,
+                      warnings, bag)
 
 
 @dataclass

@@ -161,9 +161,9 @@ def _launch(mon: _Monitor, procs: _Processes, estimator: str, bag: Path) -> None
     mon.spin_until(lambda: mon.node.count_publishers(T.ESTIMATED_SPEED.name)
                    and mon.node.count_publishers(T.ESTIMATED_FLUX.name), 60.0)
     procs.recorder(bag)
-    # the recorder must be matched on every topic before the loop starts (volatile QoS): on
-    # the graph, and then pair by pair with the estimator's and controller's writers, which
-    # it publishes (without that wait it once missed the first 903 commands)
+    # the recorder must be matched on every topic before the loop starts (volatile QoS: a
+    # writer sends nothing to a reader it has not matched): on the graph, and then pair by
+    # pair with the estimator's and controller's writers, which it publishes
     mon.spin_until(lambda: mon.node.count_subscribers(T.VOLTAGE_COMMAND.name) >= 1
                    and mon.node.count_subscribers(T.ESTIMATED_SPEED.name) >= 3, 60.0)
     mon.spin_until(lambda: _RECORDER_NEEDS <= mon.recorded, 60.0)

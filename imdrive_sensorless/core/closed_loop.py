@@ -135,6 +135,24 @@ def _stack_gains(gains: Sequence[ControllerGains]) -> ControllerGains:
                               for f in ControllerGains.__dataclass_fields__})
 
 
+def _current_models(ctrl_cfgs: Sequence, T_s: float) -> tuple[NDArray, NDArray, NDArray]:
+    """Return the current models' ``1/T_r``, ``L_m/T_r`` and pole pairs, one per run."""
+    mods = [CurrentModelFlux(c.motor, T_s) for c in ctrl_cfgs]
+    return (np.array([m.inv_T_r for m in mods]), np.array([m.L_m_over_T_r for m in mods]),
+            np.array([m.n_p for m in mods], dtype=float))
+
+
+def _reference_table(runs: Sequence[Run], T_s: float, n: int) -> tuple[NDArray, NDArray]:
+    """Return the speed references, one row per distinct profile, and each run's row."""
+    profiles: list = []
+    index = []
+    for r in runs:
+        if r.scenario.speed_reference not in profiles:
+            profiles.append(r.scenario.speed_reference)
+        index.append(profiles.index(r.scenario.speed_reference))
+    return np.array([[p(k * T_s) for k in range(n)] for p in profiles]), np.array(index)
+
+
 def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
                    record: bool = True) -> list[SimResult] | float:
     """
@@ -156,21 +174,10 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
     ctrl_cfgs = [r.scenario.controller_config(r.feedback) for r in runs]
     g = _stack_gains([ControllerGains.design(c) for c in ctrl_cfgs])
     sensored = np.array([r.feedback == 'sensored' for r in runs])
-    mods = [CurrentModelFlux(c.motor, plant.T_s) for c in ctrl_cfgs]
-    fm_inv_T_r = np.array([m.inv_T_r for m in mods])
-    fm_gain = np.array([m.L_m_over_T_r for m in mods])
-    fm_n_p = np.array([m.n_p for m in mods], dtype=float)
+    fm_inv_T_r, fm_gain, fm_n_p = _current_models(ctrl_cfgs, plant.T_s)
     T_s = plant.T_s
     n = int(round(durations.pop() / T_s))
-    # speed references: one table row per distinct profile
-    profiles = []
-    index = []
-    for r in runs:
-        if r.scenario.speed_reference not in profiles:
-            profiles.append(r.scenario.speed_reference)
-        index.append(profiles.index(r.scenario.speed_reference))
-    ref_table = np.array([[p(k * T_s) for k in range(n)] for p in profiles])
-    index = np.array(index)
+    ref_table, index = _reference_table(runs, T_s, n)
     s = plant.sample
     est.reset(s.i_s_ab_meas)
     state = [np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B), np.ones(B, complex)]

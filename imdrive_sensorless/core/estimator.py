@@ -175,6 +175,15 @@ class EstimatorBase:
                              f'({self.config.kind!r} -> {config.kind!r}); build a new one')
         self._apply(config)
 
+    def state(self, i_s_ab: complex) -> tuple[complex, complex]:
+        """
+        Return the filter's present ``(rotor flux, stator current)`` (Wb, A; alpha-beta).
+
+        An estimator without a current/flux state of its own reports zero flux and
+        ``i_s_ab``.
+        """
+        return 0j, i_s_ab
+
     def _gate(self, u_s_ab: complex, i_s_ab: complex) -> tuple[bool, complex]:
         """Return ``(accepted, u)``: the measurement check and the voltage to use."""
         accepted = self.health.accept(u_s_ab, i_s_ab)
@@ -218,6 +227,10 @@ class SensorlessEstimator(EstimatorBase):
     """
 
     KINDS = ('rdkf', 'dkf')
+
+    def state(self, i_s_ab: complex) -> tuple[complex, complex]:
+        """Return the filter's present ``(rotor flux, stator current)`` estimate."""
+        return self.xp, self.xi
 
     # -- configuration --------------------------------------------------------------------------
     def _configure(self, config: EstimatorConfig) -> None:
@@ -329,8 +342,8 @@ class SensorlessEstimator(EstimatorBase):
             self._gap += 1
         elif self._gap:
             # after a run of rejected samples (prediction only) the filter re-converges on the
-            # measurements first: the speed law waits as many samples (at most 0.1 s); measured
-            # with imdrive-sim --faults, 200 NaN samples at 90 rad/s drove the TLS to its clip
+            # measurements first: the speed law waits as many samples (at most 0.1 s), or the
+            # speed law adapts on the filter's transient (imdrive-sim --faults: NaN samples)
             self._adapt_k = max(self._adapt_k, self.k + min(self._gap, self._gap_max))
             self._gap = 0
         adapting = (accepted and abs(xp0) > cfg.psi_min_wb and self.k > self._adapt_k

@@ -166,30 +166,8 @@ class Scenario:
             'paper': {str(k): str(v) for k, v in _mapping(
                 data.get('paper'), f'{where}.paper', {'rdkf', 'dkf', 'text'}).items()},
         }
-        if 'motor' in plant:
-            kwargs['motor'] = MotorParams.from_mapping(plant['motor'],
-                                                       where=f'{where}.plant.motor')
-        for key, typ in (('sensors', CurrentSensorConfig), ('inverter', InverterConfig),
-                         ('encoder', EncoderConfig)):
-            if key in plant:
-                sub = _mapping(plant[key], f'{where}.plant.{key}',
-                               {f.name for f in dataclasses.fields(typ)})
-                sub = {k: tuple(v) if isinstance(v, list) else v for k, v in sub.items()}
-                try:
-                    kwargs[key] = typ(**sub)
-                except (TypeError, ValueError) as err:
-                    raise ValueError(f'{where}.plant.{key}: {err}') from None
-        windows = _mapping(data.get('windows'), f'{where}.windows',
-                           set(data.get('windows') or {}))
-        win = {}
-        for wname, span in windows.items():
-            try:
-                t0, t1 = (float(v) for v in span)
-            except (TypeError, ValueError):
-                raise ValueError(f'{where}.windows.{wname}: expected [t0_s, t1_s], got '
-                                 f'{span!r}') from None
-            win[str(wname)] = (t0, t1)
-        kwargs['windows'] = win
+        kwargs.update(_plant_parts(plant, where))
+        kwargs['windows'] = _windows(data.get('windows'), f'{where}.windows')
         if 'seed' in data:
             if isinstance(data['seed'], bool) or not isinstance(data['seed'], int):
                 raise ValueError(f'{where}.seed: an integer, got {data["seed"]!r}')
@@ -198,3 +176,34 @@ class Scenario:
             return cls(**kwargs)
         except ValueError as err:
             raise ValueError(f'{where}: {err}') from None
+
+
+def _plant_parts(plant: Mapping, where: str) -> dict[str, Any]:
+    """Return the scenario's plant motor, sensors, inverter and encoder that the file sets."""
+    out: dict[str, Any] = {}
+    if 'motor' in plant:
+        out['motor'] = MotorParams.from_mapping(plant['motor'], where=f'{where}.plant.motor')
+    for key, typ in (('sensors', CurrentSensorConfig), ('inverter', InverterConfig),
+                     ('encoder', EncoderConfig)):
+        if key in plant:
+            sub = _mapping(plant[key], f'{where}.plant.{key}',
+                           {f.name for f in dataclasses.fields(typ)})
+            sub = {k: tuple(v) if isinstance(v, list) else v for k, v in sub.items()}
+            try:
+                out[key] = typ(**sub)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f'{where}.plant.{key}: {err}') from None
+    return out
+
+
+def _windows(data: Any, where: str) -> dict[str, tuple[float, float]]:
+    """Return the named ``[t0_s, t1_s]`` metric windows."""
+    windows = _mapping(data, where, set(data or {}))
+    win = {}
+    for wname, span in windows.items():
+        try:
+            t0, t1 = (float(v) for v in span)
+        except (TypeError, ValueError):
+            raise ValueError(f'{where}.{wname}: expected [t0_s, t1_s], got {span!r}') from None
+        win[str(wname)] = (t0, t1)
+    return win

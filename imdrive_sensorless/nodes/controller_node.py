@@ -12,19 +12,15 @@ the plant did not apply that command and its PI step is undone (counted).
 
 from __future__ import annotations
 
-import threading
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from .messaging import (diagnostic, guarded, log_events, LOOP_QOS, qos_profile, REFERENCE_QOS,
-                        stamp_of, subscribe_drive_reset, subscribe_values, V3_AB, wall_timer)
+from .messaging import (diagnostic, log_events, LOOP_QOS, NewestValue, qos_profile,
+                        REFERENCE_QOS, stamp_of, subscribe_drive_reset, subscribe_values, V3_AB,
+                        wall_timer)
 from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
@@ -85,28 +81,11 @@ class ControllerNode(Node):
             subscribe_values(self, JointState, T.ESTIMATED_SPEED.name, self._on_speed, LOOP_QOS)
             subscribe_values(self, Vector3Stamped, T.ESTIMATED_FLUX.name, self._on_flux,
                              LOOP_QOS)
-        # The reference is not part of the loop: it is taken on a node of its own, in a DDS
-        # participant (rclpy context) of its own, spun in a thread, best effort and keeping
-        # only the newest, and handed to the loop at the next sample. In one participant a
-        # burst of 100 000 messages on another topic overflows the transport queue the loop's
-        # samples share, and a reliable sample lost there waits for the next heartbeat, up to
-        # 3 s (docs/nodes.md, "the speed reference"). The node reads the topic this node
-        # resolves (its remaps), and takes no global arguments (no second node of this name).
-        self._pending_reference: float | None = None
-        self._ref_context = Context()
-        rclpy.init(context=self._ref_context, args=[],
-                   domain_id=self.context.get_domain_id())
-        ref_topic = self.resolve_topic_name(T.SPEED_REFERENCE.name)
-        self._ref_node = Node(f'{self.get_name()}_speed_reference',
-                              namespace=self.get_namespace(), context=self._ref_context,
-                              use_global_arguments=False, start_parameter_services=False)
-        self._ref_node.create_subscription(Float64, ref_topic,
-                                           guarded(self, self._on_reference), REFERENCE_QOS)
-        self._ref_executor = SingleThreadedExecutor(context=self._ref_context)
-        self._ref_executor.add_node(self._ref_node)
-        self._ref_thread = threading.Thread(target=self._spin_reference, daemon=True,
-                                            name='speed_reference')
-        self._ref_thread.start()
+        # the reference is not part of the loop: read in a DDS participant of its own (a
+        # burst of references must not share the loop's transport queue; docs/nodes.md, "the
+        # speed reference"), the newest handed to the loop at the next sample
+        self._reference = NewestValue(self, T.SPEED_REFERENCE.name, Float64, REFERENCE_QOS,
+                                      lambda msg: float(msg.data))
         subscribe_drive_reset(self, self.T_s, self.loop.request_reset)
         wall_timer(self, 1.0, self._diagnostics)
         self.get_logger().info(f'controller up: {v["feedback"]}, scenario '
@@ -139,7 +118,7 @@ class ControllerNode(Node):
             if staged is not None:
                 self.config, self.values = staged
                 loop.reconfigure(self.config)
-            ref, self._pending_reference = self._pending_reference, None
+            ref = self._reference.take()
             if ref is not None:
                 loop.set_reference(ref)
         out = loop.put(sample_of_ns(t_ns, self.T_s), key, value)
@@ -149,25 +128,9 @@ class ControllerNode(Node):
             k, u = out
             self.pub_u.publish(V3_AB.encode(stamp_ns(k, self.T_s), u.real, u.imag, 0.0))
 
-    def _spin_reference(self) -> None:
-        try:
-            while self.context.ok() and self._ref_context.ok():
-                self._ref_executor.spin_once(timeout_sec=0.1)
-        except (ExternalShutdownException, KeyboardInterrupt):
-            pass
-        except Exception:  # noqa: B902 - shutting down: the context went away mid-spin
-            if self.context.ok() and self._ref_context.ok():
-                raise
-
-    def _on_reference(self, msg: Float64) -> None:
-        self._pending_reference = float(msg.data)   # (one assignment: safe across threads)
-
     def destroy_node(self) -> None:
-        """Stop the reference thread and its node, then this node."""
-        self._ref_executor.shutdown(timeout_sec=1.0)
-        self._ref_thread.join(timeout=2.0)
-        self._ref_node.destroy_node()
-        self._ref_context.try_shutdown()
+        """Stop the reference reader, then this node."""
+        self._reference.close()
         super().destroy_node()
 
     def _diagnostics(self) -> None:

@@ -9,13 +9,16 @@ Callbacks are ``guarded``: a stop never ends in a traceback.
 
 from __future__ import annotations
 
+import threading
 from typing import Any, Callable, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
+import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -29,7 +32,7 @@ from ..wire.topics import JOINT_STATE, QosSpec, Topic
 __all__ = ['qos_profile', 'LOOP_QOS', 'REFERENCE_QOS', 'DRIVE_RESET_QOS', 'stamp_of',
            'sample_of', 'codec_of', 'vector3', 'joint', 'diagnostic', 'V3_ABC', 'V3_AB',
            'subscribe_values', 'SamplePublisher', 'refresh_readers', 'guarded', 'log_events',
-           'subscribe_drive_reset', 'wall_timer']
+           'subscribe_drive_reset', 'wall_timer', 'NewestValue']
 
 
 def qos_profile(spec: QosSpec) -> QoSProfile:
@@ -252,3 +255,58 @@ def wall_timer(node: Node, period_s: float, callback: Callable):
     """
     return node.create_timer(period_s, guarded(node, callback),
                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+class NewestValue:
+    """
+    The newest message of a topic that is not the loop's, read in a DDS participant of its own.
+
+    A node of its own (``OWNER_NAME_suffix``, in the owner's namespace and domain, no global
+    arguments, no parameter services) in an rclpy context of its own, spun in a thread: a
+    burst on this topic overflows only its own participant's transport queue, never the one
+    the loop's reliable samples share (a sample lost there waits for the writer's next
+    heartbeat). ``topic`` is resolved by the owner (its remaps apply); ``take()`` returns the
+    newest converted value once, or ``None``.
+    """
+
+    def __init__(self, owner: Node, topic: str, msg_type: type, qos: QoSProfile,
+                 convert: Callable[[Any], Any], suffix: str = 'speed_reference') -> None:
+        self._owner = owner
+        self._value: Any = None
+        self._convert = convert
+        self.context = Context()
+        rclpy.init(context=self.context, args=[], domain_id=owner.context.get_domain_id())
+        self.node = Node(f'{owner.get_name()}_{suffix}', namespace=owner.get_namespace(),
+                         context=self.context, use_global_arguments=False,
+                         start_parameter_services=False)
+        self.node.create_subscription(msg_type, owner.resolve_topic_name(topic),
+                                      guarded(owner, self._on_message), qos)
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True, name=suffix)
+        self._thread.start()
+
+    def _on_message(self, msg) -> None:
+        self._value = self._convert(msg)            # one assignment: safe across threads
+
+    def take(self) -> Any:
+        """Return the newest value once (``None`` when nothing new arrived)."""
+        value, self._value = self._value, None
+        return value
+
+    def _spin(self) -> None:
+        try:
+            while self._owner.context.ok() and self.context.ok():
+                self._executor.spin_once(timeout_sec=0.1)
+        except (ExternalShutdownException, KeyboardInterrupt):
+            pass
+        except Exception:  # noqa: B902 - shutting down: the context went away mid-spin
+            if self._owner.context.ok() and self.context.ok():
+                raise
+
+    def close(self) -> None:
+        """Stop the thread, destroy the node, shut its context down."""
+        self._executor.shutdown(timeout_sec=1.0)
+        self._thread.join(timeout=2.0)
+        self.node.destroy_node()
+        self.context.try_shutdown()

@@ -53,11 +53,13 @@ def declare_params(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
 
 class ParamValidator:
     """
-    The on-set stage: validate owned parameters through the core's own config.
+    Live parameter changes: validated on set, applied after the set.
 
-    ``build(values)`` must return the new core configuration or raise ``ValueError``; names the
-    node does not own are accepted untouched. On success the configuration is staged for
-    ``take()``, which the node calls between samples (never mid-step).
+    ``build(values)`` must return the new core configuration or raise ``ValueError``. The
+    on-set callback only checks (finite, not read-only, ``build`` succeeds) and names the
+    reason of a refusal; the post-set callback, once rclpy has set the values, builds the
+    configuration again and stages it for ``take()``, which the node calls between samples
+    (never mid-step). Names the node does not own are accepted untouched.
     """
 
     def __init__(self, node: Node, specs: Sequence[ParamSpec], values: dict[str, Any],
@@ -67,26 +69,32 @@ class ParamValidator:
         self._build = build
         self._staged: Any = None
         node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._commit)
+
+    def _changes(self, params: list[Parameter]) -> dict[str, Any]:
+        return {p.name: p.value for p in params if p.name in self._owned}
 
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
-        changes = {p.name: p.value for p in params if p.name in self._owned}
-        if not changes:
-            return SetParametersResult(successful=True)
+        changes = self._changes(params)
         for name, value in changes.items():
-            spec = self._owned[name]
             if isinstance(value, float) and not math.isfinite(value):
                 return SetParametersResult(successful=False,
                                            reason=f'{name} must be finite, got {value!r}')
-            if spec.read_only:
+            if self._owned[name].read_only:
                 return SetParametersResult(successful=False, reason=f'{name} is read-only')
-        merged = {**self.values, **changes}
-        try:
-            staged = self._build(merged)
-        except (ValueError, TypeError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        self.values = merged
-        self._staged = staged
+        if changes:
+            try:
+                self._build({**self.values, **changes})
+            except (ValueError, TypeError) as err:
+                return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
+
+    def _commit(self, params: list[Parameter]) -> None:
+        changes = self._changes(params)
+        if changes:
+            merged = {**self.values, **changes}
+            self._staged = self._build(merged)
+            self.values = merged
 
     def take(self) -> Any:
         """Return the staged configuration once (``None`` when nothing changed)."""

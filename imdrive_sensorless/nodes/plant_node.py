@@ -143,10 +143,9 @@ class PlantNode(Node):
     def _ready(self) -> bool:
         # also the applied voltage's readers (estimator and controller): sample 0 is published
         # only to readers matched by then, and an estimator that misses it joins "a running
-        # loop" (flying start) instead of starting at sample 0 (seen once in a colcon test)
-        # and every reader the graph shows on a sample topic matched (DDS matches each writer-
-        # reader pair on its own: a recorder matched on the currents but not yet on the encoder
-        # lost the first 74 encoder samples under suite load)
+        # loop" (flying start) instead of starting at sample 0; and every reader the graph
+        # shows on a sample topic matched (DDS matches each writer-reader pair on its own: a
+        # recorder matched on the currents need not be on the encoder yet)
         need = self.structural['wait_for_subscribers']
         return (self.pub_i.pub.get_subscription_count() >= need
                 and self.pub_u.pub.get_subscription_count() >= min(need, 2)

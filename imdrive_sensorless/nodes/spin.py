@@ -39,9 +39,10 @@ def use_loop_profile(environ: dict | None = None) -> str | None:
     """
     Point Fast DDS at the shipped ``config/fastdds_loop.xml`` unless a profile file is set.
 
-    Its writers send a heartbeat every 50 ms instead of Fast DDS's 3 s: a reliable sample
-    lost in the transport (a queue overflowed under a burst of messages) is otherwise
-    repaired only at the next heartbeat, after the plant's 1 s command timeout. Called
+    Its writers send heartbeats far more often than Fast DDS's default 3 s (the file's
+    ``heartbeatPeriod``, ``heartbeat_ms``): a reliable sample lost in the transport (a queue
+    overflowed under a burst of messages) is otherwise repaired only at the next heartbeat,
+    after the plant's 1 s command timeout. Called
     before ``rclpy.init`` (the profiles load with the first participant); with another RMW or
     a user's own profile file nothing changes. Return the file set, or ``None``.
     """
@@ -57,6 +58,58 @@ def use_loop_profile(environ: dict | None = None) -> str | None:
         return None
     env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(path)
     return str(path)
+
+
+def heartbeat_ms(path: str) -> float:
+    """Return the writers' heartbeat period a Fast DDS profile file sets (ms)."""
+    import xml.etree.ElementTree as ET
+    ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    hb = ET.parse(path).getroot().find('p:data_writer/p:times/p:heartbeatPeriod', ns)
+    return 1e3 * int(hb.find('p:sec', ns).text) + 1e-6 * int(hb.find('p:nanosec', ns).text)
+
+
+def _init(argv: list[str]) -> tuple[bool, str | None]:
+    """``rclpy.init`` with the loop's profile; ``(False, _)`` after printing why it failed."""
+    profile = use_loop_profile()
+    try:
+        rclpy.init(args=argv)
+    except RCLError as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
+        print(f'[imdrive_sensorless] error: cannot start: {first}', flush=True)
+        return False, None
+    return True, profile
+
+
+def _build(factories: Sequence[Callable[[], Node]], argv: list[str], profile: str | None,
+           nodes: list[Node]) -> None:
+    """Build the nodes into ``nodes``, refusing unknown overrides and foreign params files."""
+    for f in factories:
+        nodes.append(f())
+        check_overrides(nodes[-1])
+    if profile is not None and nodes:
+        nodes[0].get_logger().info(f'Fast DDS writers: {heartbeat_ms(profile):g} ms '
+                                   f'heartbeats ({profile})')
+    check_params_files(argv, nodes)
+
+
+def _spin(ex, nodes: list[Node]) -> None:
+    """Spin until shutdown or a node's ``done``."""
+    # spinning on a future that never completes, 0.1 s at a time, stays in the executor's
+    # own C++ loop between the checks for the end (a spin_once per event leaves it for
+    # every message: slower in the composed stack, docs/benchmarks.md)
+    glitches = 0
+    never = Future()
+    while rclpy.ok() and not any(getattr(n, 'done', False) for n in nodes):
+        try:
+            ex.spin_until_future_complete(never, timeout_sec=0.1)
+        except RuntimeError as err:
+            # rclpy 7.1.6's EventsExecutor can raise "Unable to convert call argument '0'
+            # to Python object" here while a peer process is killed and restarted; one
+            # lost executor event must not take the node down: log, count, go on
+            if 'Unable to convert' not in str(err) or glitches >= 100:
+                raise
+            glitches += 1
+            nodes[0].get_logger().warn(f'executor event dropped ({glitches}): {err}')
 
 
 def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
@@ -78,43 +131,18 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     # KeyboardInterrupt lands inside a callback, where the executor's C++ loop reports it
     # as "[FATAL] Exception in 'subscriptions' callback"
     previous = signal.signal(signal.SIGINT, lambda *_: None)
-    profile = use_loop_profile()
-    try:
-        rclpy.init(args=argv)
-    except RCLError as err:
+    started, profile = _init(argv)
+    if not started:
         signal.signal(signal.SIGINT, previous)
-        first = str(err).strip().splitlines()[0] if str(err).strip() else repr(err)
-        print(f'[imdrive_sensorless] error: cannot start: {first}', flush=True)
         return 2
     nodes: list[Node] = []
     status = 0
     try:
-        for f in factories:
-            nodes.append(f())
-            check_overrides(nodes[-1])
-        if profile is not None and nodes:
-            nodes[0].get_logger().info(f'Fast DDS writers: 50 ms heartbeats ({profile})')
-        check_params_files(argv, nodes)
+        _build(factories, argv, profile, nodes)
         ex = make_executor(executor)
         for n in nodes:
             ex.add_node(n)
-        # EventsExecutor.spin() did not deliver in an early trial here; spinning on a future
-        # that never completes, 0.1 s at a time, stays in the executor's own C++ loop between
-        # the checks for the end. One spin_once per event instead cost ~30 us per sample in
-        # the composed stack (measured: RTF 0.47 with spin_once, 0.61 with this)
-        glitches = 0
-        never = Future()
-        while rclpy.ok() and not any(getattr(n, 'done', False) for n in nodes):
-            try:
-                ex.spin_until_future_complete(never, timeout_sec=0.1)
-            except RuntimeError as err:
-                # rclpy 7.1.6's EventsExecutor once raised "Unable to convert call argument
-                # '0' to Python object" here while a peer process was killed and restarted;
-                # one lost executor event must not take the node down: log, count, go on
-                if 'Unable to convert' not in str(err) or glitches >= 100:
-                    raise
-                glitches += 1
-                nodes[0].get_logger().warn(f'executor event dropped ({glitches}): {err}')
+        _spin(ex, nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as err:

@@ -157,7 +157,10 @@ def test_nan_commands_and_nan_samples_ride_through(tmp_path):
         plant, ctl = _log(tmp_path, 'plant'), _log(tmp_path, 'controller')
         assert 'rejected command at sample' in plant and '(nonfinite)' in plant
         assert 'nonfinite' in _last_diag(probe, 'plant')['rejected_commands']
-        assert '(nonfinite)' in ctl
+        # the NaN pairs either waited for their samples and were taken as non-finite, or
+        # came more than the gate's 24 samples ahead and were rejected as future (which one
+        # depends on how far the probe's view lags the loop): logged with the reason either way
+        assert re.search(r'rejected \S+ at sample \d+ \((nonfinite|future)\)', ctl), ctl[-2000:]
         assert all(math.isfinite(w) for w in probe.speed.values())
     finally:
         _stop_clean(tmp_path, procs)

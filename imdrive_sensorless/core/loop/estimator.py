@@ -72,7 +72,7 @@ class EstimatorLoop:
 
     def initial(self, i: complex) -> tuple[complex, complex]:
         """Flux and current of the initial state (eq. (19))."""
-        return getattr(self.core, 'xp', 0j), getattr(self.core, 'xi', i)
+        return self.core.state(i)
 
     def _estimate(self, k: int, i: complex, u: complex) -> Estimate | None:
         if self._staged is not None and self.search is None:
