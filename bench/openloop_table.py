@@ -6,12 +6,12 @@ The README's open-loop table: every estimator on the V/f plant run of the estima
 Run: ``.venv/bin/python bench/openloop_table.py``.
 """
 
-from imdrive_sensorless.core.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimators import make_estimator
-from imdrive_sensorless.core.load import LoadProfile
-from imdrive_sensorless.core.openloop import vf_run, VfProfile
-from imdrive_sensorless.core.plant import PlantConfig
-from imdrive_sensorless.core.sensors import CurrentSensorConfig
+from imdrive_sensorless.core.drive.load import LoadProfile
+from imdrive_sensorless.core.drive.openloop import vf_run, VfProfile
+from imdrive_sensorless.core.drive.plant import PlantConfig
+from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
+from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
+from imdrive_sensorless.core.estimation.estimators import make_estimator
 import numpy as np
 
 ROWS = [

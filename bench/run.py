@@ -17,17 +17,17 @@ from typing import Callable
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from imdrive_sensorless.core.batch_estimator import BatchEstimator  # noqa: E402
-from imdrive_sensorless.core.batch_plant import BatchPlant  # noqa: E402
-from imdrive_sensorless.core.closed_loop import Run, simulate, simulate_batch  # noqa: E402
-from imdrive_sensorless.core.estimator_config import EstimatorConfig  # noqa: E402
-from imdrive_sensorless.core.estimators import make_estimator  # noqa: E402
-from imdrive_sensorless.core.openloop import vf_run, VfProfile  # noqa: E402
+from imdrive_sensorless.core.control.reference import SpeedProfile  # noqa: E402
+from imdrive_sensorless.core.drive.batch_plant import BatchPlant  # noqa: E402
+from imdrive_sensorless.core.drive.openloop import vf_run, VfProfile  # noqa: E402
+from imdrive_sensorless.core.drive.plant import DrivePlant, PlantConfig  # noqa: E402
+from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig  # noqa: E402
+from imdrive_sensorless.core.estimation.batch_estimator import BatchEstimator  # noqa: E402
+from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig  # noqa: E402
+from imdrive_sensorless.core.estimation.estimators import make_estimator  # noqa: E402
+from imdrive_sensorless.core.loop.closed_loop import Run, simulate, simulate_batch  # noqa: E402
+from imdrive_sensorless.core.loop.scenario import Scenario  # noqa: E402
 from imdrive_sensorless.core.params import CONTROL_PERIOD_S  # noqa: E402
-from imdrive_sensorless.core.plant import DrivePlant, PlantConfig  # noqa: E402
-from imdrive_sensorless.core.reference import SpeedProfile  # noqa: E402
-from imdrive_sensorless.core.scenario import Scenario  # noqa: E402
-from imdrive_sensorless.core.sensors import CurrentSensorConfig  # noqa: E402
 import numpy as np  # noqa: E402
 
 
@@ -176,8 +176,8 @@ _REPLAY_BAG: list[Path] = []
 def _replay_bag(duration_s: float = 2.0) -> Path:
     """Return a simulated bag of the bench scenario (made once per bench run)."""
     if not _REPLAY_BAG:
-        import tempfile
         from imdrive_sensorless.bag.sim_bag import write_sim_bag
+        import tempfile
         sc = _bench_scenario(duration_s)
         res = simulate(sc, 'rdkf', 'sensorless')
         _REPLAY_BAG.append(write_sim_bag(Path(tempfile.mkdtemp()) / 'bag', res,
@@ -189,7 +189,7 @@ def _replay_bag(duration_s: float = 2.0) -> Path:
 def replay_realtime_factor(kinds: tuple[str, ...]) -> float:
     """Return simulated s of a 12 kHz bag per wall s: read + decode + estimators + metrics."""
     from imdrive_sensorless.bag.replay import EstimatorSpec, load_replay, replay
-    from imdrive_sensorless.core.estimator_config import EstimatorConfig
+    from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
     bag = _replay_bag()
     t0 = time.perf_counter()
     d = load_replay(bag)
@@ -207,9 +207,9 @@ def record_messages_per_second(n: int = 24000) -> float:
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                       ROS_DOMAIN_ID=str(random.randint(120, 200)))
     from geometry_msgs.msg import Vector3Stamped
-    import rclpy
     from imdrive_sensorless.bag.reader import read_bag
     from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
+    import rclpy
     out = Path(tempfile.mkdtemp()) / 'rec'
     proc = subprocess.Popen([str(Path(sys.executable).parent / 'imdrive-record'), '--out',
                              str(out), '--quiet', '--topic', 'plant/phase_currents'],

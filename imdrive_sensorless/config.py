@@ -13,9 +13,9 @@ from typing import Any
 
 import yaml
 
+from .core.drive.plant import PlantConfig
+from .core.loop.scenario import Scenario
 from .core.params import MotorParams
-from .core.plant import PlantConfig
-from .core.scenario import Scenario
 
 __all__ = ['load_yaml', 'parse_yaml', 'motor_from_yaml', 'plant_from_yaml', 'package_config_dir',
            'load_scenario', 'list_scenarios', 'scenario_from_yaml', 'estimator_values_from_yaml']
@@ -122,10 +122,10 @@ def estimator_values_from_yaml(path: str | Path, node: str = 'estimator') -> dic
     Return the estimator parameters of a ROS parameter file (``--ros-args --params-file``).
 
     Reads ``<node>: ros__parameters:`` (or ``/**/<node>:``, ``/**:``); returns the tunable
-    values (the names of ``core.estimator_params.LIVE``). Read-only node settings (kind,
+    values (the names of ``core.estimation.estimator_params.LIVE``). Read-only node settings (kind,
     scenario, ...) are left out, an unknown name raises ``ValueError`` naming it.
     """
-    from .core.estimator_params import LIVE_NAMES, STRUCTURAL_NAMES
+    from .core.estimation.estimator_params import LIVE_NAMES, STRUCTURAL_NAMES
     data = load_yaml(path)
     section = None
     if isinstance(data, dict):

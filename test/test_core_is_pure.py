@@ -31,10 +31,11 @@ else:
 
 
 def test_core_imports_without_ros():
-    modules = [f'imdrive_sensorless.{pkg.__name__.rsplit(".", 1)[1]}.{m.name}'
-               for pkg in (core, wire) for m in pkgutil.iter_modules(pkg.__path__)]
+    modules = [m.name for pkg in (core, wire)
+               for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.')]
     modules = ['imdrive_sensorless.core', 'imdrive_sensorless.wire'] + modules
-    assert len(modules) > 5 and 'imdrive_sensorless.wire.codec' in modules
+    assert len(modules) > 30 and 'imdrive_sensorless.wire.codec' in modules
+    assert 'imdrive_sensorless.core.estimation.estimator' in modules
     code = f'MODULES = {modules!r}\n' + BLOCKER
     root = Path(core.__file__).resolve().parents[2]
     res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

@@ -15,9 +15,9 @@ from imdrive_sensorless.bag import cdr
 from imdrive_sensorless.bag.reader import BagError, read_bag
 from imdrive_sensorless.bag.writer import BagWriter
 from imdrive_sensorless.config import load_yaml, parse_yaml
-from imdrive_sensorless.core.fault_sim import faults_from_data
 from imdrive_sensorless.core.loop import EventLog, SamplePairing
-from imdrive_sensorless.core.scenario import Scenario
+from imdrive_sensorless.core.loop.fault_sim import faults_from_data
+from imdrive_sensorless.core.loop.scenario import Scenario
 from imdrive_sensorless.wire import codec
 from imdrive_sensorless.wire.topics import JOINT_STATE, VECTOR3_STAMPED
 import pytest

@@ -4,7 +4,7 @@ Offline replay: recorded voltages and currents through the core estimators, no D
 The estimators see exactly what ``estimator_node`` sees: per sample ``k`` (header stamp
 ``k T_s``) the pair (``plant/applied_voltage`` = the voltage over ``(k-1, k]``,
 ``plant/phase_currents`` at ``k``); the first pair initialises (eq. (19)), every later one is
-``step(u_k, i_k)``. Figures are those of ``imdrive-sim`` (``core.metrics.window_metrics``):
+``step(u_k, i_k)``. Figures are those of ``imdrive-sim`` (``core.loop.metrics.window_metrics``):
 against the encoder always, against the simulation truth when the bag has it.
 """
 
@@ -20,15 +20,15 @@ import numpy as np
 from .cdr import decode_joint_state, decode_vector3_stamped, Stamped
 from .reader import BagData, BagError, read_bag, resolve_topic
 from ..config import parse_yaml
-from ..core.closed_loop import SimResult
-from ..core.estimator_config import EstimatorConfig
-from ..core.estimator_params import config_from_values
-from ..core.estimators import make_estimator
-from ..core.flying_start import candidate_speeds, run_joined
+from ..core.drive.sensors import phase_currents_to_ab
+from ..core.estimation.estimator_config import EstimatorConfig
+from ..core.estimation.estimator_params import config_from_values
+from ..core.estimation.estimators import make_estimator
+from ..core.estimation.flying_start import candidate_speeds, run_joined
 from ..core.loop import FlyingStartSettings
-from ..core.metrics import window_metrics
+from ..core.loop.closed_loop import SimResult
+from ..core.loop.metrics import window_metrics
 from ..core.params import CONTROL_PERIOD_S, detune
-from ..core.sensors import phase_currents_to_ab
 from ..wire.stamps import sample_of_ns
 from ..wire.topics import JOINT_STATE, REPLAY_INPUTS, REPLAY_TRUTH, VECTOR3_STAMPED
 

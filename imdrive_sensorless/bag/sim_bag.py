@@ -15,8 +15,8 @@ import numpy as np
 
 from .cdr import encode_joint_state, encode_vector3_stamped
 from .writer import BagWriter
-from ..core.inverter import inverse_clarke
-from ..core.motor import electromagnetic_torque
+from ..core.drive.inverter import inverse_clarke
+from ..core.drive.motor import electromagnetic_torque
 from ..wire import topics as T
 from ..wire.stamps import stamp_ns
 
@@ -35,7 +35,8 @@ def write_sim_bag(path: str | Path, res, T_s: float, k_t: float,
                   progress: Callable[[int, int], None] | None = None) -> Path:
     """Write ``res`` (a ``SimResult`` with ``sample0``) as a bag of the nodes' topics."""
     if res.sample0 is None:
-        raise ValueError('the result carries no sample 0 (run it with core.closed_loop.simulate)')
+        raise ValueError('the result carries no sample 0 (run it with '
+                         'core.loop.closed_loop.simulate)')
     n = len(res.t_s)
     k = np.arange(n + 1)
     t_ns = stamp_ns(k, T_s)

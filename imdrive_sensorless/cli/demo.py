@@ -25,7 +25,7 @@ from ._progress import Progress
 from .executables import executable
 from .replay import replay_bag, results_table
 from ..config import load_scenario
-from ..core.metrics import PRE_FLUX_S
+from ..core.loop.metrics import PRE_FLUX_S
 from ..core.params import CONTROL_PERIOD_S
 from ..nodes.domain import free_domain_id
 from ..wire import topics as T
@@ -200,7 +200,7 @@ def _follow(mon: _Monitor, procs: _Processes, n: int, label: str, timeout: float
 
 def _compare(mon: _Monitor, scenario, estimator: str, n: int) -> tuple[dict, tuple]:
     """Compare the run with ``imdrive-sim`` of the same scenario; the figures, the plot data."""
-    from ..core.closed_loop import simulate
+    from ..core.loop.closed_loop import simulate
     ref = simulate(scenario, estimator, 'sensorless')
     # the monitor is not in the loop: it may miss the first samples while DDS matches it
     ks = np.array(sorted(set(range(1, n + 1)) & set(mon.est) & set(mon.truth)))

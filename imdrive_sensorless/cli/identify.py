@@ -29,7 +29,7 @@ import numpy as np
 
 from ._progress import Progress
 from .replay import load_inputs
-from ..core.estimator_params import motor_values
+from ..core.estimation.estimator_params import motor_values
 from ..core.identify import (BETA, DERIVED, IdentificationResult, identify, MAX_NFEV,
                              speed_from_angle)
 from ..core.params import MotorParams, SUBSTITUTE_750W
@@ -67,8 +67,8 @@ def _initial(path: Path | None) -> MotorParams:
     if path is None:
         return SUBSTITUTE_750W
     from ..config import estimator_values_from_yaml
-    from ..core.estimator_config import EstimatorConfig
-    from ..core.estimator_params import config_from_values
+    from ..core.estimation.estimator_config import EstimatorConfig
+    from ..core.estimation.estimator_params import config_from_values
     return config_from_values(EstimatorConfig(), estimator_values_from_yaml(path)).motor
 
 

@@ -22,11 +22,11 @@ import numpy as np
 
 from ._progress import Progress
 from ..config import plant_from_yaml
-from ..core.load import LoadProfile
-from ..core.openloop import vf_run, VfProfile
-from ..core.plant import PlantConfig
-from ..core.sensors import CurrentSensorConfig
-from ..core.steady_state import steady_state
+from ..core.drive.load import LoadProfile
+from ..core.drive.openloop import vf_run, VfProfile
+from ..core.drive.plant import PlantConfig
+from ..core.drive.sensors import CurrentSensorConfig
+from ..core.drive.steady_state import steady_state
 
 
 def _parser() -> argparse.ArgumentParser:

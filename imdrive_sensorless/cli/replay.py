@@ -26,7 +26,7 @@ import numpy as np
 from ._progress import Progress
 from ..bag.replay import (EstimatorSpec, load_replay, parse_spec_settings, replay, ReplayData,
                           ReplayRun)
-from ..core.estimator_config import EstimatorConfig
+from ..core.estimation.estimator_config import EstimatorConfig
 
 KINDS = ('rdkf', 'dkf', 'ekf', 'mras')
 TABLE = [('speed_error_vs_encoder_rms_rad_s', 'rms vs enc'),

@@ -23,8 +23,8 @@ from typing import Any
 
 from ._progress import Progress
 from ..config import load_scenario
-from ..core.robustness import (Case, cases, CORNER_SCENARIOS, PAPER_SCENARIOS, run_case,
-                               VARIANTS)
+from ..core.loop.robustness import (Case, cases, CORNER_SCENARIOS, PAPER_SCENARIOS, run_case,
+                                    VARIANTS)
 
 
 def _parser() -> argparse.ArgumentParser:

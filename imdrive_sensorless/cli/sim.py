@@ -19,9 +19,9 @@ from ._progress import Progress
 from .faults import print_fault_table, run_fault_study
 from .plots import plot_runs
 from ..config import list_scenarios, load_scenario, parse_yaml
-from ..core.closed_loop import Run, simulate, simulate_batch
-from ..core.estimator_config import ESTIMATOR_KINDS
-from ..core.metrics import run_metrics
+from ..core.estimation.estimator_config import ESTIMATOR_KINDS
+from ..core.loop.closed_loop import Run, simulate, simulate_batch
+from ..core.loop.metrics import run_metrics
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -33,7 +33,7 @@ from typing import Callable, Mapping
 import numpy as np
 from scipy.optimize import least_squares
 
-from .motor import zoh_coefficients
+from .drive.motor import zoh_coefficients
 from .params import MotorParams
 
 __all__ = ['BETA', 'DERIVED', 'IdentificationResult', 'identify', 'simulate_currents',

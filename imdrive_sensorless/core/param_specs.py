@@ -210,9 +210,9 @@ def markdown_table(specs: Iterable[ParamSpec]) -> str:
 
 def documented(node: str) -> list[ParamSpec]:
     """Return the rows of ``plant``, ``estimator`` or ``controller``: defaults of no scenario."""
-    from .controller import ControllerConfig
-    from .estimator_config import EstimatorConfig
-    from .plant import PlantConfig
+    from .control.controller import ControllerConfig
+    from .estimation.estimator_config import EstimatorConfig
+    from .drive.plant import PlantConfig
     tables = {'plant': (PLANT, PlantConfig), 'estimator': (ESTIMATOR, EstimatorConfig),
               'controller': (CONTROLLER, ControllerConfig)}
     table, config = tables[node]

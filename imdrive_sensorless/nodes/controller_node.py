@@ -18,17 +18,16 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from .messaging import (diagnostic, log_events, LOOP_QOS, NewestValue, qos_profile,
-                        REFERENCE_QOS, stamp_of, subscribe_drive_reset, subscribe_values, V3_AB,
-                        wall_timer)
+from .messaging import (diagnostic, log_events, LOOP_QOS, NewestValue, qos_profile, REFERENCE_QOS,
+                        stamp_of, subscribe_drive_reset, subscribe_values, V3_AB, wall_timer)
 from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
-from ..core.controller import ControllerConfig
+from ..core.control.controller import ControllerConfig
+from ..core.drive.sensors import phase_currents_to_ab
 from ..core.loop import ControllerLoop
 from ..core.param_specs import (apply_values, CONTROLLER, documented, live, structural,
                                 with_defaults)
-from ..core.sensors import phase_currents_to_ab
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 

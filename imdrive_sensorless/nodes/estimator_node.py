@@ -5,9 +5,10 @@ Takes ``plant/phase_currents`` and ``plant/applied_voltage`` of the same sample,
 estimator (``step(u_k, i_{k+1})``) and publishes ``estimator/speed``, ``estimator/rotor_flux``
 and ``estimator/stator_current`` stamped with that sample. The first sample it sees (at start or
 after a restart mid-run) initialises it (eq. (19)); joining a loop already running (first sample
-k > 0) it starts with a flying start (``core.flying_start``: a speed search over a bank of
-estimators) because a machine turning at speed is outside the basin of a start from rest. Live
-parameter changes are validated through the core configuration and applied between samples.
+k > 0) it starts with a flying start (``core.estimation.flying_start``: a speed search over a
+bank of estimators) because a machine turning at speed is outside the basin of a start from
+rest. Live parameter changes are validated through the core configuration and applied between
+samples.
 """
 
 from __future__ import annotations
@@ -23,14 +24,14 @@ from .messaging import (codec_of, diagnostic, log_events, LOOP_QOS, qos_profile,
 from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
-from ..core.estimator_config import EstimatorConfig
-from ..core.estimator_params import config_from_values
-from ..core.flying_start import candidate_speeds
+from ..core.drive.motor import electromagnetic_torque
+from ..core.drive.sensors import phase_currents_to_ab
+from ..core.estimation.estimator_config import EstimatorConfig
+from ..core.estimation.estimator_params import config_from_values
+from ..core.estimation.flying_start import candidate_speeds
 from ..core.loop import EstimatorLoop, FlyingStartSettings
-from ..core.motor import electromagnetic_torque
 from ..core.param_specs import documented, ESTIMATOR, live, structural, with_defaults
 from ..core.params import UncertaintyBox
-from ..core.sensors import phase_currents_to_ab
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 

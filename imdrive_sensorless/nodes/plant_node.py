@@ -29,10 +29,10 @@ from .messaging import (codec_of, diagnostic, DRIVE_RESET_QOS, guarded, log_even
 from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
-from ..core.inverter import inverse_clarke
+from ..core.drive.inverter import inverse_clarke
+from ..core.drive.plant import DrivePlant, PlantConfig
 from ..core.loop import PlantLoop
 from ..core.param_specs import documented, live, PLANT, structural, with_defaults
-from ..core.plant import DrivePlant, PlantConfig
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 

@@ -3,7 +3,7 @@
 import json
 
 from imdrive_sensorless.cli import robustness
-from imdrive_sensorless.core.robustness import cases, cube_corners, MISMATCH_CUBE, VARIANTS
+from imdrive_sensorless.core.loop.robustness import cases, cube_corners, MISMATCH_CUBE, VARIANTS
 import pytest
 
 SHORT = """
@@ -81,6 +81,6 @@ def test_bad_plant_deviation_is_one_line(tmp_path, capsys, bad):
 
 
 def test_variants_are_valid_configs():
-    from imdrive_sensorless.core.estimator_config import EstimatorConfig
+    from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
     for kind, overrides in VARIANTS.values():
         EstimatorConfig(kind=kind, **overrides)

@@ -1,9 +1,9 @@
 """Shared data for the estimator tests: open-loop V/f runs of the plant core with sensor noise."""
 
-from imdrive_sensorless.core.load import LoadProfile
-from imdrive_sensorless.core.openloop import vf_run, VfProfile
-from imdrive_sensorless.core.plant import PlantConfig
-from imdrive_sensorless.core.sensors import CurrentSensorConfig
+from imdrive_sensorless.core.drive.load import LoadProfile
+from imdrive_sensorless.core.drive.openloop import vf_run, VfProfile
+from imdrive_sensorless.core.drive.plant import PlantConfig
+from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
 import numpy as np
 import pytest
 

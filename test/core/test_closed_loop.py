@@ -1,12 +1,12 @@
 """Closed loop in one process: paper scenarios, anti-windup, limits, determinism, batch."""
 
 from imdrive_sensorless.config import load_scenario
-from imdrive_sensorless.core.closed_loop import Run, simulate, simulate_batch
-from imdrive_sensorless.core.metrics import run_metrics, settling_time
-from imdrive_sensorless.core.reference import SpeedProfile
-from imdrive_sensorless.core.robustness import preflux_flux_error, VARIANTS
-from imdrive_sensorless.core.scenario import Scenario
-from imdrive_sensorless.core.sensors import CurrentSensorConfig
+from imdrive_sensorless.core.control.reference import SpeedProfile
+from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
+from imdrive_sensorless.core.loop.closed_loop import Run, simulate, simulate_batch
+from imdrive_sensorless.core.loop.metrics import run_metrics, settling_time
+from imdrive_sensorless.core.loop.robustness import preflux_flux_error, VARIANTS
+from imdrive_sensorless.core.loop.scenario import Scenario
 import numpy as np
 import pytest
 

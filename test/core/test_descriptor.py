@@ -1,7 +1,7 @@
 """Descriptor model (eqs. 9-10) and uncertainty bounds (eqs. 11-14) against the reading notes."""
 
-from imdrive_sensorless.core.descriptor import (complex_to_real, DescriptorModel,
-                                                uncertainty_bound)
+from imdrive_sensorless.core.estimation.descriptor import (complex_to_real, DescriptorModel,
+                                                           uncertainty_bound)
 from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W, UncertaintyBox
 import numpy as np
 import pytest

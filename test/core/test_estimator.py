@@ -1,9 +1,9 @@
 """Sensorless estimators on plant-core data, run/step/batch identities, bad samples, health."""
 
-from imdrive_sensorless.core.batch_estimator import BatchEstimator
-from imdrive_sensorless.core.estimator import SensorlessEstimator
-from imdrive_sensorless.core.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimators import make_estimator
+from imdrive_sensorless.core.estimation.batch_estimator import BatchEstimator
+from imdrive_sensorless.core.estimation.estimator import SensorlessEstimator
+from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
+from imdrive_sensorless.core.estimation.estimators import make_estimator
 from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W
 import numpy as np
 import pytest
@@ -223,7 +223,7 @@ def test_config_from_mapping():
 
 def test_optimal_lambda_innovation_is_of_the_prior_state(vf_data):
     """``lambda_rule='optimal'``: the innovation is ``z - H E^-1 (F x^_k|k + B u)``."""
-    from imdrive_sensorless.core.descriptor import DescriptorModel
+    from imdrive_sensorless.core.estimation.descriptor import DescriptorModel
     est = SensorlessEstimator(EstimatorConfig(kind='rdkf', lambda_rule='optimal'))
     est.run(vf_data.u_s_ab[:3], vf_data.i_s_ab_meas[:3], i0=0j)
     model = DescriptorModel(est.config.motor, est.config.T_s)

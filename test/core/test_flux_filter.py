@@ -1,10 +1,10 @@
 """The fast complex DKF/RDKF equals the general-matrix recursion (eqs. 21-22, 33-35)."""
 
-from imdrive_sensorless.core.descriptor import (complex_to_real, DescriptorModel,
-                                                uncertainty_bound)
-from imdrive_sensorless.core.flux_filter import (flux_filter_init, flux_filter_step,
-                                                 FluxFilterConstants, lambda_fixed)
-from imdrive_sensorless.core.kalman import DescriptorKF
+from imdrive_sensorless.core.estimation.descriptor import (complex_to_real, DescriptorModel,
+                                                           uncertainty_bound)
+from imdrive_sensorless.core.estimation.flux_filter import (flux_filter_init, flux_filter_step,
+                                                            FluxFilterConstants, lambda_fixed)
+from imdrive_sensorless.core.estimation.kalman import DescriptorKF
 from imdrive_sensorless.core.params import SUBSTITUTE_750W, UncertaintyBox
 import numpy as np
 import pytest
@@ -89,7 +89,7 @@ def test_impossible_lambda_is_rejected():
 def test_constants_are_python_floats(settings):
     """Numpy scalars among them would turn every operation of the scalar step into a slow one."""
     import dataclasses
-    from imdrive_sensorless.core.estimator import filter_constants
-    from imdrive_sensorless.core.estimator_config import EstimatorConfig
+    from imdrive_sensorless.core.estimation.estimator import filter_constants
+    from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
     c = filter_constants(EstimatorConfig(**settings))
     assert [f.name for f in dataclasses.fields(c) if type(getattr(c, f.name)) is not float] == []

@@ -1,11 +1,11 @@
 """A flying start catches a turning machine that a plain restart loses."""
 
-from imdrive_sensorless.core.controller import PICascade
-from imdrive_sensorless.core.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimators import make_estimator
-from imdrive_sensorless.core.flying_start import candidate_speeds, FlyingStart
-from imdrive_sensorless.core.plant import DrivePlant
-from imdrive_sensorless.core.scenario import Scenario
+from imdrive_sensorless.core.control.controller import PICascade
+from imdrive_sensorless.core.drive.plant import DrivePlant
+from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
+from imdrive_sensorless.core.estimation.estimators import make_estimator
+from imdrive_sensorless.core.estimation.flying_start import candidate_speeds, FlyingStart
+from imdrive_sensorless.core.loop.scenario import Scenario
 import numpy as np
 import pytest
 import yaml

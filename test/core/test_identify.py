@@ -1,9 +1,9 @@
 """Offline identification (Section VI) against the equations and the simulated plant."""
 
 from imdrive_sensorless.config import load_scenario
-from imdrive_sensorless.core.closed_loop import simulate
 from imdrive_sensorless.core.identify import (derive_t_model, identify, noise_floor,
                                               simulate_currents, speed_from_angle, zoh)
+from imdrive_sensorless.core.loop.closed_loop import simulate
 from imdrive_sensorless.core.params import SUBSTITUTE_750W
 import numpy as np
 import pytest

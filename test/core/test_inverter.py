@@ -3,7 +3,7 @@
 import cmath
 import math
 
-from imdrive_sensorless.core.inverter import clarke, inverse_clarke, Inverter, InverterConfig
+from imdrive_sensorless.core.drive.inverter import clarke, inverse_clarke, Inverter, InverterConfig
 import pytest
 
 

@@ -1,7 +1,7 @@
 """DKF and RDKF recursions against the equations they implement (general real matrices)."""
 
-from imdrive_sensorless.core.kalman import DescriptorKF
-from imdrive_sensorless.core.robust_ls import descriptor_step_problem, regularized_ls
+from imdrive_sensorless.core.estimation.kalman import DescriptorKF
+from imdrive_sensorless.core.estimation.robust_ls import descriptor_step_problem, regularized_ls
 import numpy as np
 import pytest
 

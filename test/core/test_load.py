@@ -1,6 +1,6 @@
 """Load torque profiles: steps, powder brake, driving load, viscous friction."""
 
-from imdrive_sensorless.core.load import LoadProfile
+from imdrive_sensorless.core.drive.load import LoadProfile
 import pytest
 
 

@@ -2,10 +2,10 @@
 
 import math
 
-from imdrive_sensorless.core.controller import ControllerConfig
+from imdrive_sensorless.core.control.controller import ControllerConfig
+from imdrive_sensorless.core.drive.plant import DrivePlant, PlantConfig
 from imdrive_sensorless.core.loop import (CommandGate, ControllerLoop, EventLog, PlantLoop,
                                           SamplePairing, StampGate)
-from imdrive_sensorless.core.plant import DrivePlant, PlantConfig
 import numpy as np
 import pytest
 

@@ -3,11 +3,11 @@
 import cmath
 import math
 
-from imdrive_sensorless.core.motor import (continuous_rhs, electrical_matrix,
-                                           ElectricalCoefficients, InductionMotor, MotorState,
-                                           Saturation, ThermalDrift)
+from imdrive_sensorless.core.drive.motor import (continuous_rhs, electrical_matrix,
+                                                 ElectricalCoefficients, InductionMotor,
+                                                 MotorState, Saturation, ThermalDrift)
+from imdrive_sensorless.core.drive.steady_state import steady_state
 from imdrive_sensorless.core.params import SUBSTITUTE_750W
-from imdrive_sensorless.core.steady_state import steady_state
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp

@@ -2,13 +2,13 @@
 
 import math
 
-from imdrive_sensorless.core.batch_plant import BatchPlant
-from imdrive_sensorless.core.inverter import InverterConfig
-from imdrive_sensorless.core.load import LoadProfile
-from imdrive_sensorless.core.motor import Saturation
+from imdrive_sensorless.core.drive.batch_plant import BatchPlant
+from imdrive_sensorless.core.drive.inverter import InverterConfig
+from imdrive_sensorless.core.drive.load import LoadProfile
+from imdrive_sensorless.core.drive.motor import Saturation
+from imdrive_sensorless.core.drive.plant import DrivePlant, PlantConfig, rated_voltage_vector
+from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
 from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W
-from imdrive_sensorless.core.plant import DrivePlant, PlantConfig, rated_voltage_vector
-from imdrive_sensorless.core.sensors import CurrentSensorConfig
 import numpy as np
 import pytest
 

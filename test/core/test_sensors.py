@@ -2,8 +2,8 @@
 
 import math
 
-from imdrive_sensorless.core.sensors import (CurrentSensorConfig, CurrentSensors, Encoder,
-                                             EncoderConfig, phase_currents_to_ab)
+from imdrive_sensorless.core.drive.sensors import (CurrentSensorConfig, CurrentSensors, Encoder,
+                                                   EncoderConfig, phase_currents_to_ab)
 import numpy as np
 import pytest
 

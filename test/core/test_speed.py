@@ -1,6 +1,6 @@
 """TLS EXIN and RLS speed laws on synthetic regressions (paper eqs. 37-40, notes section 5)."""
 
-from imdrive_sensorless.core.speed import rls_update, tls_exin_update
+from imdrive_sensorless.core.estimation.speed import rls_update, tls_exin_update
 import numpy as np
 import pytest
 

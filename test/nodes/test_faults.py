@@ -4,11 +4,11 @@ import math
 import signal
 
 from geometry_msgs.msg import Vector3Stamped
-from imdrive_sensorless.core.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimators import make_estimator
-from imdrive_sensorless.core.openloop import vf_run, VfProfile
-from imdrive_sensorless.core.plant import PlantConfig
-from imdrive_sensorless.core.sensors import CurrentSensorConfig
+from imdrive_sensorless.core.drive.openloop import vf_run, VfProfile
+from imdrive_sensorless.core.drive.plant import PlantConfig
+from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
+from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
+from imdrive_sensorless.core.estimation.estimators import make_estimator
 from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
 import numpy as np
 import pytest

@@ -1,7 +1,7 @@
 """Three node processes in lockstep over real DDS give the numbers of imdrive-sim."""
 
 from imdrive_sensorless.config import load_scenario
-from imdrive_sensorless.core.closed_loop import simulate
+from imdrive_sensorless.core.loop.closed_loop import simulate
 import numpy as np
 import pytest
 

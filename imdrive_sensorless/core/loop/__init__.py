@@ -7,8 +7,8 @@ voltage of ``k`` and publishes its estimate of ``k``; the controller pairs curre
 voltage and feedback of ``k`` and publishes the command stamped ``k``; the plant applies the
 command of its present sample and steps. Everything that can go wrong between them -- a stamp
 far ahead or behind, a duplicate, a NaN, a missing command, a process restarted, a fault reset
--- is decided here, so that ``imdrive-sim --faults`` (``core.fault_sim``) runs the very rules the
-nodes run, offline.
+-- is decided here, so that ``imdrive-sim --faults`` (``core.loop.fault_sim``) runs the very
+rules the nodes run, offline.
 
 Rules
 -----
@@ -30,9 +30,10 @@ Rules
   has left ``k``); a PI step whose command the plant did not apply is undone. A speed reference
   outside ``+-reference_limit`` or not finite is rejected. A non-finite command is never sent:
   the cascade is reset and 0 V is sent (counted, ERROR).
-* The estimator's flying start (``core.flying_start``) is checked after the hand-over for
-  ``verify`` samples: an estimate that leaves the searched range or diverges starts a new search.
-  A divergence later on starts one too (at most once per ``verify`` samples).
+* The estimator's flying start (``core.estimation.flying_start``) is checked after the
+  hand-over for ``verify`` samples: an estimate that leaves the searched range or diverges
+  starts a new search. A divergence later on starts one too (at most once per ``verify``
+  samples).
 * A fault reset announced by the plant at sample ``k`` (``plant/drive_reset``) restarts the
   estimator (with a flying start) and the controller's integrators at ``k``.
 

@@ -8,7 +8,7 @@ from typing import Any, Callable
 
 from .events import ERROR, EventLog, WARN
 from .pairing import finite, SamplePairing
-from ..controller import ControllerConfig, CurrentModelFlux, PICascade
+from ..control.controller import ControllerConfig, CurrentModelFlux, PICascade
 
 __all__ = ['ControllerLoop']
 

@@ -7,10 +7,10 @@ from typing import NamedTuple
 
 from .events import ERROR, EventLog, INFO, WARN
 from .pairing import finite, SamplePairing
-from ..estimator import Estimate
-from ..estimator_config import EstimatorConfig
-from ..estimators import AnyEstimator, make_estimator
-from ..flying_start import candidate_speeds, FlyingStart
+from ..estimation.estimator import Estimate
+from ..estimation.estimator_config import EstimatorConfig
+from ..estimation.estimators import AnyEstimator, make_estimator
+from ..estimation.flying_start import candidate_speeds, FlyingStart
 
 __all__ = ['FlyingStartSettings', 'EstimatorLoop']
 

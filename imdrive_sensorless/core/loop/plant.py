@@ -6,7 +6,7 @@ from typing import Callable
 
 from .events import ERROR, EventLog, INFO, WARN
 from .pairing import finite
-from ..plant import DrivePlant
+from ..drive.plant import DrivePlant
 
 __all__ = ['CommandGate', 'PlantLoop']
 

@@ -33,11 +33,11 @@ from typing import Any, Callable, NamedTuple, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .controller import ControllerConfig
-from .estimator_config import EstimatorConfig
-from .loop import ControllerLoop, EstimatorLoop, Event, FlyingStartSettings, PlantLoop
-from .plant import DrivePlant
+from . import ControllerLoop, EstimatorLoop, Event, FlyingStartSettings, PlantLoop
 from .scenario import Scenario
+from ..control.controller import ControllerConfig
+from ..drive.plant import DrivePlant
+from ..estimation.estimator_config import EstimatorConfig
 
 __all__ = ['Fault', 'FaultRun', 'FAULT_KINDS', 'TOPICS', 'faults_from_data', 'run_faults',
            'fault_report']

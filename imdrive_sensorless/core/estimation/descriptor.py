@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .params import detune, MotorParams, UncertaintyBox
+from ..params import detune, MotorParams, UncertaintyBox
 
 __all__ = ['DescriptorModel', 'UncertaintyBound', 'uncertainty_bound', 'UNCERTAINTY_FORMS',
            'complex_to_real']

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .params import MotorParams
+from ..params import MotorParams
 
 __all__ = ['SteadyState', 'steady_state']
 

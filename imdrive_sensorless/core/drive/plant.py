@@ -19,10 +19,10 @@ import numpy as np
 from .inverter import Inverter, InverterConfig
 from .load import LoadProfile
 from .motor import InductionMotor, MotorState, Saturation, ThermalDrift
-from .params import (CONTROL_PERIOD_S, dataclass_from, MotorParams, require_positive,
-                     SUBSTITUTE_750W)
 from .sensors import (CurrentSensorConfig, CurrentSensors, Encoder, EncoderConfig,
                       phase_currents_to_ab)
+from ..params import (CONTROL_PERIOD_S, dataclass_from, MotorParams, require_positive,
+                      SUBSTITUTE_750W)
 
 __all__ = ['PlantConfig', 'PlantSample', 'DrivePlant']
 

@@ -12,14 +12,14 @@ from dataclasses import dataclass, field
 import math
 from typing import Any, Mapping
 
-from .controller import ControllerConfig
-from .estimator_config import EstimatorConfig
-from .inverter import InverterConfig
-from .load import LoadProfile
-from .params import detune, MotorParams, SUBSTITUTE_750W, UncertaintyBox
-from .plant import PlantConfig
-from .reference import SpeedProfile
-from .sensors import CurrentSensorConfig, EncoderConfig
+from ..control.controller import ControllerConfig
+from ..control.reference import SpeedProfile
+from ..drive.inverter import InverterConfig
+from ..drive.load import LoadProfile
+from ..drive.plant import PlantConfig
+from ..drive.sensors import CurrentSensorConfig, EncoderConfig
+from ..estimation.estimator_config import EstimatorConfig
+from ..params import detune, MotorParams, SUBSTITUTE_750W, UncertaintyBox
 
 __all__ = ['Scenario', 'DEVIATION_KEYS']
 

@@ -16,9 +16,9 @@ import cmath
 import math
 
 
-from .controller import current_model_step
 from .estimator import Estimate, EstimatorBase
 from .estimator_config import EstimatorConfig
+from ..control.controller import current_model_step
 
 __all__ = ['RotorFluxMRAS']
 

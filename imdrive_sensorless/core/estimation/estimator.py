@@ -27,8 +27,8 @@ from .descriptor import complex_to_real, DescriptorModel, uncertainty_bound, Unc
 from .estimator_config import EstimatorConfig
 from .flux_filter import flux_filter_init, flux_filter_step, FluxFilterConstants, lambda_fixed
 from .kalman import DescriptorKF
-from .params import UncertaintyBox
 from .speed import rls_update, tls_exin_update
+from ..params import UncertaintyBox
 
 __all__ = ['Estimate', 'EstimateSeries', 'EstimatorBase', 'EstimatorHealth',
            'SensorlessEstimator', 'design_bound', 'filter_constants']

@@ -16,8 +16,8 @@ import math
 from typing import Any, Mapping
 
 from .descriptor import UNCERTAINTY_FORMS
-from .params import (CONTROL_PERIOD_S, dataclass_from, motor_from, MotorParams,
-                     SUBSTITUTE_750W, UncertaintyBox)
+from ..params import (CONTROL_PERIOD_S, dataclass_from, motor_from, MotorParams, SUBSTITUTE_750W,
+                      UncertaintyBox)
 
 __all__ = ['EstimatorConfig', 'ESTIMATOR_KINDS', 'SPEED_LAWS']
 

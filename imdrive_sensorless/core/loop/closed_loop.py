@@ -18,13 +18,13 @@ from typing import Callable, NamedTuple, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .batch_estimator import BatchEstimator
-from .batch_plant import BatchPlant
-from .controller import (ARRAY_OPS, cascade_step, ControllerGains, current_model_step,
-                         CurrentModelFlux, PICascade)
-from .estimators import make_estimator
-from .plant import DrivePlant
 from .scenario import Scenario
+from ..control.controller import (ARRAY_OPS, cascade_step, ControllerGains, current_model_step,
+                                  CurrentModelFlux, PICascade)
+from ..drive.batch_plant import BatchPlant
+from ..drive.plant import DrivePlant
+from ..estimation.batch_estimator import BatchEstimator
+from ..estimation.estimators import make_estimator
 
 __all__ = ['SimResult', 'simulate', 'simulate_batch', 'Run']
 

@@ -1,0 +1,1 @@
+"""The PI cascade (current, flux and speed loops, anti-windup) and the speed reference."""

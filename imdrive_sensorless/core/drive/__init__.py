@@ -1,0 +1,1 @@
+"""The simulated drive: motor, inverter, sensors, encoder, load, the plant."""

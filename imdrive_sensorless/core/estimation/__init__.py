@@ -1,0 +1,1 @@
+"""Flux and speed estimation: descriptor model, robust Kalman filters, speed laws, estimators."""
