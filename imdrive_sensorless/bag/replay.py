@@ -4,7 +4,7 @@ Offline replay: recorded voltages and currents through the core estimators, no D
 The estimators see exactly what ``estimator_node`` sees: per sample ``k`` (header stamp
 ``k T_s``) the pair (``plant/applied_voltage`` = the voltage over ``(k-1, k]``,
 ``plant/phase_currents`` at ``k``); the first pair initialises (eq. (19)), every later one is
-``step(u_k, i_k)``. Figures are those of ``imdrive-sim`` (``core.loop.metrics.window_metrics``):
+``step(u_k, i_k)``. Figures are those of ``imdrive-sim`` (``core.loop.metrics``):
 against the encoder always, against the simulation truth when the bag has it.
 """
 
@@ -26,8 +26,7 @@ from ..core.estimation.estimator_params import config_from_values
 from ..core.estimation.estimators import make_estimator
 from ..core.estimation.flying_start import candidate_speeds, run_joined
 from ..core.loop import FlyingStartSettings
-from ..core.loop.closed_loop import SimResult
-from ..core.loop.metrics import window_metrics
+from ..core.loop.metrics import estimation_errors, PRE_FLUX_S
 from ..core.params import CONTROL_PERIOD_S, detune
 from ..wire.stamps import sample_of_ns
 from ..wire.topics import JOINT_STATE, REPLAY_INPUTS, REPLAY_TRUTH, VECTOR3_STAMPED
@@ -287,22 +286,10 @@ class ReplayRun:
 
 def _metrics(d: ReplayData, w_est, psi, i_hat, diverged, wall: float) -> dict:
     n = len(d.k)
-    nan = np.full(n, np.nan)
     truth = d.w_true is not None
-    res = SimResult(t_s=d.t, w_ref=d.w_true if truth else d.w_encoder,
-                    w_mech=d.w_true if truth else d.w_encoder, w_encoder=d.w_encoder,
-                    w_est=w_est, psi_r=d.psi_true if d.psi_true is not None else nan + 0j,
-                    psi_est=psi, i_meas=d.i, i_est=i_hat, i_true=d.i, u_cmd=d.u, T_e=nan,
-                    T_L=nan, i_d_ref=nan, i_q_ref=nan, limited=np.zeros(n, bool),
-                    diverged=diverged, tripped=np.zeros(n, bool), wall_s=wall)
-    t0 = min(0.5, float(d.t[-1] - d.t[0]) / 2) + float(d.t[0])
-    m = window_metrics(res, t0, float(d.t[-1]) + 1e-9)
-    m = {k: v for k, v in m.items() if not k.startswith('tracking_error')}
-    if not truth:
-        m = {k: v for k, v in m.items() if not k.startswith('speed_error_')
-             or k.startswith('speed_error_vs_encoder')}
-    if d.psi_true is None:
-        m = {k: v for k, v in m.items() if not k.startswith('flux_')}
+    t0 = min(PRE_FLUX_S, float(d.t[-1] - d.t[0]) / 2) + float(d.t[0])
+    m = estimation_errors(d.t, t0, float(d.t[-1]) + 1e-9, w_est, d.w_encoder, d.i, i_hat, psi,
+                          w_true=d.w_true, psi_true=d.psi_true)
     m['diverged'] = bool(diverged.any())
     m['truth_in_bag'] = truth
     m['samples'] = n

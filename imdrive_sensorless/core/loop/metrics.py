@@ -11,10 +11,12 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .closed_loop import SimResult
 
-__all__ = ['run_metrics', 'window_metrics', 'settling_time', 'stable']
+__all__ = ['run_metrics', 'window_metrics', 'estimation_errors', 'settling_time', 'stable',
+           'PRE_FLUX_S']
 
 FLUX_FROM_S = 0.3          # flux errors are measured once the machine is fluxed
 PRE_FLUX_S = 0.5           # the scenarios flux the machine first; run figures start after
@@ -73,30 +75,46 @@ def stable(r: SimResult) -> bool:
     return bool(ok)
 
 
-def window_metrics(r: SimResult, t0: float, t1: float) -> dict[str, float]:
-    """Speed, tracking, flux and current errors over ``[t0, t1)``."""
-    m = (r.t_s >= t0) & (r.t_s < t1)
+def estimation_errors(t: NDArray, t0: float, t1: float, w_est: NDArray, w_encoder: NDArray,
+                      i_meas: NDArray, i_est: NDArray, psi_est: NDArray,
+                      w_true: NDArray | None = None, psi_true: NDArray | None = None,
+                      w_ref: NDArray | None = None) -> dict[str, float]:
+    """
+    Speed, flux and current errors of an estimate over ``[t0, t1)``.
+
+    Against the encoder always; against the true speed and flux when given (a simulation, a
+    bag with the truth); the tracking error of the true speed when ``w_ref`` is given too.
+    """
+    m = (t >= t0) & (t < t1)
     out: dict[str, float] = {'t0_s': t0, 't1_s': t1}
-    out.update(_stats('speed_error', r.w_est[m] - r.w_mech[m]))
-    out.update(_stats('speed_error_vs_encoder', r.w_est[m] - r.w_encoder[m]))
-    out.update(_stats('tracking_error', r.w_mech[m] - r.w_ref[m]))
-    paper = r.w_encoder[m] - r.w_est[m]
+    if w_true is not None:
+        out.update(_stats('speed_error', w_est[m] - w_true[m]))
+    out.update(_stats('speed_error_vs_encoder', w_est[m] - w_encoder[m]))
+    if w_true is not None and w_ref is not None:
+        out.update(_stats('tracking_error', w_true[m] - w_ref[m]))
+    paper = w_encoder[m] - w_est[m]
     if paper.size:
         out.update({'paper_error_min_rad_s': float(np.min(paper)),
                     'paper_error_max_rad_s': float(np.max(paper)),
                     'paper_error_mean_rad_s': float(np.mean(paper))})
-    f = m & (r.t_s >= FLUX_FROM_S)
-    if f.any():
-        dpsi = np.abs(r.psi_est[f]) - np.abs(r.psi_r[f])
-        ang = np.angle(r.psi_est[f] / np.where(np.abs(r.psi_r[f]) > 1e-9, r.psi_r[f], 1.0))
+    f = m & (t >= FLUX_FROM_S)
+    if psi_true is not None and f.any():
+        dpsi = np.abs(psi_est[f]) - np.abs(psi_true[f])
+        ang = np.angle(psi_est[f] / np.where(np.abs(psi_true[f]) > 1e-9, psi_true[f], 1.0))
         out.update({'flux_magnitude_error_rms_wb': float(np.sqrt(np.mean(dpsi ** 2))),
                     'flux_magnitude_error_mean_wb': float(np.mean(dpsi)),
                     'flux_angle_error_rms_rad': float(np.sqrt(np.mean(ang ** 2))),
                     'flux_angle_error_max_abs_rad': float(np.max(np.abs(ang)))})
-    di = r.i_meas[m] - r.i_est[m]
+    di = i_meas[m] - i_est[m]
     if di.size:
         out['current_estimation_error_rms_a'] = float(np.sqrt(np.mean(np.abs(di) ** 2)))
     return out
+
+
+def window_metrics(r: SimResult, t0: float, t1: float) -> dict[str, float]:
+    """Speed, tracking, flux and current errors of a simulated run over ``[t0, t1)``."""
+    return estimation_errors(r.t_s, t0, t1, r.w_est, r.w_encoder, r.i_meas, r.i_est, r.psi_est,
+                             w_true=r.w_mech, psi_true=r.psi_r, w_ref=r.w_ref)
 
 
 def _load_steps(r: SimResult) -> list[float]:
