@@ -216,7 +216,14 @@ def cascade_step(g: ControllerGains, state: list, w_ref, w_fb, psi_fb, i_meas, o
 
 
 class PICascade:
-    """The cascade for one drive: ``step(t, w_ref, w_fb, psi_fb, i_meas) -> u_ab``."""
+    """
+    The cascade for one drive: ``step(w_ref, w_fb, psi_fb, i_meas) -> u_ab``.
+
+    ``step`` is ``output`` then ``commit``. ``output`` computes the command from the committed
+    integrators and keeps the integrators it implies as ``pending``; ``commit`` makes them the
+    state, ``discard`` drops them (a command the plant did not apply: its PI step acted on
+    nothing).
+    """
 
     def __init__(self, config: ControllerConfig) -> None:
         self.reconfigure(config)
@@ -228,15 +235,33 @@ class PICascade:
         self.gains = ControllerGains.design(config)
 
     def reset(self) -> None:
-        """Zero the integrators."""
+        """Zero the integrators (a pending step is dropped)."""
         self.state = [0.0, 0.0, 0.0, 0.0, 1.0 + 0j]
+        self.pending: list | None = None
         self.i_d_ref = self.i_q_ref = 0.0
         self.limited = False
 
-    def step(self, w_ref: float, w_fb: float, psi_fb: complex, i_meas: complex) -> complex:
-        """Voltage command (V, alpha-beta) for the coming period."""
+    def output(self, w_ref: float, w_fb: float, psi_fb: complex, i_meas: complex) -> complex:
+        """Return the voltage command (V, alpha-beta) for the coming period; state pending."""
+        state = list(self.state)
         u, self.i_d_ref, self.i_q_ref, self.limited = cascade_step(
-            self.gains, self.state, w_ref, w_fb, complex(psi_fb), complex(i_meas), SCALAR_OPS)
+            self.gains, state, w_ref, w_fb, complex(psi_fb), complex(i_meas), SCALAR_OPS)
+        self.pending = state
+        return u
+
+    def commit(self) -> None:
+        """Make the pending integrators the state (nothing pending: nothing changes)."""
+        if self.pending is not None:
+            self.state, self.pending = self.pending, None
+
+    def discard(self) -> None:
+        """Drop the pending integrators."""
+        self.pending = None
+
+    def step(self, w_ref: float, w_fb: float, psi_fb: complex, i_meas: complex) -> complex:
+        """Return the voltage command for the coming period and commit its PI step."""
+        u = self.output(w_ref, w_fb, psi_fb, i_meas)
+        self.commit()
         return u
 
 

@@ -94,13 +94,14 @@ class ControllerLoop:
         # controller yet); the PI step of k-1 then acted on nothing and is undone, so the
         # integrators do not wind up against an undriven plant. A free-running plant applies
         # the newest command it has: a late command of this controller (one of its recent
-        # ones) is applied, only later, and its step stands.
+        # ones) is applied, only later, and its step stands (committed here).
         sent = self._sent
         if sent is not None and sent[0] == k - 1 and u_applied != sent[1] \
                 and u_applied not in self._recent:
-            self.core.state = sent[2]
+            self.core.discard()
             self.unapplied += 1
             self.log.reject('not applied by the plant: PI step undone', k - 1, 'command')
+        self.core.commit()
         self._sent = None
 
     def _inputs(self, slot: dict) -> tuple[dict, bool]:
@@ -149,7 +150,7 @@ class ControllerLoop:
             self.core.reconfigure(self.config)
         if not ok:
             u = self._hold()
-            self._sent = (k, u, list(self.core.state))
+            self._sent = (k, u)
             self.last_k = k
             return k, u
         i = v['i']
@@ -157,16 +158,14 @@ class ControllerLoop:
             w_fb, psi_fb = v['enc'], self.flux_model.psi
         else:
             w_fb, psi_fb = v['w'], v['psi']
-        before = list(self.core.state)
-        u = self.core.step(self.reference(k * self.config.T_s), w_fb, psi_fb, i)
+        u = self.core.output(self.reference(k * self.config.T_s), w_fb, psi_fb, i)
         if not finite(u):
             self.bad_commands += 1
             self.log.add(ERROR, k, f'controller: the cascade gave a non-finite command at '
                                    f'sample {k}: integrators reset, 0 V sent')
             self.core.reset()
-            before = list(self.core.state)
             u = 0j
-        self._sent = (k, u, before)
+        self._sent = (k, u)
         self._recent.append(u)
         m = abs(u) * abs(self._u_last)
         self._rot = (u * self._u_last.conjugate()) / m if m > 1e-9 else 1.0 + 0j
