@@ -143,6 +143,31 @@ def test_controller_never_sends_a_nan_and_holds_the_voltage_through_bad_inputs()
     assert np.allclose(u[100:110], u[99] * rot ** np.arange(1, 11))
 
 
+def test_a_command_the_plant_did_not_apply_has_its_pi_step_undone():
+    def run(applied: bool) -> tuple[list, list, ControllerLoop]:
+        c = _controller()
+        u_prev = 0j
+        for k in range(3):
+            # sample 2 reports the voltage applied over (1, 2]: the command of sample 1, or
+            # (not applied) 0 V, as from a plant whose inverter was off
+            ua = u_prev if (applied or k != 2) else 0j
+            for key, v in (('ua', ua), ('w', 0.0), ('psi', 0.5 + 0j)):
+                c.put(k, key, v)
+            _, u_prev = c.put(k, 'i', 0.3 + 0.1j)
+            if k == 1:
+                before = list(c.core.state)             # the integrators step 1 started from
+                after = list(c.core.pending)            # and the ones it implies
+        return before, after, c
+    before, after, c = run(applied=False)
+    assert after != before
+    assert c.core.state == before                       # step 2 ran on the undone state
+    assert c.unapplied == 1
+    assert c.log.counts['not applied by the plant: PI step undone'] == 1
+    before2, after2, c2 = run(applied=True)
+    assert (before2, after2) == (before, after)
+    assert c2.core.state == after2 and c2.unapplied == 0   # step 1 stood
+
+
 def test_controller_skips_a_sample_the_plant_has_left():
     c = _controller()
     for key, v in (('i', 0j), ('ua', 0j), ('w', 0.0)):
