@@ -1,5 +1,5 @@
 """
-Induction-motor parameters, the identifiable set and the estimator's uncertainty box.
+Induction-motor parameters, the identifiable set, and the control and estimation period.
 
 The T-equivalent parameters ``R_s, R_r, L_s, L_r, L_m`` and the mechanics ``n_p, J, f_v`` are
 held in a frozen dataclass with derived quantities as properties (paper eqs. (1)-(5)). The
@@ -12,27 +12,16 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-import itertools
 import math
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = [
-    'MotorParams', 'UncertaintyBox', 'SUBSTITUTE_750W', 'detune', 'require_positive',
-    'dataclass_from', 'motor_from', 'CONTROL_PERIOD_S',
-]
+from .validation import as_float, as_int, require_positive
+
+__all__ = ['MotorParams', 'SUBSTITUTE_750W', 'detune', 'motor_from', 'CONTROL_PERIOD_S']
 
 CONTROL_PERIOD_S = 1.0 / 12000.0      # the paper's 12 kHz control and estimation rate
-
-
-def require_positive(owner: str, **values: float) -> None:
-    """Raise ``ValueError`` naming the first value that is not finite and > 0."""
-    for name, value in values.items():
-        if not isinstance(value, (int, float, np.floating, np.integer)) or isinstance(value, bool):
-            raise ValueError(f'{owner}.{name} must be a number, got {value!r}')
-        if not math.isfinite(value) or value <= 0.0:
-            raise ValueError(f'{owner}.{name} must be finite and > 0, got {value!r}')
 
 
 @dataclass(frozen=True)
@@ -169,15 +158,15 @@ class MotorParams:
         if missing_mech:
             raise ValueError(f'{where}: missing motor parameter(s) {missing_mech}')
         kwargs = {k: data[k] for k in mech}
-        kwargs['n_p'] = _as_int(data['n_p'], f'{where}.n_p')
+        kwargs['n_p'] = as_int(data['n_p'], f'{where}.n_p')
         for k in ('J', 'f_v'):
-            kwargs[k] = _as_float(data[k], f'{where}.{k}')
+            kwargs[k] = as_float(data[k], f'{where}.{k}')
         label = str(data.get('label', ''))
         if t_keys <= keys and not ({'sigma_L_s', 'T_r'} & keys):
-            return cls(**{k: _as_float(data[k], f'{where}.{k}') for k in t_keys}, **kwargs,
+            return cls(**{k: as_float(data[k], f'{where}.{k}') for k in t_keys}, **kwargs,
                        label=label)
         if id_keys <= keys and not ({'R_r', 'L_r', 'L_m'} & keys):
-            return cls.from_identified(**{k: _as_float(data[k], f'{where}.{k}')
+            return cls.from_identified(**{k: as_float(data[k], f'{where}.{k}')
                                           for k in id_keys}, **kwargs, label=label)
         raise ValueError(f'{where}: give either the T-model {sorted(t_keys)} or the '
                          f'identifiable set {sorted(id_keys)}, not a mix; got {sorted(keys)}')
@@ -191,67 +180,12 @@ class MotorParams:
         return dataclasses.replace(self, **changes)
 
 
-def _as_float(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f'{where} must be a number, got {value!r}')
-    return float(value)
-
-
-def _as_int(value: Any, where: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ValueError(f'{where} must be an integer, got {value!r}')
-    return int(value)
-
-
 # The paper's Tables I/II were lost in the text extraction. This is a SUBSTITUTE: motulator's
 # 2.2 kW benchmark motor rescaled per unit to 0.75 kW, 230 V, converted with sigma_r = 2 sigma_s
 # (reading notes section 1). J, f_v are assumptions.
 SUBSTITUTE_750W = MotorParams.from_identified(
     R_s=3.60, L_s=0.2375, sigma_L_s=0.0205, T_r=0.1059, n_p=2, J=0.006, f_v=0.002,
     label='SUBSTITUTE 750 W, 2 pole pairs (reading notes section 1), not the paper Table II')
-
-
-@dataclass(frozen=True)
-class UncertaintyBox:
-    """
-    Relative parameter uncertainty the robust estimator is designed for (eqs. (11)-(14)).
-
-    Fractions, e.g. ``R_s=0.5`` is +-50 %. ``L_m`` varies with the leakage inductances held
-    (``L_s = L_sigma_s + L_m``, ``L_r = L_sigma_r + L_m``, eqs. (13)-(14)). The paper's box is
-    R_s, R_r +-50 %, L_m +-30 %.
-    """
-
-    R_s: float = 0.5
-    R_r: float = 0.5
-    L_m: float = 0.3
-
-    def __post_init__(self) -> None:
-        for name in ('R_s', 'R_r', 'L_m'):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)
-                    and 0.0 <= value < 1.0):
-                raise ValueError(f'UncertaintyBox.{name} must be a fraction in [0, 1), got '
-                                 f'{value!r}')
-
-    def corners(self) -> Iterator[dict[str, float]]:
-        """Yield the 8 corners of the box as relative deviations."""
-        for signs in itertools.product((-1.0, 1.0), repeat=3):
-            yield {'R_s': signs[0] * self.R_s, 'R_r': signs[1] * self.R_r,
-                   'L_m': signs[2] * self.L_m}
-
-    def one_at_a_time(self) -> Iterator[dict[str, float]]:
-        """Yield the 6 deviations that move one parameter to either bound."""
-        for name in ('R_s', 'R_r', 'L_m'):
-            for sign in (-1.0, 1.0):
-                dev = {'R_s': 0.0, 'R_r': 0.0, 'L_m': 0.0}
-                dev[name] = sign * getattr(self, name)
-                yield dev
-
-    def random_draws(self, rng: np.random.Generator, n: int) -> list[dict[str, float]]:
-        """Draw ``n`` deviations uniformly inside the box."""
-        u = rng.uniform(-1.0, 1.0, size=(n, 3))
-        return [{'R_s': r[0] * self.R_s, 'R_r': r[1] * self.R_r, 'L_m': r[2] * self.L_m}
-                for r in u]
 
 
 def detune(params: MotorParams, *, R_s: float = 0.0, R_r: float = 0.0,
@@ -268,33 +202,6 @@ def detune(params: MotorParams, *, R_s: float = 0.0, R_r: float = 0.0,
     return dataclasses.replace(
         params, R_s=params.R_s * (1.0 + R_s), R_r=params.R_r * (1.0 + R_r), L_m=L_m_new,
         L_s=params.L_sigma_s + L_m_new, L_r=params.L_sigma_r + L_m_new)
-
-
-def dataclass_from(typ: type, data: Any, where: str,
-                   nested: Mapping[str, Callable[[Any, str], Any]] | None = None,
-                   lists_to_tuples: bool = False) -> Any:
-    """
-    Build the dataclass ``typ`` from plain data (e.g. parsed YAML).
-
-    Keys that are not fields raise ``ValueError`` naming them; ``nested[key](value, where)``
-    builds a sub-object; a ``TypeError``/``ValueError`` of the constructor is re-raised as
-    ``ValueError`` prefixed with ``where``.
-    """
-    if not isinstance(data, Mapping):
-        raise ValueError(f'{where}: expected a mapping, got {type(data).__name__}')
-    names = {f.name for f in dataclasses.fields(typ)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(names)}')
-    values = {k: tuple(v) if lists_to_tuples and isinstance(v, list) else v
-              for k, v in data.items()}
-    for key, build in (nested or {}).items():
-        if key in values:
-            values[key] = build(values[key], f'{where}.{key}')
-    try:
-        return typ(**values)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f'{where}: {err}') from None
 
 
 def motor_from(data: Any, where: str) -> MotorParams:

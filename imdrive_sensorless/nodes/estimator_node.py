@@ -29,9 +29,9 @@ from ..core.drive.sensors import phase_currents_to_ab
 from ..core.estimation.estimator_config import EstimatorConfig
 from ..core.estimation.estimator_params import config_from_values
 from ..core.estimation.flying_start import candidate_speeds
+from ..core.estimation.uncertainty import UncertaintyBox
 from ..core.loop import EstimatorLoop, FlyingStartSettings
 from ..core.param_specs import documented, ESTIMATOR, live, structural, with_defaults
-from ..core.params import UncertaintyBox
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 

@@ -2,7 +2,8 @@
 
 from imdrive_sensorless.core.estimation.descriptor import (complex_to_real, DescriptorModel,
                                                            uncertainty_bound)
-from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W, UncertaintyBox
+from imdrive_sensorless.core.estimation.uncertainty import UncertaintyBox
+from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W
 import numpy as np
 import pytest
 

@@ -5,7 +5,8 @@ from imdrive_sensorless.core.estimation.descriptor import (complex_to_real, Desc
 from imdrive_sensorless.core.estimation.flux_filter import (flux_filter_init, flux_filter_step,
                                                             FluxFilterConstants, lambda_fixed)
 from imdrive_sensorless.core.estimation.kalman import DescriptorKF
-from imdrive_sensorless.core.params import SUBSTITUTE_750W, UncertaintyBox
+from imdrive_sensorless.core.estimation.uncertainty import UncertaintyBox
+from imdrive_sensorless.core.params import SUBSTITUTE_750W
 import numpy as np
 import pytest
 

@@ -3,7 +3,8 @@
 import math
 
 from imdrive_sensorless.config import motor_from_yaml, package_config_dir
-from imdrive_sensorless.core.params import detune, MotorParams, SUBSTITUTE_750W, UncertaintyBox
+from imdrive_sensorless.core.estimation.uncertainty import UncertaintyBox
+from imdrive_sensorless.core.params import detune, MotorParams, SUBSTITUTE_750W
 import numpy as np
 import pytest
 

@@ -35,7 +35,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..params import CONTROL_PERIOD_S, dataclass_from, motor_from, MotorParams, SUBSTITUTE_750W
+from ..params import CONTROL_PERIOD_S, motor_from, MotorParams, SUBSTITUTE_750W
+from ..validation import dataclass_from
 
 __all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'SCALAR_OPS', 'ARRAY_OPS',
            'cascade_step', 'CurrentModelFlux', 'current_model_step', 'FEEDBACKS']

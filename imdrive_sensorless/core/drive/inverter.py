@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from ..params import require_positive
+from ..validation import require_positive
 
 __all__ = ['InverterConfig', 'Inverter', 'clarke', 'inverse_clarke', 'A_PHASOR']
 

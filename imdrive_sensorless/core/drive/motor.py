@@ -27,7 +27,8 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from ..params import MotorParams, require_positive
+from ..params import MotorParams
+from ..validation import require_positive
 
 __all__ = ['Saturation', 'ThermalDrift', 'ElectricalCoefficients', 'electrical_matrix',
            'zoh_coefficients', 'continuous_rhs', 'torque', 'electromagnetic_torque',

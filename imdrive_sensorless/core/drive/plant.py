@@ -21,8 +21,8 @@ from .load import LoadProfile
 from .motor import InductionMotor, MotorState, Saturation, ThermalDrift
 from .sensors import (CurrentSensorConfig, CurrentSensors, Encoder, EncoderConfig,
                       phase_currents_to_ab)
-from ..params import (CONTROL_PERIOD_S, dataclass_from, MotorParams, require_positive,
-                      SUBSTITUTE_750W)
+from ..params import CONTROL_PERIOD_S, MotorParams, SUBSTITUTE_750W
+from ..validation import dataclass_from, require_positive
 
 __all__ = ['PlantConfig', 'PlantSample', 'DrivePlant']
 

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .inverter import inverse_clarke
-from ..params import require_positive
+from ..validation import require_positive
 
 __all__ = ['CurrentSensorConfig', 'CurrentSensors', 'NoiseBlock', 'EncoderConfig', 'Encoder',
            'quantise', 'phase_currents_to_ab']

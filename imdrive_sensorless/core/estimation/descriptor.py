@@ -34,7 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..params import detune, MotorParams, UncertaintyBox
+from .uncertainty import UncertaintyBox
+from ..params import detune, MotorParams
 
 __all__ = ['DescriptorModel', 'UncertaintyBound', 'uncertainty_bound', 'UNCERTAINTY_FORMS',
            'complex_to_real']

@@ -28,7 +28,7 @@ from .estimator_config import EstimatorConfig
 from .flux_filter import flux_filter_init, flux_filter_step, FluxFilterConstants, lambda_fixed
 from .kalman import DescriptorKF
 from .speed import rls_update, tls_exin_update
-from ..params import UncertaintyBox
+from .uncertainty import UncertaintyBox
 
 __all__ = ['Estimate', 'EstimateSeries', 'EstimatorBase', 'EstimatorHealth',
            'SensorlessEstimator', 'design_bound', 'filter_constants']

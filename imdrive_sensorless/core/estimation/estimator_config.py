@@ -16,8 +16,9 @@ import math
 from typing import Any, Mapping
 
 from .descriptor import UNCERTAINTY_FORMS
-from ..params import (CONTROL_PERIOD_S, dataclass_from, motor_from, MotorParams, SUBSTITUTE_750W,
-                      UncertaintyBox)
+from .uncertainty import UncertaintyBox
+from ..params import CONTROL_PERIOD_S, motor_from, MotorParams, SUBSTITUTE_750W
+from ..validation import dataclass_from
 
 __all__ = ['EstimatorConfig', 'ESTIMATOR_KINDS', 'SPEED_LAWS']
 

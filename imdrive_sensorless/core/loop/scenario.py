@@ -19,7 +19,8 @@ from ..drive.load import LoadProfile
 from ..drive.plant import PlantConfig
 from ..drive.sensors import CurrentSensorConfig, EncoderConfig
 from ..estimation.estimator_config import EstimatorConfig
-from ..params import detune, MotorParams, SUBSTITUTE_750W, UncertaintyBox
+from ..estimation.uncertainty import UncertaintyBox
+from ..params import detune, MotorParams, SUBSTITUTE_750W
 
 __all__ = ['Scenario', 'DEVIATION_KEYS']
 
