@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import importlib
-import struct
 import sys
 import time
 from typing import Callable
@@ -25,12 +24,12 @@ from .messaging import qos_profile
 from ..bag.writer import BagWriter
 from ..core.params import CONTROL_PERIOD_S
 from ..wire import topics as T
-from ..wire.stamps import join_ns, sample_of_ns
+from ..wire.codec import message_stamp_ns
+from ..wire.stamps import sample_of_ns
 from ..wire.topics import NODE_TOPICS, QosSpec, RECORDED, STAMPED_TYPES
 
 _QOS = {'/' + t.name.lstrip('/'): t.qos for t in RECORDED}
 _STATUS_EVERY_S = 5.0
-_STAMP = struct.Struct('<iI')              # the header stamp, first in both types
 
 
 @dataclass(frozen=True)
@@ -101,8 +100,9 @@ class Recorder(Node):
 
         def write(data: bytes) -> None:
             w.write(topic, data, time.time_ns())
-            if stamped and len(data) >= 12:
-                k = sample_of_ns(join_ns(*_STAMP.unpack_from(data, 4)), T_s)
+            t_ns = message_stamp_ns(data) if stamped else None
+            if t_ns is not None:
+                k = sample_of_ns(t_ns, T_s)
                 last = self._last_k.get(topic)
                 if last is not None and k > last + 1:     # a gap in the stamps (a late
                     self.gaps[topic] += k - last - 1      # start is not one)

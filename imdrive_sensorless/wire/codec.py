@@ -23,8 +23,8 @@ from typing import Callable, NamedTuple, Sequence
 from .stamps import join_ns, split_ns
 
 __all__ = ['CdrError', 'HEADER_LE', 'Layout', 'vector3_layout', 'joint_state_layout',
-           'template', 'Vector3StampedCodec', 'JointStateCodec', 'vector3_stamped_values',
-           'joint_state_values']
+           'template', 'message_stamp_ns', 'Vector3StampedCodec', 'JointStateCodec',
+           'vector3_stamped_values', 'joint_state_values']
 
 HEADER_LE = b'\x00\x01\x00\x00'
 
@@ -159,6 +159,16 @@ class _Layouts:
         lay = self.parse(data)                  # raises CdrError before anything is kept
         self.by_length[len(data)] = [lay, *seen[:3]]
         return lay
+
+
+_STAMP = struct.Struct('<4xiI')              # header stamp: the first field of both types
+
+
+def message_stamp_ns(data: bytes) -> int | None:
+    """Return a stamped message's header stamp (ns), or ``None`` when the bytes are too short."""
+    if len(data) < _STAMP.size:
+        return None
+    return join_ns(*_STAMP.unpack_from(data))
 
 
 _V3 = _Layouts(vector3_layout)

@@ -82,3 +82,11 @@ def test_one_message_decoders_reject_bad_bytes():
         codec.joint_state_values(js[:-8])
     with pytest.raises(ValueError, match='joint name'):
         codec.JointStateCodec('', [])
+
+
+def test_the_stamp_of_either_type_without_decoding_it():
+    t = 1_234_567_891
+    assert codec.message_stamp_ns(codec.Vector3StampedCodec('stator_ab').encode(t, 1, 2, 3)) == t
+    js = codec.JointStateCodec('', ['rotor']).encode(t, [1.0], [2.0], [3.0])
+    assert codec.message_stamp_ns(js) == t
+    assert codec.message_stamp_ns(b'\x00\x01\x00\x00\x01') is None
