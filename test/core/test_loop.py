@@ -193,6 +193,46 @@ def test_nan_samples_stamped_ahead_wait_for_the_real_ones():
     assert log.counts['nonfinite'] == 19
 
 
+def test_a_burst_of_nan_pairs_at_the_next_samples_does_not_run_the_reader_ahead():
+    # NaN currents and voltages for the very next samples, all before the plant's: a slot of
+    # NaNs alone is never taken, so the reader stays with the loop (before, it took them one
+    # after the other as "the next sample", ran ahead of the loop and re-anchored on them)
+    log = EventLog('t')
+    sync = SamplePairing(('i', 'u'), log)
+    for k in range(10):
+        sync.put(k, 'i', 0.5)
+        assert sync.put(k, 'u', 1.0) is not None
+    for k in range(10, 210):
+        assert sync.put(k, 'i', NAN) is None and sync.put(k, 'u', NAN) is None
+    assert sync.last == 9 and sync.gate.newest == 9
+    for k in range(10, 40):                                 # the plant's samples
+        assert sync.put(k, 'i', 0.5) is None
+        assert sync.put(k, 'u', 1.0) == {'i': 0.5, 'u': 1.0}
+    assert sync.gate.reanchored == 0 and sync.last == 39
+
+
+def test_the_first_sample_a_reader_takes_is_not_anchored_by_a_nan():
+    sync = SamplePairing(('i', 'u'), EventLog('t'))
+    assert sync.put(10**9, 'i', NAN) is None and sync.put(10**9, 'u', NAN) is None
+    assert sync.gate.newest is None and sync.last == -1
+    sync.put(0, 'i', 0.5)
+    assert sync.put(0, 'u', 1.0) == {'i': 0.5, 'u': 1.0}
+
+
+def test_controller_after_a_skipped_sample_takes_a_sensor_nan_of_the_next():
+    # the plant left sample 0 without its command (watchdog); sample 1 comes with a NaN
+    # current (a sensor's) beside its finite applied voltage: it is the next sample, taken
+    c = _controller()
+    for key, v in (('i', 0j), ('ua', 0j), ('w', 0.0)):
+        c.put(0, key, v)
+    c.put(1, 'i', complex(NAN, NAN))
+    c.put(1, 'ua', 0j)
+    assert c.put(0, 'psi', 0j) is None and c.skipped == 1
+    c.put(1, 'w', 0.0)
+    r = c.put(1, 'psi', 0.1 + 0j)
+    assert r is not None and r[0] == 1 and c.held_inputs == 1
+
+
 def test_controller_waits_for_the_real_values_of_nan_samples_stamped_ahead():
     c = _controller()
     for key, v in (('i', 0.1 + 0j), ('ua', 0j), ('w', 0.0), ('psi', 0.1 + 0j)):

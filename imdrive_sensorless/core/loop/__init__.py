@@ -15,18 +15,20 @@ Rules
 * Stamps: a reader takes sample ``k`` of a stream when ``k`` is newer than its last completed
   sample and at most ``max_gap`` samples ahead of the newest it took; anything else is
   rejected and counted by reason (``future``, ``past``, ``duplicate``, ``conflict``). A rejected
-  stamp never moves the reader's notion of "now". A *consistent* new time line (``confirm``
-  successive samples with finite values, e.g. a plant restarted from 0) re-anchors the reader,
-  logged; a NaN sample never counts towards a new time line.
+  stamp, or a NaN, never moves the reader's notion of "now". A *consistent* new time line
+  (``confirm`` successive samples with finite values, e.g. a plant restarted from 0)
+  re-anchors the reader, logged; a NaN sample never counts towards a new time line.
 * Values: a non-finite value is counted (``nonfinite``); a finite value of the same sample
-  and stream that arrives while the sample waits replaces it. The estimator treats a
-  non-finite sample as missing (prediction only, then the speed law waits as many samples);
-  the controller does not step its PI on it and sends its last voltage vector turned on by
-  its last rotation per sample.
+  and stream that arrives while the sample waits replaces it. A sample holding a NaN is taken
+  only as the next sample and only with a finite value beside it (every sample of the loop
+  has one: the plant's applied voltage); NaNs alone wait for the real values. The estimator
+  treats a non-finite sample as missing (prediction only, then the speed law waits as many
+  samples); the controller does not step its PI on it and sends its last voltage vector
+  turned on by its last rotation per sample.
 * Commands: the plant applies only a finite command within ``u_limit`` for its present sample;
   any other is rejected, counted, and treated as missing. No command for ``timeout_s``: the
   inverter is off and the plant steps on slowly (one sample per ``off_step_s``).
-* The controller controls sample ``k`` unless the currents of ``k+1`` already came (the plant
+* The controller controls sample ``k`` unless sample ``k+1`` already came (the plant
   has left ``k``); a PI step whose command the plant did not apply is undone. A speed reference
   outside ``+-reference_limit`` or not finite is rejected. A non-finite command is never sent:
   the cascade is reset and 0 V is sent (counted, ERROR).

@@ -32,10 +32,7 @@ class ControllerLoop:
         self.reference_limit = reference_limit
         self.log = EventLog('controller')
         keys = ('i', 'ua', 'enc') if sensored else ('i', 'ua', 'w', 'psi')
-        # a NaN sample is taken only once the command of the sample before was sent: before
-        # that the plant cannot be there, so NaNs stamped ahead wait for the real values
-        self.pairing = SamplePairing(keys, self.log, max_gap=max_gap, confirm=confirm,
-                                     nan_due=lambda k: self.last_k < 0 or k == self.last_k + 1)
+        self.pairing = SamplePairing(keys, self.log, max_gap=max_gap, confirm=confirm)
         self.core = PICascade(config)
         self.flux_model = CurrentModelFlux(config.motor, config.T_s)
         self.topic_reference: float | None = None
@@ -133,10 +130,11 @@ class ControllerLoop:
     def _control(self, k: int, slot: dict) -> tuple[int, complex] | None:
         v, ok = self._inputs(slot)
         self._undo_unapplied(k, v['ua'])
-        if self.pairing.has(k + 1, 'i'):
+        if self.pairing.has(k + 1, 'i') or self.pairing.has(k + 1, 'ua'):
             # the plant has moved on (its watchdog stepped with the inverter off while this
-            # sample waited for its estimate): a command for k would be ignored, and a PI step
-            # on it would wind the loops up against a plant that was not driven
+            # sample waited for its estimate; its sample k+1 came, even with a NaN current): a
+            # command for k would be ignored, and a PI step on it would wind the loops up
+            # against a plant that was not driven
             self.skipped += 1
             self.log.reject('the plant has moved on', k, 'sample')
             return None

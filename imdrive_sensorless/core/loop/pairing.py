@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 from .events import EventLog, WARN
 
@@ -42,19 +42,21 @@ class StampGate:
         """
         Return ``None`` (take ``k``) or the reason ('future', 'past', 'reanchor').
 
-        ``evidence`` False (a non-finite value): a rejected stamp does not count towards a
-        new time line, so a run of NaN samples stamped ahead cannot move the readers there.
+        ``evidence`` False (a non-finite value): the stamp neither moves ``newest`` nor, when
+        rejected, counts towards a new time line, so a run of NaN samples stamped ahead cannot
+        move the readers there.
         """
         newest = self.newest
         if newest is None:
-            self.newest = k
+            if evidence:                   # a NaN takes its slot but anchors nothing
+                self.newest = k
             return None
         if k <= last:
             reason = 'past'
         elif k > max(newest, last) + self.max_gap:
             reason = 'future'
         else:
-            if k > newest:
+            if evidence and k > newest:    # a run of NaN samples cannot walk "now" ahead
                 self.newest = k
             return None
         if evidence and (k < last - self.max_gap or reason == 'future'):
@@ -88,10 +90,8 @@ class SamplePairing:
     """
 
     def __init__(self, keys: Sequence[str], log: EventLog, limit: int = 24000,
-                 max_gap: int = 24, confirm: int = 24,
-                 nan_due: Callable[[int], bool] | None = None) -> None:
+                 max_gap: int = 24, confirm: int = 24) -> None:
         self.keys = tuple(keys)
-        self.nan_due = nan_due or self.next_due
         self._known = frozenset(self.keys)
         self.log = log
         self.limit = limit
@@ -140,9 +140,7 @@ class SamplePairing:
             # sample's other real values are on their way too, so it waits for them
             self._replaced.add(k)
         slot[key] = value
-        if len(slot) == len(self.keys) and (
-                all(finite(v) for v in slot.values())
-                or (k not in self._replaced and self.nan_due(k))):
+        if len(slot) == len(self.keys) and self._due(k, slot):
             return self._complete(k, slot)
         if len(self.slots) > self.limit:
             for old_k in sorted(self.slots)[:len(self.slots) - self.limit]:
@@ -151,16 +149,22 @@ class SamplePairing:
                 self.dropped += 1
         return None
 
-    def next_due(self, k: int) -> bool:
+    def _due(self, k: int, slot: dict) -> bool:
         """
-        Return whether a complete slot holding a NaN is taken now (the default rule).
+        Return whether the complete slot of ``k`` is taken now.
 
-        Only the next sample's: NaN messages stamped ahead of the loop wait in their slots,
-        where the sample's finite values replace them when they come. A reader that knows
-        more (the controller: the plant cannot be at ``k`` before the command of ``k - 1``
-        was sent) passes its own rule as ``nan_due``.
+        A slot of finite values is. One holding a NaN (a sensor's NaN) is taken only when it
+        is the next sample, no NaN of it was replaced (then its real values are on their way)
+        and it holds a finite value too: every sample of the loop does (the plant's applied
+        voltage is finite), and a slot of NaNs alone, stamped just ahead of the loop by
+        another participant, must not run the reader past the loop one sample at a time.
+        It waits for the real values, which replace the NaNs.
         """
-        return self.last < 0 or k == self.last + 1
+        flags = [finite(v) for v in slot.values()]
+        if all(flags):
+            return True
+        return (any(flags) and k not in self._replaced
+                and (self.last < 0 or k == self.last + 1))
 
     def _complete(self, k: int, slot: dict) -> dict:
         self._replaced.discard(k)
