@@ -16,9 +16,11 @@ import yaml
 from .core.drive.plant import PlantConfig
 from .core.loop.scenario import Scenario
 from .core.params import MotorParams
+from .core.settings import as_setting
 
-__all__ = ['load_yaml', 'parse_yaml', 'motor_from_yaml', 'plant_from_yaml', 'package_config_dir',
-           'load_scenario', 'list_scenarios', 'scenario_from_yaml', 'estimator_values_from_yaml']
+__all__ = ['load_yaml', 'parse_yaml', 'parse_assignments', 'motor_from_yaml', 'plant_from_yaml',
+           'package_config_dir', 'load_scenario', 'list_scenarios', 'scenario_from_yaml',
+           'estimator_values_from_yaml']
 
 
 def package_config_dir() -> Path:
@@ -57,6 +59,37 @@ def parse_yaml(text: str) -> Any:
         return yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as err:
         raise ValueError(f'not valid YAML: {err}') from None
+
+
+def parse_assignments(items: list[str], option: str, labels: list[str] | None = None,
+                      split: str | None = None) -> dict[str, dict[str, Any]]:
+    """
+    Parse ``[LABEL:]KEY=VALUE`` items by label (each item split at ``split`` when given).
+
+    VALUE is a YAML scalar or a signed percentage (``R_s=+30%``, a :class:`~imdrive_sensorless.
+    core.settings.Relative`). An item without a label applies to every label; ``labels``
+    ``None`` allows none and returns ``{'': settings}``. Errors name ``option`` and the item.
+    """
+    out: dict[str, dict[str, Any]] = {lab: {} for lab in (labels if labels is not None else [''])}
+    for item in items:
+        for part in (item.split(split) if split else [item]):
+            target, colon, rest = part.partition(':')
+            if not colon or '=' in target:
+                target, rest = '', part
+            key, eq, value = rest.partition('=')
+            key = key.strip()
+            if not eq or not key or (target and labels is None):
+                form = 'KEY=VALUE' if labels is None else '[LABEL:]KEY=VALUE'
+                raise ValueError(f'{option} expects {form}, got {part!r}')
+            if target and target not in out:
+                raise ValueError(f'{option} {part!r}: no estimator labelled {target!r} '
+                                 f'(have {", ".join(out)})')
+            text = value.strip()
+            parsed = as_setting(text if text.endswith('%') else parse_yaml(text),
+                                f'{option} {key}')
+            for lab in ([target] if target else list(out)):
+                out[lab][key] = parsed
+    return out
 
 
 def load_yaml(path: str | Path) -> Any:

@@ -7,7 +7,7 @@ duration_s: 2.5
 speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.5, 70.0], [2.5, 70.0]]
 load: {steps: [[1.2, 4.0]], mode: brake}
 plant:
-  deviations: {R_r: 0.4}
+  overrides: {R_r: +40%}
   sensors: {noise_std_a: 0.02, adc_bits: 12}
 estimator:
   overrides: {q_flux: 2.0e-2}

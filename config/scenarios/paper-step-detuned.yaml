@@ -6,9 +6,9 @@ load: {steps: [], mode: brake}
 estimator:
   # Simulation tuning: Q = diag{2e-2 x4}. With the paper's q_flux = 2e-3 the detuned 70 rad/s
   # step loses the loop in this simulator, RDKF and DKF alike (docs/design.md: scenarios); the paper's
-  # value is one override away: imdrive-sim ... --estimator-set q_flux=0.002
-  overrides: {q_flux: 2.0e-2}
-  design_deviations: {R_s: 0.3, R_r: 0.3, L_m: -0.2}
+  # value is one override away: imdrive-sim ... --set q_flux=0.002. The design motor: R_s, R_r
+  # +30 %, L_m -20 % (leakage inductances held).
+  overrides: {q_flux: 2.0e-2, R_s: +30%, R_r: +30%, L_m: -20%}
 windows:
   transient: [0.5, 1.5]
   steady: [2.0, 4.0]

@@ -19,7 +19,6 @@ import numpy as np
 
 from .cdr import decode_joint_state, decode_vector3_stamped, Stamped
 from .reader import BagData, BagError, read_bag, resolve_topic
-from ..config import parse_yaml
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.estimation.estimator_config import EstimatorConfig
 from ..core.estimation.estimator_params import config_from_values
@@ -27,14 +26,12 @@ from ..core.estimation.estimators import make_estimator
 from ..core.estimation.flying_start import candidate_speeds, run_joined
 from ..core.loop import FlyingStartSettings
 from ..core.loop.metrics import estimation_errors, PRE_FLUX_S
-from ..core.params import CONTROL_PERIOD_S, detune
+from ..core.params import CONTROL_PERIOD_S
+from ..core.settings import apply_settings, deviate, motor_deviations, split_motor
 from ..wire.stamps import sample_of_ns
 from ..wire.topics import JOINT_STATE, REPLAY_INPUTS, REPLAY_TRUTH, VECTOR3_STAMPED
 
-__all__ = ['ReplayData', 'load_replay', 'EstimatorSpec', 'parse_spec_settings', 'replay',
-           'ReplayRun']
-
-MOTOR_KEYS = ('R_s', 'R_r', 'L_m', 'L_s', 'L_r')
+__all__ = ['ReplayData', 'load_replay', 'EstimatorSpec', 'build_config', 'replay', 'ReplayRun']
 
 
 @dataclass
@@ -216,56 +213,18 @@ class EstimatorSpec:
     values: dict = field(default_factory=dict)   # estimator_node parameters (--params)
 
 
-def parse_spec_settings(items: list[str], labels: list[str]) -> dict[str, dict]:
-    """
-    Parse ``LABEL:KEY=VALUE`` (or ``KEY=VALUE`` for every estimator) settings.
-
-    Motor keys (R_s, R_r, L_m, L_s, L_r) take a relative change with ``%`` (``R_s=+30%``) or
-    an absolute value; other keys are EstimatorConfig fields (``q_flux=2e-3``, ``tls_mu``).
-    """
-    out: dict[str, dict] = {lab: {} for lab in labels}
-    for item in items:
-        target, sep, rest = item.partition(':')
-        if not sep or '=' in target:
-            target, rest = '', item
-        key, eq, value = rest.partition('=')
-        if not eq or not key.strip():
-            raise ValueError(f'--set expects [LABEL:]KEY=VALUE, got {item!r}')
-        if target and target not in out:
-            raise ValueError(f'--set {item!r}: no estimator labelled {target!r} '
-                             f'(have {", ".join(labels)})')
-        value = value.strip()
-        parsed: Any = value if value.endswith('%') else parse_yaml(value)
-        for lab in ([target] if target else labels):
-            out[lab][key.strip()] = parsed
-    return out
-
-
 def build_config(base: EstimatorConfig, settings: Mapping[str, Any]) -> EstimatorConfig:
-    """Apply settings (motor changes, config fields) to ``base``; ValueError names the key."""
-    motor = base.motor
-    rel: dict[str, float] = {}
-    other: dict[str, Any] = {}
-    for key, value in settings.items():
-        if key in MOTOR_KEYS:
-            if isinstance(value, str) and value.endswith('%'):
-                try:
-                    rel[key] = float(value[:-1]) / 100.0
-                except ValueError:
-                    raise ValueError(f'{key}={value}: not a percentage') from None
-            else:
-                motor = motor.replace(**{key: float(value)})
-        else:
-            other[key] = value
-    extra = {k: rel.pop(k) for k in ('L_s', 'L_r') if k in rel}
-    if rel:
-        motor = detune(motor, **rel)
-    for k, frac in extra.items():
-        motor = motor.replace(**{k: getattr(motor, k) * (1.0 + frac)})
-    try:
-        return base.replace(motor=motor, **other)
-    except TypeError as err:
-        raise ValueError(f'unknown estimator setting: {err}') from None
+    """
+    Apply settings (``core.settings``: motor keys and config fields) to ``base``.
+
+    Motor keys (R_s, R_r, L_m, L_s, L_r) change the design motor, the other keys are
+    EstimatorConfig fields; each absolute or a :class:`~imdrive_sensorless.core.settings.
+    Relative` change. ValueError names the key.
+    """
+    motor, other = split_motor(settings)
+    where = f'{base.kind} setting'
+    design = deviate(base.motor, motor_deviations(base.motor, motor, where))
+    return apply_settings(base.replace(motor=design), other, where)
 
 
 @dataclass

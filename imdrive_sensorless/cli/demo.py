@@ -11,7 +11,6 @@ recorded bag with RDKF, DKF and EKF (``imdrive-replay``) and prints that compari
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from pathlib import Path
 import signal
@@ -21,6 +20,7 @@ import time
 
 import numpy as np
 
+from ._documents import write_json
 from ._progress import Progress
 from .executables import executable
 from .replay import replay_bag, results_table
@@ -252,7 +252,7 @@ def run(args: argparse.Namespace) -> dict:
     rdoc, runs = replay_bag(bag, args.out / 'replay', args.replay or ['rdkf', 'dkf', 'ekf'],
                             scenario=args.scenario)
     summary.update(replay_table=results_table(runs), bag=str(bag), replay=rdoc)
-    (args.out / 'ros_demo.json').write_text(json.dumps(summary, indent=2, default=float) + '\n')
+    write_json(args.out / 'ros_demo.json', summary)
     _plot(*curves, args.out / 'ros_demo.png', args.scenario)
     return summary
 

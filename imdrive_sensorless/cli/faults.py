@@ -9,10 +9,10 @@ logged, and writes ``OUT/faults.json`` and ``OUT/<scenario>-faults.png``.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
+from ._documents import write_json
 from ._progress import Progress
 from ..config import load_yaml
 from ..core.loop.fault_sim import fault_report, faults_from_data, run_faults
@@ -41,7 +41,7 @@ def run_fault_study(scenario: Scenario, path: Path, estimator: str, seed: int | 
            'events': [{'virtual_wall_s': round(t, 3), 'level': e.level, 'sample': e.sample,
                        'text': e.text} for t, e in faulty.events]}
     out.mkdir(parents=True, exist_ok=True)
-    (out / 'faults.json').write_text(json.dumps(doc, indent=2, default=float) + '\n')
+    write_json(out / 'faults.json', doc)
     if plot:
         _plot(scenario, nominal, faulty, faults, out / f'{scenario.name}-faults.png')
     return doc

@@ -20,13 +20,13 @@ intervals, the residual and the warnings; a PNG shows the fit.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 import sys
 
 import numpy as np
 
+from ._documents import write_json
 from ._progress import Progress
 from .replay import load_inputs
 from ..core.estimation.estimator_params import motor_values
@@ -191,7 +191,7 @@ def run(args: argparse.Namespace) -> tuple[IdentificationResult, MotorParams, li
         doc = {'bag': str(args.bag), 'speed': args.speed, 'sample_period_s': d.T_s,
                'bag_warnings': d.warnings, **res.report(), 'failed': failed,
                'estimator_parameters': motor_values(motor) if motor else None}
-        args.report.write_text(json.dumps(doc, indent=2, default=float) + '\n')
+        write_json(args.report, doc)
     if failed is not None:
         raise FitFailed(f'{failed}; no parameter file written')
     if not args.no_plot:

@@ -15,7 +15,6 @@ inputs with each estimator's estimates added under ``/replay/<label>/...``.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 import sys
@@ -23,9 +22,10 @@ from typing import Sequence
 
 import numpy as np
 
+from ._documents import write_json
 from ._progress import Progress
-from ..bag.replay import (EstimatorSpec, load_replay, parse_spec_settings, replay, ReplayData,
-                          ReplayRun)
+from ..bag.replay import EstimatorSpec, load_replay, replay, ReplayData, ReplayRun
+from ..config import parse_assignments
 from ..core.estimation.estimator_config import EstimatorConfig
 
 KINDS = ('rdkf', 'dkf', 'ekf', 'mras')
@@ -206,7 +206,7 @@ def replay_bag(bag: Path, out: Path, estimators: list[str] | None = None, *,
     ``--params``, ...). Return the metrics document (``metrics.json``) and the runs by label.
     """
     specs = _specs(estimators)
-    by_label = parse_spec_settings(list(settings), [s.label for s in specs])
+    by_label = parse_assignments(list(settings), '--set', [s.label for s in specs])
     for s in specs:
         s.settings = by_label[s.label]
     _apply_params(specs, list(params))
@@ -223,7 +223,7 @@ def replay_bag(bag: Path, out: Path, estimators: list[str] | None = None, *,
            'estimators': {label: {'kind': s.kind, 'settings': s.settings, 'params': s.values,
                                   'metrics': runs[label].metrics}
                           for label, s in zip(runs, specs)}}
-    (out / 'metrics.json').write_text(json.dumps(doc, indent=2, default=float) + '\n')
+    write_json(out / 'metrics.json', doc)
     _write_csv(out / 'estimates.csv', d, runs)
     if plot:
         _plot(out / 'replay.png', f'replay of {bag}', d, runs)

@@ -22,9 +22,11 @@ import sys
 from typing import Any
 
 from ._progress import Progress
-from ..config import load_scenario
-from ..core.loop.robustness import (Case, cases, CORNER_SCENARIOS, PAPER_SCENARIOS, run_case,
-                                    VARIANTS)
+from ..config import load_scenario, parse_assignments
+from ..core.loop.robustness import (Case, cases, CORNER_SCENARIOS, MISMATCH_CUBE,
+                                    PAPER_SCENARIOS, run_case, VARIANTS)
+from ..core.params import SUBSTITUTE_750W
+from ..core.settings import motor_deviations, Relative
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -41,9 +43,9 @@ def _parser() -> argparse.ArgumentParser:
                          + ', '.join(CORNER_SCENARIOS))
     ap.add_argument('--no-nominal', action='store_true', help='skip the nominal-plant runs')
     ap.add_argument('--no-corners', action='store_true', help='skip the mismatch-cube corners')
-    ap.add_argument('--plant', action='append', metavar='NAME=FRACTION[,...]',
-                    help="plant deviation run instead of the cube's corners (repeat), e.g. "
-                         "'R_s=0.2' or 'R_s=-0.2,R_r=0.3'")
+    ap.add_argument('--plant', action='append', metavar='KEY=VALUE[,...]',
+                    help="plant run instead of the cube's corners (repeat), e.g. 'R_s=+20%%' "
+                         "or 'R_s=-20%%,R_r=+30%%' (a signed percentage, or an absolute value)")
     ap.add_argument('--workers', type=int, default=os.cpu_count() or 1,
                     help='processes (default: the number of cores)')
     ap.add_argument('--out', type=Path, default=Path('robustness_out'), help='output directory')
@@ -63,19 +65,23 @@ def _run(case: Case) -> dict[str, Any]:
     return run_case(case, _scenario(case.scenario))
 
 
-def _deviation(text: str) -> dict[str, float]:
-    out = {}
-    for item in text.split(','):
-        name, sep, value = item.partition('=')
-        name = name.strip()
-        try:
-            frac = float(value)
-        except ValueError:
-            frac = float('nan')
-        if not sep or name not in ('R_s', 'R_r', 'L_m') or not -1.0 < frac < 10.0:
-            raise ValueError(f'--plant expects NAME=FRACTION with NAME in R_s, R_r, L_m and a '
-                             f'fraction above -1, got {item!r}')
-        out[name] = frac
+def _plants(items: list[str], corner_scenarios: tuple[str, ...]) -> list[dict[str, float]]:
+    """Return the ``--plant`` settings as deviations of the corner scenarios' motor."""
+    motors = {_scenario(name).motor for name in corner_scenarios}
+    out = []
+    for item in items:
+        changes = parse_assignments([item], '--plant', split=',')['']
+        absolute = any(not isinstance(v, Relative) for v in changes.values())
+        if absolute and len(motors) > 1:
+            raise ValueError(f'--plant {item!r}: absolute values need corner scenarios on one '
+                             f'motor; write the change as a percentage (R_s=+20%)')
+        motor = next(iter(motors)) if motors else SUBSTITUTE_750W
+        devs = motor_deviations(motor, changes, f'--plant {item!r}')
+        bad = sorted(set(devs) - set(MISMATCH_CUBE))
+        if bad:
+            raise ValueError(f'--plant {item!r}: the cube varies {", ".join(MISMATCH_CUBE)}, '
+                             f'not {", ".join(bad)}')
+        out.append(devs)
     return out
 
 
@@ -227,9 +233,9 @@ def run(args: argparse.Namespace) -> list[dict]:
         return results
     variants = args.estimator or list(VARIANTS)
     nominal = () if args.no_nominal else tuple(args.scenario or PAPER_SCENARIOS)
-    todo = cases(variants, args.seed or [0], nominal,
-                 () if args.no_corners else tuple(args.corner_scenario or CORNER_SCENARIOS),
-                 [_deviation(p) for p in args.plant] if args.plant else None)
+    corners = () if args.no_corners else tuple(args.corner_scenario or CORNER_SCENARIOS)
+    todo = cases(variants, args.seed or [0], nominal, corners,
+                 _plants(args.plant, corners) if args.plant else None)
     for name in {c.scenario for c in todo}:
         _scenario(name)                                  # a bad name fails before any run
     weights = [_scenario(c.scenario).duration_s for c in todo]

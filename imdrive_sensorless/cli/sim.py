@@ -9,16 +9,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 from pathlib import Path
 import sys
 from typing import Any
 
+from ._documents import write_json
 from ._progress import Progress
 from .faults import print_fault_table, run_fault_study
 from .plots import plot_runs
-from ..config import list_scenarios, load_scenario, parse_yaml
+from ..config import list_scenarios, load_scenario, parse_assignments
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS
 from ..core.loop.closed_loop import Run, simulate, simulate_batch
 from ..core.loop.metrics import run_metrics
@@ -33,8 +33,11 @@ def _parser() -> argparse.ArgumentParser:
                     help='estimator kind (repeat to compare); default rdkf')
     ap.add_argument('--sensored', action='store_true',
                     help='also run with encoder + current-model feedback (the RDKF alongside)')
-    ap.add_argument('--estimator-set', action='append', default=[], metavar='KEY=VALUE',
-                    help='override an estimator setting for every run (YAML value)')
+    ap.add_argument('--set', '--estimator-set', dest='settings', action='append', default=[],
+                    metavar='KEY=VALUE',
+                    help='an estimator setting for every run: a config field (q_flux=2e-3) or '
+                         'a design motor parameter (R_s=+30%%, L_m=0.3); absolute, or a signed '
+                         'percentage relative to the scenario')
     ap.add_argument('--detuning-grid', action='store_true',
                     help='design the estimators on every corner of the uncertainty box (and '
                          'the nominal values); runs as one batch (kinds rdkf, dkf)')
@@ -52,16 +55,6 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _overrides(items: list[str]) -> dict[str, Any]:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition('=')
-        if not sep or not key:
-            raise ValueError(f'--estimator-set expects KEY=VALUE, got {item!r}')
-        out[key.strip()] = parse_yaml(value)
-    return out
-
-
 def _fmt(v: Any) -> str:
     return f'{v:8.3f}' if isinstance(v, float) and math.isfinite(v) else f'{str(v):>8}'
 
@@ -70,10 +63,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     """Simulate, write metrics.json and the plot; return the metrics document."""
     scenario = load_scenario(args.scenario)
     kinds = args.estimator or ['rdkf']
-    overrides = _overrides(args.estimator_set)
-    if overrides:
-        scenario = type(scenario)(**{**scenario.__dict__, 'estimator_overrides': {
-            **scenario.estimator_overrides, **overrides}})
+    scenario = scenario.with_estimator_settings(
+        parse_assignments(args.settings, '--set')[''])
     if args.detuning_grid:
         return _detuning_grid(args, scenario, kinds)
     plan = [(k, 'sensorless') for k in kinds]
@@ -105,7 +96,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
            'paper': scenario.paper,
            'runs': {label: run_metrics(r, scenario.windows) for label, r in results.items()}}
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / 'metrics.json').write_text(json.dumps(doc, indent=2, default=float) + '\n')
+    write_json(args.out / 'metrics.json', doc)
     if not args.no_plot:
         plot_runs(f'{scenario.name}: {scenario.description}', results,
                   args.out / f'{scenario.name}.png')
@@ -146,7 +137,7 @@ def _detuning_grid(args: argparse.Namespace, scenario, kinds: list[str]) -> dict
            'estimator_overrides': scenario.estimator_overrides, 'paper': scenario.paper,
            'runs': {lab: run_metrics(r, scenario.windows) for lab, r in results.items()}}
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / 'metrics.json').write_text(json.dumps(doc, indent=2, default=float) + '\n')
+    write_json(args.out / 'metrics.json', doc)
     if not args.no_plot:
         plot_runs(f'{scenario.name}: detuning grid', results, args.out / f'{scenario.name}.png')
     return doc

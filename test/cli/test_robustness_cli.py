@@ -65,8 +65,8 @@ def test_plant_deviations_replace_the_cube(tmp_path):
     path = tmp_path / 'short.yaml'
     path.write_text(SHORT)
     out = tmp_path / 'out'
-    assert robustness.main(['--no-nominal', '--corner-scenario', str(path), '--plant', 'R_s=0.2',
-                            '--plant', 'R_s=-0.2,R_r=0.3', '--estimator', 'dkf',
+    assert robustness.main(['--no-nominal', '--corner-scenario', str(path), '--plant', 'R_s=+20%',
+                            '--plant', 'R_s=-20%,R_r=+30%', '--estimator', 'dkf',
                             '--workers', '1', '--no-plot', '--out', str(out)]) == 0
     records = json.loads((out / 'results.json').read_text())
     assert [r['plant'] for r in records] == [{'R_s': 0.2}, {'R_r': 0.3, 'R_s': -0.2}]
@@ -74,10 +74,25 @@ def test_plant_deviations_replace_the_cube(tmp_path):
     assert '`short-step` R_s+20% |' in table and '`short-step` R_r+30% R_s-20% |' in table
 
 
-@pytest.mark.parametrize('bad', ['R_x=0.2', 'R_s', 'R_s=-1.5', 'R_s=abc'])
-def test_bad_plant_deviation_is_one_line(tmp_path, capsys, bad):
+@pytest.mark.parametrize('bad, says', [('R_x=+20%', 'not a motor parameter'),
+                                       ('L_s=+20%', 'the cube varies R_s, R_r, L_m, not L_s'),
+                                       ('R_s', 'expects KEY=VALUE'),
+                                       ('R_s=-150%', 'above -100%'),
+                                       ('R_s=abc', 'an absolute value > 0 or a change'),
+                                       ('R_s=-3.0', 'an absolute value > 0 or a change')])
+def test_bad_plant_deviation_is_one_line(tmp_path, capsys, bad, says):
     assert robustness.main(['--no-nominal', '--plant', bad, '--out', str(tmp_path)]) == 2
-    assert '--plant expects NAME=FRACTION' in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith('imdrive-robustness: error: --plant') and says in err, err
+    assert err.count('\n') == 1
+
+
+def test_an_absolute_plant_value_is_the_same_run_as_its_percentage(tmp_path):
+    from imdrive_sensorless.core.params import SUBSTITUTE_750W
+    r_s = SUBSTITUTE_750W.R_s * 1.2
+    plants = [robustness._plants([item], ('paper-load',))[0]
+              for item in ('R_s=+20%', f'R_s={r_s!r}')]
+    assert plants[0] == {'R_s': 0.2} and plants[1] == pytest.approx(plants[0], rel=1e-12)
 
 
 def test_variants_are_valid_configs():

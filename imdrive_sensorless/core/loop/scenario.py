@@ -20,33 +20,21 @@ from ..drive.plant import PlantConfig
 from ..drive.sensors import CurrentSensorConfig, EncoderConfig
 from ..estimation.estimator_config import EstimatorConfig
 from ..estimation.uncertainty import UncertaintyBox
-from ..params import detune, MotorParams, SUBSTITUTE_750W
+from ..params import MotorParams, SUBSTITUTE_750W
+from ..settings import (as_setting, defaults, deviate, motor_deviations, MOTOR_KEYS, resolve,
+                        split_motor)
 
-__all__ = ['Scenario', 'DEVIATION_KEYS']
+__all__ = ['Scenario']
 
-DEVIATION_KEYS = ('R_s', 'R_r', 'L_m')
 # the longest scenario: imdrive-sim keeps ~200 bytes per sample (12 kHz)
 MAX_DURATION_S = 1000.0
 _TOP = {'name', 'description', 'duration_s', 'speed_reference', 'load', 'plant', 'estimator',
         'controller', 'windows', 'paper', 'seed'}
 
 
-def _deviations(data: Any, where: str) -> dict[str, float]:
-    if data is None:
-        return {}
-    if not isinstance(data, Mapping):
-        raise ValueError(f'{where}: expected a mapping of relative deviations, got {data!r}')
-    unknown = sorted(set(data) - set(DEVIATION_KEYS))
-    if unknown:
-        raise ValueError(f'{where}: unknown parameter(s) {unknown}; allowed: '
-                         f'{list(DEVIATION_KEYS)}')
-    out = {}
-    for k, v in data.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or v <= -1.0:
-            raise ValueError(f'{where}.{k}: a relative deviation > -1, got {v!r}')
-        out[k] = float(v)
-    return out
+# the keys of the earlier syntax, with the one that replaced them
+_MOVED = {'deviations': 'plant.overrides (e.g. {R_r: +40%})',
+          'design_deviations': 'estimator.overrides (e.g. {R_s: +30%, q_flux: 2.0e-2})'}
 
 
 def _mapping(data: Any, where: str, allowed: set[str]) -> dict[str, Any]:
@@ -54,10 +42,18 @@ def _mapping(data: Any, where: str, allowed: set[str]) -> dict[str, Any]:
         return {}
     if not isinstance(data, Mapping):
         raise ValueError(f'{where}: expected a mapping, got {data!r}')
+    for key in sorted(set(data) & set(_MOVED) - allowed):
+        raise ValueError(f'{where}.{key}: write these changes in {_MOVED[key]}: a value is '
+                         f'absolute, a signed percentage relative')
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}')
     return dict(data)
+
+
+def _settings(data: Any, where: str, allowed: set[str]) -> dict[str, Any]:
+    """Return a mapping of settings (``core.settings``: absolute or ``+N%``)."""
+    return {k: as_setting(v, f'{where}.{k}') for k, v in _mapping(data, where, allowed).items()}
 
 
 @dataclass(frozen=True)
@@ -100,30 +96,44 @@ class Scenario:
     # -- derived configurations -----------------------------------------------------------------
     def plant_config(self) -> PlantConfig:
         """Return the true drive: motor with the plant deviations, sensors, inverter, load."""
-        return PlantConfig(motor=detune(self.motor, **self.plant_deviations),
+        return PlantConfig(motor=deviate(self.motor, self.plant_deviations),
                            inverter=self.inverter, sensors=self.sensors, encoder=self.encoder,
                            load=self.load)
 
+    def design_motor(self) -> MotorParams:
+        """Return the motor the estimator and the controller are designed on."""
+        return deviate(self.motor, self.estimator_design_deviations)
+
+    def with_estimator_settings(self, settings: Mapping[str, Any]) -> Scenario:
+        """Return the scenario with estimator ``settings`` (``core.settings``) over its own."""
+        where = f'scenario {self.name!r}: estimator'
+        design, other = split_motor(settings)
+        devs = {**self.estimator_design_deviations,
+                **motor_deviations(self.motor, design, where)}
+        return dataclasses.replace(self, estimator_design_deviations=devs,
+                                   estimator_overrides={**self.estimator_overrides, **other})
+
     def estimator_config(self, kind: str, **overrides: Any) -> EstimatorConfig:
         """Return the estimator designed on the nominal motor with the design deviations."""
-        data = {**self.estimator_overrides, **overrides, 'kind': kind,
-                'motor': detune(self.motor, **self.estimator_design_deviations)}
+        where = f'scenario {self.name!r}: estimator'
+        data = resolve({**self.estimator_overrides, **overrides}, defaults(EstimatorConfig),
+                       where)
         try:
             if isinstance(data.get('uncertainty'), Mapping):
                 data['uncertainty'] = UncertaintyBox(**data['uncertainty'])
-            return EstimatorConfig(**data)
+            return EstimatorConfig(**data, kind=kind, motor=self.design_motor())
         except (TypeError, ValueError) as err:
-            raise ValueError(f'scenario {self.name!r}: estimator: {err}') from None
+            raise ValueError(f'{where}: {err}') from None
 
     def controller_config(self, feedback: str, **overrides: Any) -> ControllerConfig:
         """Return the PI cascade, designed on the same nominal motor as the estimator."""
-        data = {'V_dc_v': self.inverter.V_dc, **self.controller_overrides, **overrides,
-                'feedback': feedback,
-                'motor': detune(self.motor, **self.estimator_design_deviations)}
+        where = f'scenario {self.name!r}: controller'
+        data = resolve({'V_dc_v': self.inverter.V_dc, **self.controller_overrides,
+                        **overrides}, defaults(ControllerConfig), where)
         try:
-            return ControllerConfig(**data)
+            return ControllerConfig(**data, feedback=feedback, motor=self.design_motor())
         except (TypeError, ValueError) as err:
-            raise ValueError(f'scenario {self.name!r}: controller: {err}') from None
+            raise ValueError(f'{where}: {err}') from None
 
     # -- plain data -----------------------------------------------------------------------------
     @classmethod
@@ -145,29 +155,32 @@ class Scenario:
         if isinstance(duration, bool) or not isinstance(duration, (int, float)):
             raise ValueError(f'{where}.duration_s: a number of seconds, got {duration!r}')
         plant = _mapping(data.get('plant'), f'{where}.plant',
-                         {'motor', 'deviations', 'sensors', 'inverter', 'encoder'})
-        est = _mapping(data.get('estimator'), f'{where}.estimator',
-                       {'design_deviations', 'overrides'})
+                         {'motor', 'overrides', 'sensors', 'inverter', 'encoder'})
+        est = _mapping(data.get('estimator'), f'{where}.estimator', {'overrides'})
         kwargs: dict[str, Any] = {
             'name': name, 'description': str(data.get('description', '')),
             'duration_s': float(duration),
             'speed_reference': SpeedProfile.from_data(data['speed_reference'],
                                                       where=f'{where}.speed_reference'),
             'load': LoadProfile.from_mapping(data.get('load'), where=f'{where}.load'),
-            'plant_deviations': _deviations(plant.get('deviations'),
-                                            f'{where}.plant.deviations'),
-            'estimator_design_deviations': _deviations(est.get('design_deviations'),
-                                                       f'{where}.estimator.design_deviations'),
-            'estimator_overrides': _mapping(est.get('overrides'), f'{where}.estimator.overrides',
-                                            {f.name for f in dataclasses.fields(EstimatorConfig)}
-                                            - {'kind', 'motor'}),
-            'controller_overrides': _mapping(data.get('controller'), f'{where}.controller',
-                                             {f.name for f in dataclasses.fields(
-                                                 ControllerConfig)} - {'feedback', 'motor'}),
+            'controller_overrides': _settings(data.get('controller'), f'{where}.controller',
+                                              {f.name for f in dataclasses.fields(
+                                                  ControllerConfig)} - {'feedback', 'motor'}),
             'paper': {str(k): str(v) for k, v in _mapping(
                 data.get('paper'), f'{where}.paper', {'rdkf', 'dkf', 'text'}).items()},
         }
         kwargs.update(_plant_parts(plant, where))
+        motor = kwargs.get('motor', SUBSTITUTE_750W)
+        kwargs['plant_deviations'] = motor_deviations(
+            motor, _settings(plant.get('overrides'), f'{where}.plant.overrides',
+                             set(MOTOR_KEYS)), f'{where}.plant.overrides')
+        design, other = split_motor(_settings(
+            est.get('overrides'), f'{where}.estimator.overrides',
+            {f.name for f in dataclasses.fields(EstimatorConfig)} - {'kind', 'motor'}
+            | set(MOTOR_KEYS)))
+        kwargs['estimator_design_deviations'] = motor_deviations(
+            motor, design, f'{where}.estimator.overrides')
+        kwargs['estimator_overrides'] = other
         kwargs['windows'] = _windows(data.get('windows'), f'{where}.windows')
         if 'seed' in data:
             if isinstance(data['seed'], bool) or not isinstance(data['seed'], int):
