@@ -197,13 +197,18 @@ def flux_filter_step(c: FluxFilterConstants, xi, xp, p11, p12, p22, u, z, w_el, 
     r2 = a12 - (M21 * a21 + M22 * a22)
     xi_n = n11 * r1 + n12 * r2
     xp_n = n12.conjugate() * r1 + n22 * r2
-    # innovation of the nominal one-step prediction (diagnostics: NIS), h = H E^-1
-    h1 = 1.0 / c.e11
+    nu, s = _innovation(c, f11, g, v1, v2, z, p11, p12, p22)
+    return xi_n, xp_n, n11, n12, n22, nu, s
+
+
+def _innovation(c: FluxFilterConstants, f11, g, v1, v2, z, p11, p12, p22):
+    """Return the innovation of the nominal one-step prediction and its variance (NIS)."""
+    h1 = 1.0 / c.e11                  # h = H E^-1
     h2 = -c.e12 / c.e11
     nu = z - (h1 * v1 + h2 * v2)
-    c1 = h1 * f11 + h2 * f21
-    c2 = h1 * f12 + h2 * g
+    c1 = h1 * f11 + h2 * c.f21
+    c2 = h1 * c.e12 + h2 * g
     s = (c1 * c1 * p11 + (c2 * c2.conjugate()).real * p22
          + 2.0 * (c1 * p12 * c2.conjugate()).real
          + h1 * h1 * c.q_i + h2 * h2 * c.q_psi + c.r)
-    return xi_n, xp_n, n11, n12, n22, nu, s
+    return nu, s
