@@ -16,8 +16,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-import yaml
 
+from ..config import load_yaml
 from ..core.param_specs import ParamSpec
 
 __all__ = ['descriptor', 'declare_params', 'ParamValidator', 'check_params_files',
@@ -134,10 +134,9 @@ def check_params_files(argv: list[str], nodes: Sequence[Node]) -> None:
     """
     for path in _params_files(argv):
         try:
-            with open(path, encoding='utf-8') as f:
-                data = yaml.safe_load(f)
-        except (OSError, yaml.YAMLError) as err:
-            raise ValueError(f'params file {path}: cannot read it: {err}') from None
+            data = load_yaml(path)
+        except ValueError as err:
+            raise ValueError(f'params file {err}') from None
         if not isinstance(data, dict):
             raise ValueError(f'params file {path}: expected a mapping of node names')
         keys = [str(k) for k in data]
