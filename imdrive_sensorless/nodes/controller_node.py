@@ -13,13 +13,12 @@ the plant did not apply that command and its PI step is undone (counted).
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from .messaging import (diagnostic, log_events, LOOP_QOS, NewestValue, qos_profile, REFERENCE_QOS,
-                        stamp_of, subscribe_drive_reset, subscribe_values, V3_AB, wall_timer)
+from .messaging import (diagnostic, log_events, NewestValue, qos_profile, REFERENCE_QOS,
+                        SamplePublisher, stamp_of, subscribe_drive_reset, subscribe_values,
+                        wall_timer)
 from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
@@ -66,20 +65,16 @@ class ControllerNode(Node):
         self.loop = ControllerLoop(self.config, v['feedback'] == 'sensored', self._profile,
                                    reference_limit=ref_spec.hi)
         self._period_samples = 0
-        self.pub_u = self.create_publisher(Vector3Stamped, T.VOLTAGE_COMMAND.name,
-                                           LOOP_QOS)
+        self.pub_u = SamplePublisher(self, T.VOLTAGE_COMMAND)      # sent whoever reads it
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
                                               qos_profile(T.DIAGNOSTICS.qos))
-        subscribe_values(self, Vector3Stamped, T.PHASE_CURRENTS.name, self._on_current,
-                         LOOP_QOS)
-        subscribe_values(self, Vector3Stamped, T.APPLIED_VOLTAGE.name, self._on_applied,
-                         LOOP_QOS)
+        subscribe_values(self, T.PHASE_CURRENTS, self._on_current)
+        subscribe_values(self, T.APPLIED_VOLTAGE, self._on_applied)
         if self.loop.sensored:
-            subscribe_values(self, JointState, T.ENCODER.name, self._on_encoder, LOOP_QOS)
+            subscribe_values(self, T.ENCODER, self._on_encoder)
         else:
-            subscribe_values(self, JointState, T.ESTIMATED_SPEED.name, self._on_speed, LOOP_QOS)
-            subscribe_values(self, Vector3Stamped, T.ESTIMATED_FLUX.name, self._on_flux,
-                             LOOP_QOS)
+            subscribe_values(self, T.ESTIMATED_SPEED, self._on_speed)
+            subscribe_values(self, T.ESTIMATED_FLUX, self._on_flux)
         # the reference is not part of the loop: read in a DDS participant of its own (a
         # burst of references must not share the loop's transport queue; docs/nodes.md, "the
         # speed reference"), the newest handed to the loop at the next sample
@@ -125,7 +120,7 @@ class ControllerNode(Node):
             log_events(self, loop.log)
         if out is not None:
             k, u = out
-            self.pub_u.publish(V3_AB.encode(stamp_ns(k, self.T_s), u.real, u.imag, 0.0))
+            self.pub_u.send(stamp_ns(k, self.T_s), u.real, u.imag, 0.0)
 
     def destroy_node(self) -> None:
         """Stop the reference reader, then this node."""

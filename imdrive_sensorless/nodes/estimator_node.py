@@ -14,13 +14,10 @@ samples.
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 
-from .messaging import (codec_of, diagnostic, log_events, LOOP_QOS, qos_profile, refresh_readers,
-                        SamplePublisher, stamp_of, subscribe_drive_reset, subscribe_values, V3_AB,
-                        wall_timer)
+from .messaging import (diagnostic, log_events, qos_profile, refresh_readers, SamplePublisher,
+                        stamp_of, subscribe_drive_reset, subscribe_values, wall_timer)
 from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
@@ -67,18 +64,14 @@ class EstimatorNode(Node):
         candidate_speeds(flying.speed_max, flying.speed_step)          # checked at start-up
         self.loop = EstimatorLoop(self.config, flying)
         self._k_t = self.config.motor.k_t
-        self.pub_speed = SamplePublisher(self, JointState, T.ESTIMATED_SPEED.name, LOOP_QOS)
-        self.pub_flux = SamplePublisher(self, Vector3Stamped, T.ESTIMATED_FLUX.name, LOOP_QOS)
-        self.pub_cur = SamplePublisher(self, Vector3Stamped, T.ESTIMATED_CURRENT.name,
-                                       LOOP_QOS)
+        self.pub_speed = SamplePublisher(self, T.ESTIMATED_SPEED)
+        self.pub_flux = SamplePublisher(self, T.ESTIMATED_FLUX)
+        self.pub_cur = SamplePublisher(self, T.ESTIMATED_CURRENT)
         refresh_readers(self, (self.pub_speed, self.pub_flux, self.pub_cur))
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
                                               qos_profile(T.DIAGNOSTICS.qos))
-        self._speed = codec_of(T.ESTIMATED_SPEED)
-        subscribe_values(self, Vector3Stamped, T.PHASE_CURRENTS.name, self._on_current,
-                         LOOP_QOS)
-        subscribe_values(self, Vector3Stamped, T.APPLIED_VOLTAGE.name, self._on_voltage,
-                         LOOP_QOS)
+        subscribe_values(self, T.PHASE_CURRENTS, self._on_current)
+        subscribe_values(self, T.APPLIED_VOLTAGE, self._on_voltage)
         subscribe_drive_reset(self, self.T_s, self.loop.request_reset)
         wall_timer(self, 1.0, self._diagnostics)
         self.get_logger().info(f'estimator up: {self.config.kind} + {self.config.speed_law}')
@@ -109,11 +102,11 @@ class EstimatorNode(Node):
             psi, i_hat, w_mech, theta = est.psi_r_ab, est.i_s_ab, est.w_mech, est.theta_psi
             torque = electromagnetic_torque(self._k_t, i_hat, psi)
         if self.pub_speed.read:
-            self.pub_speed.publish(self._speed.encode(t, (theta,), (w_mech,), (torque,)))
+            self.pub_speed.send(t, (theta,), (w_mech,), (torque,))
         if self.pub_flux.read:
-            self.pub_flux.publish(V3_AB.encode(t, psi.real, psi.imag, abs(psi)))
+            self.pub_flux.send(t, psi.real, psi.imag, abs(psi))
         if self.pub_cur.read:
-            self.pub_cur.publish(V3_AB.encode(t, i_hat.real, i_hat.imag, 0.0))
+            self.pub_cur.send(t, i_hat.real, i_hat.imag, 0.0)
 
     def _diagnostics(self) -> None:
         loop = self.loop

@@ -27,10 +27,10 @@ from std_msgs.msg import Header
 
 from ..wire import codec, topics as T
 from ..wire.stamps import join_ns, sample_of_ns, split_ns, stamp_ns
-from ..wire.topics import JOINT_STATE, QosSpec, Topic
+from ..wire.topics import JOINT_STATE, QosSpec, Topic, VECTOR3_STAMPED
 
 __all__ = ['qos_profile', 'LOOP_QOS', 'REFERENCE_QOS', 'DRIVE_RESET_QOS', 'stamp_of',
-           'sample_of', 'codec_of', 'vector3', 'joint', 'diagnostic', 'V3_ABC', 'V3_AB',
+           'sample_of', 'codec_of', 'vector3', 'joint', 'diagnostic',
            'subscribe_values', 'SamplePublisher', 'refresh_readers', 'guarded', 'log_events',
            'subscribe_drive_reset', 'wall_timer', 'NewestValue']
 
@@ -113,10 +113,7 @@ def codec_of(topic: Topic):
     return codec.Vector3StampedCodec(topic.frame_id)
 
 
-V3_ABC = codec_of(T.PHASE_CURRENTS)
-
-
-V3_AB = codec_of(T.APPLIED_VOLTAGE)
+_MSG_TYPES = {VECTOR3_STAMPED: Vector3Stamped, JOINT_STATE: JointState}
 
 
 def _ns(header) -> int:
@@ -132,14 +129,14 @@ _DECODERS: dict[type, tuple[Callable, Callable]] = {
 }
 
 
-def subscribe_values(node: Node, msg_type: type, topic: str, callback: Callable,
-                     qos: QoSProfile):
+def subscribe_values(node: Node, topic: Topic, callback: Callable):
     """
-    Subscribe to serialized messages; call ``callback(t_ns, *values)`` for each.
+    Subscribe to a loop topic (its ``wire.topics`` row) serialized; ``callback(t_ns, *values)``.
 
-    ``Vector3Stamped`` gives ``(t_ns, x, y, z)``, ``JointState`` gives ``(t_ns, position,
-    velocity, effort)`` (tuples). A message that decodes neither way is logged and dropped.
+    A Vector3Stamped gives ``(t_ns, x, y, z)``, a JointState ``(t_ns, position, velocity,
+    effort)`` (tuples). A message that decodes neither way is logged and dropped.
     """
+    msg_type = _MSG_TYPES[topic.msgtype]
     fast, slow = _DECODERS[msg_type]
 
     def on_bytes(data: bytes) -> None:
@@ -149,32 +146,36 @@ def subscribe_values(node: Node, msg_type: type, topic: str, callback: Callable,
             try:
                 values = slow(deserialize_message(data, msg_type))
             except Exception as err:  # noqa: B902 - a foreign message must not stop the node
-                node.get_logger().error(f'{topic}: undecodable message dropped: {err}')
+                node.get_logger().error(f'{topic.name}: undecodable message dropped: {err}')
                 return
         callback(*values)
 
-    return node.create_subscription(msg_type, topic, guarded(node, on_bytes), qos, raw=True)
+    return node.create_subscription(msg_type, topic.name, guarded(node, on_bytes),
+                                    qos_profile(topic.qos), raw=True)
 
 
 class SamplePublisher:
     """
-    A publisher of serialized samples that knows whether anybody reads its topic.
+    The publisher of one loop topic (``wire.topics`` row: name, type, QoS, frame or joints).
 
-    ``read`` is refreshed by :func:`refresh_readers` (every 10 ms on a node timer, and at the
-    start of a run); a node skips encoding and publishing a sample nobody would receive
-    (``if p.read: p.publish(...)``). A reader that matches later gets samples within 10 ms;
-    with volatile QoS it never gets the ones published before it matched anyway.
+    ``send(t_ns, *values)`` encodes with the topic's codec and publishes. ``read`` is
+    refreshed by :func:`refresh_readers` (every 10 ms on a node timer, and at the start of a
+    run); a node skips encoding and publishing a sample nobody would receive
+    (``if p.read: p.send(...)``). A reader that matches later gets samples within 10 ms; with
+    volatile QoS it never gets the ones published before it matched anyway.
     """
 
-    __slots__ = ('pub', 'read')
+    __slots__ = ('pub', 'read', 'encode')
 
-    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
-        self.pub = node.create_publisher(msg_type, topic, qos)
+    def __init__(self, node: Node, topic: Topic) -> None:
+        self.pub = node.create_publisher(_MSG_TYPES[topic.msgtype], topic.name,
+                                         qos_profile(topic.qos))
+        self.encode = codec_of(topic).encode
         self.read = True
 
-    def publish(self, data: bytes) -> None:
-        """Publish one serialized message."""
-        self.pub.publish(data)
+    def send(self, t_ns: int, *values) -> None:
+        """Encode one sample stamped ``t_ns`` and publish it."""
+        self.pub.publish(self.encode(t_ns, *values))
 
     def refresh(self) -> None:
         """Update ``read`` from the matched subscription count."""

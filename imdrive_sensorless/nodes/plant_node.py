@@ -15,17 +15,14 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from .messaging import (codec_of, diagnostic, DRIVE_RESET_QOS, guarded, log_events, LOOP_QOS,
-                        qos_profile, refresh_readers, SamplePublisher, stamp_of, subscribe_values,
-                        V3_AB, V3_ABC, wall_timer)
+from .messaging import (diagnostic, DRIVE_RESET_QOS, guarded, log_events, qos_profile,
+                        refresh_readers, SamplePublisher, stamp_of, subscribe_values, wall_timer)
 from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
@@ -76,22 +73,17 @@ class PlantNode(Node):
         self.done = False
         self._reported_done = False
         self._ready_since = None
-        self.pub_i = SamplePublisher(self, Vector3Stamped, T.PHASE_CURRENTS.name, LOOP_QOS)
-        self.pub_u = SamplePublisher(self, Vector3Stamped, T.APPLIED_VOLTAGE.name, LOOP_QOS)
-        self.pub_enc = SamplePublisher(self, JointState, T.ENCODER.name, LOOP_QOS)
-        self.pub_rotor = SamplePublisher(self, JointState, T.TRUTH_ROTOR.name, LOOP_QOS)
-        self.pub_is = SamplePublisher(self, Vector3Stamped, T.TRUTH_STATOR_CURRENT.name,
-                                      LOOP_QOS)
-        self.pub_psi = SamplePublisher(self, Vector3Stamped, T.TRUTH_ROTOR_FLUX.name,
-                                       LOOP_QOS)
+        self.pub_i = SamplePublisher(self, T.PHASE_CURRENTS)
+        self.pub_u = SamplePublisher(self, T.APPLIED_VOLTAGE)
+        self.pub_enc = SamplePublisher(self, T.ENCODER)
+        self.pub_rotor = SamplePublisher(self, T.TRUTH_ROTOR)
+        self.pub_is = SamplePublisher(self, T.TRUTH_STATOR_CURRENT)
+        self.pub_psi = SamplePublisher(self, T.TRUTH_ROTOR_FLUX)
         self.pub_clock = self.create_publisher(Clock, T.CLOCK.name, qos_profile(T.CLOCK.qos))
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
                                               qos_profile(T.DIAGNOSTICS.qos))
         self.pub_reset = self.create_publisher(Header, T.DRIVE_RESET.name, DRIVE_RESET_QOS)
-        self._enc = codec_of(T.ENCODER)
-        self._rotor = codec_of(T.TRUTH_ROTOR)
-        subscribe_values(self, Vector3Stamped, T.VOLTAGE_COMMAND.name, self._on_command,
-                         LOOP_QOS)
+        subscribe_values(self, T.VOLTAGE_COMMAND, self._on_command)
         self.create_service(Trigger, T.RESET_FAULT, guarded(self, self._on_reset_fault))
         self._sample_pubs = (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
                              self.pub_psi)
@@ -160,21 +152,19 @@ class PlantNode(Node):
         i_a, i_b, u = float(s.i_a_meas), float(s.i_b_meas), self.loop.u_applied
         # (a topic nobody subscribes to is skipped: SamplePublisher.read)
         if self.pub_i.read:
-            self.pub_i.publish(V3_ABC.encode(t, i_a, i_b, -i_a - i_b))
+            self.pub_i.send(t, i_a, i_b, -i_a - i_b)
         if self.pub_u.read:
-            self.pub_u.publish(V3_AB.encode(t, u.real, u.imag, 0.0))
+            self.pub_u.send(t, u.real, u.imag, 0.0)
         if self.pub_enc.read:
-            self.pub_enc.publish(self._enc.encode(t, (s.encoder_angle,), (s.encoder_speed,),
-                                                  (math.nan,)))
+            self.pub_enc.send(t, (s.encoder_angle,), (s.encoder_speed,), (math.nan,))
         if k % self.structural['truth_every_n'] == 0:
             if self.pub_rotor.read:
                 th, w = s.theta_mech, s.w_mech
-                self.pub_rotor.publish(self._rotor.encode(t, (th, th), (w, w), (s.T_e, s.T_L)))
+                self.pub_rotor.send(t, (th, th), (w, w), (s.T_e, s.T_L))
             if self.pub_is.read:
-                self.pub_is.publish(V3_AB.encode(t, s.i_s.real, s.i_s.imag, 0.0))
+                self.pub_is.send(t, s.i_s.real, s.i_s.imag, 0.0)
             if self.pub_psi.read:
-                self.pub_psi.publish(V3_AB.encode(t, s.psi_r.real, s.psi_r.imag,
-                                                  abs(s.psi_r)))
+                self.pub_psi.send(t, s.psi_r.real, s.psi_r.imag, abs(s.psi_r))
         if k % self.structural['clock_every_n'] == 0:
             self.pub_clock.publish(Clock(clock=stamp_of(k, self.T_s)))
         if self.loop.finished and not self._reported_done:

@@ -5,7 +5,9 @@ import struct
 import time
 
 from geometry_msgs.msg import Vector3Stamped
-from imdrive_sensorless.nodes.messaging import LOOP_QOS, SamplePublisher, subscribe_values, V3_AB
+from imdrive_sensorless.nodes.messaging import (codec_of, LOOP_QOS, SamplePublisher,
+                                                subscribe_values)
+from imdrive_sensorless.wire import topics as T
 import pytest
 import rclpy
 from rclpy.serialization import deserialize_message
@@ -30,26 +32,24 @@ def _big_endian_vector3(sec: int, nanosec: int, frame: str, xyz) -> bytes:
 
 def test_a_message_in_another_encoding_goes_through_rclpy(node):
     got = []
-    sub = subscribe_values(node, Vector3Stamped, 'plant/phase_currents',
-                           lambda *v: got.append(v), LOOP_QOS)
+    sub = subscribe_values(node, T.PHASE_CURRENTS, lambda *v: got.append(v))
     data = _big_endian_vector3(2, 500, 'stator_abc', (1.0, -2.0, math.pi))
     assert deserialize_message(data, Vector3Stamped).vector.z == math.pi   # valid CDR (BE)
     sub.callback(data)
     assert got == [(2_000_000_500, 1.0, -2.0, math.pi)]
-    sub.callback(V3_AB.encode(7, 4.0, 5.0, 6.0))                           # the fast path
+    sub.callback(codec_of(T.PHASE_CURRENTS).encode(7, 4.0, 5.0, 6.0))     # the fast path
     assert got[-1] == (7, 4.0, 5.0, 6.0)
 
 
 def test_an_undecodable_message_is_logged_and_dropped(node):
     got = []
-    sub = subscribe_values(node, Vector3Stamped, 'controller/voltage_command',
-                           lambda *v: got.append(v), LOOP_QOS)
+    sub = subscribe_values(node, T.VOLTAGE_COMMAND, lambda *v: got.append(v))
     sub.callback(b'\x00\x00\x00\x00\x01')           # neither decoder takes it: no exception
     assert got == []
 
 
 def test_read_flag_follows_the_matched_subscriptions(node):
-    pub = SamplePublisher(node, Vector3Stamped, 'plant/truth/rotor_flux', LOOP_QOS)
+    pub = SamplePublisher(node, T.TRUTH_ROTOR_FLUX)
     pub.refresh()
     assert pub.read is False
     node.create_subscription(Vector3Stamped, 'plant/truth/rotor_flux', lambda m: None,
