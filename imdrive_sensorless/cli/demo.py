@@ -3,7 +3,7 @@
 
 Starts ``estimator_node``, ``controller_node``, ``imdrive-record`` and ``plant_node`` (lockstep)
 on a private DDS domain (localhost only), follows the run from a monitor node (estimated and
-true speed, flux), stops everything cleanly at the end of the scenario, prints the comparison
+true speed), stops everything cleanly at the end of the scenario, prints the comparison
 with the same scenario simulated in one process (``imdrive-sim``, same seed), then replays the
 recorded bag with RDKF, DKF and EKF (``imdrive-replay``) and prints that comparison too.
 """
@@ -30,8 +30,6 @@ from ..core.params import CONTROL_PERIOD_S
 from ..nodes.domain import free_domain_id
 from ..wire import topics as T
 
-T_S = CONTROL_PERIOD_S
-
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='imdrive-demo',
@@ -46,10 +44,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 class _Monitor:
-    """The demo's own node: estimated and true speed, estimated flux, the recorder's matches."""
+    """The demo's own node: estimated and true speed, the recorder's matches."""
 
     def __init__(self) -> None:
-        from geometry_msgs.msg import Vector3Stamped
         import rclpy
         from rclpy.experimental import EventsExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -57,10 +54,9 @@ class _Monitor:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
         from ..nodes.messaging import qos_profile, sample_of
-        self._k = lambda m: sample_of(m.header.stamp, T_S)
+        self._k = lambda m: sample_of(m.header.stamp, CONTROL_PERIOD_S)
         self.est: dict[int, float] = {}
         self.truth: dict[int, float] = {}
-        self.flux: dict[int, complex] = {}
         self.latest = 0                                  # newest truth sample (progress)
         self.recorded: set[str] = set()                  # topics the recorder has matched
         self.ctx = rclpy.Context()
@@ -69,12 +65,9 @@ class _Monitor:
         keep_all = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                               history=HistoryPolicy.KEEP_ALL)
         k, sub = self._k, self.node.create_subscription
-        self.estimates = (   # the estimator's topics (its writers exist before the plant's)
-            sub(JointState, T.ESTIMATED_SPEED.name,
-                lambda m: self.est.__setitem__(k(m), m.velocity[0]), keep_all),
-            sub(Vector3Stamped, T.ESTIMATED_FLUX.name,
-                lambda m: self.flux.__setitem__(k(m), complex(m.vector.x, m.vector.y)),
-                keep_all))
+        # the estimated speed (its writer exists before the plant starts)
+        self.estimates = sub(JointState, T.ESTIMATED_SPEED.name,
+                             lambda m: self.est.__setitem__(k(m), m.velocity[0]), keep_all)
         sub(JointState, T.TRUTH_ROTOR.name, self._on_truth, keep_all)
         sub(String, T.RECORDER_MATCHED.name,
             lambda m: setattr(self, 'recorded', set(m.data.split())),
@@ -167,7 +160,7 @@ def _launch(mon: _Monitor, procs: _Processes, estimator: str, bag: Path) -> None
     mon.spin_until(lambda: mon.node.count_subscribers(T.VOLTAGE_COMMAND.name) >= 1
                    and mon.node.count_subscribers(T.ESTIMATED_SPEED.name) >= 3, 60.0)
     mon.spin_until(lambda: _RECORDER_NEEDS <= mon.recorded, 60.0)
-    mon.spin_until(lambda: all(s.get_publisher_count() for s in mon.estimates), 60.0)
+    mon.spin_until(lambda: mon.estimates.get_publisher_count() > 0, 60.0)
     # the plant starts once estimator, controller and recorder subscribe to its currents
     procs.node('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=3')
 
@@ -231,7 +224,7 @@ def run(args: argparse.Namespace) -> dict:
     if bag.exists():
         import shutil
         shutil.rmtree(bag)                               # this demo's own previous bag
-    n = int(round(scenario.duration_s / T_S))
+    n = int(round(scenario.duration_s / CONTROL_PERIOD_S))
     mon = _Monitor()
     procs = _Processes(args.out, args.scenario)
     try:

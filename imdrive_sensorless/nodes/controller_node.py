@@ -16,9 +16,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from .messaging import (diagnostic, log_events, NewestValue, qos_profile, REFERENCE_QOS,
-                        SamplePublisher, stamp_of, subscribe_drive_reset, subscribe_values,
-                        wall_timer)
+from .messaging import (diagnostic, log_events, NewestValue, qos_profile, SamplePublisher,
+                        stamp_of, subscribe_drive_reset, subscribe_values, wall_timer)
 from .params import declare_params, node_usage, ParamValidator
 from .spin import spin_nodes
 from ..config import load_scenario
@@ -78,7 +77,7 @@ class ControllerNode(Node):
         # the reference is not part of the loop: read in a DDS participant of its own (a
         # burst of references must not share the loop's transport queue; docs/nodes.md, "the
         # speed reference"), the newest handed to the loop at the next sample
-        self._reference = NewestValue(self, T.SPEED_REFERENCE.name, Float64, REFERENCE_QOS,
+        self._reference = NewestValue(self, T.SPEED_REFERENCE, Float64,
                                       lambda msg: float(msg.data))
         subscribe_drive_reset(self, self.T_s, self.loop.request_reset)
         wall_timer(self, 1.0, self._diagnostics)

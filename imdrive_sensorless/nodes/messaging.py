@@ -29,7 +29,7 @@ from ..wire import codec, topics as T
 from ..wire.stamps import join_ns, sample_of_ns, split_ns, stamp_ns
 from ..wire.topics import JOINT_STATE, QosSpec, Topic, VECTOR3_STAMPED
 
-__all__ = ['qos_profile', 'LOOP_QOS', 'REFERENCE_QOS', 'DRIVE_RESET_QOS', 'stamp_of',
+__all__ = ['qos_profile', 'LOOP_QOS', 'DRIVE_RESET_QOS', 'stamp_of',
            'sample_of', 'codec_of', 'vector3', 'joint', 'diagnostic',
            'subscribe_values', 'SamplePublisher', 'refresh_readers', 'guarded', 'log_events',
            'subscribe_drive_reset', 'wall_timer', 'NewestValue']
@@ -48,9 +48,6 @@ def qos_profile(spec: QosSpec) -> QoSProfile:
 
 # every sample-carrying topic (reliable, volatile, keep-last 12000: ``wire.topics``)
 LOOP_QOS = qos_profile(T.PHASE_CURRENTS.qos)
-# inputs that are not the loop's (a speed reference): best effort, the newest only, so a burst
-# of them is dropped by the reader instead of competing with the loop's samples (no repairs)
-REFERENCE_QOS = qos_profile(T.SPEED_REFERENCE.qos)
 # plant/drive_reset: the sample a fault reset restarts the drive at, as a std_msgs/Header whose
 # stamp is that sample's time; transient-local so a node that (re)joins later still hears it
 DRIVE_RESET_QOS = qos_profile(T.DRIVE_RESET.qos)
@@ -262,26 +259,28 @@ class NewestValue:
     """
     The newest message of a topic that is not the loop's, read in a DDS participant of its own.
 
-    A node of its own (``OWNER_NAME_suffix``, in the owner's namespace and domain, no global
-    arguments, no parameter services) in an rclpy context of its own, spun in a thread: a
-    burst on this topic overflows only its own participant's transport queue, never the one
-    the loop's reliable samples share (a sample lost there waits for the writer's next
-    heartbeat). ``topic`` is resolved by the owner (its remaps apply); ``take()`` returns the
-    newest converted value once, or ``None``.
+    A node of its own (``OWNER_NAME_TOPIC``, ``TOPIC`` the topic's last name, in the owner's
+    namespace and domain, no global arguments, no parameter services) in an rclpy context of
+    its own, spun in a thread: a burst on this topic overflows only its own participant's
+    transport queue, never the one the loop's reliable samples share (a sample lost there
+    waits for the writer's next heartbeat). ``topic`` (a ``wire.topics`` row: name and QoS) is
+    resolved by the owner (its remaps apply); ``take()`` returns the newest converted value
+    once, or ``None``.
     """
 
-    def __init__(self, owner: Node, topic: str, msg_type: type, qos: QoSProfile,
-                 convert: Callable[[Any], Any], suffix: str = 'speed_reference') -> None:
+    def __init__(self, owner: Node, topic: Topic, msg_type: type,
+                 convert: Callable[[Any], Any]) -> None:
         self._owner = owner
         self._value: Any = None
         self._convert = convert
         self.context = Context()
         rclpy.init(context=self.context, args=[], domain_id=owner.context.get_domain_id())
+        suffix = topic.name.rsplit('/', 1)[-1]
         self.node = Node(f'{owner.get_name()}_{suffix}', namespace=owner.get_namespace(),
                          context=self.context, use_global_arguments=False,
                          start_parameter_services=False)
-        self.node.create_subscription(msg_type, owner.resolve_topic_name(topic),
-                                      guarded(owner, self._on_message), qos)
+        self.node.create_subscription(msg_type, owner.resolve_topic_name(topic.name),
+                                      guarded(owner, self._on_message), qos_profile(topic.qos))
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True, name=suffix)

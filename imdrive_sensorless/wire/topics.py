@@ -74,7 +74,9 @@ ESTIMATED_CURRENT = _v3('estimator/stator_current', 'stator_ab')
 VOLTAGE_COMMAND = _v3('controller/voltage_command', 'stator_ab')   # u_alpha, u_beta, 0 (V)
 CLOCK = Topic('/clock', CLOCK_TYPE, qos=QosSpec(depth=100))
 DIAGNOSTICS = Topic('/diagnostics', DIAGNOSTICS_TYPE, qos=QosSpec(depth=10))
-# not recorded by default: inputs of the loop and its fault protocol
+# not recorded by default: inputs of the loop and its fault protocol. The speed reference is
+# best effort, the newest only: a burst of them is dropped by the reader instead of competing
+# with the loop's samples (no repairs)
 SPEED_REFERENCE = Topic('controller/speed_reference', 'std_msgs/msg/Float64',
                         qos=QosSpec(reliability='best_effort', depth=1))
 DRIVE_RESET = Topic('plant/drive_reset', 'std_msgs/msg/Header', frame_id='reset_fault',
