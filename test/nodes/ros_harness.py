@@ -111,6 +111,21 @@ class Probe:
             self.spin_until(lambda: False, 0.5)
         return ok
 
+    def gate_when_matched(self, timeout: float) -> bool:
+        """
+        Add one more reader on ``plant/phase_currents`` once every reader has matched.
+
+        DDS matches each side of a writer-reader pair on its own, and a volatile reader whose
+        side matches after the writer's loses what was sent in between: a plant started with
+        ``wait_for_subscribers`` counting this gate sends sample 0 only once the probe's own
+        readers matched their writers. Return whether they did within ``timeout`` (s).
+        """
+        subs = [s for s in self.node.subscriptions if s.topic_name != '/diagnostics']
+        ok = self.spin_until(lambda: all(s.get_publisher_count() >= 1 for s in subs), timeout)
+        self.node.create_subscription(Vector3Stamped, 'plant/phase_currents', lambda m: None,
+                                      KEEP_ALL)
+        return ok
+
     def diag_values(self, name: str) -> list[dict]:
         """Key-value dicts of every received status named ``name``."""
         out = []

@@ -70,12 +70,14 @@ def test_three_processes_match_imdrive_sim(tmp_path, short_scenario):
 def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario):
     probe = Probe(topics=('speed', 'truth', 'currents'))
     sc = f'scenario:={short_scenario}'
+    # four readers of the currents: estimator, controller, the probe's and its gate
     proc = start('imdrive-stack', '-p', f'plant:{sc}', '-p', f'estimator:{sc}',
-                 '-p', f'controller:{sc}', '-p', 'plant:wait_for_subscribers:=3',
+                 '-p', f'controller:{sc}', '-p', 'plant:wait_for_subscribers:=4',
                  '-p', 'plant:exit_when_done:=true', '-p', 'plant:command_timeout_s:=30.0',
                  log=tmp_path / 'stack.log')
     n = int(round(load_scenario(short_scenario).duration_s * 12000))
     try:
+        assert probe.gate_when_matched(120.0)
         ok = probe.spin_until(lambda: n in probe.speed and n in probe.truth, 240.0)
         code = proc.wait(timeout=30)
     finally:

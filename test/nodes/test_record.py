@@ -121,7 +121,10 @@ def test_what_the_readers_acknowledged_is_written_even_if_never_delivered(tmp_pa
     try:
         rec = Recorder(RecordSettings(out=str(out), topics=('plant/phase_currents',),
                                       quiet=True), context=ctx)
-        assert probe.spin_until(lambda: pub.get_subscription_count() >= 1, 30.0)
+        # both sides matched: a volatile reader loses what came before its own side did
+        sub = next(s for s in rec.subscriptions if s.topic_name == '/plant/phase_currents')
+        assert probe.spin_until(lambda: pub.get_subscription_count() >= 1
+                                and sub.get_publisher_count() >= 1, 30.0)
         for k in range(500):
             pub.publish(vector3(stamp_of(k, T_S), 'stator_abc', float(k), -float(k), 0.0))
         assert pub.wait_for_all_acked(Duration(seconds=60))

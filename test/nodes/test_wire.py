@@ -1,4 +1,4 @@
-"""The nodes' serialized loop path: rclpy fallback for other encodings, and reader flags."""
+"""The nodes' serialized loop path (rclpy fallback, reader flags) and the DDS domain check."""
 
 import math
 import struct
@@ -59,3 +59,14 @@ def test_read_flag_follows_the_matched_subscriptions(node):
         time.sleep(0.05)
         pub.refresh()
     assert pub.read is True
+
+
+def test_a_domain_with_a_localhost_participant_is_not_free(node):
+    # the fixture's participant runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (no multicast
+    # port): its unicast discovery port must mark the domain taken
+    import os
+    from imdrive_sensorless.nodes.domain import domain_is_free, free_domain_id
+    assert os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST'
+    mine = node.context.get_domain_id()
+    assert not domain_is_free(mine)
+    assert free_domain_id() != mine
