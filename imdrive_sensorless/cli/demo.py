@@ -25,7 +25,7 @@ from ._progress import Progress
 from .executables import executable
 from .replay import replay_bag, results_table
 from ..config import load_scenario
-from ..core.loop.metrics import PRE_FLUX_S
+from ..core.loop.metrics import error_stats, PRE_FLUX_S
 from ..core.params import CONTROL_PERIOD_S
 from ..nodes.domain import free_domain_id
 from ..wire import topics as T
@@ -202,9 +202,7 @@ def _compare(mon: _Monitor, scenario, estimator: str, n: int) -> tuple[dict, tup
     m = ref.t_s[ks - 1] >= PRE_FLUX_S
     err = w_est[m] - w_true[m]
     figures = {
-        'speed_error_rms_rad_s': float(np.sqrt(np.mean(err ** 2))),
-        'speed_error_max_abs_rad_s': float(np.max(np.abs(err))),
-        'speed_error_mean_rad_s': float(np.mean(err)),
+        **error_stats('speed_error', err),
         'final_speed_rad_s': float(w_true[-1]),
         'max_abs_difference_to_imdrive_sim_rad_s':
             float(np.max(np.abs(w_est - ref.w_est[ks - 1]))),

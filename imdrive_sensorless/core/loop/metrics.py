@@ -15,8 +15,8 @@ from numpy.typing import NDArray
 
 from .closed_loop import SimResult
 
-__all__ = ['run_metrics', 'window_metrics', 'estimation_errors', 'settling_time', 'stable',
-           'PRE_FLUX_S']
+__all__ = ['run_metrics', 'window_metrics', 'estimation_errors', 'error_stats', 'settling_time',
+           'stable', 'PRE_FLUX_S']
 
 FLUX_FROM_S = 0.3          # flux errors are measured once the machine is fluxed
 PRE_FLUX_S = 0.5           # the scenarios flux the machine first; run figures start after
@@ -24,7 +24,8 @@ FLUX_BAND = (0.5, 2.0)     # a run keeps the true flux within this factor of its
 FLUX_BAND_FROM_S = 0.4     # ... from this time on (the flux loop builds it from t = 0)
 
 
-def _stats(prefix: str, e: np.ndarray) -> dict[str, float]:
+def error_stats(prefix: str, e: np.ndarray) -> dict[str, float]:
+    """Return ``PREFIX_rms_rad_s``, ``PREFIX_max_abs_rad_s``, ``PREFIX_mean_rad_s`` of ``e``."""
     if e.size == 0:
         return {}
     return {f'{prefix}_rms_rad_s': float(np.sqrt(np.mean(e * e))),
@@ -88,10 +89,10 @@ def estimation_errors(t: NDArray, t0: float, t1: float, w_est: NDArray, w_encode
     m = (t >= t0) & (t < t1)
     out: dict[str, float] = {'t0_s': t0, 't1_s': t1}
     if w_true is not None:
-        out.update(_stats('speed_error', w_est[m] - w_true[m]))
-    out.update(_stats('speed_error_vs_encoder', w_est[m] - w_encoder[m]))
+        out.update(error_stats('speed_error', w_est[m] - w_true[m]))
+    out.update(error_stats('speed_error_vs_encoder', w_est[m] - w_encoder[m]))
     if w_true is not None and w_ref is not None:
-        out.update(_stats('tracking_error', w_true[m] - w_ref[m]))
+        out.update(error_stats('tracking_error', w_true[m] - w_ref[m]))
     paper = w_encoder[m] - w_est[m]
     if paper.size:
         out.update({'paper_error_min_rad_s': float(np.min(paper)),

@@ -42,9 +42,10 @@ def _mapping(data: Any, where: str, allowed: set[str]) -> dict[str, Any]:
         return {}
     if not isinstance(data, Mapping):
         raise ValueError(f'{where}: expected a mapping, got {data!r}')
-    for key in sorted(set(data) & set(_MOVED) - allowed):
-        raise ValueError(f'{where}.{key}: write these changes in {_MOVED[key]}: a value is '
-                         f'absolute, a signed percentage relative')
+    moved = sorted(set(data) & set(_MOVED) - allowed)
+    if moved:
+        raise ValueError(f'{where}.{moved[0]}: write these changes in {_MOVED[moved[0]]}: a '
+                         f'value is absolute, a signed percentage relative')
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}')
