@@ -37,7 +37,7 @@ def _parser() -> argparse.ArgumentParser:
                     metavar='KEY=VALUE',
                     help='an estimator setting for every run: a config field (q_flux=2e-3) or '
                          'a design motor parameter (R_s=+30%%, L_m=0.3); absolute, or a signed '
-                         'percentage of the nominal value (the motor, the default)')
+                         "percentage of the scenario's value")
     ap.add_argument('--detuning-grid', action='store_true',
                     help='design the estimators on every corner of the uncertainty box (and '
                          'the nominal values); runs as one batch (kinds rdkf, dkf)')

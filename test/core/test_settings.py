@@ -80,10 +80,17 @@ def test_a_scenario_takes_the_same_syntax(tmp_path):
     from imdrive_sensorless.core.control.controller import ControllerConfig
     assert sc.controller_config('sensorless').speed_bandwidth_hz == pytest.approx(
         2 * ControllerConfig.speed_bandwidth_hz)
-    # the command line's --set over the file: the same result as writing it there
-    again = sc.with_estimator_settings({'R_s': Relative(0.5), 'q_flux': 1e-3})
-    assert again.estimator_design_deviations == {'R_s': 0.5, 'L_m': -0.2}
+    # the command line's --set over the file: absolute values replace the file's, relative
+    # changes are taken of the file's values
+    again = sc.with_estimator_settings({'R_s': 4.0, 'q_flux': 1e-3})
+    assert again.design_motor().R_s == pytest.approx(4.0)
+    assert again.estimator_design_deviations['L_m'] == -0.2
     assert again.estimator_config('rdkf').q_flux == 1e-3 and math.isfinite(again.duration_s)
+    rel = sc.with_estimator_settings({'R_s': Relative(0.5), 'L_m': Relative(0.1),
+                                      'q_flux': Relative(0.5)})
+    assert rel.design_motor().R_s == pytest.approx(M.R_s * 1.3 * 1.5)
+    assert rel.design_motor().L_m == pytest.approx(M.L_m * 0.8 * 1.1)
+    assert rel.estimator_config('rdkf').q_flux == pytest.approx(3e-2)
 
 
 @pytest.mark.parametrize('old, new', [('plant: {deviations: {R_r: 0.4}}', 'plant.overrides'),

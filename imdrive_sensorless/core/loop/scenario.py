@@ -106,13 +106,22 @@ class Scenario:
         return deviate(self.motor, self.estimator_design_deviations)
 
     def with_estimator_settings(self, settings: Mapping[str, Any]) -> Scenario:
-        """Return the scenario with estimator ``settings`` (``core.settings``) over its own."""
+        """
+        Return the scenario with estimator ``settings`` (``core.settings``) over its own.
+
+        A relative change is taken of the scenario's value: ``q_flux=+50%`` over the file's
+        ``q_flux: 2.0e-2`` gives ``3e-2``, ``R_s=+50%`` over its ``R_s: +30%`` designs on
+        1.3 x 1.5 times the nominal ``R_s``.
+        """
         where = f'scenario {self.name!r}: estimator'
         design, other = split_motor(settings)
+        design = resolve(design, {k: getattr(self.design_motor(), k) for k in design}, where)
+        own = resolve(self.estimator_overrides, defaults(EstimatorConfig), where)
         devs = {**self.estimator_design_deviations,
                 **motor_deviations(self.motor, design, where)}
-        return dataclasses.replace(self, estimator_design_deviations=devs,
-                                   estimator_overrides={**self.estimator_overrides, **other})
+        return dataclasses.replace(self, estimator_design_deviations=devs, estimator_overrides={
+            **self.estimator_overrides, **resolve(other, {**defaults(EstimatorConfig), **own},
+                                                  where)})
 
     def estimator_config(self, kind: str, **overrides: Any) -> EstimatorConfig:
         """Return the estimator designed on the nominal motor with the design deviations."""
