@@ -25,7 +25,7 @@ setup(
     ],
     package_data={package_name: ['py.typed']},
     python_requires='>=3.11',
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'matplotlib', 'mcap'],
+    install_requires=['setuptools', 'numpy', 'numba', 'scipy', 'PyYAML', 'matplotlib', 'mcap'],
     extras_require={
         'test': [
             'pytest',

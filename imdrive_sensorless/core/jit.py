@@ -1,0 +1,96 @@
+"""
+Compiling the hot paths: one implementation, run compiled by numba or as plain Python.
+
+Every kernel is a plain Python function over floats, complex numbers and numpy arrays,
+decorated with :func:`kernel` (``numba.njit``) or :func:`parallel_kernel` (the same with
+``parallel=True``, for loops over a batch written with :func:`prange`). With
+``NUMBA_DISABLE_JIT=1`` numba leaves the functions as they are, so the very same code runs in
+the interpreter (the test suite runs the core tests that way too).
+
+A kernel takes its constants as a float64 array and turns them into a named tuple with a small
+kernel of its own (e.g. ``flux_filter.unpack_constants``), so the equations read ``c.e11`` both
+compiled and in Python; a named tuple passed from Python costs ~3 us per call to unbox, an array
+~0.1 us.
+
+**The cache.** Compiled kernels are cached on disk, so a process after the first loads them
+instead of compiling. numba checks only the source file of the function it caches, while a
+kernel inlines kernels of other modules; so the cache lives in a directory named after a hash of
+every source file of ``core``, under ``$NUMBA_CACHE_DIR`` when it is set, else
+``$XDG_CACHE_HOME/imdrive_sensorless`` (default ``~/.cache/imdrive_sensorless``). Any change of
+the core's code starts a new directory; directories unused for 30 days are removed. It also
+keeps the cache out of an installed package's directory, which may be read-only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+import shutil
+import time
+
+import numba
+
+__all__ = ['kernel', 'parallel_kernel', 'prange', 'cache_dir']
+
+prange = numba.prange
+
+_PRUNE_AFTER_S = 30 * 86400.0
+
+
+def _sources_digest() -> str:
+    core = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(core.rglob('*.py')):
+        h.update(str(path.relative_to(core)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _base_dir() -> Path:
+    if os.environ.get('NUMBA_CACHE_DIR'):
+        return Path(os.environ['NUMBA_CACHE_DIR'])
+    xdg = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    return Path(xdg) / 'imdrive_sensorless'
+
+
+def _prune(base: Path, keep: Path) -> None:
+    """Remove the cache directories of other sources that were not used for 30 days."""
+    now = time.time()
+    for old in base.glob('kernels-*'):
+        try:
+            if old != keep and now - old.stat().st_mtime > _PRUNE_AFTER_S:
+                shutil.rmtree(old, ignore_errors=True)
+        except OSError:
+            pass
+
+
+def _use_cache_dir() -> Path:
+    base = _base_dir()
+    path = base / f'kernels-{_sources_digest()}'
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        os.utime(path)
+    except OSError:
+        return path                  # numba then falls back to its own locations
+    numba.config.CACHE_DIR = str(path)
+    _prune(base, path)
+    return path
+
+
+cache_dir = _use_cache_dir()
+
+
+def kernel(fn):
+    """
+    Compile ``fn`` with numba (nopython, cached), inlined into the kernels that call it.
+
+    Inlining (numba's ``inline='always'``) takes the call overhead out of a sample: the
+    estimator's step runs in ~0.14 us inlined, ~0.22 us as calls (``make bench``).
+    """
+    return numba.njit(cache=True, inline='always')(fn)
+
+
+def parallel_kernel(fn):
+    """Compile ``fn`` with numba's parallel loops (``prange``), cached."""
+    return numba.njit(cache=True, parallel=True)(fn)
