@@ -87,10 +87,20 @@ def test_impossible_lambda_is_rejected():
 @pytest.mark.parametrize('settings', [{'kind': 'dkf'}, {'kind': 'rdkf'},
                                       {'kind': 'rdkf', 'data_uncertainty': True},
                                       {'kind': 'rdkf', 'uncertainty_form': 'elementwise'}])
-def test_constants_are_python_floats(settings):
-    """Numpy scalars among them would turn every operation of the scalar step into a slow one."""
-    import dataclasses
-    from imdrive_sensorless.core.estimation.estimator import filter_constants
+def test_packed_constants_unpack_to_the_same_values(settings):
+    """The kernels read their constants from one array: every field in its place."""
+    from imdrive_sensorless.core.estimation import sensorless_step as kernels
+    from imdrive_sensorless.core.estimation.estimator import filter_constants, packed_constants
     from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
-    c = filter_constants(EstimatorConfig(**settings))
-    assert [f.name for f in dataclasses.fields(c) if type(getattr(c, f.name)) is not float] == []
+    from imdrive_sensorless.core.estimation.flux_filter import unpack_constants
+    from imdrive_sensorless.core.estimation.health import HealthConstants, unpack_limits
+    cfg = EstimatorConfig(**settings)
+    c = filter_constants(cfg)
+    a = packed_constants(cfg)
+    assert a.dtype == np.float64 and a.shape == (kernels.N_PACKED,)
+    assert tuple(unpack_constants(a[:len(c)])) == tuple(c)
+    n = len(c) + kernels.N_STEP
+    assert tuple(kernels._step_constants(a[len(c):n])) == kernels.StepConstants.of(cfg)
+    limits = unpack_limits(a[n:])
+    assert limits.i_max == cfg.i_max_a and limits.nis_persist == cfg.nis_persist
+    assert tuple(limits) == tuple(HealthConstants.packed(cfg))

@@ -16,22 +16,22 @@ reset.
 
 from __future__ import annotations
 
-import cmath
 import math
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from . import sensorless_step as kernels
 from .descriptor import complex_to_real, DescriptorModel, uncertainty_bound, UncertaintyBound
 from .estimator_config import EstimatorConfig
-from .flux_filter import flux_filter_init, flux_filter_step, FluxFilterConstants, lambda_fixed
+from .flux_filter import flux_filter_step, FluxFilterConstants, lambda_fixed
+from .health import EstimatorHealth
 from .kalman import DescriptorKF
-from .speed import rls_update, tls_exin_update
 from .uncertainty import UncertaintyBox
 
 __all__ = ['Estimate', 'EstimateSeries', 'EstimatorBase', 'EstimatorHealth',
-           'SensorlessEstimator', 'design_bound', 'filter_constants']
+           'SensorlessEstimator', 'design_bound', 'filter_constants', 'packed_constants']
 
 
 class Estimate(NamedTuple):
@@ -90,52 +90,9 @@ def filter_constants(config: EstimatorConfig) -> FluxFilterConstants:
                                      else np.zeros(len(bound.channels)))
 
 
-class EstimatorHealth:
-    """Rejection gate, NIS windows and divergence flags shared by every estimator kind."""
-
-    def __init__(self, config: EstimatorConfig) -> None:
-        self.config = config
-        self.reset()
-
-    def reset(self) -> None:
-        """Clear counters and flags."""
-        self.rejected_count = 0
-        self.diverged = False
-        self.established = False
-        self.reset_count = getattr(self, 'reset_count', 0)
-        self._nis_sum = 0.0
-        self._nis_n = 0
-        self._nis_high = 0
-        self.nis_mean = 0.0
-
-    def accept(self, u: complex, i: complex) -> bool:
-        """Return False (and count) when the sample must be rejected."""
-        ok = (math.isfinite(u.real) and math.isfinite(u.imag) and math.isfinite(i.real)
-              and math.isfinite(i.imag) and abs(i) <= self.config.i_max_a)
-        if not ok:
-            self.rejected_count += 1
-        return ok
-
-    def observe(self, psi_abs: float, w_el: float, nis: float, accepted: bool) -> bool:
-        """Update the divergence checks; return the (latched) divergence flag."""
-        cfg = self.config
-        if psi_abs > cfg.psi_min_wb:
-            self.established = True
-        elif self.established and psi_abs < 0.2 * cfg.psi_min_wb:
-            self.diverged = True                                  # flux collapse
-        if abs(w_el) >= cfg.w_max_el_rad_s or not math.isfinite(w_el):
-            self.diverged = True                                  # speed at its bound
-        if accepted and math.isfinite(nis):
-            self._nis_sum += nis
-            self._nis_n += 1
-            if self._nis_n >= cfg.nis_window:
-                self.nis_mean = self._nis_sum / self._nis_n
-                self._nis_high = self._nis_high + 1 if self.nis_mean > cfg.nis_upper else 0
-                if self._nis_high >= cfg.nis_persist:
-                    self.diverged = True                          # NIS persistently high
-                self._nis_sum = 0.0
-                self._nis_n = 0
-        return self.diverged
+def packed_constants(config: EstimatorConfig) -> NDArray[np.float64]:
+    """Return the constants array of the compiled step (:mod:`.sensorless_step`) for ``config``."""
+    return kernels.pack(filter_constants(config), config)
 
 
 class EstimatorBase:
@@ -218,15 +175,56 @@ class EstimatorBase:
         return EstimateSeries.stack([step(a, b) for a, b in zip(u.tolist(), i.tolist())])
 
 
+def _state_slot(i: int, doc: str, kind: type = float) -> property:
+    """Return a property over slot ``i`` (``kind`` float, int or bool) of ``self.s``."""
+    def get(self):
+        return kind(self.s[i])
+
+    def put(self, value):
+        self.s[i] = float(value)
+    return property(get, put, doc=doc)
+
+
+def _complex_slot(i: int, doc: str) -> property:
+    """Return a property over the complex number in slots ``i``, ``i + 1`` of ``self.s``."""
+    def get(self):
+        return complex(self.s[i], self.s[i + 1])
+
+    def put(self, value):
+        self.s[i], self.s[i + 1] = value.real, value.imag
+    return property(get, put, doc=doc)
+
+
 class SensorlessEstimator(EstimatorBase):
     """
     Flux filter + speed adaptation (kinds 'rdkf' and 'dkf'); see the module docstring.
 
+    A sample is one compiled kernel (:mod:`.sensorless_step`) over the state array ``s``.
     ``lambda_rule='optimal'`` runs the general-matrix filter of :mod:`.kalman` and minimises
-    ``G(lambda)`` at every step (slow; for studies). Otherwise the complex form runs.
+    ``G(lambda)`` at every step (slow; for studies), then the same kernel's speed law and
+    checks (``sensorless_finish``).
     """
 
     KINDS = ('rdkf', 'dkf')
+
+    xi = _complex_slot(kernels.S_XI_RE, 'Stator-current estimate (A), alpha-beta.')
+    xp = _complex_slot(kernels.S_XP_RE, 'Rotor-flux estimate (Wb), alpha-beta.')
+    p11 = _state_slot(kernels.S_P11, 'Covariance: current block.')
+    p12 = _complex_slot(kernels.S_P12_RE, 'Covariance: current-flux block.')
+    p22 = _state_slot(kernels.S_P22, 'Covariance: flux block.')
+    w_el = _state_slot(kernels.S_W_EL, 'Speed estimate (el. rad/s).')
+    theta = _state_slot(kernels.S_THETA, 'TLS EXIN unknown, the scaled speed.')
+    P_w = _state_slot(kernels.S_P_W, 'RLS variance of the speed.')
+    last_u = _complex_slot(kernels.S_U_RE, 'The last finite voltage (V).')
+    k = _state_slot(kernels.S_K, 'Samples since the last reset.', int)
+    R_s_hat = _state_slot(kernels.S_R_S, 'Stator resistance the filter uses (ohm).')
+    speed_held = _state_slot(kernels.S_HELD, 'The speed is held (a flying start).', bool)
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.s = np.zeros(kernels.N_STATE)
+        super().__init__(config)
+        # load (or compile) the step now, not at the first sample of a running loop
+        kernels.sensorless_step(self._packed, self.s.copy(), self.health.h.copy(), 0j, 0j)
 
     def state(self, i_s_ab: complex) -> tuple[complex, complex]:
         """Return the filter's present ``(rotor flux, stator current)`` estimate."""
@@ -234,18 +232,11 @@ class SensorlessEstimator(EstimatorBase):
 
     # -- configuration --------------------------------------------------------------------------
     def _configure(self, config: EstimatorConfig) -> None:
-        self._adapt_k = int(math.ceil(config.adapt_after_s / config.T_s))
-        self._gap_max = int(round(0.1 / config.T_s))
         self.c = filter_constants(config)
+        self._packed = kernels.pack(self.c, config)
         p = config.motor
-        self._w1 = 1.0 - config.T_s / p.T_r
-        self._w2 = config.T_s * p.L_m / p.T_r
-        self._n_p = p.n_p
-        self._rs_gain = p.sigma_L_s / config.rs_adaptation_time_s
-        self._rs_k = int(math.ceil(config.rs_adaptation_after_s / config.T_s))
-        self._rs_bounds = (0.25 * p.R_s, 4.0 * p.R_s)
-        self._rs_w_fade = p.n_p * config.rs_adaptation_speed_max_rad_s
-        if not config.rs_adaptation or not hasattr(self, 'R_s_hat'):
+        self.s[kernels.S_ADAPT_K] = math.ceil(config.adapt_after_s / config.T_s)
+        if not config.rs_adaptation:
             self.R_s_hat = p.R_s
         self._general: DescriptorKF | None = None
         if config.rs_adaptation and config.kind == 'rdkf' and config.lambda_rule == 'optimal':
@@ -276,27 +267,17 @@ class SensorlessEstimator(EstimatorBase):
         With ``hold`` the speed stays at ``w_el`` (no adaptation) until ``release_speed``.
         """
         self.w_el = w_el
-        self._adapt_k = self.k
+        self.s[kernels.S_ADAPT_K] = self.s[kernels.S_K]
         self.speed_held = hold
 
     def release_speed(self) -> None:
         """Let the speed adaptation run from the held speed (the flying start's hand-over)."""
         self.speed_held = False
-        self._adapt_k = self.k
+        self.s[kernels.S_ADAPT_K] = self.s[kernels.S_K]
 
     def reset(self, i_s_ab: complex = 0j) -> None:
         """Restart: eq. (19) initialisation from the current ``i_s_ab``, speed 0, counters 0."""
-        self.xi, self.xp, self.p11, self.p12, self.p22 = flux_filter_init(self.c, complex(i_s_ab))
-        self.w_el = 0.0
-        self.theta = 0.0
-        self.P_w = self.config.rls_p0
-        self.last_u = 0j
-        self.k = 0
-        self._adapt_k = int(math.ceil(self.config.adapt_after_s / self.config.T_s))
-        self.R_s_hat = self.config.motor.R_s
-        self.speed_held = False
-        self._gap = 0
-        self.health.reset()
+        kernels.sensorless_reset(self._packed, self.s, self.health.h, complex(i_s_ab))
         if self._general is not None:
             self._general.initialise(np.array([i_s_ab.real, i_s_ab.imag]))
             self._sync_general(to_general=False)
@@ -312,79 +293,44 @@ class SensorlessEstimator(EstimatorBase):
             self.xp = complex(g.x[2], g.x[3])
             self.p11, self.p12, self.p22 = g.P[0, 0], complex(g.P[0, 2], g.P[1, 2]), g.P[2, 2]
 
-    # -- one sample -----------------------------------------------------------------------------
+    # -- samples --------------------------------------------------------------------------------
     def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
         """Take ``u_k`` (V) and ``i_{k+1}`` (A), alpha-beta complex; return the estimate."""
-        cfg = self.config
-        h = self.health
-        accepted, u = self._gate(u_s_ab, i_s_ab)
-        xi0, xp0 = self.xi, self.xp
         if self._general is not None:
-            xi, xp, p11, p12, p22, nu, s = self._general_step(u, i_s_ab, accepted)
-        else:
-            z = i_s_ab if accepted else 0j
-            zw = None if accepted else 0.0
-            f11 = self.c.e11 - cfg.T_s * self.R_s_hat if cfg.rs_adaptation else None
-            xi, xp, p11, p12, p22, nu, s = flux_filter_step(
-                self.c, xi0, xp0, self.p11, self.p12, self.p22, u, z, self.w_el, zw, f11)
-            if cfg.rs_adaptation and accepted and self.k >= self._rs_k:
-                self._adapt_rs(nu, xi0)
-        if not (p11 > 0.0 and p22 > 0.0 and p11 * p22 - abs(p12) ** 2 > 0.0
-                and math.isfinite(abs(xi) + abs(xp))):
-            # covariance lost positive definiteness or the state is not finite: restart the
-            # covariance, keep the last good state (counted as a divergence)
-            xi, xp = xi0, xp0
-            p11, p12, p22 = self.c.p0, 0j, self.c.p0
-            h.diverged = True
-        self.xi, self.xp, self.p11, self.p12, self.p22 = xi, xp, p11, p12, p22
-        self.k += 1
-        if not accepted:
-            self._gap += 1
-        elif self._gap:
-            # after a run of rejected samples (prediction only) the filter re-converges on the
-            # measurements first: the speed law waits as many samples (at most 0.1 s), or the
-            # speed law adapts on the filter's transient (imdrive-sim --faults: NaN samples)
-            self._adapt_k = max(self._adapt_k, self.k + min(self._gap, self._gap_max))
-            self._gap = 0
-        adapting = (accepted and abs(xp0) > cfg.psi_min_wb and self.k > self._adapt_k
-                    and not self.speed_held)
-        if adapting:
-            if cfg.speed_law == 'tls':
-                scale = cfg.tls_scale_rad_s
-                self.theta = tls_exin_update(self.w_el / scale, xp0, xp, xi0, self._w1,
-                                             self._w2, cfg.T_s, scale, cfg.tls_mu,
-                                             cfg.tls_eps)
-                w = self.theta * scale
-            else:
-                w, self.P_w = rls_update(self.w_el, self.P_w, xp0, xp, xi0, self._w1,
-                                         self._w2, cfg.T_s, cfg.rls_forgetting)
-            lim = cfg.w_max_el_rad_s
-            self.w_el = lim if w > lim else -lim if w < -lim else w
-        nis = (nu.real * nu.real + nu.imag * nu.imag) / s if accepted else float('nan')
-        psi_abs = abs(xp)
-        diverged = h.observe(psi_abs, self.w_el, nis, accepted)
-        est = Estimate(xp, xi, self.w_el, self.w_el / self._n_p, cmath.phase(xp),
-                       nu if accepted else complex('nan'), nis, not accepted,
-                       h.rejected_count, diverged, adapting)
-        self._auto_reset(diverged, i_s_ab if accepted else 0j)
+            return self._general_sample(complex(u_s_ab), complex(i_s_ab))
+        return Estimate._make(kernels.sensorless_step(self._packed, self.s, self.health.h,
+                                                      complex(u_s_ab), complex(i_s_ab)))
+
+    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
+        """
+        ``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end), compiled.
+
+        With ``i0`` the estimator is first reset on that current; else it continues.
+        """
+        if self._general is not None:
+            return super().run(u, i, i0)
+        if i0 is not None:
+            self.reset(complex(i0))
+        u = np.ascontiguousarray(u, complex)
+        i = np.ascontiguousarray(i, complex)
+        if u.shape != i.shape or u.ndim != 1:
+            raise ValueError(f'run: u and i must be 1-D arrays of equal length, got shapes '
+                             f'{u.shape} and {i.shape}')
+        return EstimateSeries(*kernels.sensorless_run(self._packed, self.s, self.health.h, u, i))
+
+    def _general_sample(self, u_in: complex, i_in: complex) -> Estimate:
+        accepted, u = self._gate(u_in, i_in)
+        xi0, xp0 = self.xi, self.xp
+        resets = self.health.reset_count
+        xi, xp, p11, p12, p22, nu, s = self._general_step(u, i_in, accepted)
+        est = Estimate._make(kernels.sensorless_finish(
+            self._packed, self.s, self.health.h, accepted, xi0, xp0, complex(xi), complex(xp),
+            float(p11), complex(p12), float(p22), complex(nu), float(s), i_in))
+        if self.health.reset_count != resets:            # the kernel reset the complex state
+            i0 = i_in if accepted else 0j
+            self._general.initialise(np.array([i0.real, i0.imag]))
+            self._sync_general(to_general=False)
         return est
-
-    def _adapt_rs(self, nu: complex, i_hat: complex) -> None:
-        """
-        Kubota et al. (1993) R_s law on the innovation: ``R^ -= g Re(nu conj(i^)) / |i^|^2``.
-
-        The innovation of an R_s error ``dR`` is ``nu ~ T_s dR i^ / (sigma L_s)``, so with
-        ``g = sigma L_s / tau`` the error decays as ``exp(-t / tau)``; ``g`` fades to zero at
-        ``rs_adaptation_speed_max_rad_s``.
-        """
-        a2 = i_hat.real * i_hat.real + i_hat.imag * i_hat.imag
-        fade = 1.0 - abs(self.w_el) / self._rs_w_fade
-        if a2 < self.config.rs_adaptation_min_current_a ** 2 or fade <= 0.0:
-            return
-        r = self.R_s_hat - fade * self._rs_gain * (nu.real * i_hat.real
-                                                   + nu.imag * i_hat.imag) / a2
-        lo, hi = self._rs_bounds
-        self.R_s_hat = lo if r < lo else hi if r > hi else r
 
     def _general_step(self, u: complex, i: complex, accepted: bool):
         # innovation of the nominal one-step prediction from x^_k|k (before the update), as in

@@ -18,19 +18,23 @@ matrices only (``R^ = R``: ``M_h = 0``, reading notes section 2)::
     a1 = E' D1^-1 v + lam N_e'N_f x,        a2 = F' D1^-1 v + lam N_f'N_f x
 
 ``lam = 0`` (no uncertainty) is the DKF, eqs. (21)-(22); ``N_e = 0`` is the compact form of the
-reading notes. Every function is written with arithmetic operators only, so the same code runs
-on Python complex scalars (one estimator) and on numpy arrays (a batch of estimators).
+reading notes. The step and the initialisation are kernels (:mod:`..jit`): compiled, they
+take the constants as a named tuple made inside the compiled caller from their packed array
+(:func:`unpack_constants`); in Python they take the named tuple itself.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .descriptor import DescriptorModel, UncertaintyBound
+from ..jit import kernel
 
-__all__ = ['FluxFilterConstants', 'flux_filter_step', 'flux_filter_init', 'lambda_fixed']
+__all__ = ['FluxFilterConstants', 'flux_filter_step', 'flux_filter_init', 'lambda_fixed',
+           'unpack_constants', 'N_CONSTANTS']
 
 
 def lambda_fixed(bound: UncertaintyBound, q_i: float, q_psi: float, factor: float = 1.5
@@ -39,8 +43,7 @@ def lambda_fixed(bound: UncertaintyBound, q_i: float, q_psi: float, factor: floa
     return factor * bound.lambda_lower(q_i, q_psi) if bound.robust else 0.0
 
 
-@dataclass(frozen=True)
-class FluxFilterConstants:
+class FluxFilterConstants(NamedTuple):
     """Per-configuration constants of the complex recursion (see module docstring)."""
 
     e11: float
@@ -124,7 +127,24 @@ class FluxFilterConstants:
                    bff11=bff[0][0], bff12=bff[0][1], bff22=bff[1][1],
                    q_i=q_i, q_psi=q_psi, r=r, p0=p0, lam=lam)
 
+    def pack(self) -> NDArray[np.float64]:
+        """Return the constants as the float64 array the kernels take."""
+        return np.array(self, dtype=np.float64)
 
+
+N_CONSTANTS = len(FluxFilterConstants._fields)
+
+
+@kernel
+def unpack_constants(a):
+    """Return the :class:`FluxFilterConstants` of a packed array (``pack``)."""
+    return FluxFilterConstants(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9],
+                               a[10], a[11], a[12], a[13], a[14], a[15], a[16], a[17], a[18],
+                               a[19], a[20], a[21], a[22], a[23], a[24], a[25], a[26], a[27],
+                               a[28], a[29])
+
+
+@kernel
 def flux_filter_init(c: FluxFilterConstants, z0):
     """
     Eq. (19): ``P0|0 = (P0^-1 + H' R^-1 H)^-1``, ``x0|0 = P0|0 H' R^-1 z0``.
@@ -135,9 +155,10 @@ def flux_filter_init(c: FluxFilterConstants, z0):
     Returns ``(x_i, x_psi, p11, p12, p22)``; ``z0`` is the first measured current (complex).
     """
     p11 = 1.0 / (1.0 / c.p0 + 1.0 / c.r)
-    return p11 * z0 / c.r, 0.0 * z0, p11 + 0.0 * z0.real, 0.0 * z0, c.p0 + 0.0 * z0.real
+    return p11 * z0 / c.r, 0.0 * z0, p11, 0.0 * z0, c.p0
 
 
+@kernel
 def flux_filter_step(c: FluxFilterConstants, xi, xp, p11, p12, p22, u, z, w_el, zw=None,
                      f11=None):
     """
@@ -201,6 +222,7 @@ def flux_filter_step(c: FluxFilterConstants, xi, xp, p11, p12, p22, u, z, w_el, 
     return xi_n, xp_n, n11, n12, n22, nu, s
 
 
+@kernel
 def _innovation(c: FluxFilterConstants, f11, g, v1, v2, z, p11, p12, p22):
     """Return the innovation of the nominal one-step prediction and its variance (NIS)."""
     h1 = 1.0 / c.e11                  # h = H E^-1

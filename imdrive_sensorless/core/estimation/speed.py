@@ -21,14 +21,17 @@ RLS with forgetting ``tau``, (37)-(38) with the sign fixed::
 
 Both are frozen (speed held) until the flux estimate exceeds ``psi_min``: with no flux the
 regressor carries no information and the TLS term ``+alpha Gamma'Gamma theta`` drives
-``|theta|`` away from zero (notes 5). Written with operators only: scalars or arrays.
+``|theta|`` away from zero (notes 5). Both laws are kernels (:mod:`..jit`).
 """
 
 from __future__ import annotations
 
+from ..jit import kernel
+
 __all__ = ['tls_exin_update', 'rls_update']
 
 
+@kernel
 def tls_exin_update(theta, psi_k, psi_k1, i_k, w1: float, w2: float, T_s: float, scale: float,
                     mu: float, eps: float):
     """One TLS EXIN step on the scaled speed ``theta = w_el / scale``; returns the new theta."""
@@ -42,6 +45,7 @@ def tls_exin_update(theta, psi_k, psi_k1, i_k, w1: float, w2: float, T_s: float,
         + alpha * (gamma * gamma.conjugate()).real * theta
 
 
+@kernel
 def rls_update(w, P, psi_k, psi_k1, i_k, w1: float, w2: float, T_s: float, tau: float):
     """One RLS step with forgetting factor ``tau``; returns ``(w_el, P)``."""
     phi = 1j * T_s * psi_k
