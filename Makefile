@@ -27,8 +27,12 @@ $(STAMP): constraints.txt setup.py setup.cfg package.xml
 demo: $(STAMP)
 	$(VENV)/bin/imdrive-demo --scenario paper-step-detuned --out demo_out
 
+# the kernels' tests once more as plain Python: the same code runs without numba (core/jit.py)
+JIT_FREE_TESTS := test/core/test_flux_filter.py test/core/test_speed.py test/core/test_estimator.py
+
 test: $(STAMP)
 	$(PY) -m pytest test
+	NUMBA_DISABLE_JIT=1 $(PY) -m pytest -q $(JIT_FREE_TESTS)
 
 bench: $(STAMP)
 	$(PY) bench/run.py --out bench/results.json

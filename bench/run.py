@@ -75,6 +75,7 @@ def _vf_data():
 def _estimator_us_per_step(kind: str, speed_law: str = 'tls', n: int = 12000) -> float:
     data = _vf_data()
     est = make_estimator(EstimatorConfig(kind=kind, speed_law=speed_law))
+    est.step(0j, 0j)                  # compiled kernels: load (or compile) before timing
     est.reset(0j)
     u = data.u_s_ab[6000:6000 + n].tolist()
     i = data.i_s_ab_meas[6000:6000 + n].tolist()
@@ -85,10 +86,21 @@ def _estimator_us_per_step(kind: str, speed_law: str = 'tls', n: int = 12000) ->
     return (time.perf_counter() - t0) / n * 1e6
 
 
+def estimator_run_us_per_sample(kind: str = 'rdkf') -> float:
+    """Run the estimator's compiled ``run`` over the 2 s record (us per sample)."""
+    data = _vf_data()
+    est = make_estimator(EstimatorConfig(kind=kind))
+    est.run(data.u_s_ab[:10], data.i_s_ab_meas[:10], i0=0j)
+    t0 = time.perf_counter()
+    est.run(data.u_s_ab, data.i_s_ab_meas, i0=0j)
+    return (time.perf_counter() - t0) / len(data.u_s_ab) * 1e6
+
+
 def estimator_batch_us_per_stream_step(B: int = 1024, n: int = 600) -> float:
     """RDKF + TLS, B streams on the same data: wall time per stream and step (us)."""
     data = _vf_data()
     est = BatchEstimator([EstimatorConfig()] * B)
+    est.step(0j, 0j)
     est.reset(0j)
     u, i = data.u_s_ab[6000:6000 + n], data.i_s_ab_meas[6000:6000 + n]
     t0 = time.perf_counter()
@@ -245,6 +257,7 @@ FIGURES: dict[str, Callable[[], float]] = {
     'plant_batch1024_us_per_plant_step': plant_batch_us_per_plant_step,
     'estimator_dkf_tls_us_per_step': lambda: _estimator_us_per_step('dkf'),
     'estimator_rdkf_tls_us_per_step': lambda: _estimator_us_per_step('rdkf'),
+    'estimator_rdkf_tls_run_us_per_sample': estimator_run_us_per_sample,
     'estimator_ekf_us_per_step': lambda: _estimator_us_per_step('ekf', n=4000),
     'estimator_mras_us_per_step': lambda: _estimator_us_per_step('mras'),
     'estimator_batch1024_us_per_stream_step': estimator_batch_us_per_stream_step,
