@@ -31,7 +31,7 @@ import time
 
 import numba
 
-__all__ = ['kernel', 'parallel_kernel', 'prange', 'cache_dir']
+__all__ = ['kernel', 'parallel_kernel', 'prange', 'cache_dir', 'array_slot', 'complex_slot']
 
 prange = numba.prange
 
@@ -86,7 +86,8 @@ def kernel(fn):
     Compile ``fn`` with numba (nopython, cached), inlined into the kernels that call it.
 
     Inlining (numba's ``inline='always'``) takes the call overhead out of a sample: the
-    estimator's step runs in ~0.14 us inlined, ~0.22 us as calls (``make bench``).
+    estimator's step runs in ~0.14 us inlined, ~0.22 us as calls (a compiled loop over the
+    2 s V/f record of ``bench/run.py``).
     """
     return numba.njit(cache=True, inline='always')(fn)
 
@@ -94,3 +95,30 @@ def kernel(fn):
 def parallel_kernel(fn):
     """Compile ``fn`` with numba's parallel loops (``prange``), cached."""
     return numba.njit(cache=True, parallel=True)(fn)
+
+
+def array_slot(array: str, i: int, doc: str, kind: type = float) -> property:
+    """
+    Return a property over slot ``i`` of the float64 state array ``self.<array>``.
+
+    A kernel keeps its state in such an array; the property reads it as ``kind`` (float, int
+    or bool) and writes it back as a float.
+    """
+    def get(self):
+        return kind(getattr(self, array)[i])
+
+    def put(self, value):
+        getattr(self, array)[i] = float(value)
+    return property(get, put, doc=doc)
+
+
+def complex_slot(array: str, i: int, doc: str) -> property:
+    """Return a property over the complex number in slots ``i``, ``i + 1`` of ``self.<array>``."""
+    def get(self):
+        a = getattr(self, array)
+        return complex(a[i], a[i + 1])
+
+    def put(self, value):
+        a = getattr(self, array)
+        a[i], a[i + 1] = value.real, value.imag
+    return property(get, put, doc=doc)

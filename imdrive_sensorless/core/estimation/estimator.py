@@ -29,6 +29,7 @@ from .flux_filter import flux_filter_step, FluxFilterConstants, lambda_fixed
 from .health import EstimatorHealth
 from .kalman import DescriptorKF
 from .uncertainty import UncertaintyBox
+from ..jit import array_slot, complex_slot
 
 __all__ = ['Estimate', 'EstimateSeries', 'EstimatorBase', 'EstimatorHealth',
            'SensorlessEstimator', 'design_bound', 'filter_constants', 'packed_constants']
@@ -164,35 +165,20 @@ class EstimatorBase:
 
         With ``i0`` the estimator is first reset on that current; else it continues.
         """
-        if i0 is not None:
-            self.reset(complex(i0))
-        u = np.asarray(u, complex)
-        i = np.asarray(i, complex)
-        if u.shape != i.shape or u.ndim != 1:
-            raise ValueError(f'run: u and i must be 1-D arrays of equal length, got shapes '
-                             f'{u.shape} and {i.shape}')
+        u, i = self._record(u, i, i0)
         step = self.step
         return EstimateSeries.stack([step(a, b) for a, b in zip(u.tolist(), i.tolist())])
 
-
-def _state_slot(i: int, doc: str, kind: type = float) -> property:
-    """Return a property over slot ``i`` (``kind`` float, int or bool) of ``self.s``."""
-    def get(self):
-        return kind(self.s[i])
-
-    def put(self, value):
-        self.s[i] = float(value)
-    return property(get, put, doc=doc)
-
-
-def _complex_slot(i: int, doc: str) -> property:
-    """Return a property over the complex number in slots ``i``, ``i + 1`` of ``self.s``."""
-    def get(self):
-        return complex(self.s[i], self.s[i + 1])
-
-    def put(self, value):
-        self.s[i], self.s[i + 1] = value.real, value.imag
-    return property(get, put, doc=doc)
+    def _record(self, u: NDArray, i: NDArray, i0: complex | None) -> tuple[NDArray, NDArray]:
+        """Return ``run``'s inputs as contiguous complex arrays, reset on ``i0`` when given."""
+        if i0 is not None:
+            self.reset(complex(i0))
+        u = np.ascontiguousarray(u, complex)
+        i = np.ascontiguousarray(i, complex)
+        if u.shape != i.shape or u.ndim != 1:
+            raise ValueError(f'run: u and i must be 1-D arrays of equal length, got shapes '
+                             f'{u.shape} and {i.shape}')
+        return u, i
 
 
 class SensorlessEstimator(EstimatorBase):
@@ -207,18 +193,18 @@ class SensorlessEstimator(EstimatorBase):
 
     KINDS = ('rdkf', 'dkf')
 
-    xi = _complex_slot(kernels.S_XI_RE, 'Stator-current estimate (A), alpha-beta.')
-    xp = _complex_slot(kernels.S_XP_RE, 'Rotor-flux estimate (Wb), alpha-beta.')
-    p11 = _state_slot(kernels.S_P11, 'Covariance: current block.')
-    p12 = _complex_slot(kernels.S_P12_RE, 'Covariance: current-flux block.')
-    p22 = _state_slot(kernels.S_P22, 'Covariance: flux block.')
-    w_el = _state_slot(kernels.S_W_EL, 'Speed estimate (el. rad/s).')
-    theta = _state_slot(kernels.S_THETA, 'TLS EXIN unknown, the scaled speed.')
-    P_w = _state_slot(kernels.S_P_W, 'RLS variance of the speed.')
-    last_u = _complex_slot(kernels.S_U_RE, 'The last finite voltage (V).')
-    k = _state_slot(kernels.S_K, 'Samples since the last reset.', int)
-    R_s_hat = _state_slot(kernels.S_R_S, 'Stator resistance the filter uses (ohm).')
-    speed_held = _state_slot(kernels.S_HELD, 'The speed is held (a flying start).', bool)
+    xi = complex_slot('s', kernels.S_XI_RE, 'Stator-current estimate (A), alpha-beta.')
+    xp = complex_slot('s', kernels.S_XP_RE, 'Rotor-flux estimate (Wb), alpha-beta.')
+    p11 = array_slot('s', kernels.S_P11, 'Covariance: current block.')
+    p12 = complex_slot('s', kernels.S_P12_RE, 'Covariance: current-flux block.')
+    p22 = array_slot('s', kernels.S_P22, 'Covariance: flux block.')
+    w_el = array_slot('s', kernels.S_W_EL, 'Speed estimate (el. rad/s).')
+    theta = array_slot('s', kernels.S_THETA, 'TLS EXIN unknown, the scaled speed.')
+    P_w = array_slot('s', kernels.S_P_W, 'RLS variance of the speed.')
+    last_u = complex_slot('s', kernels.S_U_RE, 'The last finite voltage (V).')
+    k = array_slot('s', kernels.S_K, 'Samples since the last reset.', int)
+    R_s_hat = array_slot('s', kernels.S_R_S, 'Stator resistance the filter uses (ohm).')
+    speed_held = array_slot('s', kernels.S_HELD, 'The speed is held (a flying start).', bool)
 
     def __init__(self, config: EstimatorConfig) -> None:
         self.s = np.zeros(kernels.N_STATE)
@@ -235,7 +221,7 @@ class SensorlessEstimator(EstimatorBase):
         self.c = filter_constants(config)
         self._packed = kernels.pack(self.c, config)
         p = config.motor
-        self.s[kernels.S_ADAPT_K] = math.ceil(config.adapt_after_s / config.T_s)
+        self.s[kernels.S_ADAPT_K] = kernels.StepConstants.of(config).adapt_k0
         if not config.rs_adaptation:
             self.R_s_hat = p.R_s
         self._general: DescriptorKF | None = None
@@ -309,13 +295,7 @@ class SensorlessEstimator(EstimatorBase):
         """
         if self._general is not None:
             return super().run(u, i, i0)
-        if i0 is not None:
-            self.reset(complex(i0))
-        u = np.ascontiguousarray(u, complex)
-        i = np.ascontiguousarray(i, complex)
-        if u.shape != i.shape or u.ndim != 1:
-            raise ValueError(f'run: u and i must be 1-D arrays of equal length, got shapes '
-                             f'{u.shape} and {i.shape}')
+        u, i = self._record(u, i, i0)
         return EstimateSeries(*kernels.sensorless_run(self._packed, self.s, self.health.h, u, i))
 
     def _general_sample(self, u_in: complex, i_in: complex) -> Estimate:

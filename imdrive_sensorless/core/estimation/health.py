@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .estimator_config import EstimatorConfig
-from ..jit import kernel
+from ..jit import array_slot, kernel
 
 __all__ = ['EstimatorHealth', 'HealthConstants', 'health_accept', 'health_observe',
            'health_reset', 'N_HEALTH', 'N_HEALTH_CONSTANTS', 'unpack_limits']
@@ -97,21 +97,11 @@ def health_observe(h, limits, psi_abs, w_el, nis, accepted):
     return h[H_DIVERGED] != 0.0
 
 
-def _slot(i: int, doc: str, kind: type = int) -> property:
-    """Return a property reading and writing slot ``i`` of ``self.h`` as ``kind``."""
-    def get(self):
-        return kind(self.h[i])
-
-    def put(self, value):
-        self.h[i] = float(value)
-    return property(get, put, doc=doc)
-
-
 class EstimatorHealth:
     """The health state of one estimator, over the array ``h`` its kernels update."""
 
-    def __init__(self, config: EstimatorConfig, h: NDArray[np.float64] | None = None) -> None:
-        self.h = np.zeros(N_HEALTH) if h is None else h
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.h = np.zeros(N_HEALTH)
         self.config = config
         self.reset()
 
@@ -138,8 +128,8 @@ class EstimatorHealth:
         return health_observe(self.h, self.limits, float(psi_abs), float(w_el), float(nis),
                               bool(accepted))
 
-    rejected_count = _slot(H_REJECTED, 'Rejected samples so far.')
-    diverged = _slot(H_DIVERGED, 'Divergence flagged (latched until reset).', bool)
-    established = _slot(H_ESTABLISHED, 'The flux has been established once.', bool)
-    reset_count = _slot(H_RESETS, 'Automatic resets so far.')
-    nis_mean = _slot(H_NIS_MEAN, 'The NIS mean of the last full window.', float)
+    rejected_count = array_slot('h', H_REJECTED, 'Rejected samples so far.', int)
+    diverged = array_slot('h', H_DIVERGED, 'Divergence flagged (latched until reset).', bool)
+    established = array_slot('h', H_ESTABLISHED, 'The flux has been established once.', bool)
+    reset_count = array_slot('h', H_RESETS, 'Automatic resets so far.', int)
+    nis_mean = array_slot('h', H_NIS_MEAN, 'The NIS mean of the last full window.', float)
