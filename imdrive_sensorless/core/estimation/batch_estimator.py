@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from . import sensorless_step as kernels
 from .estimator import EstimateSeries, packed_constants
 from .estimator_config import EstimatorConfig
-from .health import N_HEALTH
+from .health import H_REJECTED, N_HEALTH
 
 __all__ = ['BatchEstimator']
 
@@ -44,14 +44,13 @@ class BatchEstimator:
     def reset(self, i_s_ab: NDArray | complex = 0j) -> None:
         """Restart every stream (eq. (19) on ``i_s_ab``)."""
         i0 = np.broadcast_to(np.asarray(i_s_ab, complex), (self.B,))
-        self.h[:] = 0.0
         for b in range(self.B):
             kernels.sensorless_reset(self._packed[b], self.s[b], self.h[b], complex(i0[b]))
 
     @property
     def rejected_count(self) -> NDArray[np.int64]:
         """Return the rejected samples so far, per stream."""
-        return self.h[:, 0].astype(np.int64)
+        return self.h[:, H_REJECTED].astype(np.int64)
 
     def _inputs(self, u, i, shape) -> tuple[NDArray, NDArray]:
         return (np.broadcast_to(np.asarray(u, complex), shape),

@@ -209,18 +209,20 @@ def sensorless_finish(C, s, h, accepted, xi0, xp0, xi, xp, p11, p12, p22, nu, va
 
 
 @kernel
-def _series(n):
-    return (np.empty(n, np.complex128), np.empty(n, np.complex128), np.empty(n),
-            np.empty(n), np.empty(n), np.empty(n, np.complex128), np.empty(n),
-            np.empty(n, np.bool_), np.empty(n, np.int64), np.empty(n, np.bool_),
-            np.empty(n, np.bool_))
+def _series(shape):
+    """Return empty arrays of ``shape`` (an int or a tuple) for the 11 estimate fields."""
+    return (np.empty(shape, np.complex128), np.empty(shape, np.complex128), np.empty(shape),
+            np.empty(shape), np.empty(shape), np.empty(shape, np.complex128), np.empty(shape),
+            np.empty(shape, np.bool_), np.empty(shape, np.int64), np.empty(shape, np.bool_),
+            np.empty(shape, np.bool_))
 
 
 @kernel
-def _store(out, j, e):
-    out[0][j], out[1][j], out[2][j], out[3][j], out[4][j], out[5][j] = \
+def _store(out, at, e):
+    """Write the estimate ``e`` at index ``at`` (an int or a tuple) of the arrays ``out``."""
+    out[0][at], out[1][at], out[2][at], out[3][at], out[4][at], out[5][at] = \
         e[0], e[1], e[2], e[3], e[4], e[5]
-    out[6][j], out[7][j], out[8][j], out[9][j], out[10][j] = e[6], e[7], e[8], e[9], e[10]
+    out[6][at], out[7][at], out[8][at], out[9][at], out[10][at] = e[6], e[7], e[8], e[9], e[10]
 
 
 @kernel
@@ -247,14 +249,8 @@ def batch_step(C, S, H, u, i):
 def batch_run(C, S, H, u, i):
     """``N`` samples for each stream (``u``, ``i`` shaped ``(N, B)``); arrays ``(N, B)``."""
     n, B = u.shape
-    out = (np.empty((n, B), np.complex128), np.empty((n, B), np.complex128),
-           np.empty((n, B)), np.empty((n, B)), np.empty((n, B)),
-           np.empty((n, B), np.complex128), np.empty((n, B)), np.empty((n, B), np.bool_),
-           np.empty((n, B), np.int64), np.empty((n, B), np.bool_), np.empty((n, B), np.bool_))
+    out = _series((n, B))
     for b in prange(B):
         for j in range(n):
-            e = sensorless_step(C[b], S[b], H[b], u[j, b], i[j, b])
-            out[0][j, b], out[1][j, b], out[2][j, b], out[3][j, b] = e[0], e[1], e[2], e[3]
-            out[4][j, b], out[5][j, b], out[6][j, b], out[7][j, b] = e[4], e[5], e[6], e[7]
-            out[8][j, b], out[9][j, b], out[10][j, b] = e[8], e[9], e[10]
+            _store(out, (j, b), sensorless_step(C[b], S[b], H[b], u[j, b], i[j, b]))
     return out
