@@ -148,6 +148,8 @@ def test_nan_commands_and_nan_samples_ride_through(tmp_path):
         for j in range(2000):
             cmd.publish(vector3(stamp_of(k0 + j // 4, T_S), 'stator_ab', nan, nan, 0.0))
         # case 4: 200 NaN current + voltage pairs stamped ahead of the loop, so they come first
+        # (the probe first takes in what arrived while it published, so its view is fresh)
+        probe.spin_until(lambda: False, 0.5)
         k1 = _latest(probe.currents) + 50
         for k in range(k1, k1 + 200):
             st = stamp_of(k, T_S)
@@ -157,10 +159,14 @@ def test_nan_commands_and_nan_samples_ride_through(tmp_path):
         plant, ctl = _log(tmp_path, 'plant'), _log(tmp_path, 'controller')
         assert 'rejected command at sample' in plant and '(nonfinite)' in plant
         assert 'nonfinite' in _last_diag(probe, 'plant')['rejected_commands']
-        # the NaN pairs either waited for their samples and were taken as non-finite, or
-        # came more than the gate's 24 samples ahead and were rejected as future (which one
-        # depends on how far the probe's view lags the loop): logged with the reason either way
-        assert re.search(r'rejected \S+ at sample \d+ \((nonfinite|future)\)', ctl), ctl[-2000:]
+        # the NaN pairs waited for their samples and were taken as non-finite, came more than
+        # the gate's 24 samples ahead and were rejected as future, or (on a loaded machine the
+        # loop can overtake the probe's view) arrived late and were rejected as past. Which one
+        # is a race over DDS; the gate's own cases are in test/core/test_loop.py. Each way the
+        # controller logs one of these samples with its reason.
+        logged = [int(k) for k in re.findall(
+            r'rejected \S+ at sample (\d+) \((?:nonfinite|future|past)\)', ctl)]
+        assert any(k1 <= k < k1 + 200 for k in logged), (k1, ctl[-2000:])
         assert all(math.isfinite(w) for w in probe.speed.values())
     finally:
         _stop_clean(tmp_path, procs)
