@@ -60,7 +60,7 @@ def zoh(beta, w_el: np.ndarray, T_s: float):
     R_s, L_s, sL, T_r = (float(b) for b in beta)
     a = (L_s - sL) / T_r
     g = 1.0 / T_r - 1j * np.asarray(w_el, float)
-    return zoh_coefficients(-(R_s + a) / sL, g / sL, a, -g, 1.0 / sL, T_s, np.exp, np.sqrt)
+    return zoh_coefficients(-(R_s + a) / sL, g / sL, a, -g, 1.0 / sL, float(T_s))
 
 
 def affine_recursion(p11, p12, p21, p22, v1, v2, x0: tuple[complex, complex]):

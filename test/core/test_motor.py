@@ -3,6 +3,7 @@
 import cmath
 import math
 
+from imdrive_sensorless.core.drive.load import LoadProfile
 from imdrive_sensorless.core.drive.motor import (continuous_rhs, electrical_matrix,
                                                  ElectricalCoefficients, InductionMotor,
                                                  MotorState, Saturation, ThermalDrift)
@@ -86,8 +87,9 @@ def _vf_voltage(k: int) -> complex:
 
 @pytest.mark.slow
 def test_discretisation_matches_solve_ivp_over_one_second():
-    def load(w):
+    def reference_load(w):                     # the brake below, written out
         return 2.0 * math.tanh(w / 5.0)
+    load = LoadProfile(steps=((0.0, 2.0),), mode='brake', brake_smooth_rad_s=5.0)
     m = InductionMotor(P, TS)
     x = np.zeros(5)
     err = np.zeros(5)
@@ -95,8 +97,8 @@ def test_discretisation_matches_solve_ivp_over_one_second():
     for k in range(int(1.0 / TS)):
         u = _vf_voltage(k)
         ua = np.array([u.real, u.imag])
-        sol = solve_ivp(lambda _t, y: continuous_rhs(P, y, ua, load(y[4])), (0.0, TS), x,
-                        method='DOP853', rtol=1e-12, atol=1e-13)
+        sol = solve_ivp(lambda _t, y: continuous_rhs(P, y, ua, reference_load(y[4])), (0.0, TS),
+                        x, method='DOP853', rtol=1e-12, atol=1e-13)
         x = sol.y[:, -1]
         s = m.step(u, load)
         got = np.array([s.i_s.real, s.i_s.imag, s.psi_r.real, s.psi_r.imag, s.w_mech])

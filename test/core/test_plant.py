@@ -5,7 +5,7 @@ import math
 from imdrive_sensorless.core.drive.batch_plant import BatchPlant
 from imdrive_sensorless.core.drive.inverter import InverterConfig
 from imdrive_sensorless.core.drive.load import LoadProfile
-from imdrive_sensorless.core.drive.motor import Saturation
+from imdrive_sensorless.core.drive.motor import Saturation, ThermalDrift
 from imdrive_sensorless.core.drive.plant import DrivePlant, PlantConfig, rated_voltage_vector
 from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
 from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W
@@ -52,6 +52,9 @@ def _batch_configs():
                     load=LoadProfile(steps=((0.02, -2.0), (0.06, 1.0)), viscous_n_m_s=0.01),
                     sensors=CurrentSensorConfig(noise_std_a=0.05, adc_bits=0)),
         PlantConfig(inverter=InverterConfig(trip_current_a=3.0)),
+        PlantConfig(saturation=Saturation(psi_ref_wb=0.9),
+                    thermal=ThermalDrift(R_s_scale_final=1.3, R_r_scale_final=1.2,
+                                         ramp_time_s=0.05)),
     ]
 
 
@@ -74,8 +77,6 @@ def test_batched_plants_equal_single_plants():
 def test_batch_rejects_mixed_settings():
     with pytest.raises(ValueError, match='T_s'):
         BatchPlant([PlantConfig(), PlantConfig(T_s=1e-4)], [np.random.default_rng()] * 2)
-    with pytest.raises(ValueError, match='saturation'):
-        BatchPlant([PlantConfig(saturation=Saturation())], [np.random.default_rng()])
     bp = BatchPlant([PlantConfig()], [np.random.default_rng()])
     with pytest.raises(ValueError, match='voltage vectors'):
         bp.step(np.zeros(3, complex))

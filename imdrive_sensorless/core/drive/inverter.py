@@ -15,19 +15,23 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from ..jit import kernel
 from ..validation import require_positive
 
-__all__ = ['InverterConfig', 'Inverter', 'clarke', 'inverse_clarke', 'A_PHASOR']
+__all__ = ['InverterConfig', 'Inverter', 'clarke', 'inverse_clarke', 'inverter_voltage',
+           'A_PHASOR']
 
 A_PHASOR = complex(-0.5, math.sqrt(3.0) / 2.0)       # a = exp(j 2 pi / 3)
 _SQRT3 = math.sqrt(3.0)
 
 
+@kernel
 def clarke(x_a, x_b, x_c):
     """Amplitude-invariant Clarke transform ``(2/3)(x_a + a x_b + a^2 x_c)`` (arrays too)."""
     return (2.0 * x_a - x_b - x_c) / 3.0 + 1j * ((x_b - x_c) / _SQRT3)
 
 
+@kernel
 def inverse_clarke(x_ab):
     """Phase quantities ``(x_a, x_b, x_c)`` of a space vector, zero-sequence free (arrays too)."""
     x_a = x_ab.real
@@ -93,6 +97,29 @@ class InverterConfig:
         return self.V_dc * self.dead_time_s * self.switching_frequency_hz + self.device_drop_v
 
 
+@kernel
+def inverter_voltage(u_ref, i_s, off, u_max, e_dt, band):
+    """
+    Return the voltage vector (V) the inverter applies for the command ``u_ref`` (V, alpha-beta).
+
+    Off (``off``: tripped or disabled) or a NaN command give the zero vector; the command is
+    limited to ``u_max``, then the error voltage ``e_dt`` (V per phase) opposes each phase
+    current of ``i_s`` (A), its sign smoothed over ``band`` (A).
+    """
+    if off or math.isnan(u_ref.real) or math.isnan(u_ref.imag):
+        return 0j
+    mag = abs(u_ref)
+    if mag > u_max:
+        u_ref = u_ref * (u_max / mag)
+    if e_dt > 0.0:
+        i_a, i_b, i_c = inverse_clarke(i_s)
+        s_a = max(-1.0, min(1.0, i_a / band))
+        s_b = max(-1.0, min(1.0, i_b / band))
+        s_c = max(-1.0, min(1.0, i_c / band))
+        u_ref = u_ref - e_dt * clarke(s_a, s_b, s_c)
+    return u_ref
+
+
 class Inverter:
     """Inverter state: the delayed command, the trip latch and the last applied voltage."""
 
@@ -120,22 +147,10 @@ class Inverter:
         cfg = self.config
         if cfg.delay_samples:
             u_ref, self._pending = self._pending, u_ref
-        if self.tripped or not self.enabled or u_ref != u_ref:          # NaN command: off
-            self.u_applied = 0j
-            return 0j
-        mag = abs(u_ref)
-        if mag > cfg.u_max:
-            u_ref = u_ref * (cfg.u_max / mag)
-        e = cfg.error_voltage
-        if e > 0.0:
-            band = cfg.current_band_a
-            i_a, i_b, i_c = inverse_clarke(i_s)
-            s_a = max(-1.0, min(1.0, i_a / band))
-            s_b = max(-1.0, min(1.0, i_b / band))
-            s_c = max(-1.0, min(1.0, i_c / band))
-            u_ref = u_ref - e * clarke(s_a, s_b, s_c)
-        self.u_applied = u_ref
-        return u_ref
+        self.u_applied = inverter_voltage(complex(u_ref), complex(i_s),
+                                          self.tripped or not self.enabled, cfg.u_max,
+                                          cfg.error_voltage, cfg.current_band_a)
+        return self.u_applied
 
     def clear_trip(self) -> bool:
         """Clear a latched trip (an operator's fault reset); return whether one was latched."""

@@ -14,7 +14,9 @@ from dataclasses import dataclass
 import math
 from typing import Any, Mapping, Sequence
 
-__all__ = ['LoadProfile']
+from ..jit import kernel
+
+__all__ = ['LoadProfile', 'load_torque']
 
 _MODES = ('constant', 'brake')
 
@@ -95,7 +97,18 @@ class LoadProfile:
 
     def torque(self, t_s: float, w_mech: float) -> float:
         """Return the load in N m at time ``t_s`` and speed ``w_mech`` (rad/s)."""
-        base = self.set_torque(t_s)
-        if self.mode == 'brake':
-            base *= math.tanh(w_mech / self.brake_smooth_rad_s)
-        return base + self.viscous_n_m_s * w_mech
+        return load_torque(self.set_torque(t_s), float(self.mode == 'brake'),
+                           self.brake_smooth_rad_s, self.viscous_n_m_s, 1.0, 0.0, float(w_mech))
+
+
+@kernel
+def load_torque(T_set, brake, smooth, visc, scale, offset, w_mech):
+    """
+    Load torque (N m) at speed ``w_mech`` (rad/s) of a profile whose set torque is ``T_set``.
+
+    ``brake`` (1.0 or 0.0) turns the set torque into a powder brake's ``T_set tanh(w /
+    smooth)``; ``visc`` adds viscous friction; ``scale`` and ``offset`` are the plant's live
+    multiplier and extra torque: ``scale (base + visc w) + offset``.
+    """
+    base = T_set * math.tanh(w_mech / smooth) if brake else T_set
+    return scale * (base + visc * w_mech) + offset

@@ -13,20 +13,22 @@ For a frozen speed the electrical part is linear, ``d[i, psi]/dt = A(w_el) [i, p
 eigenvalues). The discrete step with the voltage held over the period (zero-order hold) is
 therefore *exact* at the speed used; the speed used is the midpoint prediction of the step and the
 mechanics are integrated with the trapezoidal rule on the torque at both ends (second order).
-``zoh_coefficients`` is written with arithmetic operators only, so the same code serves Python
-complex scalars (single plant, fast) and numpy arrays (batched plants).
+The numerics are kernels (:mod:`..jit`): ``zoh_coefficients`` is written with arithmetic
+operators and numpy's ``exp``/``sqrt`` only, so it serves complex scalars (the plant's step,
+:mod:`.plant_step`) and arrays (the identification's periods); :func:`advance` is the step of
+one machine, which :class:`InductionMotor` and the compiled plant both call.
 """
 
 from __future__ import annotations
 
-import cmath
 from dataclasses import dataclass
 import math
-from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .load import load_torque, LoadProfile
+from ..jit import kernel
 from ..params import MotorParams
 from ..validation import require_positive
 
@@ -60,7 +62,7 @@ class Saturation:
 
     def L_m(self, L_m0: float, psi_abs: float) -> float:
         """Saturated mutual inductance (H) at rotor-flux magnitude ``psi_abs`` (Wb)."""
-        return L_m0 / (1.0 + (psi_abs / self.psi_ref_wb) ** self.exponent)
+        return saturated_L_m(L_m0, psi_abs, self.psi_ref_wb, self.exponent)
 
 
 @dataclass(frozen=True)
@@ -82,9 +84,21 @@ class ThermalDrift:
 
     def scales(self, t_s: float) -> tuple[float, float]:
         """Return the ``(R_s, R_r)`` scale factors at time ``t_s`` (s)."""
-        frac = min(max(t_s / self.ramp_time_s, 0.0), 1.0)
-        return (1.0 + (self.R_s_scale_final - 1.0) * frac,
-                1.0 + (self.R_r_scale_final - 1.0) * frac)
+        return thermal_scales(t_s, self.R_s_scale_final, self.R_r_scale_final,
+                              self.ramp_time_s)
+
+
+@kernel
+def saturated_L_m(L_m0, psi_abs, psi_ref, exponent):
+    """``L_m0 / (1 + (psi_abs / psi_ref)^exponent)`` (H), :class:`Saturation`."""
+    return L_m0 / (1.0 + (psi_abs / psi_ref) ** exponent)
+
+
+@kernel
+def thermal_scales(t_s, R_s_final, R_r_final, ramp_s):
+    """Return the ``(R_s, R_r)`` scale factors of :class:`ThermalDrift` at ``t_s`` (s)."""
+    frac = min(max(t_s / ramp_s, 0.0), 1.0)
+    return 1.0 + (R_s_final - 1.0) * frac, 1.0 + (R_r_final - 1.0) * frac
 
 
 @dataclass(frozen=True)
@@ -102,11 +116,17 @@ class ElectricalCoefficients:
     def from_params(cls, R_s: float, L_s: float, L_r: float, L_m: float,
                     R_r: float) -> ElectricalCoefficients:
         """Coefficients from T-model values (R in ohm, L in H)."""
-        sigma_L_s = L_s - L_m * L_m / L_r
-        T_r = L_r / R_r
-        k_r = L_m / L_r
-        return cls(a=-(R_s + k_r * L_m / T_r) / sigma_L_s, b0=k_r / (T_r * sigma_L_s),
-                   b1=-1j * k_r / sigma_L_s, c=L_m / T_r, d0=-1.0 / T_r, g=1.0 / sigma_L_s)
+        return cls(*electrical_coefficients(R_s, L_s, L_r, L_m, R_r))
+
+
+@kernel
+def electrical_coefficients(R_s, L_s, L_r, L_m, R_r):
+    """Return ``(a, b0, b1, c, d0, g)`` of :class:`ElectricalCoefficients` (``b1`` complex)."""
+    sigma_L_s = L_s - L_m * L_m / L_r
+    T_r = L_r / R_r
+    k_r = L_m / L_r
+    return (-(R_s + k_r * L_m / T_r) / sigma_L_s, k_r / (T_r * sigma_L_s),
+            complex(0.0, -k_r / sigma_L_s), L_m / T_r, -1.0 / T_r, 1.0 / sigma_L_s)
 
 
 def electrical_matrix(coef: ElectricalCoefficients, w_el: float) -> NDArray[np.complex128]:
@@ -114,22 +134,23 @@ def electrical_matrix(coef: ElectricalCoefficients, w_el: float) -> NDArray[np.c
     return np.array([[coef.a, coef.b0 + coef.b1 * w_el], [coef.c, coef.d0 + 1j * w_el]])
 
 
-def zoh_coefficients(a, b, c, d, g, T_s: float, exp: Callable, sqrt: Callable):
+@kernel
+def zoh_coefficients(a, b, c, d, g, T_s):
     """
     Exact zero-order-hold discretisation of ``dx/dt = [[a, b], [c, d]] x + [g, 0] u``.
 
     Returns ``(p11, p12, p21, p22, q1, q2)`` with ``x+ = P x + q u``, ``P = exp(A T_s)``,
     ``q = A^-1 (P - I) [g, 0]``. Sylvester's formula over the eigenvalues
     ``m +- delta``: ``P = e^(m T) [cosh(delta T) I + sinh(delta T)/delta (A - m I)]``.
-    Works elementwise on complex scalars (``cmath.exp``, ``cmath.sqrt``) or arrays
-    (``np.exp``, ``np.sqrt``). The eigenvalues of a motor are distinct (``delta != 0``).
+    Works on complex scalars or elementwise on complex arrays. The eigenvalues of a motor are
+    distinct (``delta != 0``).
     """
     m = 0.5 * (a + d)
     h = 0.5 * (a - d)
-    delta = sqrt(h * h + b * c)
-    e_p = exp(delta * T_s)
+    delta = np.sqrt(h * h + b * c)
+    e_p = np.exp(delta * T_s)
     e_m = 1.0 / e_p
-    em = exp(m * T_s)
+    em = np.exp(m * T_s)
     ch = 0.5 * em * (e_p + e_m)
     shd = 0.5 * em * (e_p - e_m) / delta
     p11 = ch + shd * h
@@ -143,6 +164,7 @@ def zoh_coefficients(a, b, c, d, g, T_s: float, exp: Callable, sqrt: Callable):
     return p11, p12, p21, p22, q1, q2
 
 
+@kernel
 def speed_profile(w0: float, f0: float, fh: float, f1: float, T_s: float):
     """
     Speed over a step whose acceleration is the parabola through ``f0, fh, f1``.
@@ -161,11 +183,12 @@ def speed_profile(w0: float, f0: float, fh: float, f1: float, T_s: float):
     return w_h, w1, w0 + int_h / H, w0 + (int_1 - int_h) / H
 
 
-def electrical_step(coef: ElectricalCoefficients, n_p, i0, psi0, u, w_mean, dw, H: float,
-                    exp: Callable = cmath.exp, sqrt: Callable = cmath.sqrt):
+@kernel
+def electrical_step(a0, b0, b1, c0, d0, g, n_p, i0, psi0, u, w_mean, dw, H):
     """
     Advance the electrical state over ``H`` (s) with ``u`` held.
 
+    ``a0, b0, b1, c0, d0, g`` are the :class:`ElectricalCoefficients`.
     ``w_mean`` is the mean mechanical speed over the step and ``dw`` its change. The matrix is
     ``A(w_mean)`` plus the fourth-order Magnus term of a linearly varying speed,
     ``(H/12) n_p dw [A1, A0]`` with ``A1 = dA/dw_el``; the discretisation of that matrix is
@@ -173,12 +196,12 @@ def electrical_step(coef: ElectricalCoefficients, n_p, i0, psi0, u, w_mean, dw, 
     """
     w_el = n_p * w_mean
     kappa = H / 12.0 * n_p * dw
-    b1c = coef.b1 * coef.c
-    a = coef.a + kappa * b1c
-    b = coef.b0 + coef.b1 * w_el + kappa * (coef.b1 * (coef.d0 - coef.a) - 1j * coef.b0)
-    c = coef.c + kappa * 1j * coef.c
-    d = coef.d0 + 1j * w_el - kappa * b1c
-    p11, p12, p21, p22, q1, q2 = zoh_coefficients(a, b, c, d, coef.g, H, exp, sqrt)
+    b1c = b1 * c0
+    a = a0 + kappa * b1c
+    b = b0 + b1 * w_el + kappa * (b1 * (d0 - a0) - 1j * b0)
+    c = c0 + kappa * 1j * c0
+    d = d0 + 1j * w_el - kappa * b1c
+    p11, p12, p21, p22, q1, q2 = zoh_coefficients(a, b, c, d, g, H)
     return p11 * i0 + p12 * psi0 + q1 * u, p21 * i0 + p22 * psi0 + q2 * u
 
 
@@ -228,6 +251,26 @@ class MotorState:
         """Return ``[i_sa, i_sb, psi_ra, psi_rb, w_mech, theta_mech]``."""
         return np.array([self.i_s.real, self.i_s.imag, self.psi_r.real, self.psi_r.imag,
                          self.w_mech, self.theta_mech])
+
+
+@kernel
+def drifted_coefficients(R_s, R_r, L_m, L_sigma_s, L_sigma_r, n_p, t_s, psi_abs, thermal,
+                         R_s_final, R_r_final, ramp_s, saturation, psi_ref, exponent):
+    """
+    Electrical coefficients and ``k_t`` under thermal drift and/or saturation.
+
+    The resistances follow :func:`thermal_scales` at ``t_s`` when ``thermal``; ``L_m`` follows
+    :func:`saturated_L_m` at the flux magnitude ``psi_abs`` when ``saturation``, the leakage
+    inductances held. Returns ``(a, b0, b1, c, d0, g, k_t)``.
+    """
+    if thermal:
+        k_s, k_r = thermal_scales(t_s, R_s_final, R_r_final, ramp_s)
+        R_s, R_r = R_s * k_s, R_r * k_r
+    if saturation:
+        L_m = saturated_L_m(L_m, psi_abs, psi_ref, exponent)
+    L_r = L_sigma_r + L_m
+    a, b0, b1, c, d0, g = electrical_coefficients(R_s, L_sigma_s + L_m, L_r, L_m, R_r)
+    return a, b0, b1, c, d0, g, 1.5 * n_p * L_m / L_r
 
 
 class InductionMotor:
@@ -280,45 +323,50 @@ class InductionMotor:
         p = self.params
         if self.saturation is None and self.thermal is None:
             return self._coef, p.k_t
-        R_s, R_r, L_m = p.R_s, p.R_r, p.L_m
-        if self.thermal is not None:
-            k_s, k_r = self.thermal.scales(t_s)
-            R_s, R_r = R_s * k_s, R_r * k_r
-        if self.saturation is not None:
-            L_m = self.saturation.L_m(L_m, abs(self.state.psi_r))
-        L_s, L_r = p.L_sigma_s + L_m, p.L_sigma_r + L_m
-        coef = ElectricalCoefficients.from_params(R_s, L_s, L_r, L_m, R_r)
-        return coef, 1.5 * p.n_p * L_m / L_r
+        th = self.thermal or ThermalDrift()
+        sat = self.saturation or Saturation()
+        *coef, k_t = drifted_coefficients(
+            p.R_s, p.R_r, p.L_m, p.L_sigma_s, p.L_sigma_r, float(p.n_p), t_s,
+            abs(self.state.psi_r), self.thermal is not None, th.R_s_scale_final,
+            th.R_r_scale_final, th.ramp_time_s, self.saturation is not None, sat.psi_ref_wb,
+            sat.exponent)
+        return ElectricalCoefficients(*coef), k_t
 
-    def step(self, u_s_ab: complex, T_L: float | Callable[[float], float] = 0.0, *,
-             t_s: float = 0.0, w_mech_fixed: float | None = None) -> MotorState:
+    def step(self, u_s_ab: complex, T_L: float | LoadProfile = 0.0, *, t_s: float = 0.0,
+             w_mech_fixed: float | None = None) -> MotorState:
         """
         Advance one period with ``u_s_ab`` (V, complex) held; return the new state.
 
-        ``T_L`` is the load torque (N m, positive opposes positive speed) or a function of the
-        mechanical speed (evaluated at the mean speed of the step). ``w_mech_fixed`` imposes
-        the speed (dynamometer mode). ``t_s`` is the time at the start of the step (thermal
-        drift).
+        ``T_L`` is the load torque (N m, positive opposes positive speed) or a
+        :class:`~.load.LoadProfile` (evaluated at ``t_s`` and at the mean speed of the step).
+        ``w_mech_fixed`` imposes the speed (dynamometer mode). ``t_s`` is the time at the start
+        of the step (load profile, thermal drift).
         """
         st = self.state
         p = self.params
         coef, k_t = self._coefficients(t_s)
+        ab = (coef.a, coef.b0, coef.b1, coef.c, coef.d0, coef.g, float(p.n_p))
+        i0, psi0 = complex(st.i_s), complex(st.psi_r)
         if w_mech_fixed is None:
-            load = T_L if callable(T_L) else (lambda _w, tl=float(T_L): tl)
-            i1, psi1, w1, dtheta, T_e1, self._acc_prev = advance(
-                coef, p.n_p, p.J, p.f_v, k_t, self.T_s, st.i_s, st.psi_r, st.w_mech, u_s_ab,
-                load, self._acc_prev, self._has_prev, self.iterations, cmath.exp, cmath.sqrt)
+            if isinstance(T_L, LoadProfile):
+                load = (T_L.set_torque(t_s), float(T_L.mode == 'brake'),
+                        T_L.brake_smooth_rad_s, T_L.viscous_n_m_s)
+            else:
+                load = (float(T_L), 0.0, 1.0, 0.0)
+            out = advance(*ab, p.J, p.f_v, k_t, self.T_s, i0, psi0, float(st.w_mech),
+                          complex(u_s_ab), *load, 1.0, 0.0, *self._acc_prev, self._has_prev,
+                          self.iterations)
+            i1, psi1, w1, dtheta, T_e1 = out[:5]
+            self._acc_prev = out[5:]
             self._has_prev = True
         else:
             w = float(w_mech_fixed)
-            i1, psi1 = electrical_step(coef, p.n_p, st.i_s, st.psi_r, u_s_ab, w, 0.0, self.T_s)
+            i1, psi1 = electrical_step(*ab, i0, psi0, complex(u_s_ab), w, 0.0, self.T_s)
             w1, dtheta = w, w * self.T_s
             T_e1 = k_t * (psi1.real * i1.imag - psi1.imag * i1.real)
             self._has_prev = False
-        theta1 = st.theta_mech + dtheta
-        if theta1 > math.pi or theta1 < -math.pi:
-            theta1 = theta1 - TWO_PI * round(theta1 / TWO_PI)
-        st.i_s, st.psi_r, st.w_mech, st.theta_mech = i1, psi1, w1, theta1
+        st.i_s, st.psi_r, st.w_mech = i1, psi1, w1
+        st.theta_mech = wrap_angle(st.theta_mech + dtheta)
         self.T_e = T_e1
         return st
 
@@ -326,49 +374,59 @@ class InductionMotor:
 TWO_PI = 2.0 * math.pi
 
 
-def advance(coef, n_p, J, f_v, k_t, T_s: float, i0, psi0, w0, u, load: Callable,
-            acc_prev, has_prev: bool, passes: int, exp: Callable, sqrt: Callable):
+@kernel
+def wrap_angle(theta):
+    """``theta`` (rad) brought into [-pi, pi] when it left it."""
+    if theta > math.pi or theta < -math.pi:
+        return theta - TWO_PI * round(theta / TWO_PI)
+    return theta
+
+
+@kernel
+def advance(a0, b0, b1, c0, d0, g, n_p, J, f_v, k_t, T_s, i0, psi0, w0, u, T_set, brake,
+            smooth, visc, scale, offset, pa, pb, pc, has_prev, passes):
     """
-    One step of eqs. (1)-(5) with the voltage held; scalar or elementwise on arrays.
+    One step of eqs. (1)-(5) with the voltage held.
 
-    Electrical part: exact for the matrix at the mean speed of the step plus the Magnus term for
-    its speed change (:func:`electrical_step`). Mechanics: the acceleration is the
-    parabola through its values at the start, middle and end of the step (Simpson), predicted
-    from the previous step's parabola and corrected ``passes`` times. Friction and load torque
-    (``load(w)``, N m) are held at the mean speed of the step.
+    Electrical part (coefficients ``a0 .. g`` of :class:`ElectricalCoefficients`): exact for the
+    matrix at the mean speed of the step plus the Magnus term for its speed change
+    (:func:`electrical_step`). Mechanics: the acceleration is the parabola through its values at
+    the start, middle and end of the step (Simpson), predicted from the previous step's
+    parabola ``pa, pb, pc`` and corrected ``passes`` times. Friction and the load torque
+    (:func:`~.load.load_torque` of ``T_set .. offset``, N m) are held at the mean speed of the
+    step.
 
-    Returns ``(i1, psi1, w1, dtheta, T_e1, acc)`` with ``acc`` the three accelerations to pass
-    as ``acc_prev`` next step.
+    Returns ``(i1, psi1, w1, dtheta, T_e1, f0, fh, f1)``, the last three to pass as
+    ``pa, pb, pc`` next step.
     """
     T_e0 = k_t * (psi0.real * i0.imag - psi0.imag * i0.real)
-    f0 = (T_e0 - f_v * w0 - load(w0)) / J
+    f0 = (T_e0 - f_v * w0 - load_torque(T_set, brake, smooth, visc, scale, offset, w0)) / J
     if has_prev:                                      # predictor: last step's parabola
-        pa, pb, pc = acc_prev
         fh = f0 + (pa - 3.0 * pb + 3.0 * pc) - pc
         f1 = f0 + (3.0 * pa - 8.0 * pb + 6.0 * pc) - pc
     else:                                             # first step: constant acceleration
         fh = f1 = f0
-    a0, c0, g = coef.a, coef.c, coef.g
+    i1, psi1, T_e1 = i0, psi0, T_e0
     for _ in range(passes):
         w_h, w1, wa, wb = speed_profile(w0, f0, fh, f1, T_s)
-        i1, psi1 = electrical_step(coef, n_p, i0, psi0, u, 0.5 * (wa + wb), w1 - w0, T_s,
-                                   exp, sqrt)
+        i1, psi1 = electrical_step(a0, b0, b1, c0, d0, g, n_p, i0, psi0, u, 0.5 * (wa + wb),
+                                   w1 - w0, T_s)
         # midpoint state by cubic Hermite interpolation (O(T_s^4)) from the end states and
         # their derivatives A(w) x + b u: it feeds Simpson's rule on the torque
         we0 = n_p * w0
         we1 = n_p * w1
-        di0 = a0 * i0 + (coef.b0 + coef.b1 * we0) * psi0 + g * u
-        dpsi0 = c0 * i0 + (coef.d0 + 1j * we0) * psi0
-        di1 = a0 * i1 + (coef.b0 + coef.b1 * we1) * psi1 + g * u
-        dpsi1 = c0 * i1 + (coef.d0 + 1j * we1) * psi1
+        di0 = a0 * i0 + (b0 + b1 * we0) * psi0 + g * u
+        dpsi0 = c0 * i0 + (d0 + 1j * we0) * psi0
+        di1 = a0 * i1 + (b0 + b1 * we1) * psi1 + g * u
+        dpsi1 = c0 * i1 + (d0 + 1j * we1) * psi1
         i_h = 0.5 * (i0 + i1) + 0.125 * T_s * (di0 - di1)
         psi_h = 0.5 * (psi0 + psi1) + 0.125 * T_s * (dpsi0 - dpsi1)
         T_eh = k_t * (psi_h.real * i_h.imag - psi_h.imag * i_h.real)
         T_e1 = k_t * (psi1.real * i1.imag - psi1.imag * i1.real)
         w_bar = 0.5 * (wa + wb)
-        drag = f_v * w_bar + load(w_bar)              # friction and load held over the step
+        drag = f_v * w_bar + load_torque(T_set, brake, smooth, visc, scale, offset, w_bar)
         f0 = (T_e0 - drag) / J
         fh = (T_eh - drag) / J
         f1 = (T_e1 - drag) / J
     w_h, w1, wa, wb = speed_profile(w0, f0, fh, f1, T_s)
-    return i1, psi1, w1, 0.5 * T_s * (wa + wb), T_e1, (f0, fh, f1)
+    return i1, psi1, w1, 0.5 * T_s * (wa + wb), T_e1, f0, fh, f1

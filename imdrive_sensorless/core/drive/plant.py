@@ -9,18 +9,18 @@ again at ``k+1``. ``DrivePlant.step(u_k)`` does the last two and returns the sam
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 import math
 from typing import Any, Mapping
 
 import numpy as np
 
-from .inverter import Inverter, InverterConfig
+from . import plant_step as P
+from .inverter import InverterConfig
 from .load import LoadProfile
-from .motor import InductionMotor, MotorState, Saturation, ThermalDrift
-from .sensors import (CurrentSensorConfig, CurrentSensors, Encoder, EncoderConfig,
-                      phase_currents_to_ab)
+from .motor import MotorState, Saturation, ThermalDrift
+from .sensors import CurrentSensorConfig, EncoderConfig, NOISE_BLOCK
+from ..jit import array_slot, complex_slot
 from ..params import CONTROL_PERIOD_S, MotorParams, SUBSTITUTE_750W
 from ..validation import dataclass_from, require_positive
 
@@ -76,22 +76,38 @@ class PlantConfig:
 
 
 class PlantSample:
-    """One sample of the plant: measurements and (labelled) simulation truth. Reused in place."""
+    """
+    The present sample of a plant: measurements and (labelled) simulation truth.
 
-    __slots__ = ('k', 't_s', 'i_a_meas', 'i_b_meas', 'i_s_ab_meas', 'encoder_count',
-                 'encoder_angle', 'encoder_speed', 'i_s', 'psi_r', 'w_mech', 'theta_mech',
-                 'T_e', 'T_L', 'u_applied', 'tripped')
+    A view of the plant's state array (:mod:`.plant_step`): it always shows the latest sample.
+    """
 
-    def __init__(self) -> None:
-        self.k = 0
-        self.t_s = 0.0
-        self.i_a_meas = self.i_b_meas = 0.0
-        self.i_s_ab_meas = 0j
-        self.encoder_count = 0
-        self.encoder_angle = self.encoder_speed = 0.0
-        self.i_s = self.psi_r = self.u_applied = 0j
-        self.w_mech = self.theta_mech = self.T_e = self.T_L = 0.0
-        self.tripped = False
+    __slots__ = ('_s', '_T_s')
+
+    k = array_slot('_s', P.S_K, 'Sample index.', int)
+    i_a_meas = array_slot('_s', P.S_IA, 'Measured phase-a current (A).')
+    i_b_meas = array_slot('_s', P.S_IB, 'Measured phase-b current (A).')
+    i_s_ab_meas = complex_slot('_s', P.S_IAB_RE, 'Measured current vector (A, alpha-beta).')
+    encoder_count = array_slot('_s', P.S_COUNT, 'Encoder count.', int)
+    encoder_angle = array_slot('_s', P.S_THETA_Q, 'Encoder angle (rad).')
+    encoder_speed = array_slot('_s', P.S_W_EST, "Encoder PLL's speed (rad/s).")
+    i_s = complex_slot('_s', P.S_I_RE, 'True stator current (A).')
+    psi_r = complex_slot('_s', P.S_PSI_RE, 'True rotor flux (Wb).')
+    w_mech = array_slot('_s', P.S_W, 'True mechanical speed (rad/s).')
+    theta_mech = array_slot('_s', P.S_THETA, 'True rotor angle (rad).')
+    T_e = array_slot('_s', P.S_TE, 'Electromagnetic torque (N m).')
+    T_L = array_slot('_s', P.S_TL, 'Load torque over the period that led here (N m).')
+    u_applied = complex_slot('_s', P.S_U_RE, 'Voltage applied over that period (V).')
+    tripped = array_slot('_s', P.S_TRIPPED, 'Over-current trip latched.', bool)
+
+    def __init__(self, state: np.ndarray, T_s: float) -> None:
+        self._s = state
+        self._T_s = T_s
+
+    @property
+    def t_s(self) -> float:
+        """Time of the sample (s)."""
+        return self.k * self._T_s
 
 
 class DrivePlant:
@@ -107,70 +123,81 @@ class DrivePlant:
 
     """
 
+    load_scale = array_slot('_c', P.K_SCALE, 'Live multiplier on the load profile.')
+    load_offset = array_slot('_c', P.K_OFFSET, 'Live extra load torque (N m).')
+    trip_count = array_slot('_s', P.S_TRIPS, 'Over-current trips since the start.', int)
+
     def __init__(self, config: PlantConfig, rng: np.random.Generator) -> None:
         self.config = config
-        self.motor = InductionMotor(config.motor, config.T_s, saturation=config.saturation,
-                                    thermal=config.thermal, iterations=config.motor_iterations)
-        self.inverter = Inverter(config.inverter)
-        self.sensors = CurrentSensors(config.sensors, rng)
-        self.encoder = Encoder(config.encoder, config.T_s)
-        self.sample = PlantSample()
-        self.k = 0
-        self.load_scale = 1.0          # live multiplier on the load profile (set by the node)
-        self.load_offset = 0.0         # live extra load torque (N m)
+        self._rng = rng
+        self._c = P.pack(config)
+        self._times, self._torques = P.load_table(config.load)
+        self._s = np.zeros(P.N_STATE)
+        self._s[P.S_NOISE_K] = NOISE_BLOCK
+        self._noise = np.zeros((NOISE_BLOCK, 2))
+        self.sample = PlantSample(self._s, config.T_s)
         self._measure()
 
     def set_resistance_scales(self, R_s_scale: float, R_r_scale: float) -> None:
         """Scale the true resistances from the configured ones (drift), between steps."""
         m = self.config.motor
-        self.motor.set_params(m.replace(R_s=m.R_s * R_s_scale, R_r=m.R_r * R_r_scale))
+        P.set_motor(self._c, m.replace(R_s=m.R_s * R_s_scale, R_r=m.R_r * R_r_scale))
 
     def set_sensor_noise(self, noise_std_a: float) -> None:
         """Change the current-sensor noise between steps (same generator)."""
-        self.sensors.config = dataclasses.replace(self.sensors.config, noise_std_a=noise_std_a)
+        self._c[P.K_NSTD] = noise_std_a
+
+    @property
+    def k(self) -> int:
+        """Index of the present sample."""
+        return int(self._s[P.S_K])
 
     @property
     def t_s(self) -> float:
         """Time of the present sample (s)."""
         return self.k * self.config.T_s
 
+    @property
+    def tripped(self) -> bool:
+        """Whether the over-current trip is latched (the inverter is off)."""
+        return bool(self._s[P.S_TRIPPED])
+
+    def trip(self) -> None:
+        """Latch the trip now (a fault injected from outside), counted like an over-current."""
+        if not self.tripped:
+            self._s[P.S_TRIPPED] = 1.0
+            self._s[P.S_TRIPS] += 1.0
+
+    def clear_trip(self) -> bool:
+        """Clear a latched trip (an operator's fault reset); return whether one was latched."""
+        was = self.tripped
+        self._s[P.S_TRIPPED] = 0.0
+        return was
+
     def reset(self, state: MotorState | None = None) -> PlantSample:
         """Restart at ``k = 0`` from ``state`` (default: at rest), trip cleared."""
-        self.motor.reset(state)
-        self.inverter.reset()
-        self.encoder.reset(self.motor.state.theta_mech)
-        self.k = 0
+        st = state if state is not None else MotorState()
+        P.plant_reset(self._s, self._c, complex(st.i_s), complex(st.psi_r), float(st.w_mech),
+                      float(st.theta_mech))
         return self._measure()
 
     def step(self, u_ref_ab: complex) -> PlantSample:
         """Apply ``u_ref_ab`` (V, alpha-beta) over one period; return the sample ``k+1``."""
-        st = self.motor.state
-        t = self.t_s
-        u = self.inverter.apply(u_ref_ab, st.i_s)
-        load = self.config.load
-        scale, offset = self.load_scale, self.load_offset
-        self.sample.T_L = scale * load.torque(t, st.w_mech) + offset
-        self.motor.step(u, lambda w: scale * load.torque(t, w) + offset, t_s=t)
-        self.k += 1
-        self.inverter.check_trip(self.motor.state.i_s)
-        return self._measure()
+        if self._s[P.S_NOISE_K] >= NOISE_BLOCK:
+            self._refill()
+        P.plant_step(self._s, self._c, self._times, self._torques, self._noise,
+                     complex(u_ref_ab))
+        return self.sample
+
+    def _refill(self) -> None:
+        self._noise[:] = self._rng.standard_normal((NOISE_BLOCK, 2))
+        self._s[P.S_NOISE_K] = 0.0
 
     def _measure(self) -> PlantSample:
-        st = self.motor.state
-        smp = self.sample
-        i_a, i_b = self.sensors.measure(st.i_s)
-        count, angle, speed = self.encoder.measure(st.theta_mech)
-        smp.k = self.k
-        smp.t_s = self.t_s
-        smp.i_a_meas, smp.i_b_meas = i_a, i_b
-        smp.i_s_ab_meas = phase_currents_to_ab(i_a, i_b)
-        smp.encoder_count, smp.encoder_angle, smp.encoder_speed = count, angle, speed
-        smp.i_s, smp.psi_r, smp.w_mech, smp.theta_mech = st.i_s, st.psi_r, st.w_mech, \
-            st.theta_mech
-        smp.T_e = self.motor.T_e
-        smp.u_applied = self.inverter.u_applied
-        smp.tripped = self.inverter.tripped
-        return smp
+        if self._s[P.S_NOISE_K] >= NOISE_BLOCK:
+            self._refill()
+        P.plant_measure(self._s, self._c, self._noise)
+        return self.sample
 
 
 def rated_voltage_vector(f_hz: float, t_s: float, V_peak: float) -> complex:

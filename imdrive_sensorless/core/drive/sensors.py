@@ -21,20 +21,40 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .inverter import inverse_clarke
+from ..jit import kernel
 from ..validation import require_positive
 
 __all__ = ['CurrentSensorConfig', 'CurrentSensors', 'NoiseBlock', 'EncoderConfig', 'Encoder',
-           'quantise', 'phase_currents_to_ab']
+           'quantise', 'sensor_reading', 'pll_step', 'phase_currents_to_ab']
 
 NOISE_BLOCK = 4096                       # samples drawn per refill (single and batched alike)
 _SQRT3 = math.sqrt(3.0)
 
 
-def quantise(x, lsb: float, full_scale: float, floor, clip):
+@kernel
+def quantise(x, lsb, full_scale):
     """ADC model: round to the nearest multiple of ``lsb``, clip to +-``full_scale``."""
-    return clip(floor(x / lsb + 0.5) * lsb, -full_scale, full_scale)
+    return min(max(math.floor(x / lsb + 0.5) * lsb, -full_scale), full_scale)
 
 
+@kernel
+def sensor_reading(i, gain, offset, noise_std, noise, adc, lsb, full_scale):
+    """One sensor's reading (A) of the phase current ``i``: ``gain i + offset + noise``, ADC."""
+    m = gain * i + offset + noise_std * noise
+    return quantise(m, lsb, full_scale) if adc else m
+
+
+@kernel
+def pll_step(theta_q, theta_est, w_est, T_s, kp, ki):
+    """Advance the encoder's type-2 PLL one period on the angle ``theta_q``: ``(theta, w)``."""
+    e = theta_q - theta_est
+    e -= 2.0 * math.pi * round(e / (2.0 * math.pi))          # wrap to [-pi, pi]
+    w_est += T_s * ki * e
+    th = theta_est + T_s * (w_est + kp * e)
+    return th - 2.0 * math.pi * round(th / (2.0 * math.pi)), w_est
+
+
+@kernel
 def phase_currents_to_ab(i_a, i_b):
     """Alpha-beta vector from phases a and b of a star with no neutral (amplitude-invariant)."""
     return i_a + 1j * (i_a + 2.0 * i_b) / _SQRT3
@@ -124,19 +144,13 @@ class CurrentSensors:
     def measure(self, i_s_ab: complex) -> tuple[float, float]:
         """Sample the true current vector; return the measured ``(i_a, i_b)`` (A)."""
         cfg = self.config
-        i_a, i_b, _ = inverse_clarke(i_s_ab)
+        i_a, i_b, _ = inverse_clarke(complex(i_s_ab))
         n_a, n_b = self._noise.pair()
-        m_a = self._ga * i_a + cfg.offset_a[0] + cfg.noise_std_a * n_a
-        m_b = self._gb * i_b + cfg.offset_a[1] + cfg.noise_std_a * n_b
-        if cfg.adc_bits:
-            lsb, fs = cfg.lsb_a, cfg.full_scale_a
-            m_a = quantise(m_a, lsb, fs, math.floor, _clip)
-            m_b = quantise(m_b, lsb, fs, math.floor, _clip)
-        return m_a, m_b
-
-
-def _clip(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else hi if x > hi else x
+        adc, lsb, fs = bool(cfg.adc_bits), cfg.lsb_a, cfg.full_scale_a
+        return (sensor_reading(i_a, self._ga, float(cfg.offset_a[0]), cfg.noise_std_a, n_a, adc,
+                               lsb, fs),
+                sensor_reading(i_b, self._gb, float(cfg.offset_a[1]), cfg.noise_std_a, n_b, adc,
+                               lsb, fs))
 
 
 @dataclass(frozen=True)
@@ -206,9 +220,6 @@ class Encoder:
         """Read the encoder and advance the PLL by one period."""
         count = self.count_of(theta_mech)
         theta_q = count * self.config.count_step_rad
-        e = theta_q - self.theta_est
-        e -= 2.0 * math.pi * round(e / (2.0 * math.pi))          # wrap to [-pi, pi]
-        self.w_est += self.T_s * self._ki * e
-        th = self.theta_est + self.T_s * (self.w_est + self._kp * e)
-        self.theta_est = th - 2.0 * math.pi * round(th / (2.0 * math.pi))
+        self.theta_est, self.w_est = pll_step(theta_q, self.theta_est, self.w_est, self.T_s,
+                                              self._kp, self._ki)
         return count, theta_q, self.w_est

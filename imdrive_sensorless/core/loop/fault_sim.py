@@ -302,10 +302,7 @@ class _Sim:
             self.ctl = self._new_controller()
 
     def trip(self, reset_after_s: float) -> None:
-        inv = self.plant.plant.inverter
-        if not inv.tripped:
-            inv.tripped = True
-            inv.trip_count += 1
+        self.plant.plant.trip()
         self.at(self.now + reset_after_s, self.plant.reset_fault)
 
     def run(self, max_virtual_s: float) -> None:

@@ -170,7 +170,7 @@ class PlantLoop:
 
     def reset_fault(self) -> bool:
         """Clear a latched trip; the drive restarts at the present sample (``reset_at``)."""
-        if not self.plant.inverter.clear_trip():
+        if not self.plant.clear_trip():
             return False
         self.reset_at = self.plant.k
         self.log.add(WARN, self.plant.k, f'plant: over-current trip cleared at sample '
