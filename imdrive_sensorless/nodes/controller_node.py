@@ -42,6 +42,7 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__('controller')
+        phase_currents_to_ab(0.0, 0.0)        # a kernel: compiled (or loaded) now, not in the loop
         v = declare_params(self, STRUCTURAL)
         if v['feedback'] not in ('sensorless', 'sensored'):
             raise ValueError(f"parameter feedback must be 'sensorless' or 'sensored', got "

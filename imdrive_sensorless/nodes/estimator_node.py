@@ -49,6 +49,7 @@ class EstimatorNode(Node):
 
     def __init__(self) -> None:
         super().__init__('estimator')
+        phase_currents_to_ab(0.0, 0.0)        # a kernel: compiled (or loaded) now, not in the loop
         v = declare_params(self, STRUCTURAL)
         self.T_s = v['sample_period_s']
         self.structural = v

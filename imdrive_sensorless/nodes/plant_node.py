@@ -44,6 +44,7 @@ class PlantNode(Node):
 
     def __init__(self) -> None:
         super().__init__('plant')
+        inverse_clarke(0j)        # a kernel: compiled (or loaded) now, not in the loop
         if self.get_parameter('use_sim_time').value:
             raise ValueError('plant_node publishes /clock itself and runs on the wall clock: '
                              'use_sim_time:=true would make it wait for its own clock; set '

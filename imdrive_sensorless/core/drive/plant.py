@@ -137,6 +137,9 @@ class DrivePlant:
         self._noise = np.zeros((NOISE_BLOCK, 2))
         self.sample = PlantSample(self._s, config.T_s)
         self._measure()
+        # load (or compile) the step now, not at the first sample of a running loop
+        P.plant_step(self._s.copy(), self._c, self._times, self._torques, self._noise.copy(),
+                     0j)
 
     def set_resistance_scales(self, R_s_scale: float, R_r_scale: float) -> None:
         """Scale the true resistances from the configured ones (drift), between steps."""
