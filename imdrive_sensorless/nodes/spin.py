@@ -145,6 +145,12 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         _spin(ex, nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down while the nodes were being built (the kernels
+        # compile there on a cold cache): the end the user asked for, not a failure
+        print('[imdrive_sensorless] stopped during start-up', flush=True)
     except (ValueError, ParameterException) as err:
         print(f'[imdrive_sensorless] error: {err}', flush=True)
         status = 2
