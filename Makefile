@@ -29,7 +29,8 @@ demo: $(STAMP)
 
 # the kernels' tests once more as plain Python: the same code runs without numba (core/jit.py)
 JIT_FREE_TESTS := test/core/test_flux_filter.py test/core/test_speed.py test/core/test_estimator.py \
-	test/core/test_motor.py test/core/test_inverter.py test/core/test_sensors.py test/core/test_plant.py
+	test/core/test_motor.py test/core/test_inverter.py test/core/test_sensors.py test/core/test_plant.py \
+	test/core/test_loop.py
 
 test: $(STAMP)
 	$(PY) -m pytest test

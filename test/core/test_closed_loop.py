@@ -7,6 +7,7 @@ from imdrive_sensorless.core.loop.closed_loop import Run, simulate, simulate_bat
 from imdrive_sensorless.core.loop.metrics import run_metrics, settling_time
 from imdrive_sensorless.core.loop.robustness import preflux_flux_error, VARIANTS
 from imdrive_sensorless.core.loop.scenario import Scenario
+import numba
 import numpy as np
 import pytest
 
@@ -111,22 +112,37 @@ def test_determinism_for_a_seed():
 
 
 def test_batched_equals_single():
-    # Without the ADC: numpy and Python arithmetic differ in the last bit (complex exp), and a
-    # quantiser turns such a bit into a whole LSB now and then; with it off, round-off stays
-    # round-off.
-    exact = CurrentSensorConfig(noise_std_a=0.02, adc_bits=0)
-    sc = _short(duration_s=0.8, sensors=exact)
-    other = _short(duration_s=0.8, name='other', sensors=exact,
+    # one kernel per period for both (core/loop/closed_loop.py): equal to the last bit, ADC on
+    sc = _short(duration_s=0.8, sensors=CurrentSensorConfig(noise_std_a=0.02))
+    other = _short(duration_s=0.8, name='other', sensors=CurrentSensorConfig(noise_std_a=0.02),
                    speed_reference=SpeedProfile(((0, 0), (0.5, 0), (0.8, -30))))
     runs = [Run(sc, 'rdkf', 'sensorless', 1), Run(sc, 'dkf', 'sensorless', 2),
             Run(other, 'rdkf', 'sensored', 3)]
     batch = simulate_batch(runs)
     for run, rb in zip(runs, batch):
         rs = simulate(run.scenario, run.estimator, run.feedback, seed=run.seed)
-        for field in ('w_mech', 'w_est', 'i_q_ref'):
-            a, b = getattr(rs, field), getattr(rb, field)
-            assert np.max(np.abs(a - b)) < 1e-8 * max(1.0, np.max(np.abs(a))), field
-        assert np.max(np.abs(rs.psi_est - rb.psi_est)) < 1e-9
+        for field in ('w_mech', 'w_est', 'i_q_ref', 'psi_est', 'i_meas', 'u_cmd', 'tripped'):
+            assert np.array_equal(getattr(rs, field), getattr(rb, field)), field
+
+
+def test_compiled_loop_equals_the_period_stepped_from_python(monkeypatch):
+    # the compiled loop runs in chunks (noise refills, progress); the Python loop steps the
+    # same kernels one period at a time through the classes the nodes use
+    if numba.config.DISABLE_JIT:
+        pytest.skip('as plain Python the two paths mix numpy and Python scalars, whose complex '
+                    'division differs in the last bit (the ADC then amplifies it)')
+    sc = _short(duration_s=0.8, sensors=CurrentSensorConfig(noise_std_a=0.02))
+    seen = []
+    compiled = [simulate(sc, 'rdkf', fb, seed=5, progress=lambda k, n: seen.append(k))
+                for fb in ('sensorless', 'sensored')]
+    assert seen == [0, 6000, 9600, 0, 6000, 9600]
+    from imdrive_sensorless.core.estimation.estimator import SensorlessEstimator
+    monkeypatch.setattr(SensorlessEstimator, 'kernel_arrays', None)
+    for fb, a in zip(('sensorless', 'sensored'), compiled):
+        b = simulate(sc, 'rdkf', fb, seed=5)
+        for field in ('w_mech', 'w_est', 'i_q_ref', 'psi_est', 'i_meas', 'u_cmd', 'T_L',
+                      'encoder_angle', 'limited'):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (fb, field)
 
 
 def test_anti_windup_prevents_overshoot_after_saturated_acceleration():

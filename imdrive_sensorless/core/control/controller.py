@@ -20,8 +20,10 @@ speed), each overridable:
 * flux, plant ``L_m / (1 + s T_r)``: ``Kp = 2 pi f_psi T_r / L_m``, ``Ki = 2 pi f_psi / L_m``;
 * speed, plant ``1 / (J s + f_v)`` from torque: ``Kp = 2 pi f_w J``, ``Ki = Kp 2 pi f_w / 4``.
 
-The step is written with operators and the functions of an ``ops`` namespace only, so one code
-serves a single drive (Python scalars) and a batch (numpy arrays).
+The step is a kernel (:mod:`..jit`) over the gains as a float64 array (``ControllerGains.pack``,
+slots ``G_*``) and the integrators as another (slots ``C_*``): :class:`PICascade` calls it for
+one drive, :func:`batch_cascade_step` for a batch in parallel, and the compiled closed loop
+(:mod:`..loop.closed_loop`) inlines it.
 """
 
 from __future__ import annotations
@@ -30,23 +32,28 @@ import cmath
 import dataclasses
 from dataclasses import dataclass
 import math
-from types import SimpleNamespace
 from typing import Any, Mapping
 
 import numpy as np
+from numpy.typing import NDArray
 
+from ..jit import kernel, parallel_kernel, prange
 from ..params import CONTROL_PERIOD_S, motor_from, MotorParams, SUBSTITUTE_750W
 from ..validation import dataclass_from
 
-__all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'SCALAR_OPS', 'ARRAY_OPS',
-           'cascade_step', 'CurrentModelFlux', 'current_model_step', 'FEEDBACKS']
+__all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'cascade_step',
+           'batch_cascade_step', 'CurrentModelFlux', 'current_model_step', 'FEEDBACKS',
+           'N_GAINS', 'N_CTRL_STATE']
 
 FEEDBACKS = ('sensorless', 'sensored')
 
-SCALAR_OPS = SimpleNamespace(abs=abs, sqrt=math.sqrt, minimum=min, maximum=max,
-                             where=lambda c, a, b: a if c else b, exp=cmath.exp)
-ARRAY_OPS = SimpleNamespace(abs=np.abs, sqrt=np.sqrt, minimum=np.minimum, maximum=np.maximum,
-                            where=np.where, exp=np.exp)
+# slots of the gains array, in the order of the fields of ControllerGains
+(G_KP_I, G_KI_I, G_KP_PSI, G_KI_PSI, G_KP_W, G_KI_W, G_K_AW, G_K_T, G_SIGMA_L_S, G_K_R, G_SLIP,
+ G_N_P, G_I_MAX, G_U_MAX, G_PSI_REF, G_T_S, G_DECOUPLING) = range(17)
+N_GAINS = 17
+# slots of the integrators: flux, speed, d and q current, and the flux frame's unit vector
+C_I_PSI, C_I_W, C_I_D, C_I_Q, C_E_RE, C_E_IM = range(6)
+N_CTRL_STATE = 6
 
 
 @dataclass(frozen=True)
@@ -166,54 +173,71 @@ class ControllerGains:
                    psi_ref=cfg.flux_reference_wb, T_s=cfg.T_s,
                    decoupling=1.0 if cfg.decoupling else 0.0)
 
+    def pack(self) -> NDArray[np.float64]:
+        """Return the gains as the kernel's float64 array (slots ``G_*``)."""
+        return np.array(dataclasses.astuple(self), dtype=float)
 
-def cascade_step(g: ControllerGains, state: list, w_ref, w_fb, psi_fb, i_meas, ops):
+
+@kernel
+def cascade_step(g, state, out, w_ref, w_fb, psi_fb, i_meas):
     """
-    One control sample; ``state = [I_psi, I_w, I_d, I_q, e]`` is updated in place.
+    One control sample from the integrators ``state``; those it implies go to ``out``.
 
-    ``e`` is the unit vector of the flux frame: the feedback flux direction, held while the
-    feedback flux is below ``0.1 psi_ref`` (at the start of pre-fluxing its angle is noise).
+    ``g`` holds the gains (``ControllerGains.pack``), ``state`` and ``out`` the integrators
+    (slots ``C_*``; ``out`` may be ``state``). The flux frame's unit vector is the feedback
+    flux direction, held while the feedback flux is below ``0.1 psi_ref`` (at the start of
+    pre-fluxing its angle is noise).
 
     ``w_ref``, ``w_fb`` mechanical speed (rad/s); ``psi_fb`` rotor flux, ``i_meas`` stator current
     (alpha-beta complex). Returns ``(u_ab, i_d_ref, i_q_ref, limited)``: the voltage command
     (V), the current references (A) and whether the speed loop hit the current limit.
     """
-    I_psi, I_w, I_d, I_q, e_prev = state
-    T_s = g.T_s
-    psi_abs = ops.abs(psi_fb)
-    weak = psi_abs < 0.1 * g.psi_ref
-    e = ops.where(weak, e_prev, psi_fb / ops.maximum(psi_abs, 1e-9))     # flux direction
+    I_psi, I_w, I_d, I_q = state[C_I_PSI], state[C_I_W], state[C_I_D], state[C_I_Q]
+    T_s, psi_ref, i_max = g[G_T_S], g[G_PSI_REF], g[G_I_MAX]
+    psi_abs = abs(psi_fb)
+    if psi_abs < 0.1 * psi_ref:                                          # flux direction
+        e = complex(state[C_E_RE], state[C_E_IM])
+    else:
+        e = psi_fb / max(psi_abs, 1e-9)
     i_dq = i_meas * e.conjugate()
     # flux loop -> i_d*, integrator bounded to [0, I_max]
-    e_psi = g.psi_ref - psi_abs
-    I_psi = ops.minimum(ops.maximum(I_psi + g.ki_psi * T_s * e_psi, 0.0), g.i_max)
-    i_d_ref = ops.minimum(ops.maximum(g.kp_psi * e_psi + I_psi, 0.0), g.i_max)
+    e_psi = psi_ref - psi_abs
+    I_psi = min(max(I_psi + g[G_KI_PSI] * T_s * e_psi, 0.0), i_max)
+    i_d_ref = min(max(g[G_KP_PSI] * e_psi + I_psi, 0.0), i_max)
     # speed loop -> torque -> i_q*, current limit with d priority, back-calculation anti-windup
     e_w = w_ref - w_fb
-    T_unsat = g.kp_w * e_w + I_w
-    k_psi = g.k_t * ops.maximum(psi_abs, 0.05)
+    T_unsat = g[G_KP_W] * e_w + I_w
+    k_psi = g[G_K_T] * max(psi_abs, 0.05)
     i_q_unsat = T_unsat / k_psi
-    i_q_max = ops.sqrt(ops.maximum(g.i_max * g.i_max - i_d_ref * i_d_ref, 0.0))
-    i_q_ref = ops.minimum(ops.maximum(i_q_unsat, -i_q_max), i_q_max)
+    i_q_max = math.sqrt(max(i_max * i_max - i_d_ref * i_d_ref, 0.0))
+    i_q_ref = min(max(i_q_unsat, -i_q_max), i_q_max)
     T_sat = i_q_ref * k_psi
-    I_w = I_w + T_s * (g.ki_w * e_w + g.k_aw * (T_sat - T_unsat))
-    limited = ops.abs(i_q_unsat) > i_q_max
+    I_w = I_w + T_s * (g[G_KI_W] * e_w + g[G_K_AW] * (T_sat - T_unsat))
+    limited = abs(i_q_unsat) > i_q_max
     # current loops with decoupling feed-forward in the flux frame
-    w_slip = g.slip_gain * i_q_ref / ops.maximum(psi_abs, 0.05)
-    w_s = g.n_p * w_fb + w_slip
+    sigma_L_s, dec = g[G_SIGMA_L_S], g[G_DECOUPLING]
+    w_s = g[G_N_P] * w_fb + g[G_SLIP] * i_q_ref / max(psi_abs, 0.05)
     e_d = i_d_ref - i_dq.real
     e_q = i_q_ref - i_dq.imag
-    I_d = I_d + g.ki_i * T_s * e_d
-    I_q = I_q + g.ki_i * T_s * e_q
-    u_d = g.kp_i * e_d + I_d - g.decoupling * w_s * g.sigma_L_s * i_dq.imag
-    u_q = g.kp_i * e_q + I_q + g.decoupling * w_s * (g.sigma_L_s * i_dq.real + g.k_r * psi_abs)
+    I_d = I_d + g[G_KI_I] * T_s * e_d
+    I_q = I_q + g[G_KI_I] * T_s * e_q
+    u_d = g[G_KP_I] * e_d + I_d - dec * w_s * sigma_L_s * i_dq.imag
+    u_q = g[G_KP_I] * e_q + I_q + dec * w_s * (sigma_L_s * i_dq.real + g[G_K_R] * psi_abs)
     u_dq = u_d + 1j * u_q
-    mag = ops.abs(u_dq)
-    u_dq = u_dq * ops.minimum(1.0, g.u_max / ops.maximum(mag, 1e-9))
+    u_dq = u_dq * min(1.0, g[G_U_MAX] / max(abs(u_dq), 1e-9))
     # to alpha-beta, advanced by half a period (the vector is held over the period)
-    u_ab = u_dq * e * ops.exp(0.5j * T_s * w_s)
-    state[0], state[1], state[2], state[3], state[4] = I_psi, I_w, I_d, I_q, e
+    u_ab = u_dq * e * cmath.exp(0.5j * T_s * w_s)
+    out[C_I_PSI], out[C_I_W], out[C_I_D], out[C_I_Q] = I_psi, I_w, I_d, I_q
+    out[C_E_RE], out[C_E_IM] = e.real, e.imag
     return u_ab, i_d_ref, i_q_ref, limited
+
+
+@parallel_kernel
+def batch_cascade_step(g, state, w_ref, w_fb, psi_fb, i_meas, u, i_d_ref, i_q_ref, limited):
+    """:func:`cascade_step` of every drive of a batch (rows of ``g`` and ``state``), committed."""
+    for b in prange(g.shape[0]):
+        u[b], i_d_ref[b], i_q_ref[b], limited[b] = cascade_step(
+            g[b], state[b], state[b], w_ref[b], w_fb[b], psi_fb[b], i_meas[b])
 
 
 class PICascade:
@@ -227,37 +251,64 @@ class PICascade:
     """
 
     def __init__(self, config: ControllerConfig) -> None:
+        self._s = np.zeros(N_CTRL_STATE)
+        self._pending = np.zeros(N_CTRL_STATE)
         self.reconfigure(config)
         self.reset()
+        # load (or compile) the step now, not at the first sample of a running loop
+        cascade_step(self._g, self._s, self._pending.copy(), 0.0, 0.0, 0j, 0j)
 
     def reconfigure(self, config: ControllerConfig) -> None:
         """Apply new settings between samples (integrators kept)."""
         self.config = config
         self.gains = ControllerGains.design(config)
+        self._g = self.gains.pack()
 
     def reset(self) -> None:
         """Zero the integrators (a pending step is dropped)."""
-        self.state = [0.0, 0.0, 0.0, 0.0, 1.0 + 0j]
-        self.pending: list | None = None
+        self._s[:] = 0.0
+        self._s[C_E_RE] = 1.0
+        self._has_pending = False
         self.i_d_ref = self.i_q_ref = 0.0
         self.limited = False
 
+    @property
+    def kernel_arrays(self) -> tuple:
+        """``(gains, integrators)`` of :func:`cascade_step` (a compiled loop commits in place)."""
+        return self._g, self._s
+
+    @staticmethod
+    def _as_list(a: NDArray) -> list:
+        return [float(a[C_I_PSI]), float(a[C_I_W]), float(a[C_I_D]), float(a[C_I_Q]),
+                complex(a[C_E_RE], a[C_E_IM])]
+
+    @property
+    def state(self) -> list:
+        """Return the committed integrators ``[I_psi, I_w, I_d, I_q, e]`` (a copy)."""
+        return self._as_list(self._s)
+
+    @property
+    def pending(self) -> list | None:
+        """Return the integrators the last ``output`` implies (until commit or discard)."""
+        return self._as_list(self._pending) if self._has_pending else None
+
     def output(self, w_ref: float, w_fb: float, psi_fb: complex, i_meas: complex) -> complex:
         """Return the voltage command (V, alpha-beta) for the coming period; state pending."""
-        state = list(self.state)
         u, self.i_d_ref, self.i_q_ref, self.limited = cascade_step(
-            self.gains, state, w_ref, w_fb, complex(psi_fb), complex(i_meas), SCALAR_OPS)
-        self.pending = state
+            self._g, self._s, self._pending, float(w_ref), float(w_fb), complex(psi_fb),
+            complex(i_meas))
+        self._has_pending = True
         return u
 
     def commit(self) -> None:
         """Make the pending integrators the state (nothing pending: nothing changes)."""
-        if self.pending is not None:
-            self.state, self.pending = self.pending, None
+        if self._has_pending:
+            self._s[:] = self._pending
+            self._has_pending = False
 
     def discard(self) -> None:
         """Drop the pending integrators."""
-        self.pending = None
+        self._has_pending = False
 
     def step(self, w_ref: float, w_fb: float, psi_fb: complex, i_meas: complex) -> complex:
         """Return the voltage command for the coming period and commit its PI step."""
@@ -266,17 +317,18 @@ class PICascade:
         return u
 
 
-def current_model_step(psi, i_s, w_el, T_s: float, inv_T_r, L_m_over_T_r, exp):
+@kernel
+def current_model_step(psi, i_s, w_el, T_s, inv_T_r, L_m_over_T_r):
     """
     Exact zero-order-hold step of the current model ``dpsi/dt = (L_m/T_r) i - (1/T_r - j w) psi``.
 
     ``psi+ = a psi + (L_m/T_r) (a - 1) / (j w - 1/T_r) i`` with ``a = exp((j w - 1/T_r) T_s)``.
     (Euler would be wrong here: its rotation error ``(w T_s)^2 / 2`` per step acts like an extra
     rotor time-constant term of 40 % at 150 rad/s and biases everything that uses the model.)
-    Scalars or arrays (``exp`` = ``cmath.exp`` or ``np.exp``).
+    Scalars or arrays.
     """
     lam = 1j * w_el - inv_T_r
-    a = exp(lam * T_s)
+    a = np.exp(lam * T_s)
     return a * psi + (L_m_over_T_r * (a - 1.0) / lam) * i_s
 
 
@@ -296,6 +348,6 @@ class CurrentModelFlux:
 
     def step(self, i_meas, w_mech):
         """Advance over one period with the current at its start; return the flux."""
-        self.psi = current_model_step(self.psi, i_meas, self.n_p * w_mech, self.T_s,
-                                      self.inv_T_r, self.L_m_over_T_r, cmath.exp)
+        self.psi = current_model_step(self.psi, complex(i_meas), float(self.n_p * w_mech),
+                                      self.T_s, self.inv_T_r, self.L_m_over_T_r)
         return self.psi

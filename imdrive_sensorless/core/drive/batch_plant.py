@@ -104,6 +104,17 @@ class BatchPlant:
     def load_scale(self, value) -> None:
         self._c[:, P.K_SCALE] = value
 
+    @property
+    def kernel_arrays(self) -> tuple:
+        """``(state, constants, load times, load torques, noise)``, one row per drive."""
+        return self._s, self._c, self._times, self._torques, self._noise
+
+    def draw_noise(self) -> int:
+        """Draw the next noise blocks if the next measurement needs them; return how many last."""
+        if self._s[0, P.S_NOISE_K] >= NOISE_BLOCK:
+            self._refill()
+        return NOISE_BLOCK - int(self._s[0, P.S_NOISE_K])
+
     def reset(self) -> BatchSample:
         """All drives at rest, demagnetised, trips cleared, ``k = 0``."""
         for b in range(self.B):
@@ -126,8 +137,7 @@ class BatchPlant:
         if u_ref.shape != (self.B,):
             raise ValueError(f'BatchPlant.step: expected {self.B} voltage vectors, got shape '
                              f'{u_ref.shape}')
-        if self._s[0, P.S_NOISE_K] >= NOISE_BLOCK:
-            self._refill()
+        self.draw_noise()
         P.batch_plant_step(self._s, self._c, self._times, self._torques, self._noise, u_ref)
         return self.sample
 
@@ -137,8 +147,7 @@ class BatchPlant:
         self._s[:, P.S_NOISE_K] = 0.0
 
     def _measure(self) -> BatchSample:
-        if self._s[0, P.S_NOISE_K] >= NOISE_BLOCK:
-            self._refill()
+        self.draw_noise()
         for b in range(self.B):
             P.plant_measure(self._s[b], self._c[b], self._noise[b])
         return self.sample

@@ -141,6 +141,17 @@ class DrivePlant:
         P.plant_step(self._s.copy(), self._c, self._times, self._torques, self._noise.copy(),
                      0j)
 
+    @property
+    def kernel_arrays(self) -> tuple:
+        """``(state, constants, load times, load torques, noise)`` of :mod:`.plant_step`."""
+        return self._s, self._c, self._times, self._torques, self._noise
+
+    def draw_noise(self) -> int:
+        """Draw the next noise block if the next measurement needs it; return how many it lasts."""
+        if self._s[P.S_NOISE_K] >= NOISE_BLOCK:
+            self._refill()
+        return NOISE_BLOCK - int(self._s[P.S_NOISE_K])
+
     def set_resistance_scales(self, R_s_scale: float, R_r_scale: float) -> None:
         """Scale the true resistances from the configured ones (drift), between steps."""
         m = self.config.motor
@@ -186,8 +197,7 @@ class DrivePlant:
 
     def step(self, u_ref_ab: complex) -> PlantSample:
         """Apply ``u_ref_ab`` (V, alpha-beta) over one period; return the sample ``k+1``."""
-        if self._s[P.S_NOISE_K] >= NOISE_BLOCK:
-            self._refill()
+        self.draw_noise()
         P.plant_step(self._s, self._c, self._times, self._torques, self._noise,
                      complex(u_ref_ab))
         return self.sample
@@ -197,8 +207,7 @@ class DrivePlant:
         self._s[P.S_NOISE_K] = 0.0
 
     def _measure(self) -> PlantSample:
-        if self._s[P.S_NOISE_K] >= NOISE_BLOCK:
-            self._refill()
+        self.draw_noise()
         P.plant_measure(self._s, self._c, self._noise)
         return self.sample
 

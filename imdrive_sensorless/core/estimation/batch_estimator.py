@@ -41,6 +41,11 @@ class BatchEstimator:
         self.h = np.zeros((self.B, N_HEALTH))
         self.reset()
 
+    @property
+    def kernel_arrays(self) -> tuple:
+        """``(constants, state, health)`` of the compiled step, one row per stream."""
+        return self._packed, self.s, self.h
+
     def reset(self, i_s_ab: NDArray | complex = 0j) -> None:
         """Restart every stream (eq. (19) on ``i_s_ab``)."""
         i0 = np.broadcast_to(np.asarray(i_s_ab, complex), (self.B,))

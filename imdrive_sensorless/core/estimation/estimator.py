@@ -216,6 +216,11 @@ class SensorlessEstimator(EstimatorBase):
         """Return the filter's present ``(rotor flux, stator current)`` estimate."""
         return self.xp, self.xi
 
+    @property
+    def kernel_arrays(self) -> tuple | None:
+        """``(constants, state, health)`` of the compiled step; None when it is not compiled."""
+        return None if self._general is not None else (self._packed, self.s, self.health.h)
+
     # -- configuration --------------------------------------------------------------------------
     def _configure(self, config: EstimatorConfig) -> None:
         self.c = filter_constants(config)

@@ -60,8 +60,8 @@ class RotorFluxMRAS(EstimatorBase):
         self.lam += T * (u - p.R_s * i0 - wc * self.lam)
         self.i_lp += T * wc * (i0 - self.i_lp)
         psi_v = (p.L_r / p.L_m) * (self.lam - p.sigma_L_s * (i0 - self.i_lp))
-        self.psi_i = current_model_step(self.psi_i, i0, self.w_el, T, 1.0 / p.T_r,
-                                        p.L_m / p.T_r, cmath.exp)
+        self.psi_i = current_model_step(complex(self.psi_i), complex(i0), float(self.w_el), T,
+                                        1.0 / p.T_r, p.L_m / p.T_r)
         self.psi_lp += T * wc * (self.psi_i - self.psi_lp)
         psi_ih = self.psi_i - self.psi_lp
         self.k += 1

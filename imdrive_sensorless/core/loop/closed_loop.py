@@ -6,8 +6,13 @@ from the feedback at ``k`` and the measured current ``i_k``; the plant applies i
 measured at ``k+1``; the estimator takes ``(u_k, i_{k+1})``. Sensorless feedback is the
 estimator's speed and flux; sensored feedback the encoder's PLL speed and a current-model flux
 (the estimator still runs alongside, so its errors are recorded in both modes). Deterministic
-for a seed. ``simulate_batch`` runs many scenario / estimator / feedback combinations as numpy
-arrays, the same numbers as one ``simulate`` each.
+for a seed. ``simulate_batch`` runs many scenario / estimator / feedback combinations in
+parallel, the same numbers as one ``simulate`` each.
+
+With the compiled estimators (DKF/RDKF + TLS/RLS, ``lambda_rule`` fixed) a run is one compiled
+loop (:func:`_loop`) over the plant's, the cascade's and the estimator's kernels, called in
+chunks between the sensor-noise refills and the progress reports; the other estimators (EKF,
+MRAS, the optimal-lambda RDKF) run the same period from Python (:func:`_python_loop`).
 """
 
 from __future__ import annotations
@@ -19,12 +24,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .scenario import Scenario
-from ..control.controller import (ARRAY_OPS, cascade_step, ControllerGains, current_model_step,
-                                  CurrentModelFlux, PICascade)
+from ..control.controller import (cascade_step, ControllerGains, current_model_step,
+                                  CurrentModelFlux, N_CTRL_STATE, PICascade)
+from ..drive import plant_step as P
 from ..drive.batch_plant import BatchPlant
 from ..drive.plant import DrivePlant
+from ..drive.sensors import NOISE_BLOCK
 from ..estimation.batch_estimator import BatchEstimator
 from ..estimation.estimators import make_estimator
+from ..estimation.sensorless_step import sensorless_step
+from ..jit import kernel, parallel_kernel, prange
 
 __all__ = ['SimResult', 'simulate', 'simulate_batch', 'Run']
 
@@ -73,6 +82,9 @@ def _n_samples(scenario: Scenario, T_s: float) -> int:
     return int(round(scenario.duration_s / T_s))
 
 
+PROGRESS_EVERY = 6000          # samples between progress reports (0.5 s at 12 kHz)
+
+
 def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'sensorless',
              seed: int | None = None, progress: ProgressFn | None = None,
              estimator_overrides: dict | None = None) -> SimResult:
@@ -86,41 +98,27 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
     flux_model = CurrentModelFlux(ctrl.config.motor, plant_cfg.T_s)
     T_s = plant_cfg.T_s
     n = _n_samples(scenario, T_s)
-    ref = scenario.speed_reference
     s = plant.sample
     est.reset(s.i_s_ab_meas)
-    w_fb, psi_fb = 0.0, 0j
-    rf = np.empty((n, 9))
-    rc = np.empty((n, 7), complex)
-    rb = np.empty((n, 3), bool)
-    ang = np.empty((n, 2))
+    rec = _Record(n)
     sample0 = (s.i_s_ab_meas, s.encoder_angle, s.encoder_speed)
-    sensored = feedback == 'sensored'
+    w_ref = np.array([scenario.speed_reference(k * T_s) for k in range(n)])
+    # feedback state: w_fb, psi_fb, the current model's psi (complex as two slots)
+    fb = np.zeros(5)
+    model = np.array([flux_model.n_p, T_s, flux_model.inv_T_r, flux_model.L_m_over_T_r,
+                      float(feedback == 'sensored')])
+    compiled = getattr(est, 'kernel_arrays', None)
     t0 = time.perf_counter()
-    for k in range(n):
-        t = k * T_s
-        w_ref = ref(t)
-        i_k = s.i_s_ab_meas
-        if sensored:
-            psi_fb = flux_model.psi
-            w_fb = s.encoder_speed
-        u = ctrl.step(w_ref, w_fb, psi_fb, i_k)
-        if sensored:
-            flux_model.step(i_k, s.encoder_speed)
-        s = plant.step(u)
-        e = est.step(u, s.i_s_ab_meas)
-        if not sensored:
-            w_fb, psi_fb = e.w_mech, e.psi_r_ab
-        rf[k] = (s.t_s, w_ref, s.w_mech, s.encoder_speed, e.w_mech, s.T_e, s.T_L,
-                 ctrl.i_d_ref, ctrl.i_q_ref)
-        rc[k] = (s.psi_r, e.psi_r_ab, s.i_s_ab_meas, e.i_s_ab, s.i_s, u, 0j)
-        rb[k] = (ctrl.limited, e.diverged, s.tripped)
-        ang[k] = (s.theta_mech, s.encoder_angle)
-        if progress is not None and k % 6000 == 0:
-            progress(k, n)
+    for k0, k1 in _chunks(n, progress, plant):
+        if compiled is not None:
+            _loop(*plant.kernel_arrays, *est.kernel_arrays, *ctrl.kernel_arrays, model, fb,
+                  w_ref, k0, k1, *rec.arrays)
+        else:
+            _python_loop(plant, est, ctrl, flux_model, model, fb, w_ref, k0, k1, rec)
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(n, n)
+    rf, rc, rb, ang = rec.arrays
     return SimResult(t_s=rf[:, 0], w_ref=rf[:, 1], w_mech=rf[:, 2], w_encoder=rf[:, 3],
                      w_est=rf[:, 4], psi_r=rc[:, 0], psi_est=rc[:, 1], i_meas=rc[:, 2],
                      i_est=rc[:, 3], i_true=rc[:, 4], u_cmd=rc[:, 5], T_e=rf[:, 5],
@@ -130,27 +128,121 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
                      flux_reference_wb=ctrl.config.flux_reference_wb)
 
 
-def _stack_gains(gains: Sequence[ControllerGains]) -> ControllerGains:
-    return ControllerGains(**{f: np.array([getattr(g, f) for g in gains])
-                              for f in ControllerGains.__dataclass_fields__})
+class _Record:
+    """The recorded signals of a run: reals, complexes, flags and angles, one row a sample."""
+
+    def __init__(self, n: int, B: int | None = None) -> None:
+        tail = () if B is None else (B,)
+        self.arrays = (np.zeros((n, 9) + tail), np.zeros((n, 6) + tail, complex),
+                       np.zeros((n, 3) + tail, bool), np.zeros((n, 2) + tail))
 
 
-def _current_models(ctrl_cfgs: Sequence, T_s: float) -> tuple[NDArray, NDArray, NDArray]:
-    """Return the current models' ``1/T_r``, ``L_m/T_r`` and pole pairs, one per run."""
+def _chunks(n: int, progress: ProgressFn | None, plant: DrivePlant | BatchPlant):
+    """
+    Yield ``(k0, k1)``: the samples the plant's noise block lasts, split at progress reports.
+
+    The noise is drawn before each chunk (the compiled loop cannot call the generator).
+    """
+    k = 0
+    while k < n:
+        if progress is not None and k % PROGRESS_EVERY == 0:
+            progress(k, n)
+        k1 = min(n, k + plant.draw_noise(), (k // PROGRESS_EVERY + 1) * PROGRESS_EVERY)
+        yield k, k1
+        k = k1
+
+
+@kernel
+def _loop(ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_ref, k0, k1, rf, rc,
+          rb, ang):
+    """
+    Run samples ``k0 .. k1 - 1`` of a closed loop, compiled; the noise block must last them.
+
+    ``ps .. noise`` are the plant's arrays (:mod:`..drive.plant_step`), ``ep, es, eh`` the
+    estimator's (:mod:`..estimation.sensorless_step`), ``g, cs`` the cascade's gains and
+    integrators; ``model`` is ``(n_p, T_s, 1/T_r, L_m/T_r, sensored)`` of the current model and
+    ``fb`` the feedback carried between chunks. Rows ``k`` of ``rf, rc, rb, ang`` get sample
+    ``k + 1``.
+    """
+    n_p, T_s, inv_T_r, gain, sensored = model[0], model[1], model[2], model[3], model[4] > 0.5
+    w_fb, psi_fb, psi_m = fb[0], complex(fb[1], fb[2]), complex(fb[3], fb[4])
+    for k in range(k0, k1):
+        i_k = complex(ps[P.S_IAB_RE], ps[P.S_IAB_IM])
+        enc = ps[P.S_W_EST]
+        if sensored:
+            psi_fb, w_fb = psi_m, enc
+        u, i_d_ref, i_q_ref, limited = cascade_step(g, cs, cs, w_ref[k], w_fb, psi_fb, i_k)
+        if sensored:
+            psi_m = current_model_step(psi_m, i_k, n_p * enc, T_s, inv_T_r, gain)
+        P.plant_step(ps, pc, times, torques, noise, u)
+        i_meas = complex(ps[P.S_IAB_RE], ps[P.S_IAB_IM])
+        e = sensorless_step(ep, es, eh, u, i_meas)
+        if not sensored:
+            w_fb, psi_fb = e[3], e[0]
+        rf[k, 0], rf[k, 1], rf[k, 2], rf[k, 3], rf[k, 4] = ps[P.S_K] * T_s, w_ref[k], \
+            ps[P.S_W], ps[P.S_W_EST], e[3]
+        rf[k, 5], rf[k, 6], rf[k, 7], rf[k, 8] = ps[P.S_TE], ps[P.S_TL], i_d_ref, i_q_ref
+        rc[k, 0], rc[k, 1], rc[k, 2] = complex(ps[P.S_PSI_RE], ps[P.S_PSI_IM]), e[0], i_meas
+        rc[k, 3], rc[k, 4], rc[k, 5] = e[1], complex(ps[P.S_I_RE], ps[P.S_I_IM]), u
+        rb[k, 0], rb[k, 1], rb[k, 2] = limited, e[9], ps[P.S_TRIPPED] > 0.5
+        ang[k, 0], ang[k, 1] = ps[P.S_THETA], ps[P.S_THETA_Q]
+    fb[0], fb[1], fb[2], fb[3], fb[4] = w_fb, psi_fb.real, psi_fb.imag, psi_m.real, psi_m.imag
+
+
+def _python_loop(plant: DrivePlant, est, ctrl: PICascade, flux_model: CurrentModelFlux,
+                 model, fb, w_ref, k0: int, k1: int, rec: _Record) -> None:
+    """:func:`_loop` for an estimator that is not a kernel, its period from Python."""
+    rf, rc, rb, ang = rec.arrays
+    sensored = model[4] > 0.5
+    s = plant.sample
+    w_fb, psi_fb = fb[0], complex(fb[1], fb[2])
+    for k in range(k0, k1):
+        i_k = s.i_s_ab_meas
+        if sensored:
+            psi_fb = flux_model.psi
+            w_fb = s.encoder_speed
+        u = ctrl.step(w_ref[k], w_fb, psi_fb, i_k)
+        if sensored:
+            flux_model.step(i_k, s.encoder_speed)
+        s = plant.step(u)
+        e = est.step(u, s.i_s_ab_meas)
+        if not sensored:
+            w_fb, psi_fb = e.w_mech, e.psi_r_ab
+        rf[k] = (s.t_s, w_ref[k], s.w_mech, s.encoder_speed, e.w_mech, s.T_e, s.T_L,
+                 ctrl.i_d_ref, ctrl.i_q_ref)
+        rc[k] = (s.psi_r, e.psi_r_ab, s.i_s_ab_meas, e.i_s_ab, s.i_s, u)
+        rb[k] = (ctrl.limited, e.diverged, s.tripped)
+        ang[k] = (s.theta_mech, s.encoder_angle)
+    fb[0], fb[1], fb[2] = w_fb, psi_fb.real, psi_fb.imag
+
+
+def _current_models(ctrl_cfgs: Sequence, feedbacks: Sequence[str], T_s: float) -> NDArray:
+    """Return each run's current model ``(n_p, T_s, 1/T_r, L_m/T_r, sensored)`` (rows)."""
     mods = [CurrentModelFlux(c.motor, T_s) for c in ctrl_cfgs]
-    return (np.array([m.inv_T_r for m in mods]), np.array([m.L_m_over_T_r for m in mods]),
-            np.array([m.n_p for m in mods], dtype=float))
+    return np.array([(m.n_p, T_s, m.inv_T_r, m.L_m_over_T_r, float(f == 'sensored'))
+                     for m, f in zip(mods, feedbacks)])
 
 
-def _reference_table(runs: Sequence[Run], T_s: float, n: int) -> tuple[NDArray, NDArray]:
-    """Return the speed references, one row per distinct profile, and each run's row."""
+def _reference_table(runs: Sequence[Run], T_s: float, n: int) -> NDArray:
+    """Return each run's speed reference, one row per run (each profile evaluated once)."""
     profiles: list = []
     index = []
     for r in runs:
         if r.scenario.speed_reference not in profiles:
             profiles.append(r.scenario.speed_reference)
         index.append(profiles.index(r.scenario.speed_reference))
-    return np.array([[p(k * T_s) for k in range(n)] for p in profiles]), np.array(index)
+    table = np.array([[p(k * T_s) for k in range(n)] for p in profiles])
+    return table[np.array(index)]
+
+
+@parallel_kernel
+def _batch_loop(PS, PC, TIMES, TORQUES, NOISE, EP, ES, EH, G, CS, MODEL, FB, W_REF, k0, k1, rf,
+                rc, rb, ang):
+    """:func:`_loop` of every run of a batch (the last axis of the records), in parallel."""
+    for b in prange(PS.shape[0]):
+        _loop(PS[b], PC[b], TIMES[b], TORQUES[b], NOISE[b], EP[b], ES[b], EH[b], G[b], CS[b],
+              MODEL[b], FB[b], W_REF[b], k0, k1, rf[:, :, b], rc[:, :, b], rb[:, :, b],
+              ang[:, :, b])
 
 
 def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
@@ -158,8 +250,8 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
     """
     Run many closed loops at once (kinds 'rdkf'/'dkf'); one :class:`SimResult` per run.
 
-    All runs share the control period and the duration. With ``record=False`` nothing is
-    stored and the wall time (s) is returned (benchmarks).
+    All runs share the control period and the duration. With ``record=False`` only the last
+    chunk's rows are kept and the wall time (s) is returned (benchmarks).
     """
     if not runs:
         raise ValueError('simulate_batch: no runs')
@@ -172,49 +264,27 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
     plant = BatchPlant(plant_cfgs, rngs)
     est = BatchEstimator([r.scenario.estimator_config(r.estimator) for r in runs])
     ctrl_cfgs = [r.scenario.controller_config(r.feedback) for r in runs]
-    g = _stack_gains([ControllerGains.design(c) for c in ctrl_cfgs])
-    sensored = np.array([r.feedback == 'sensored' for r in runs])
-    fm_inv_T_r, fm_gain, fm_n_p = _current_models(ctrl_cfgs, plant.T_s)
+    G = np.array([ControllerGains.design(c).pack() for c in ctrl_cfgs])
+    CS = np.zeros((B, N_CTRL_STATE))
+    CS[:, 4] = 1.0                                       # the flux frame starts along alpha
     T_s = plant.T_s
     n = int(round(durations.pop() / T_s))
-    ref_table, index = _reference_table(runs, T_s, n)
-    s = plant.sample
-    est.reset(s.i_s_ab_meas)
-    state = [np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B), np.ones(B, complex)]
-    w_fb = np.zeros(B)
-    psi_fb = np.zeros(B, complex)
-    psi_model = np.zeros(B, complex)
-    if record:
-        rf = np.empty((n, 9, B))
-        rc = np.empty((n, 6, B), complex)
-        rb = np.empty((n, 3, B), bool)
+    model = _current_models(ctrl_cfgs, [r.feedback for r in runs], T_s)
+    w_ref = _reference_table(runs, T_s, n)
+    est.reset(plant.sample.i_s_ab_meas)
+    FB = np.zeros((B, 5))
+    rec = _Record(n if record else NOISE_BLOCK, B)
     t0 = time.perf_counter()
-    for k in range(n):
-        w_ref = ref_table[index, k]
-        i_k = s.i_s_ab_meas
-        enc = s.encoder_speed
-        w_use = np.where(sensored, enc, w_fb)
-        psi_use = np.where(sensored, psi_model, psi_fb)
-        u, i_d_ref, i_q_ref, limited = cascade_step(g, state, w_ref, w_use, psi_use, i_k,
-                                                    ARRAY_OPS)
-        psi_model = current_model_step(psi_model, i_k, fm_n_p * enc, T_s, fm_inv_T_r, fm_gain,
-                                       np.exp)
-        s = plant.step(u)
-        psi_e, i_e, _, w_m, _, _, _, _, _, diverged, _ = est.step(u, s.i_s_ab_meas)
-        w_fb, psi_fb = w_m, psi_e
-        if record:
-            rf[k] = (np.full(B, s.t_s), w_ref, s.w_mech, s.encoder_speed, w_m, s.T_e, s.T_L,
-                     i_d_ref, i_q_ref)
-            rc[k] = (s.psi_r, psi_e, s.i_s_ab_meas, i_e, s.i_s, u)
-            rb[k] = (limited, diverged, s.tripped)
-        if progress is not None and k % 6000 == 0:
-            progress(k, n)
+    for k0, k1 in _chunks(n, progress, plant):
+        at = (k0, k1) if record else (0, k1 - k0)
+        _batch_loop(*plant.kernel_arrays, *est.kernel_arrays, G, CS, model, FB,
+                    w_ref if record else w_ref[:, k0:k1], *at, *rec.arrays)
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(n, n)
     if not record:
         return wall
-    return _batch_results(rf, rc, rb, wall, runs, ctrl_cfgs)
+    return _batch_results(*rec.arrays[:3], wall, runs, ctrl_cfgs)
 
 
 def _batch_results(rf: NDArray, rc: NDArray, rb: NDArray, wall: float, runs: Sequence[Run],
