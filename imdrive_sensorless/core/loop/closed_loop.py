@@ -29,7 +29,6 @@ from ..control.controller import (cascade_step, ControllerGains, current_model_s
 from ..drive import plant_step as P
 from ..drive.batch_plant import BatchPlant
 from ..drive.plant import DrivePlant
-from ..drive.sensors import NOISE_BLOCK
 from ..estimation.batch_estimator import BatchEstimator
 from ..estimation.estimators import make_estimator
 from ..estimation.sensorless_step import sensorless_step
@@ -112,7 +111,7 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
     for k0, k1 in _chunks(n, progress, plant):
         if compiled is not None:
             _loop(*plant.kernel_arrays, *est.kernel_arrays, *ctrl.kernel_arrays, model, fb,
-                  w_ref, k0, k1, *rec.arrays)
+                  w_ref, k0, k1, *rec.arrays, True)
         else:
             _python_loop(plant, est, ctrl, flux_model, model, fb, w_ref, k0, k1, rec)
     wall = time.perf_counter() - t0
@@ -129,12 +128,12 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
 
 
 class _Record:
-    """The recorded signals of a run: reals, complexes, flags and angles, one row a sample."""
+    """The recorded signals of a run (of each run of a batch): reals, complexes, flags, angles."""
 
     def __init__(self, n: int, B: int | None = None) -> None:
-        tail = () if B is None else (B,)
-        self.arrays = (np.zeros((n, 9) + tail), np.zeros((n, 6) + tail, complex),
-                       np.zeros((n, 3) + tail, bool), np.zeros((n, 2) + tail))
+        head = () if B is None else (B,)
+        self.arrays = (np.zeros(head + (n, 9)), np.zeros(head + (n, 6), complex),
+                       np.zeros(head + (n, 3), bool), np.zeros(head + (n, 2)))
 
 
 def _chunks(n: int, progress: ProgressFn | None, plant: DrivePlant | BatchPlant):
@@ -154,15 +153,15 @@ def _chunks(n: int, progress: ProgressFn | None, plant: DrivePlant | BatchPlant)
 
 @kernel
 def _loop(ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_ref, k0, k1, rf, rc,
-          rb, ang):
+          rb, ang, record):
     """
     Run samples ``k0 .. k1 - 1`` of a closed loop, compiled; the noise block must last them.
 
     ``ps .. noise`` are the plant's arrays (:mod:`..drive.plant_step`), ``ep, es, eh`` the
     estimator's (:mod:`..estimation.sensorless_step`), ``g, cs`` the cascade's gains and
     integrators; ``model`` is ``(n_p, T_s, 1/T_r, L_m/T_r, sensored)`` of the current model and
-    ``fb`` the feedback carried between chunks. Rows ``k`` of ``rf, rc, rb, ang`` get sample
-    ``k + 1``.
+    ``fb`` the feedback carried between chunks. With ``record``, rows ``k`` of ``rf, rc, rb,
+    ang`` get sample ``k + 1``.
     """
     n_p, T_s, inv_T_r, gain, sensored = model[0], model[1], model[2], model[3], model[4] > 0.5
     w_fb, psi_fb, psi_m = fb[0], complex(fb[1], fb[2]), complex(fb[3], fb[4])
@@ -179,6 +178,8 @@ def _loop(ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_ref, k0
         e = sensorless_step(ep, es, eh, u, i_meas)
         if not sensored:
             w_fb, psi_fb = e[3], e[0]
+        if not record:
+            continue
         rf[k, 0], rf[k, 1], rf[k, 2], rf[k, 3], rf[k, 4] = ps[P.S_K] * T_s, w_ref[k], \
             ps[P.S_W], ps[P.S_W_EST], e[3]
         rf[k, 5], rf[k, 6], rf[k, 7], rf[k, 8] = ps[P.S_TE], ps[P.S_TL], i_d_ref, i_q_ref
@@ -237,12 +238,11 @@ def _reference_table(runs: Sequence[Run], T_s: float, n: int) -> NDArray:
 
 @parallel_kernel
 def _batch_loop(PS, PC, TIMES, TORQUES, NOISE, EP, ES, EH, G, CS, MODEL, FB, W_REF, k0, k1, rf,
-                rc, rb, ang):
-    """:func:`_loop` of every run of a batch (the last axis of the records), in parallel."""
+                rc, rb, ang, record):
+    """:func:`_loop` of every run of a batch (the first axis of every array), in parallel."""
     for b in prange(PS.shape[0]):
         _loop(PS[b], PC[b], TIMES[b], TORQUES[b], NOISE[b], EP[b], ES[b], EH[b], G[b], CS[b],
-              MODEL[b], FB[b], W_REF[b], k0, k1, rf[:, :, b], rc[:, :, b], rb[:, :, b],
-              ang[:, :, b])
+              MODEL[b], FB[b], W_REF[b], k0, k1, rf[b], rc[b], rb[b], ang[b], record)
 
 
 def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
@@ -250,8 +250,8 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
     """
     Run many closed loops at once (kinds 'rdkf'/'dkf'); one :class:`SimResult` per run.
 
-    All runs share the control period and the duration. With ``record=False`` only the last
-    chunk's rows are kept and the wall time (s) is returned (benchmarks).
+    All runs share the control period and the duration. With ``record=False`` nothing is
+    stored and the wall time (s) is returned (benchmarks).
     """
     if not runs:
         raise ValueError('simulate_batch: no runs')
@@ -273,12 +273,11 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
     w_ref = _reference_table(runs, T_s, n)
     est.reset(plant.sample.i_s_ab_meas)
     FB = np.zeros((B, 5))
-    rec = _Record(n if record else NOISE_BLOCK, B)
+    rec = _Record(n if record else 1, B)
     t0 = time.perf_counter()
     for k0, k1 in _chunks(n, progress, plant):
-        at = (k0, k1) if record else (0, k1 - k0)
-        _batch_loop(*plant.kernel_arrays, *est.kernel_arrays, G, CS, model, FB,
-                    w_ref if record else w_ref[:, k0:k1], *at, *rec.arrays)
+        _batch_loop(*plant.kernel_arrays, *est.kernel_arrays, G, CS, model, FB, w_ref, k0, k1,
+                    *rec.arrays, record)
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(n, n)
@@ -289,14 +288,14 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
 
 def _batch_results(rf: NDArray, rc: NDArray, rb: NDArray, wall: float, runs: Sequence[Run],
                    ctrl_cfgs: Sequence) -> list[SimResult]:
-    """Split the recorded batch arrays (sample, signal, run) into one result per run."""
+    """Split the recorded batch arrays (run, sample, signal) into one result per run."""
     B = len(runs)
-    return [SimResult(t_s=rf[:, 0, j], w_ref=rf[:, 1, j], w_mech=rf[:, 2, j],
-                      w_encoder=rf[:, 3, j], w_est=rf[:, 4, j], psi_r=rc[:, 0, j],
-                      psi_est=rc[:, 1, j], i_meas=rc[:, 2, j], i_est=rc[:, 3, j],
-                      i_true=rc[:, 4, j], u_cmd=rc[:, 5, j], T_e=rf[:, 5, j], T_L=rf[:, 6, j],
-                      i_d_ref=rf[:, 7, j], i_q_ref=rf[:, 8, j], limited=rb[:, 0, j],
-                      diverged=rb[:, 1, j], tripped=rb[:, 2, j], wall_s=wall / B,
+    return [SimResult(t_s=rf[j, :, 0], w_ref=rf[j, :, 1], w_mech=rf[j, :, 2],
+                      w_encoder=rf[j, :, 3], w_est=rf[j, :, 4], psi_r=rc[j, :, 0],
+                      psi_est=rc[j, :, 1], i_meas=rc[j, :, 2], i_est=rc[j, :, 3],
+                      i_true=rc[j, :, 4], u_cmd=rc[j, :, 5], T_e=rf[j, :, 5], T_L=rf[j, :, 6],
+                      i_d_ref=rf[j, :, 7], i_q_ref=rf[j, :, 8], limited=rb[j, :, 0],
+                      diverged=rb[j, :, 1], tripped=rb[j, :, 2], wall_s=wall / B,
                       feedback=runs[j].feedback,
                       flux_reference_wb=ctrl_cfgs[j].flux_reference_wb)
             for j in range(B)]
