@@ -8,6 +8,12 @@ structural choice (speed as a state of one nonlinear filter versus a separate ad
 discretisation difference; it is linearised at every step (``dx+/dw = E^-1 T_s [0, 0, -psi_b,
 psi_a]``). Covariance update in Joseph form. Same interface and health checks as
 :class:`~.estimator.SensorlessEstimator`.
+
+The sample is a kernel (:mod:`..jit`) over a constants array (:func:`pack`), the state (``x``,
+``P`` and counters, slots ``X_*``) and the health state, with the signature of
+:func:`~.sensorless_step.sensorless_step`, so the compiled closed loop and ``run`` take either.
+The 5x5 algebra is written out as loops (numpy's BLAS calls cost more than they compute at
+this size).
 """
 
 from __future__ import annotations
@@ -16,41 +22,265 @@ import cmath
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .descriptor import DescriptorModel
-from .estimator import Estimate, EstimatorBase
+from .estimator import Estimate, EstimateSeries, EstimatorBase
 from .estimator_config import EstimatorConfig
+from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_accept, health_observe,
+                     health_reset, HealthConstants)
+from .sensorless_step import _series, _store
+from ..jit import complex_slot, kernel
 
-__all__ = ['SpeedEKF']
+__all__ = ['SpeedEKF', 'pack', 'ekf_reset', 'ekf_step', 'ekf_run', 'N_EKF_STATE']
+
+# constants: E^-1, F(0), B (row-major), the diagonal of Q, r, then scalars and health limits
+_EINV, _F0, _B, _Q = 0, 16, 32, 40
+(_R, _N_P, _T_S, _P0_I, _P0_PSI, _P0_W, _ADAPT_K0, _AUTO_RESET) = range(45, 53)
+_LIMITS0 = 53                   # HealthConstants: i_max, psi_min, w_max, ...
+# state: x, P (row-major), the last finite voltage, counters and the held speed
+X_P = 5
+X_U_RE, X_U_IM, X_K, X_ADAPT_K, X_HELD, X_HELD_W = range(30, 36)
+N_EKF_STATE = 36
+
+
+def pack(config: EstimatorConfig) -> NDArray[np.float64]:
+    """Return the constants array of :func:`ekf_step` for ``config``."""
+    p = config.motor
+    model = DescriptorModel(p, config.T_s)
+    q = [config.ekf_q_current] * 2 + [config.ekf_q_flux] * 2 + [config.ekf_q_speed]
+    scalars = [config.ekf_r, float(p.n_p), config.T_s, config.ekf_p0_current,
+               config.ekf_p0_flux, config.ekf_p0_speed,
+               float(math.ceil(config.adapt_after_s / config.T_s)), float(config.auto_reset)]
+    return np.concatenate([np.linalg.inv(model.E).ravel(), model.F(0.0).ravel(),
+                           model.B.ravel(), q, scalars, HealthConstants.packed(config)])
+
+
+@kernel
+def _p0(C, s):
+    """Set ``P`` to the configured initial variances."""
+    for j in range(25):
+        s[X_P + j] = 0.0
+    s[X_P + 0] = s[X_P + 6] = C[_P0_I]
+    s[X_P + 12] = s[X_P + 18] = C[_P0_PSI]
+    s[X_P + 24] = C[_P0_W]
+
+
+@kernel
+def ekf_reset(C, s, h, i0):
+    """Restart at ``x = [i0, 0, 0]`` with the configured variances, counters 0."""
+    s[:] = 0.0
+    s[0], s[1] = i0.real, i0.imag
+    _p0(C, s)
+    s[X_ADAPT_K] = C[_ADAPT_K0]
+    health_reset(h)
+
+
+@kernel
+def _positive_definite(P):
+    """Whether the symmetric 5x5 ``P`` is positive definite (its Cholesky factor exists)."""
+    L = np.zeros((5, 5))
+    for j in range(5):
+        d = P[j, j]
+        for m in range(j):
+            d -= L[j, m] * L[j, m]
+        if not d > 0.0:
+            return False
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, 5):
+            a = P[i, j]
+            for m in range(j):
+                a -= L[i, m] * L[j, m]
+            L[i, j] = a / L[j, j]
+    return True
+
+
+@kernel
+def _predict(C, s, u, w, speed_free):
+    """Return the prediction ``x+`` and its covariance ``A P A^T + Q`` (5 and 5x5 arrays)."""
+    T = C[_T_S]
+    Einv = C[_EINV:_EINV + 16].reshape((4, 4))
+    F = C[_F0:_F0 + 16].copy().reshape((4, 4))
+    Bm = C[_B:_B + 8].reshape((4, 2))
+    F[2, 3] = -T * w
+    F[3, 2] = T * w
+    A = np.zeros((5, 5))
+    dw = (0.0, 0.0, -T * s[3], T * s[2])          # d(F x)/dw
+    for i in range(4):
+        for j in range(4):
+            a = 0.0
+            for m in range(4):
+                a += Einv[i, m] * F[m, j]
+            A[i, j] = a
+        a = 0.0
+        for m in range(4):
+            a += Einv[i, m] * dw[m]
+        A[i, 4] = a
+    A[4, 4] = 1.0
+    x = np.empty(5)
+    for i in range(4):
+        a = 0.0
+        for j in range(4):
+            a += A[i, j] * s[j]
+        b = 0.0
+        for m in range(4):
+            b += Einv[i, m] * (Bm[m, 0] * u.real + Bm[m, 1] * u.imag)
+        x[i] = a + b
+    x[4] = w
+    P0 = s[X_P:X_P + 25].reshape((5, 5))
+    AP = np.zeros((5, 5))
+    for i in range(5):
+        for j in range(5):
+            a = 0.0
+            for m in range(5):
+                a += A[i, m] * P0[m, j]
+            AP[i, j] = a
+    P = np.zeros((5, 5))
+    for i in range(5):
+        for j in range(5):
+            a = 0.0
+            for m in range(5):
+                a += AP[i, m] * A[j, m]
+            P[i, j] = a
+        P[i, i] += C[_Q + i]
+    if not speed_free:                  # speed held (at zero during pre-fluxing)
+        for j in range(5):
+            P[4, j] = 0.0
+            P[j, 4] = 0.0
+        P[4, 4] = C[_P0_W]
+    return x, P
+
+
+@kernel
+def _update(C, x, P, i_in):
+    """Update with the measured current (Joseph form); return ``(nu, nis)``."""
+    r = C[_R]
+    s11, s12, s21, s22 = P[0, 0] + r, P[0, 1], P[1, 0], P[1, 1] + r
+    det = s11 * s22 - s12 * s21
+    i11, i12, i21, i22 = s22 / det, -s12 / det, -s21 / det, s11 / det
+    K = np.empty((5, 2))
+    for j in range(5):
+        K[j, 0] = P[j, 0] * i11 + P[j, 1] * i21
+        K[j, 1] = P[j, 0] * i12 + P[j, 1] * i22
+    r0, r1 = i_in.real - x[0], i_in.imag - x[1]
+    nis = r0 * (i11 * r0 + i12 * r1) + r1 * (i21 * r0 + i22 * r1)
+    for j in range(5):
+        x[j] += K[j, 0] * r0 + K[j, 1] * r1
+    IKH = np.eye(5)
+    for j in range(5):
+        IKH[j, 0] -= K[j, 0]
+        IKH[j, 1] -= K[j, 1]
+    M = np.zeros((5, 5))
+    for i in range(5):
+        for j in range(5):
+            a = 0.0
+            for m in range(5):
+                a += IKH[i, m] * P[m, j]
+            M[i, j] = a
+    for i in range(5):
+        for j in range(5):
+            a = 0.0
+            for m in range(5):
+                a += M[i, m] * IKH[j, m]
+            P[i, j] = a + r * (K[i, 0] * K[j, 0] + K[i, 1] * K[j, 1])
+    return complex(r0, r1), nis
+
+
+@kernel
+def ekf_step(C, s, h, u_in, i_in):
+    """Predict with ``u_k``, update with ``i_{k+1}``; return the estimate's fields."""
+    accepted = health_accept(h, C[_LIMITS0:], u_in, i_in)
+    if math.isfinite(u_in.real) and math.isfinite(u_in.imag):
+        u = u_in
+    else:
+        u = complex(s[X_U_RE], s[X_U_IM])        # the last finite voltage
+    s[X_U_RE], s[X_U_IM] = u.real, u.imag
+    s[X_K] += 1.0
+    held = s[X_HELD] != 0.0
+    speed_free = (not held and s[X_K] > s[X_ADAPT_K]
+                  and math.hypot(s[2], s[3]) > C[_LIMITS0 + 1])
+    w = s[4] if speed_free else (s[X_HELD_W] if held else 0.0)
+    x, P = _predict(C, s, u, w, speed_free)
+    nu, nis = complex(math.nan, 0.0), math.nan
+    if accepted:
+        nu, nis = _update(C, x, P, i_in)
+    lim = C[_LIMITS0 + 2]
+    x[4] = min(max(x[4], -lim), lim)
+    ok = True
+    for i in range(5):
+        ok = ok and math.isfinite(x[i])
+        for j in range(i, 5):
+            P[i, j] = P[j, i] = 0.5 * (P[i, j] + P[j, i])
+            ok = ok and math.isfinite(P[i, j])
+    if ok and _positive_definite(P):
+        s[:5] = x
+        s[X_P:X_P + 25] = P.ravel()
+    else:                                        # keep x, restart P; flag the divergence
+        _p0(C, s)
+        h[H_DIVERGED] = 1.0
+    psi = complex(s[2], s[3])
+    w_el = s[4]
+    diverged = health_observe(h, C[_LIMITS0:], abs(psi), w_el, nis, accepted)
+    est = (psi, complex(s[0], s[1]), w_el, w_el / C[_N_P], cmath.phase(psi), nu, nis,
+           not accepted, int(h[H_REJECTED]), diverged, speed_free)
+    if diverged and C[_AUTO_RESET] != 0.0:
+        count = h[H_REJECTED]
+        h[H_RESETS] += 1.0
+        ekf_reset(C, s, h, i_in if accepted else 0j)
+        h[H_REJECTED] = count
+    return est
+
+
+@kernel
+def ekf_run(C, s, h, u, i):
+    """``ekf_step`` over whole arrays; returns the estimate fields as arrays."""
+    n = u.shape[0]
+    out = _series(n)
+    for j in range(n):
+        _store(out, j, ekf_step(C, s, h, u[j], i[j]))
+    return out
 
 
 class SpeedEKF(EstimatorBase):
     """EKF on ``[i_s, psi_r, w_el]`` (kind 'ekf')."""
 
     KINDS = ('ekf',)
+    last_u = complex_slot('s', X_U_RE, 'The last finite voltage (V).')
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.s = np.zeros(N_EKF_STATE)
+        super().__init__(config)
+        # load (or compile) the step now, not at the first sample of a running loop
+        ekf_step(self._packed, self.s.copy(), self.health.h.copy(), 0j, 0j)
 
     def _configure(self, config: EstimatorConfig) -> None:
-        p = config.motor
-        model = DescriptorModel(p, config.T_s)
-        self._Einv = np.linalg.inv(model.E)
-        self._F0 = model.F(0.0)
-        self._B = model.B
-        self._Q = np.diag([config.ekf_q_current] * 2 + [config.ekf_q_flux] * 2
-                          + [config.ekf_q_speed])
-        self._R = config.ekf_r * np.eye(2)
-        self._n_p = p.n_p
-        self._adapt_k = int(math.ceil(config.adapt_after_s / config.T_s))
+        self._packed = pack(config)
+
+    @property
+    def x(self) -> NDArray[np.float64]:
+        """Return the state ``[i_sa, i_sb, psi_ra, psi_rb, w_el]`` (a view)."""
+        return self.s[:5]
+
+    @property
+    def P(self) -> NDArray[np.float64]:
+        """Return the state covariance (5x5, a view)."""
+        return self.s[X_P:X_P + 25].reshape(5, 5)
+
+    @property
+    def k(self) -> int:
+        """Return the number of samples since the last reset."""
+        return int(self.s[X_K])
+
+    kernel_step = staticmethod(ekf_step)
+
+    @property
+    def kernel_arrays(self) -> tuple:
+        """``(constants, state, health)`` of :func:`ekf_step`."""
+        return self._packed, self.s, self.health.h
 
     def reset(self, i_s_ab: complex = 0j) -> None:
         """Restart at ``x = [i_s_ab, 0, 0]`` with the configured initial variances."""
-        cfg = self.config
-        self.x = np.array([i_s_ab.real, i_s_ab.imag, 0.0, 0.0, 0.0])
-        self.P = np.diag([cfg.ekf_p0_current] * 2 + [cfg.ekf_p0_flux] * 2 + [cfg.ekf_p0_speed])
-        self.last_u = 0j
-        self.k = 0
-        self._held: float | None = None
-        self._adapt_k = int(math.ceil(cfg.adapt_after_s / cfg.T_s))
-        self.health.reset()
+        ekf_reset(self._packed, self.s, self.health.h, complex(i_s_ab))
 
     def preset_speed(self, w_el: float, hold: bool = False) -> None:
         """
@@ -59,69 +289,21 @@ class SpeedEKF(EstimatorBase):
         The start-up freeze is lifted; with ``hold`` the speed stays at ``w_el`` until
         ``release_speed``.
         """
-        self.x[4] = w_el
-        self._adapt_k = self.k
-        self._held = w_el if hold else None
+        self.s[4] = w_el
+        self.s[X_ADAPT_K] = self.s[X_K]
+        self.s[X_HELD], self.s[X_HELD_W] = float(hold), w_el
 
     def release_speed(self) -> None:
         """Let the speed state move from the held speed (the flying start's hand-over)."""
-        self._held = None
-        self._adapt_k = self.k
+        self.s[X_HELD] = 0.0
+        self.s[X_ADAPT_K] = self.s[X_K]
 
-    def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
+    def step(self, u_s_ab: complex, i_s_ab: complex):
         """Predict with ``u_k``, update with ``i_{k+1}``; return the estimate."""
-        cfg = self.config
-        h = self.health
-        accepted, u = self._gate(u_s_ab, i_s_ab)
-        self.k += 1
-        T = cfg.T_s
-        ia, ib, pa, pb, w = self.x
-        held = self._held
-        speed_free = (held is None and self.k > self._adapt_k
-                      and math.hypot(pa, pb) > cfg.psi_min_wb)
-        if not speed_free:
-            w = 0.0 if held is None else held
-        F = self._F0.copy()
-        F[2, 3] = -T * w
-        F[3, 2] = T * w
-        A = np.zeros((5, 5))
-        A[:4, :4] = self._Einv @ F
-        A[:4, 4] = self._Einv @ np.array([0.0, 0.0, -T * pb, T * pa])
-        A[4, 4] = 1.0
-        x = np.empty(5)
-        x[:4] = A[:4, :4] @ self.x[:4] + self._Einv @ (self._B @ np.array([u.real, u.imag]))
-        x[4] = w
-        P = A @ self.P @ A.T + self._Q
-        if not speed_free:                  # speed held (at zero during pre-fluxing)
-            P[4, :] = 0.0
-            P[:, 4] = 0.0
-            P[4, 4] = cfg.ekf_p0_speed
-        nu = complex('nan')
-        nis = float('nan')
-        if accepted:
-            S = P[:2, :2] + self._R
-            S_inv = np.linalg.inv(S)
-            K = P[:, :2] @ S_inv
-            r = np.array([i_s_ab.real - x[0], i_s_ab.imag - x[1]])
-            nu = complex(r[0], r[1])
-            nis = float(r @ S_inv @ r)
-            x = x + K @ r
-            IKH = np.eye(5)
-            IKH[:, :2] -= K
-            P = IKH @ P @ IKH.T + K @ self._R @ K.T
-        lim = cfg.w_max_el_rad_s
-        x[4] = min(max(x[4], -lim), lim)
-        P = 0.5 * (P + P.T)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))
-                and np.all(np.linalg.eigvalsh(P) > 0.0)):
-            x = self.x.copy()
-            P = np.diag([cfg.ekf_p0_current] * 2 + [cfg.ekf_p0_flux] * 2 + [cfg.ekf_p0_speed])
-            h.diverged = True
-        self.x, self.P = x, P
-        psi = complex(x[2], x[3])
-        diverged = h.observe(abs(psi), x[4], nis, accepted)
-        est = Estimate(psi, complex(x[0], x[1]), float(x[4]), float(x[4]) / self._n_p,
-                       cmath.phase(psi), nu, nis, not accepted, h.rejected_count, diverged,
-                       speed_free)
-        self._auto_reset(diverged, i_s_ab if accepted else 0j)
-        return est
+        return Estimate._make(ekf_step(self._packed, self.s, self.health.h, complex(u_s_ab),
+                                       complex(i_s_ab)))
+
+    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
+        """``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end), compiled."""
+        u, i = self._record(u, i, i0)
+        return EstimateSeries(*ekf_run(self._packed, self.s, self.health.h, u, i))

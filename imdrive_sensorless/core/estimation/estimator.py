@@ -216,6 +216,8 @@ class SensorlessEstimator(EstimatorBase):
         """Return the filter's present ``(rotor flux, stator current)`` estimate."""
         return self.xp, self.xi
 
+    kernel_step = staticmethod(kernels.sensorless_step)
+
     @property
     def kernel_arrays(self) -> tuple | None:
         """``(constants, state, health)`` of the compiled step; None when it is not compiled."""

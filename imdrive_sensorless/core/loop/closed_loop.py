@@ -9,10 +9,10 @@ estimator's speed and flux; sensored feedback the encoder's PLL speed and a curr
 for a seed. ``simulate_batch`` runs many scenario / estimator / feedback combinations in
 parallel, the same numbers as one ``simulate`` each.
 
-With the compiled estimators (DKF/RDKF + TLS/RLS, ``lambda_rule`` fixed) a run is one compiled
-loop (:func:`_loop`) over the plant's, the cascade's and the estimator's kernels, called in
-chunks between the sensor-noise refills and the progress reports; the other estimators (EKF,
-MRAS, the optimal-lambda RDKF) run the same period from Python (:func:`_python_loop`).
+With a compiled estimator (DKF/RDKF + TLS/RLS with ``lambda_rule`` fixed, EKF) a run is one
+compiled loop (:func:`_loop`) over the plant's, the cascade's and the estimator's kernels,
+called in chunks between the sensor-noise refills and the progress reports; the others (MRAS,
+the optimal-lambda RDKF) run the same period from Python (:func:`_python_loop`).
 """
 
 from __future__ import annotations
@@ -110,8 +110,8 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
     t0 = time.perf_counter()
     for k0, k1 in _chunks(n, progress, plant):
         if compiled is not None:
-            _loop(*plant.kernel_arrays, *est.kernel_arrays, *ctrl.kernel_arrays, model, fb,
-                  w_ref, k0, k1, *rec.arrays, True)
+            _loop(est.kernel_step, *plant.kernel_arrays, *compiled, *ctrl.kernel_arrays, model,
+                  fb, w_ref, k0, k1, *rec.arrays, True)
         else:
             _python_loop(plant, est, ctrl, flux_model, model, fb, w_ref, k0, k1, rec)
     wall = time.perf_counter() - t0
@@ -152,13 +152,14 @@ def _chunks(n: int, progress: ProgressFn | None, plant: DrivePlant | BatchPlant)
 
 
 @kernel
-def _loop(ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_ref, k0, k1, rf, rc,
-          rb, ang, record):
+def _loop(step, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_ref, k0, k1, rf,
+          rc, rb, ang, record):
     """
     Run samples ``k0 .. k1 - 1`` of a closed loop, compiled; the noise block must last them.
 
     ``ps .. noise`` are the plant's arrays (:mod:`..drive.plant_step`), ``ep, es, eh`` the
-    estimator's (:mod:`..estimation.sensorless_step`), ``g, cs`` the cascade's gains and
+    estimator's for its kernel ``step`` (:func:`~..estimation.sensorless_step.sensorless_step`
+    or :func:`~..estimation.ekf.ekf_step`), ``g, cs`` the cascade's gains and
     integrators; ``model`` is ``(n_p, T_s, 1/T_r, L_m/T_r, sensored)`` of the current model and
     ``fb`` the feedback carried between chunks. With ``record``, rows ``k`` of ``rf, rc, rb,
     ang`` get sample ``k + 1``.
@@ -175,7 +176,7 @@ def _loop(ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_ref, k0
             psi_m = current_model_step(psi_m, i_k, n_p * enc, T_s, inv_T_r, gain)
         P.plant_step(ps, pc, times, torques, noise, u)
         i_meas = complex(ps[P.S_IAB_RE], ps[P.S_IAB_IM])
-        e = sensorless_step(ep, es, eh, u, i_meas)
+        e = step(ep, es, eh, u, i_meas)
         if not sensored:
             w_fb, psi_fb = e[3], e[0]
         if not record:
@@ -241,8 +242,9 @@ def _batch_loop(PS, PC, TIMES, TORQUES, NOISE, EP, ES, EH, G, CS, MODEL, FB, W_R
                 rc, rb, ang, record):
     """:func:`_loop` of every run of a batch (the first axis of every array), in parallel."""
     for b in prange(PS.shape[0]):
-        _loop(PS[b], PC[b], TIMES[b], TORQUES[b], NOISE[b], EP[b], ES[b], EH[b], G[b], CS[b],
-              MODEL[b], FB[b], W_REF[b], k0, k1, rf[b], rc[b], rb[b], ang[b], record)
+        _loop(sensorless_step, PS[b], PC[b], TIMES[b], TORQUES[b], NOISE[b], EP[b], ES[b],
+              EH[b], G[b], CS[b], MODEL[b], FB[b], W_REF[b], k0, k1, rf[b], rc[b], rb[b], ang[b],
+              record)
 
 
 def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
