@@ -8,6 +8,10 @@ The pure integrator of the voltage model drifts, so both models go through the s
 ``s / (s + w_c)`` (the voltage model as a leaky integrator), which keeps them comparable. The
 speed comes from a PI on the normalised cross product
 ``eps = Im(conj(psi_i) psi_v) / |psi_i|^2`` (the angle between the two fluxes).
+
+The sample is a kernel (:mod:`..jit`) with the signature of
+:func:`~.sensorless_step.sensorless_step`: constants (:func:`pack`), state (slots ``M_*``),
+health state.
 """
 
 from __future__ import annotations
@@ -15,72 +19,147 @@ from __future__ import annotations
 import cmath
 import math
 
+import numpy as np
+from numpy.typing import NDArray
 
-from .estimator import Estimate, EstimatorBase
+from .estimator import Estimate, EstimateSeries, EstimatorBase
 from .estimator_config import EstimatorConfig
+from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_accept, health_observe,
+                     health_reset, HealthConstants)
+from .sensorless_step import _series, _store
 from ..control.controller import current_model_step
+from ..jit import array_slot, complex_slot, kernel
 
-__all__ = ['RotorFluxMRAS']
+__all__ = ['RotorFluxMRAS', 'pack', 'mras_reset', 'mras_step', 'mras_run', 'N_MRAS_STATE']
+
+# constants, then the health limits (HealthConstants: i_max, psi_min, w_max, ...)
+(_R_S, _LR_LM, _SIGMA_L_S, _T_S, _WC, _INV_T_R, _LM_T_R, _ADAPT_K0, _KP, _KI, _N_P,
+ _AUTO_RESET) = range(12)
+_LIMITS0 = 12
+# state: the voltage model's leaky integral, the low-passes, the current model, the speed PI
+(M_LAM_RE, M_LAM_IM, M_ILP_RE, M_ILP_IM, M_PSI_RE, M_PSI_IM, M_PLP_RE, M_PLP_IM, M_INTEG,
+ M_W_EL, M_IPREV_RE, M_IPREV_IM, M_U_RE, M_U_IM, M_K) = range(15)
+N_MRAS_STATE = 15
+
+
+def pack(config: EstimatorConfig) -> NDArray[np.float64]:
+    """Return the constants array of :func:`mras_step` for ``config``."""
+    p, T = config.motor, config.T_s
+    return np.concatenate([[p.R_s, p.L_r / p.L_m, p.sigma_L_s, T, config.mras_cutoff_rad_s,
+                            1.0 / p.T_r, p.L_m / p.T_r, float(math.ceil(config.adapt_after_s / T)),
+                            config.mras_kp, config.mras_ki, float(p.n_p),
+                            float(config.auto_reset)], HealthConstants.packed(config)])
+
+
+@kernel
+def mras_reset(C, s, h, i0):
+    """Restart with both models demagnetised and the speed at zero."""
+    s[:] = 0.0
+    s[M_IPREV_RE], s[M_IPREV_IM] = i0.real, i0.imag
+    health_reset(h)
+
+
+@kernel
+def mras_step(C, s, h, u_in, i_in):
+    """Advance both models over period k with ``u_k``, ``i_k``; adapt on ``i_{k+1}``."""
+    accepted = health_accept(h, C[_LIMITS0:], u_in, i_in)
+    if math.isfinite(u_in.real) and math.isfinite(u_in.imag):
+        u = u_in
+    else:
+        u = complex(s[M_U_RE], s[M_U_IM])        # the last finite voltage
+    s[M_U_RE], s[M_U_IM] = u.real, u.imag
+    T, wc = C[_T_S], C[_WC]
+    psi_min, lim = C[_LIMITS0 + 1], C[_LIMITS0 + 2]
+    i0 = complex(s[M_IPREV_RE], s[M_IPREV_IM])
+    lam = complex(s[M_LAM_RE], s[M_LAM_IM])
+    i_lp = complex(s[M_ILP_RE], s[M_ILP_IM])
+    lam += T * (u - C[_R_S] * i0 - wc * lam)
+    i_lp += T * wc * (i0 - i_lp)
+    psi_v = C[_LR_LM] * (lam - C[_SIGMA_L_S] * (i0 - i_lp))
+    psi_i = current_model_step(complex(s[M_PSI_RE], s[M_PSI_IM]), i0, s[M_W_EL], T,
+                               C[_INV_T_R], C[_LM_T_R])
+    psi_lp = complex(s[M_PLP_RE], s[M_PLP_IM])
+    psi_lp += T * wc * (psi_i - psi_lp)
+    psi_ih = psi_i - psi_lp
+    s[M_K] += 1.0
+    adapting = s[M_K] > C[_ADAPT_K0] and abs(psi_i) > psi_min
+    if adapting:
+        den = max(abs(psi_ih) ** 2, psi_min ** 2)
+        eps = (psi_ih.conjugate() * psi_v).imag / den
+        integ = min(max(s[M_INTEG] + T * C[_KI] * eps, -lim), lim)
+        s[M_INTEG] = integ
+        s[M_W_EL] = min(max(C[_KP] * eps + integ, -lim), lim)
+    s[M_LAM_RE], s[M_LAM_IM], s[M_ILP_RE], s[M_ILP_IM] = lam.real, lam.imag, i_lp.real, \
+        i_lp.imag
+    s[M_PSI_RE], s[M_PSI_IM], s[M_PLP_RE], s[M_PLP_IM] = psi_i.real, psi_i.imag, psi_lp.real, \
+        psi_lp.imag
+    if accepted:
+        s[M_IPREV_RE], s[M_IPREV_IM] = i_in.real, i_in.imag
+    if not math.isfinite(abs(psi_i) + s[M_W_EL]):
+        mras_reset(C, s, h, complex(s[M_IPREV_RE], s[M_IPREV_IM]))
+        h[H_DIVERGED] = 1.0
+    psi = complex(s[M_PSI_RE], s[M_PSI_IM])
+    i_prev = complex(s[M_IPREV_RE], s[M_IPREV_IM])
+    w_el = s[M_W_EL]
+    diverged = health_observe(h, C[_LIMITS0:], abs(psi), w_el, math.nan, False)
+    est = (psi, i_prev, w_el, w_el / C[_N_P], cmath.phase(psi), complex(math.nan, 0.0),
+           math.nan, not accepted, int(h[H_REJECTED]), diverged, adapting)
+    if diverged and C[_AUTO_RESET] != 0.0:
+        count = h[H_REJECTED]
+        h[H_RESETS] += 1.0
+        mras_reset(C, s, h, i_prev)
+        h[H_REJECTED] = count
+    return est
+
+
+@kernel
+def mras_run(C, s, h, u, i):
+    """``mras_step`` over whole arrays; returns the estimate fields as arrays."""
+    n = u.shape[0]
+    out = _series(n)
+    for j in range(n):
+        _store(out, j, mras_step(C, s, h, u[j], i[j]))
+    return out
 
 
 class RotorFluxMRAS(EstimatorBase):
     """Rotor-flux MRAS (kind 'mras'); the flux estimate is the current model's."""
 
     KINDS = ('mras',)
+    kernel_step = staticmethod(mras_step)
+    last_u = complex_slot('s', M_U_RE, 'The last finite voltage (V).')
+    psi_i = complex_slot('s', M_PSI_RE, "The current model's rotor flux (Wb).")
+    w_el = array_slot('s', M_W_EL, 'Adapted electrical speed (rad/s).')
+    k = array_slot('s', M_K, 'Samples since the last reset.', int)
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.s = np.zeros(N_MRAS_STATE)
+        super().__init__(config)
+        # load (or compile) the step now, not at the first sample of a running loop
+        mras_step(self._packed, self.s.copy(), self.health.h.copy(), 0j, 0j)
 
     def _configure(self, config: EstimatorConfig) -> None:
-        self._adapt_k = int(math.ceil(config.adapt_after_s / config.T_s))
+        self._packed = pack(config)
+
+    @property
+    def kernel_arrays(self) -> tuple:
+        """``(constants, state, health)`` of :func:`mras_step`."""
+        return self._packed, self.s, self.health.h
 
     def reset(self, i_s_ab: complex = 0j) -> None:
         """Restart with both models demagnetised and the speed at zero."""
-        self.lam = 0j          # leaky integral of u - R_s i
-        self.i_lp = 0j         # low-pass of i (for its high-pass)
-        self.psi_i = 0j        # current model
-        self.psi_lp = 0j       # low-pass of the current model (for its high-pass)
-        self.integ = 0.0
-        self.w_el = 0.0
-        self.i_prev = complex(i_s_ab)
-        self.last_u = 0j
-        self.k = 0
-        self.health.reset()
+        mras_reset(self._packed, self.s, self.health.h, complex(i_s_ab))
 
     def preset_speed(self, w_el: float) -> None:
         """Start the adaptation at ``w_el`` (rad/s, electrical); used by a flying start."""
-        self.integ = self.w_el = w_el
+        self.s[M_INTEG] = self.s[M_W_EL] = w_el
 
     def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
         """Advance both models over period k with ``u_k``, ``i_k``; adapt on ``i_{k+1}``."""
-        cfg = self.config
-        p = cfg.motor
-        T = cfg.T_s
-        h = self.health
-        accepted, u = self._gate(u_s_ab, i_s_ab)
-        i0 = self.i_prev
-        wc = cfg.mras_cutoff_rad_s
-        self.lam += T * (u - p.R_s * i0 - wc * self.lam)
-        self.i_lp += T * wc * (i0 - self.i_lp)
-        psi_v = (p.L_r / p.L_m) * (self.lam - p.sigma_L_s * (i0 - self.i_lp))
-        self.psi_i = current_model_step(complex(self.psi_i), complex(i0), float(self.w_el), T,
-                                        1.0 / p.T_r, p.L_m / p.T_r)
-        self.psi_lp += T * wc * (self.psi_i - self.psi_lp)
-        psi_ih = self.psi_i - self.psi_lp
-        self.k += 1
-        adapting = self.k > self._adapt_k and abs(self.psi_i) > cfg.psi_min_wb
-        if adapting:
-            den = max(abs(psi_ih) ** 2, cfg.psi_min_wb ** 2)
-            eps = (psi_ih.conjugate() * psi_v).imag / den
-            self.integ += T * cfg.mras_ki * eps
-            lim = cfg.w_max_el_rad_s
-            self.integ = min(max(self.integ, -lim), lim)
-            self.w_el = min(max(cfg.mras_kp * eps + self.integ, -lim), lim)
-        if accepted:
-            self.i_prev = complex(i_s_ab)
-        if not math.isfinite(abs(self.psi_i) + self.w_el):
-            self.reset(self.i_prev)
-            h.diverged = True
-        diverged = h.observe(abs(self.psi_i), self.w_el, float('nan'), False)
-        est = Estimate(self.psi_i, self.i_prev, self.w_el, self.w_el / p.n_p,
-                       cmath.phase(self.psi_i), complex('nan'), float('nan'), not accepted,
-                       h.rejected_count, diverged, adapting)
-        self._auto_reset(diverged, self.i_prev)
-        return est
+        return Estimate._make(mras_step(self._packed, self.s, self.health.h, complex(u_s_ab),
+                                        complex(i_s_ab)))
+
+    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
+        """``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end), compiled."""
+        u, i = self._record(u, i, i0)
+        return EstimateSeries(*mras_run(self._packed, self.s, self.health.h, u, i))

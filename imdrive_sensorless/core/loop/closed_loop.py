@@ -9,10 +9,10 @@ estimator's speed and flux; sensored feedback the encoder's PLL speed and a curr
 for a seed. ``simulate_batch`` runs many scenario / estimator / feedback combinations in
 parallel, the same numbers as one ``simulate`` each.
 
-With a compiled estimator (DKF/RDKF + TLS/RLS with ``lambda_rule`` fixed, EKF) a run is one
-compiled loop (:func:`_loop`) over the plant's, the cascade's and the estimator's kernels,
-called in chunks between the sensor-noise refills and the progress reports; the others (MRAS,
-the optimal-lambda RDKF) run the same period from Python (:func:`_python_loop`).
+Every estimator but the optimal-lambda RDKF is a kernel (DKF/RDKF + TLS/RLS, EKF, MRAS): a run
+is then one compiled loop (:func:`_loop`) over the plant's, the cascade's and the estimator's
+kernels, called in chunks between the sensor-noise refills and the progress reports; the
+optimal-lambda RDKF runs the same period from Python (:func:`_python_loop`).
 """
 
 from __future__ import annotations
@@ -158,8 +158,8 @@ def _loop(step, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
     Run samples ``k0 .. k1 - 1`` of a closed loop, compiled; the noise block must last them.
 
     ``ps .. noise`` are the plant's arrays (:mod:`..drive.plant_step`), ``ep, es, eh`` the
-    estimator's for its kernel ``step`` (:func:`~..estimation.sensorless_step.sensorless_step`
-    or :func:`~..estimation.ekf.ekf_step`), ``g, cs`` the cascade's gains and
+    estimator's for its kernel ``step`` (:func:`~..estimation.sensorless_step.sensorless_step`,
+    :func:`~..estimation.ekf.ekf_step` or :func:`~..estimation.mras.mras_step`), ``g, cs`` the cascade's gains and
     integrators; ``model`` is ``(n_p, T_s, 1/T_r, L_m/T_r, sensored)`` of the current model and
     ``fb`` the feedback carried between chunks. With ``record``, rows ``k`` of ``rf, rc, rb,
     ang`` get sample ``k + 1``.
