@@ -13,15 +13,23 @@ silently: counts that disagree with ``metadata.yaml`` are reported.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from io import BytesIO
 from pathlib import Path
 from typing import Callable, Mapping
 
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, MessageIndex, Schema
-from mcap.stream_reader import breakup_chunk, StreamReader
+from mcap.stream_reader import get_chunk_data_stream, StreamReader
 import numpy as np
 import yaml
 
+from .chunk_scan import CHANNEL, MESSAGE, MESSAGE_HEADER, scan_chunk, SCHEMA
+
 __all__ = ['BagError', 'BagData', 'TopicData', 'read_bag', 'resolve_topic']
+
+# libyaml's safe loader when PyYAML has it (a bag's metadata.yaml: 40 ms in pure Python)
+_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 ProgressFn = Callable[[int, int], None]
 
@@ -91,7 +99,7 @@ def resolve_topic(name: str) -> str:
 def _metadata(path: Path, meta_path: Path, data: BagData) -> list[Path]:
     """Validate ``metadata.yaml``; return the files it lists (inside the bag directory)."""
     try:
-        meta = yaml.safe_load(meta_path.read_text(encoding='utf-8'))
+        meta = yaml.load(meta_path.read_text(encoding='utf-8'), Loader=_YAML_LOADER)
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         data.warnings.append(f'{meta_path}: unreadable ({type(err).__name__}: {err}); '
                              f'reading the .mcap files directly')
@@ -150,6 +158,31 @@ def _mcap_files(path: Path, data: BagData) -> list[Path]:
     return files
 
 
+class _RawIndex:
+    """A message index record kept as bytes: it is parsed only after a lost chunk."""
+
+    def __init__(self, raw: bytes) -> None:
+        self.raw = raw
+
+    def parse(self) -> MessageIndex:
+        return MessageIndex.read(ReadDataStream(BytesIO(self.raw)))
+
+
+class _Reader(StreamReader):
+    """
+    ``mcap``'s stream reader (chunks emitted whole), message indexes left unparsed.
+
+    Parsing an index costs as much as the messages it indexes, and only a lost chunk's index
+    is read (its counts). This overrides ``StreamReader._read_record`` of mcap 1.6.0 (pinned in
+    constraints.txt); ``test/bag/test_bag_io.py`` checks the reads against mcap's own reader.
+    """
+
+    def _read_record(self, opcode: int, length: int):
+        if opcode == Opcode.MESSAGE_INDEX:
+            return _RawIndex(self._stream.read(length))
+        return super()._read_record(opcode, length)
+
+
 class _FileReader:
     """
     One ``.mcap`` file, record by record, chunk by chunk.
@@ -199,17 +232,52 @@ class _FileReader:
 
     def chunk(self, rec: Chunk, at: int) -> None:
         try:
-            records = breakup_chunk(rec, validate_crc=True)
+            stream, size = get_chunk_data_stream(rec, validate_crc=True)
+            buf = stream.read(size)
+            op, start, length, channel, log_time, stop = scan_chunk(np.frombuffer(buf, np.uint8))
+            if stop != size:
+                raise ValueError(f'the record at byte {stop} of the decompressed chunk '
+                                 f'({size} bytes) runs past its end')
         except Exception as err:  # noqa: B902 - a damaged chunk is skipped, not fatal
             self.lost_chunks.append((at, f'{type(err).__name__}: {err}'))
             self._after_lost = True
             return
         self._after_lost = False
-        for r in records:
-            self.record(r)
+        # runs of messages in bulk, per channel; schemas and channels in file order between
+        others = np.flatnonzero(op != MESSAGE).tolist()
+        a = 0
+        for j in others + [len(op)]:
+            if j > a:
+                self._messages(buf, start[a:j], length[a:j], channel[a:j], log_time[a:j])
+            if j < len(op):
+                body = ReadDataStream(BytesIO(buf[start[j]:start[j] + length[j]]))
+                if op[j] == SCHEMA:
+                    self.record(Schema.read(body))
+                elif op[j] == CHANNEL:
+                    self.record(Channel.read(body))
+            a = j + 1
 
-    def index(self, rec: MessageIndex) -> None:
+    def _messages(self, buf: bytes, start, length, channel, log_time) -> None:
+        """Take a run of a chunk's messages (arrays from :func:`scan_chunk`)."""
+        first = start + MESSAGE_HEADER
+        end = (start + length).tolist()
+        for cid in np.unique(channel).tolist():
+            sel = np.flatnonzero(channel == cid)
+            payloads = [buf[a:b] for a, b in zip(first[sel].tolist(), [end[j] for j in sel])]
+            times = log_time[sel].tolist()
+            td = self.channels.get(cid)
+            if td is not None:
+                td.payloads.extend(payloads)
+                td.log_times.extend(times)
+            elif cid not in self.channels:
+                self.orphans.setdefault(cid, []).extend(
+                    Message(channel_id=cid, sequence=0, log_time=t, publish_time=t, data=d)
+                    for t, d in zip(times, payloads))
+            self.n += len(sel)
+
+    def index(self, raw: _RawIndex) -> None:
         if self._after_lost:                        # the index of the chunk just lost
+            rec = raw.parse()
             self.lost[rec.channel_id] = self.lost.get(rec.channel_id, 0) + len(rec.records)
 
     def report(self) -> None:
@@ -245,7 +313,7 @@ def _read_file(f: Path, data: BagData, topics: set | None, progress: ProgressFn 
             raise BagError(f'{f}: not an MCAP file (starts with {head[:8]!r})')
         fh.seek(0)
         size = f.stat().st_size
-        reader = StreamReader(fh, emit_chunks=True, record_size_limit=size)
+        reader = _Reader(fh, emit_chunks=True, record_size_limit=size)
         before = sum(t.count for t in data.topics.values())
         at = 8
         try:
@@ -254,7 +322,7 @@ def _read_file(f: Path, data: BagData, topics: set | None, progress: ProgressFn 
                     r.chunk(rec, at)
                     if progress is not None:
                         progress(done_bytes + fh.tell(), total_bytes)
-                elif isinstance(rec, MessageIndex):
+                elif isinstance(rec, _RawIndex):
                     r.index(rec)
                 else:
                     r.record(rec)

@@ -27,6 +27,40 @@ def test_replay_reproduces_the_in_process_run(sim_bag):
     assert r.metrics['truth_in_bag'] and r.metrics['speed_error_rms_rad_s'] < 5.0
 
 
+def test_the_compiled_chunk_scan_reads_what_mcaps_reader_reads(sim_bag, tmp_path):
+    # record by record against mcap's own reader (which parses the chunks in Python), on the
+    # sim bag and on a rewrite of it in 4 kB chunks (many chunks, messages cut at their edges)
+    from mcap.reader import make_reader
+    from imdrive_sensorless.bag.chunk_scan import scan_chunk
+    from imdrive_sensorless.bag.writer import BagWriter
+    _, bag, _ = sim_bag
+    small = tmp_path / 'small'
+    src = read_bag(bag)
+    with BagWriter(small, chunk_size=4096) as w:
+        for name, td in src.topics.items():
+            w.add_topic(name, td.msgtype)
+        for name, td in src.topics.items():
+            for t, p in zip(td.log_times[:500], td.payloads[:500]):
+                w.write(name, p, t)
+    for b in (bag, small):
+        ours = read_bag(b)
+        theirs: dict = {}
+        for f in sorted(b.glob('*.mcap')):
+            with open(f, 'rb') as fh:
+                for _, channel, message in make_reader(fh).iter_messages(log_time_order=False):
+                    got = theirs.setdefault(channel.topic, ([], []))
+                    got[0].append(message.data)
+                    got[1].append(message.log_time)
+        assert set(theirs) == set(ours.topics) and ours.complete
+        for name, (payloads, times) in theirs.items():
+            assert ours.topics[name].payloads == payloads, name
+            assert ours.topics[name].log_times == times, name
+    # a record running past the end of the buffer stops the walk at its start
+    data = np.frombuffer(b'\x05' + (30).to_bytes(8, 'little') + bytes(30), np.uint8)
+    assert scan_chunk(data)[5] == len(data)
+    assert scan_chunk(data[:-1])[5] == 0 and len(scan_chunk(data[:-1])[0]) == 0
+
+
 def test_rosbags_reads_every_message_with_equal_values(sim_bag):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
