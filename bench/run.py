@@ -182,6 +182,26 @@ def _ros_realtime_factor(composed: bool) -> float:
     return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
 
 
+def estimator_node_start_s() -> float:
+    """Start ``estimator_node`` until it logs that it is up (s): rclpy, config, kernels."""
+    import os
+    import random
+    import subprocess
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(random.randint(120, 200)), PYTHONUNBUFFERED='1')
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([str(Path(sys.executable).parent / 'estimator_node')], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        for line in proc.stdout:
+            if 'estimator up' in line:
+                return time.perf_counter() - t0
+        raise RuntimeError('estimator_node ended before it was up')
+    finally:
+        proc.send_signal(2)
+        proc.communicate(timeout=30)
+
+
 _REPLAY_BAG: list[Path] = []
 
 
@@ -198,13 +218,20 @@ def _replay_bag(duration_s: float = 2.0) -> Path:
     return _REPLAY_BAG[0]
 
 
-def replay_realtime_factor(kinds: tuple[str, ...]) -> float:
-    """Return simulated s of a 12 kHz bag per wall s: read + decode + estimators + metrics."""
+def replay_realtime_factor(kinds: tuple[str, ...], cached: bool = False) -> float:
+    """
+    Return simulated s of a 12 kHz bag per wall s: read + decode + estimators + metrics.
+
+    ``cached``: a second replay of the same bag (its decoded columns cached beside it);
+    otherwise the bag is read and decoded (``cache=False``).
+    """
     from imdrive_sensorless.bag.replay import EstimatorSpec, load_replay, replay
     from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
     bag = _replay_bag()
+    if cached:
+        load_replay(bag)                        # make sure the cache is there
     t0 = time.perf_counter()
-    d = load_replay(bag)
+    d = load_replay(bag, cache=cached)
     replay(d, lambda kind: EstimatorConfig(kind=kind).replace(q_flux=2e-2),
            [EstimatorSpec(k, k, {}) for k in kinds])
     return float(d.t[-1] - d.t[0]) / (time.perf_counter() - t0)
@@ -266,9 +293,15 @@ FIGURES: dict[str, Callable[[], float]] = {
     'ros_lockstep_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=False),
     'ros_composed_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=True),
     'record_messages_per_second': record_messages_per_second,
+    'estimator_node_start_warm_s': estimator_node_start_s,
     'replay_12khz_realtime_factor': lambda: replay_realtime_factor(('rdkf',)),
+    'replay_cached_12khz_realtime_factor': lambda: replay_realtime_factor(('rdkf',), True),
     'replay3_12khz_realtime_factor': lambda: replay_realtime_factor(('rdkf', 'dkf', 'ekf')),
 }
+
+
+# figures whose first call in a process loads or compiles kernels: one untimed call first
+WARM_UP = {name for name in FIGURES if not name.startswith(('ros_', 'record_'))}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -284,6 +317,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.only and name not in args.only:
             continue
         reps = args.ros_repeats if name.startswith('ros_') else args.repeats
+        if name in WARM_UP:
+            fn()                # loads the kernels from the cache (or compiles them) first
         results[name] = round(median_of(fn, reps), 4)
         print(f'{name}: {results[name]}', file=sys.stderr)
     text = json.dumps(results, indent=2, sort_keys=True)

@@ -12,13 +12,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+from pathlib import Path
 import time
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from .cdr import decode_joint_state, decode_vector3_stamped, Stamped
-from .reader import BagData, BagError, read_bag, resolve_topic
+from .reader import BagData, BagError, read_bag, resolve_topic, TopicData
+from .replay_cache import cache_key, load_cached, store
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.estimation.estimator_config import EstimatorConfig
 from ..core.estimation.estimator_params import config_from_values
@@ -48,7 +50,8 @@ class ReplayData:
     psi_true: np.ndarray | None
     T_s: float
     warnings: list
-    bag: BagData
+    bag: BagData               # what was read (no payloads when ``cached``)
+    cached: bool = False       # the arrays came from the cache beside the bag
 
 
 def _index(d: Stamped, T_s: float) -> np.ndarray:
@@ -173,10 +176,40 @@ def _truth(bag: BagData, name: dict, keys: np.ndarray, T_s: float) -> tuple:
 
 
 def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None = None,
-                progress: Callable[[int, int], None] | None = None) -> ReplayData:
-    """Read and align the replay inputs; ``remap`` maps default topic -> the bag's topic."""
+                progress: Callable[[int, int], None] | None = None,
+                cache: bool = True) -> ReplayData:
+    """
+    Read and align the replay inputs; ``remap`` maps default topic -> the bag's topic.
+
+    With ``cache`` the aligned arrays are kept beside the bag and a later load of the unchanged
+    bag with the same options reads them instead (:mod:`.replay_cache`).
+    """
     remap = {resolve_topic(a): resolve_topic(b) for a, b in (remap or {}).items()}
     name = {role: remap.get(t, t) for role, t in {**REPLAY_INPUTS, **REPLAY_TRUTH}.items()}
+    path = Path(path)
+    key = None
+    if cache and path.exists():
+        files = [path] if path.is_file() else sorted(path.glob('*.mcap'))
+        key = cache_key(path, files, {'remap': sorted(remap.items()), 'T_s': T_s})
+        hit = load_cached(path, key)
+        if hit is not None:
+            bag = BagData(path, {n: TopicData(n, typ) for n, typ in hit['topics'].items()},
+                          list(hit['warnings']), hit['complete'])
+            return ReplayData(*(hit[n] for n in ('k', 't', 'u', 'i', 'w_encoder',
+                                                 'theta_encoder', 'w_true', 'psi_true')),
+                              hit['T_s'], hit['warnings'], bag, cached=True)
+    d = _read_replay(path, name, T_s, progress)
+    if key is not None:
+        store(path, key, {n: getattr(d, n) for n in ('k', 't', 'u', 'i', 'w_encoder',
+                                                     'theta_encoder', 'w_true', 'psi_true')},
+              d.T_s, d.bag.complete, d.warnings,
+              {n: td.msgtype for n, td in d.bag.topics.items()})
+    return d
+
+
+def _read_replay(path: Path, name: dict, T_s: float | None,
+                 progress: Callable[[int, int], None] | None) -> ReplayData:
+    """Read the bag and align its replay inputs (``load_replay`` without the cache)."""
     bag = read_bag(path, topics=set(name.values()), progress=progress)
     bag.require({name['currents']: VECTOR3_STAMPED, name['voltage']: VECTOR3_STAMPED,
                  name['encoder']: JOINT_STATE})

@@ -166,7 +166,8 @@ def _bag_out(path: Path, d, runs) -> None:
                 t_ns)
 
 
-def load_inputs(bag: Path, remap_items: list[str], sample_period: float | None) -> ReplayData:
+def load_inputs(bag: Path, remap_items: list[str], sample_period: float | None,
+                cache: bool = True) -> ReplayData:
     """Read a bag's replay inputs (``--remap DEFAULT=TOPIC`` items) with a progress bar."""
     remap = {}
     for item in remap_items:
@@ -177,7 +178,8 @@ def load_inputs(bag: Path, remap_items: list[str], sample_period: float | None) 
     files = [bag] if bag.is_file() else list(bag.glob('*.mcap'))
     size = sum(f.stat().st_size for f in files) if bag.exists() else 0
     prog = Progress(max(size, 1), f'read {bag}')
-    d = load_replay(bag, remap, sample_period, progress=lambda k, _n: prog.update(k))
+    d = load_replay(bag, remap, sample_period, progress=lambda k, _n: prog.update(k),
+                    cache=cache)
     prog.close()
     return d
 
@@ -210,7 +212,8 @@ def replay_bag(bag: Path, out: Path, estimators: list[str] | None = None, *,
     for s in specs:
         s.settings = by_label[s.label]
     _apply_params(specs, list(params))
-    d = load_inputs(bag, list(remap), sample_period)
+    # --bag-out copies the bag's messages: read them (the cache holds the aligned arrays only)
+    d = load_inputs(bag, list(remap), sample_period, cache=bag_out is None)
     for w in d.warnings:
         print(f'imdrive-replay: warning: {w}', file=sys.stderr)
     ep = Progress(len(specs), 'estimators')

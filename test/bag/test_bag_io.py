@@ -204,3 +204,32 @@ def test_replay_cli_outputs_and_errors(sim_bag, tmp_path):
     p = subprocess.run(exe + [str(bag), '--set', 'zz:R_s=1', '--out', str(out)],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "no estimator labelled 'zz'" in p.stderr
+
+
+def test_the_replay_cache_is_used_only_for_the_unchanged_bag(sim_bag, tmp_path):
+    import os
+    import shutil
+    from imdrive_sensorless.bag.replay_cache import cache_path
+    _, src, _ = sim_bag
+    bag = tmp_path / 'bag'
+    shutil.copytree(src, bag, ignore=shutil.ignore_patterns('*.npz'))
+    first = load_replay(bag)
+    assert not first.cached and cache_path(bag).is_file()
+    again = load_replay(bag)
+    assert again.cached and again.warnings == first.warnings
+    for n in ('k', 't', 'u', 'i', 'w_encoder', 'theta_encoder', 'w_true', 'psi_true'):
+        assert np.array_equal(getattr(first, n), getattr(again, n), equal_nan=True), n
+    assert not load_replay(bag, T_s=first.T_s).cached            # other options, other key
+    # a changed file is read again: the same size, one byte flipped, a new modification time
+    f = next(bag.glob('*.mcap'))
+    data = bytearray(f.read_bytes())
+    data[-100] ^= 0x01                                            # in the summary section
+    f.write_bytes(bytes(data))
+    os.utime(f, ns=(f.stat().st_atime_ns, f.stat().st_mtime_ns + 1))
+    assert not load_replay(bag).cached
+    # a cache that cannot be written (here: a directory in its place, which even root cannot
+    # replace) leaves the bag read each time, without an error and without a stray file
+    cache_path(bag).unlink()
+    cache_path(bag).mkdir()
+    assert not load_replay(bag).cached and not load_replay(bag).cached
+    assert sorted(p.name for p in bag.iterdir() if 'cache' in p.name) == [cache_path(bag).name]

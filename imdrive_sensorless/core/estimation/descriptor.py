@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+import functools
 
 import numpy as np
 from numpy.typing import NDArray
@@ -203,10 +204,14 @@ def _grid(box: UncertaintyBox, n: int = 5) -> list[dict[str, float]]:
             for a in ticks for b in ticks for c in ticks]
 
 
+@functools.lru_cache(maxsize=64)
 def uncertainty_bound(params: MotorParams, box: UncertaintyBox, T_s: float,
                       form: str = 'structured') -> UncertaintyBound:
     """
     Return the uncertainty bound of the box for the filter designed on ``params``.
+
+    Memoised (a pure function of its arguments, ~25 ms of norms; an estimator is built often,
+    e.g. per replayed estimator); the bound's arrays are read-only.
 
     ``form='structured'`` (the default; reading notes section 2, correction): one signed
     channel per uncertain parameter, ``n_p = T_s (F~(p at its upper bound) - F~(p))`` with the
@@ -221,6 +226,14 @@ def uncertainty_bound(params: MotorParams, box: UncertaintyBox, T_s: float,
     """
     if form not in UNCERTAINTY_FORMS:
         raise ValueError(f'uncertainty form must be one of {UNCERTAINTY_FORMS}, got {form!r}')
+    bound = _bound(params, box, T_s, form)
+    for a in (bound.M_f, bound.N_e, bound.N_f):
+        a.setflags(write=False)
+    return bound
+
+
+def _bound(params: MotorParams, box: UncertaintyBox, T_s: float,
+           form: str) -> UncertaintyBound:
     if form == 'elementwise':
         F0 = _F_complex(params)
         dF = np.zeros((2, 2))

@@ -159,10 +159,10 @@ def _loop(step, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
 
     ``ps .. noise`` are the plant's arrays (:mod:`..drive.plant_step`), ``ep, es, eh`` the
     estimator's for its kernel ``step`` (:func:`~..estimation.sensorless_step.sensorless_step`,
-    :func:`~..estimation.ekf.ekf_step` or :func:`~..estimation.mras.mras_step`), ``g, cs`` the cascade's gains and
-    integrators; ``model`` is ``(n_p, T_s, 1/T_r, L_m/T_r, sensored)`` of the current model and
-    ``fb`` the feedback carried between chunks. With ``record``, rows ``k`` of ``rf, rc, rb,
-    ang`` get sample ``k + 1``.
+    :func:`~..estimation.ekf.ekf_step` or :func:`~..estimation.mras.mras_step`), ``g, cs``
+    the cascade's gains and integrators; ``model`` is ``(n_p, T_s, 1/T_r, L_m/T_r,
+    sensored)`` of the current model and ``fb`` the feedback carried between chunks. With
+    ``record``, rows ``k`` of ``rf, rc, rb, ang`` get sample ``k + 1``.
     """
     n_p, T_s, inv_T_r, gain, sensored = model[0], model[1], model[2], model[3], model[4] > 0.5
     w_fb, psi_fb, psi_m = fb[0], complex(fb[1], fb[2]), complex(fb[3], fb[4])
