@@ -27,12 +27,12 @@ from numpy.typing import NDArray
 from .descriptor import DescriptorModel
 from .estimator import Estimate, EstimateSeries, EstimatorBase
 from .estimator_config import EstimatorConfig
-from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_accept, health_observe,
+from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
                      health_reset, HealthConstants)
-from .sensorless_step import _series, _store
+from .sensorless_step import estimator_run
 from ..jit import complex_slot, kernel
 
-__all__ = ['SpeedEKF', 'pack', 'ekf_reset', 'ekf_step', 'ekf_run', 'N_EKF_STATE']
+__all__ = ['SpeedEKF', 'pack', 'ekf_reset', 'ekf_step', 'N_EKF_STATE']
 
 # constants: E^-1, F(0), B (row-major), the diagonal of Q, r, then scalars and health limits
 _EINV, _F0, _B, _Q = 0, 16, 32, 40
@@ -77,6 +77,20 @@ def ekf_reset(C, s, h, i0):
 
 
 @kernel
+def _mul(A, B, b_transposed):
+    """Return ``A @ B`` (``A @ B.T`` with ``b_transposed``) of small square arrays, as loops."""
+    n = A.shape[0]
+    out = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            a = 0.0
+            for m in range(n):
+                a += A[i, m] * (B[j, m] if b_transposed else B[m, j])
+            out[i, j] = a
+    return out
+
+
+@kernel
 def _positive_definite(P):
     """Whether the symmetric 5x5 ``P`` is positive definite (its Cholesky factor exists)."""
     L = np.zeros((5, 5))
@@ -105,13 +119,9 @@ def _predict(C, s, u, w, speed_free):
     F[2, 3] = -T * w
     F[3, 2] = T * w
     A = np.zeros((5, 5))
+    A[:4, :4] = _mul(Einv, F, False)
     dw = (0.0, 0.0, -T * s[3], T * s[2])          # d(F x)/dw
     for i in range(4):
-        for j in range(4):
-            a = 0.0
-            for m in range(4):
-                a += Einv[i, m] * F[m, j]
-            A[i, j] = a
         a = 0.0
         for m in range(4):
             a += Einv[i, m] * dw[m]
@@ -127,21 +137,8 @@ def _predict(C, s, u, w, speed_free):
             b += Einv[i, m] * (Bm[m, 0] * u.real + Bm[m, 1] * u.imag)
         x[i] = a + b
     x[4] = w
-    P0 = s[X_P:X_P + 25].reshape((5, 5))
-    AP = np.zeros((5, 5))
+    P = _mul(_mul(A, s[X_P:X_P + 25].reshape((5, 5)), False), A, True)
     for i in range(5):
-        for j in range(5):
-            a = 0.0
-            for m in range(5):
-                a += A[i, m] * P0[m, j]
-            AP[i, j] = a
-    P = np.zeros((5, 5))
-    for i in range(5):
-        for j in range(5):
-            a = 0.0
-            for m in range(5):
-                a += AP[i, m] * A[j, m]
-            P[i, j] = a
         P[i, i] += C[_Q + i]
     if not speed_free:                  # speed held (at zero during pre-fluxing)
         for j in range(5):
@@ -170,31 +167,17 @@ def _update(C, x, P, i_in):
     for j in range(5):
         IKH[j, 0] -= K[j, 0]
         IKH[j, 1] -= K[j, 1]
-    M = np.zeros((5, 5))
+    M = _mul(_mul(IKH, P, False), IKH, True)
     for i in range(5):
         for j in range(5):
-            a = 0.0
-            for m in range(5):
-                a += IKH[i, m] * P[m, j]
-            M[i, j] = a
-    for i in range(5):
-        for j in range(5):
-            a = 0.0
-            for m in range(5):
-                a += M[i, m] * IKH[j, m]
-            P[i, j] = a + r * (K[i, 0] * K[j, 0] + K[i, 1] * K[j, 1])
+            P[i, j] = M[i, j] + r * (K[i, 0] * K[j, 0] + K[i, 1] * K[j, 1])
     return complex(r0, r1), nis
 
 
 @kernel
 def ekf_step(C, s, h, u_in, i_in):
     """Predict with ``u_k``, update with ``i_{k+1}``; return the estimate's fields."""
-    accepted = health_accept(h, C[_LIMITS0:], u_in, i_in)
-    if math.isfinite(u_in.real) and math.isfinite(u_in.imag):
-        u = u_in
-    else:
-        u = complex(s[X_U_RE], s[X_U_IM])        # the last finite voltage
-    s[X_U_RE], s[X_U_IM] = u.real, u.imag
+    accepted, u = health_gate(h, C[_LIMITS0:], s, X_U_RE, u_in, i_in)
     s[X_K] += 1.0
     held = s[X_HELD] != 0.0
     speed_free = (not held and s[X_K] > s[X_ADAPT_K]
@@ -229,16 +212,6 @@ def ekf_step(C, s, h, u_in, i_in):
         ekf_reset(C, s, h, i_in if accepted else 0j)
         h[H_REJECTED] = count
     return est
-
-
-@kernel
-def ekf_run(C, s, h, u, i):
-    """``ekf_step`` over whole arrays; returns the estimate fields as arrays."""
-    n = u.shape[0]
-    out = _series(n)
-    for j in range(n):
-        _store(out, j, ekf_step(C, s, h, u[j], i[j]))
-    return out
 
 
 class SpeedEKF(EstimatorBase):
@@ -306,4 +279,5 @@ class SpeedEKF(EstimatorBase):
     def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
         """``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end), compiled."""
         u, i = self._record(u, i, i0)
-        return EstimateSeries(*ekf_run(self._packed, self.s, self.health.h, u, i))
+        return EstimateSeries(*estimator_run(ekf_step, self._packed, self.s,
+                                             self.health.h, u, i))

@@ -16,7 +16,6 @@ reset.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -26,7 +25,7 @@ from . import sensorless_step as kernels
 from .descriptor import complex_to_real, DescriptorModel, uncertainty_bound, UncertaintyBound
 from .estimator_config import EstimatorConfig
 from .flux_filter import flux_filter_step, FluxFilterConstants, lambda_fixed
-from .health import EstimatorHealth
+from .health import EstimatorHealth, health_gate
 from .kalman import DescriptorKF
 from .uncertainty import UncertaintyBox
 from ..jit import array_slot, complex_slot
@@ -98,11 +97,12 @@ def packed_constants(config: EstimatorConfig) -> NDArray[np.float64]:
 
 class EstimatorBase:
     """
-    What every estimator kind shares: the input gate, the auto-reset and ``run``.
+    What every estimator kind shares: the health state, ``reconfigure`` and ``run``.
 
     A subclass names its ``KINDS``, derives its constants from a configuration in
     ``_configure`` (called at construction and by ``reconfigure``, with ``config`` set), and
-    implements ``step`` and ``reset`` (which sets ``last_u``).
+    implements ``step`` and ``reset``; its kernel does the input gate (``health_gate``, which
+    keeps ``last_u``) and the automatic reset.
     """
 
     KINDS: tuple[str, ...] = ()
@@ -141,23 +141,6 @@ class EstimatorBase:
         ``i_s_ab``.
         """
         return 0j, i_s_ab
-
-    def _gate(self, u_s_ab: complex, i_s_ab: complex) -> tuple[bool, complex]:
-        """Return ``(accepted, u)``: the measurement check and the voltage to use."""
-        accepted = self.health.accept(u_s_ab, i_s_ab)
-        u = u_s_ab if (math.isfinite(u_s_ab.real) and math.isfinite(u_s_ab.imag)) \
-            else self.last_u
-        self.last_u = u
-        return accepted, u
-
-    def _auto_reset(self, diverged: bool, i_s_ab: complex) -> None:
-        """Reset on divergence when configured (the rejected count survives)."""
-        if diverged and self.config.auto_reset:
-            h = self.health
-            count = h.rejected_count
-            h.reset_count += 1
-            self.reset(i_s_ab)
-            h.rejected_count = count
 
     def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
         """
@@ -306,7 +289,8 @@ class SensorlessEstimator(EstimatorBase):
         return EstimateSeries(*kernels.sensorless_run(self._packed, self.s, self.health.h, u, i))
 
     def _general_sample(self, u_in: complex, i_in: complex) -> Estimate:
-        accepted, u = self._gate(u_in, i_in)
+        accepted, u = health_gate(self.health.h, self.health.limits, self.s, kernels.S_U_RE,
+                                  u_in, i_in)
         xi0, xp0 = self.xi, self.xp
         resets = self.health.reset_count
         xi, xp, p11, p12, p22, nu, s = self._general_step(u, i_in, accepted)

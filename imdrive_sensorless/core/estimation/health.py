@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from .estimator_config import EstimatorConfig
 from ..jit import array_slot, kernel
 
-__all__ = ['EstimatorHealth', 'HealthConstants', 'health_accept', 'health_observe',
+__all__ = ['EstimatorHealth', 'HealthConstants', 'health_accept', 'health_gate', 'health_observe',
            'health_reset', 'N_HEALTH', 'N_HEALTH_CONSTANTS', 'unpack_limits']
 
 # slots of the health state
@@ -72,6 +72,23 @@ def health_accept(h, limits, u, i):
     if not ok:
         h[H_REJECTED] += 1.0
     return ok
+
+
+@kernel
+def health_gate(h, limits, s, at, u_in, i_in):
+    """
+    Return ``(accepted, u)``: :func:`health_accept` of the sample, and the voltage to use.
+
+    A non-finite ``u_in`` is replaced by the last finite voltage, kept in slots ``at``,
+    ``at + 1`` of the estimator's state ``s``.
+    """
+    accepted = health_accept(h, limits, u_in, i_in)
+    if math.isfinite(u_in.real) and math.isfinite(u_in.imag):
+        u = u_in
+    else:
+        u = complex(s[at], s[at + 1])            # the last finite voltage
+    s[at], s[at + 1] = u.real, u.imag
+    return accepted, u
 
 
 @kernel

@@ -24,13 +24,13 @@ from numpy.typing import NDArray
 
 from .estimator import Estimate, EstimateSeries, EstimatorBase
 from .estimator_config import EstimatorConfig
-from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_accept, health_observe,
+from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
                      health_reset, HealthConstants)
-from .sensorless_step import _series, _store
+from .sensorless_step import estimator_run
 from ..control.controller import current_model_step
 from ..jit import array_slot, complex_slot, kernel
 
-__all__ = ['RotorFluxMRAS', 'pack', 'mras_reset', 'mras_step', 'mras_run', 'N_MRAS_STATE']
+__all__ = ['RotorFluxMRAS', 'pack', 'mras_reset', 'mras_step', 'N_MRAS_STATE']
 
 # constants, then the health limits (HealthConstants: i_max, psi_min, w_max, ...)
 (_R_S, _LR_LM, _SIGMA_L_S, _T_S, _WC, _INV_T_R, _LM_T_R, _ADAPT_K0, _KP, _KI, _N_P,
@@ -62,12 +62,7 @@ def mras_reset(C, s, h, i0):
 @kernel
 def mras_step(C, s, h, u_in, i_in):
     """Advance both models over period k with ``u_k``, ``i_k``; adapt on ``i_{k+1}``."""
-    accepted = health_accept(h, C[_LIMITS0:], u_in, i_in)
-    if math.isfinite(u_in.real) and math.isfinite(u_in.imag):
-        u = u_in
-    else:
-        u = complex(s[M_U_RE], s[M_U_IM])        # the last finite voltage
-    s[M_U_RE], s[M_U_IM] = u.real, u.imag
+    accepted, u = health_gate(h, C[_LIMITS0:], s, M_U_RE, u_in, i_in)
     T, wc = C[_T_S], C[_WC]
     psi_min, lim = C[_LIMITS0 + 1], C[_LIMITS0 + 2]
     i0 = complex(s[M_IPREV_RE], s[M_IPREV_IM])
@@ -112,16 +107,6 @@ def mras_step(C, s, h, u_in, i_in):
     return est
 
 
-@kernel
-def mras_run(C, s, h, u, i):
-    """``mras_step`` over whole arrays; returns the estimate fields as arrays."""
-    n = u.shape[0]
-    out = _series(n)
-    for j in range(n):
-        _store(out, j, mras_step(C, s, h, u[j], i[j]))
-    return out
-
-
 class RotorFluxMRAS(EstimatorBase):
     """Rotor-flux MRAS (kind 'mras'); the flux estimate is the current model's."""
 
@@ -162,4 +147,5 @@ class RotorFluxMRAS(EstimatorBase):
     def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
         """``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end), compiled."""
         u, i = self._record(u, i, i0)
-        return EstimateSeries(*mras_run(self._packed, self.s, self.health.h, u, i))
+        return EstimateSeries(*estimator_run(mras_step, self._packed, self.s,
+                                             self.health.h, u, i))

@@ -23,13 +23,14 @@ from numpy.typing import NDArray
 from .estimator_config import EstimatorConfig
 from .flux_filter import (flux_filter_init, flux_filter_step, FluxFilterConstants, N_CONSTANTS,
                           unpack_constants)
-from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_accept, health_observe,
+from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
                      health_reset, HealthConstants, N_HEALTH_CONSTANTS, unpack_limits)
 from .speed import rls_update, tls_exin_update
 from ..jit import kernel, parallel_kernel, prange
 
 __all__ = ['StepConstants', 'pack', 'N_STATE', 'N_STEP', 'N_PACKED', 'sensorless_reset',
-           'sensorless_step', 'sensorless_finish', 'sensorless_run', 'batch_step', 'batch_run']
+           'sensorless_step', 'sensorless_finish', 'sensorless_run', 'estimator_run',
+           'batch_step', 'batch_run']
 
 # slots of the state: current and flux estimates, covariance, speed, counters
 S_XI_RE, S_XI_IM, S_XP_RE, S_XP_IM, S_P11, S_P12_RE, S_P12_IM, S_P22, S_W_EL, S_THETA, \
@@ -119,12 +120,7 @@ def sensorless_step(C, s, h, u_in, i_in):
     """Take ``u_k`` (V) and ``i_{k+1}`` (A), alpha-beta complex; return the estimate."""
     c = unpack_constants(C[:_STEP0])
     k = _step_constants(C[_STEP0:_LIMITS0])
-    accepted = health_accept(h, C[_LIMITS0:], u_in, i_in)
-    if math.isfinite(u_in.real) and math.isfinite(u_in.imag):
-        u = u_in
-    else:
-        u = complex(s[S_U_RE], s[S_U_IM])        # the last finite voltage
-    s[S_U_RE], s[S_U_IM] = u.real, u.imag
+    accepted, u = health_gate(h, C[_LIMITS0:], s, S_U_RE, u_in, i_in)
     xi0, xp0 = complex(s[S_XI_RE], s[S_XI_IM]), complex(s[S_XP_RE], s[S_XP_IM])
     z = i_in if accepted else 0j
     zw = 1.0 / c.r if accepted else 0.0
@@ -226,13 +222,19 @@ def _store(out, at, e):
 
 
 @kernel
-def sensorless_run(C, s, h, u, i):
-    """``sensorless_step`` over whole arrays; returns the estimate fields as arrays."""
+def estimator_run(step, C, s, h, u, i):
+    """Run an estimator's kernel ``step`` over whole arrays; return the estimate fields."""
     n = u.shape[0]
     out = _series(n)
     for j in range(n):
-        _store(out, j, sensorless_step(C, s, h, u[j], i[j]))
+        _store(out, j, step(C, s, h, u[j], i[j]))
     return out
+
+
+@kernel
+def sensorless_run(C, s, h, u, i):
+    """``sensorless_step`` over whole arrays; returns the estimate fields as arrays."""
+    return estimator_run(sensorless_step, C, s, h, u, i)
 
 
 @parallel_kernel
