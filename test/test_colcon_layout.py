@@ -108,3 +108,26 @@ def test_colcon_test_passes_in_the_workspace(workspace):
     assert res.returncode == 0, out[-4000:]
     assert re.search(r'(\d+) passed', out) and int(re.search(r'(\d+) passed', out)[1]) >= 9
     assert ' failed' not in out and 'FileNotFoundError' not in out
+
+
+def test_installed_kernels_cache_outside_the_package(workspace, tmp_path):
+    # an installed package's directory may be read-only: the compiled kernels are cached under
+    # the user's cache directory, never beside the sources, and a second process loads them
+    env, site = _installed_env(workspace)
+    env.pop('NUMBA_CACHE_DIR', None)
+    env['XDG_CACHE_HOME'] = str(tmp_path / 'cache')
+    env['PYTHONDONTWRITEBYTECODE'] = '1'             # (Python's own .pyc files aside)
+    installed = sorted(str(p) for p in (site / PKG).rglob('*'))
+    code = ('from imdrive_sensorless.core import jit; '
+            'from imdrive_sensorless.core.drive.sensors import phase_currents_to_ab as f; '
+            'f(1.0, 2.0); s = f.stats; '
+            'print(jit.cache_dir, sum(s.cache_hits.values()), sum(s.cache_misses.values()))')
+    out = []
+    for _ in range(2):
+        r = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                           text=True, timeout=300)
+        assert r.returncode == 0, r.stdout + r.stderr
+        out.append(r.stdout.split())
+    assert out[0][0] == out[1][0] and out[0][0].startswith(str(tmp_path / 'cache'))
+    assert out[0][1:] == ['0', '1'] and out[1][1:] == ['1', '0']   # compiled, then loaded
+    assert sorted(str(p) for p in (site / PKG).rglob('*')) == installed   # nothing written
