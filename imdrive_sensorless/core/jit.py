@@ -31,7 +31,8 @@ import time
 
 import numba
 
-__all__ = ['kernel', 'parallel_kernel', 'prange', 'cache_dir', 'array_slot', 'complex_slot']
+__all__ = ['kernel', 'called', 'parallel_kernel', 'prange', 'cache_dir', 'array_slot',
+           'complex_slot']
 
 prange = numba.prange
 
@@ -90,6 +91,17 @@ def kernel(fn):
     2 s V/f record of ``bench/run.py``).
     """
     return numba.njit(cache=True, inline='always')(fn)
+
+
+def called(k):
+    """
+    Return kernel ``k`` compiled once as a function of its own (not inlined where called).
+
+    For a kernel that big callers reach through a branch (:mod:`.estimation.kernel_kinds`):
+    inlining all of them made the closed loop take ~30 s to compile; a call costs a few ns.
+    """
+    fn = getattr(k, 'py_func', k)            # (the function itself with NUMBA_DISABLE_JIT)
+    return numba.njit(cache=True)(fn)
 
 
 def parallel_kernel(fn):

@@ -25,11 +25,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .descriptor import DescriptorModel
-from .estimator import Estimate, EstimateSeries, EstimatorBase
+from .estimator import Estimate, EstimatorBase
 from .estimator_config import EstimatorConfig
 from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
                      health_reset, HealthConstants)
-from .sensorless_step import estimator_run
 from ..jit import complex_slot, kernel
 
 __all__ = ['SpeedEKF', 'pack', 'ekf_reset', 'ekf_step', 'N_EKF_STATE']
@@ -244,7 +243,7 @@ class SpeedEKF(EstimatorBase):
         """Return the number of samples since the last reset."""
         return int(self.s[X_K])
 
-    kernel_step = staticmethod(ekf_step)
+    kernel_kind = 1            # kernel_kinds.EKF
 
     @property
     def kernel_arrays(self) -> tuple:
@@ -275,9 +274,3 @@ class SpeedEKF(EstimatorBase):
         """Predict with ``u_k``, update with ``i_{k+1}``; return the estimate."""
         return Estimate._make(ekf_step(self._packed, self.s, self.health.h, complex(u_s_ab),
                                        complex(i_s_ab)))
-
-    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
-        """``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end), compiled."""
-        u, i = self._record(u, i, i0)
-        return EstimateSeries(*estimator_run(ekf_step, self._packed, self.s,
-                                             self.health.h, u, i))

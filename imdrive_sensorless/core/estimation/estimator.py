@@ -149,6 +149,10 @@ class EstimatorBase:
         With ``i0`` the estimator is first reset on that current; else it continues.
         """
         u, i = self._record(u, i, i0)
+        arrays = getattr(self, 'kernel_arrays', None)
+        if arrays is not None:          # one compiled loop (imported here: it imports the kinds)
+            from .kernel_kinds import estimator_run
+            return EstimateSeries(*estimator_run(self.kernel_kind, *arrays, u, i))
         step = self.step
         return EstimateSeries.stack([step(a, b) for a, b in zip(u.tolist(), i.tolist())])
 
@@ -199,7 +203,7 @@ class SensorlessEstimator(EstimatorBase):
         """Return the filter's present ``(rotor flux, stator current)`` estimate."""
         return self.xp, self.xi
 
-    kernel_step = staticmethod(kernels.sensorless_step)
+    kernel_kind = 0            # kernel_kinds.SENSORLESS
 
     @property
     def kernel_arrays(self) -> tuple | None:
@@ -276,17 +280,6 @@ class SensorlessEstimator(EstimatorBase):
             return self._general_sample(complex(u_s_ab), complex(i_s_ab))
         return Estimate._make(kernels.sensorless_step(self._packed, self.s, self.health.h,
                                                       complex(u_s_ab), complex(i_s_ab)))
-
-    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
-        """
-        ``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end), compiled.
-
-        With ``i0`` the estimator is first reset on that current; else it continues.
-        """
-        if self._general is not None:
-            return super().run(u, i, i0)
-        u, i = self._record(u, i, i0)
-        return EstimateSeries(*kernels.sensorless_run(self._packed, self.s, self.health.h, u, i))
 
     def _general_sample(self, u_in: complex, i_in: complex) -> Estimate:
         accepted, u = health_gate(self.health.h, self.health.limits, self.s, kernels.S_U_RE,

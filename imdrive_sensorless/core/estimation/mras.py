@@ -22,11 +22,10 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from .estimator import Estimate, EstimateSeries, EstimatorBase
+from .estimator import Estimate, EstimatorBase
 from .estimator_config import EstimatorConfig
 from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
                      health_reset, HealthConstants)
-from .sensorless_step import estimator_run
 from ..control.controller import current_model_step
 from ..jit import array_slot, complex_slot, kernel
 
@@ -111,7 +110,7 @@ class RotorFluxMRAS(EstimatorBase):
     """Rotor-flux MRAS (kind 'mras'); the flux estimate is the current model's."""
 
     KINDS = ('mras',)
-    kernel_step = staticmethod(mras_step)
+    kernel_kind = 2            # kernel_kinds.MRAS
     last_u = complex_slot('s', M_U_RE, 'The last finite voltage (V).')
     psi_i = complex_slot('s', M_PSI_RE, "The current model's rotor flux (Wb).")
     w_el = array_slot('s', M_W_EL, 'Adapted electrical speed (rad/s).')
@@ -143,9 +142,3 @@ class RotorFluxMRAS(EstimatorBase):
         """Advance both models over period k with ``u_k``, ``i_k``; adapt on ``i_{k+1}``."""
         return Estimate._make(mras_step(self._packed, self.s, self.health.h, complex(u_s_ab),
                                         complex(i_s_ab)))
-
-    def run(self, u: NDArray, i: NDArray, i0: complex | None = None) -> EstimateSeries:
-        """``step`` over whole arrays (``u[k]`` over period k, ``i[k]`` at its end), compiled."""
-        u, i = self._record(u, i, i0)
-        return EstimateSeries(*estimator_run(mras_step, self._packed, self.s,
-                                             self.health.h, u, i))

@@ -29,8 +29,7 @@ from .speed import rls_update, tls_exin_update
 from ..jit import kernel, parallel_kernel, prange
 
 __all__ = ['StepConstants', 'pack', 'N_STATE', 'N_STEP', 'N_PACKED', 'sensorless_reset',
-           'sensorless_step', 'sensorless_finish', 'sensorless_run', 'estimator_run',
-           'batch_step', 'batch_run']
+           'sensorless_step', 'sensorless_finish', 'batch_step', 'batch_run']
 
 # slots of the state: current and flux estimates, covariance, speed, counters
 S_XI_RE, S_XI_IM, S_XP_RE, S_XP_IM, S_P11, S_P12_RE, S_P12_IM, S_P22, S_W_EL, S_THETA, \
@@ -219,22 +218,6 @@ def _store(out, at, e):
     out[0][at], out[1][at], out[2][at], out[3][at], out[4][at], out[5][at] = \
         e[0], e[1], e[2], e[3], e[4], e[5]
     out[6][at], out[7][at], out[8][at], out[9][at], out[10][at] = e[6], e[7], e[8], e[9], e[10]
-
-
-@kernel
-def estimator_run(step, C, s, h, u, i):
-    """Run an estimator's kernel ``step`` over whole arrays; return the estimate fields."""
-    n = u.shape[0]
-    out = _series(n)
-    for j in range(n):
-        _store(out, j, step(C, s, h, u[j], i[j]))
-    return out
-
-
-@kernel
-def sensorless_run(C, s, h, u, i):
-    """``sensorless_step`` over whole arrays; returns the estimate fields as arrays."""
-    return estimator_run(sensorless_step, C, s, h, u, i)
 
 
 @parallel_kernel

@@ -31,7 +31,7 @@ from ..drive.batch_plant import BatchPlant
 from ..drive.plant import DrivePlant
 from ..estimation.batch_estimator import BatchEstimator
 from ..estimation.estimators import make_estimator
-from ..estimation.sensorless_step import sensorless_step
+from ..estimation.kernel_kinds import estimator_step, SENSORLESS
 from ..jit import kernel, parallel_kernel, prange
 
 __all__ = ['SimResult', 'simulate', 'simulate_batch', 'Run']
@@ -110,7 +110,7 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
     t0 = time.perf_counter()
     for k0, k1 in _chunks(n, progress, plant):
         if compiled is not None:
-            _loop(est.kernel_step, *plant.kernel_arrays, *compiled, *ctrl.kernel_arrays, model,
+            _loop(est.kernel_kind, *plant.kernel_arrays, *compiled, *ctrl.kernel_arrays, model,
                   fb, w_ref, k0, k1, *rec.arrays, True)
         else:
             _python_loop(plant, est, ctrl, flux_model, model, fb, w_ref, k0, k1, rec)
@@ -152,14 +152,13 @@ def _chunks(n: int, progress: ProgressFn | None, plant: DrivePlant | BatchPlant)
 
 
 @kernel
-def _loop(step, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_ref, k0, k1, rf,
+def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_ref, k0, k1, rf,
           rc, rb, ang, record):
     """
     Run samples ``k0 .. k1 - 1`` of a closed loop, compiled; the noise block must last them.
 
     ``ps .. noise`` are the plant's arrays (:mod:`..drive.plant_step`), ``ep, es, eh`` the
-    estimator's for its kernel ``step`` (:func:`~..estimation.sensorless_step.sensorless_step`,
-    :func:`~..estimation.ekf.ekf_step` or :func:`~..estimation.mras.mras_step`), ``g, cs``
+    estimator's, whose kernel is number ``kind`` (:mod:`..estimation.kernel_kinds`), ``g, cs``
     the cascade's gains and integrators; ``model`` is ``(n_p, T_s, 1/T_r, L_m/T_r,
     sensored)`` of the current model and ``fb`` the feedback carried between chunks. With
     ``record``, rows ``k`` of ``rf, rc, rb, ang`` get sample ``k + 1``.
@@ -176,7 +175,7 @@ def _loop(step, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
             psi_m = current_model_step(psi_m, i_k, n_p * enc, T_s, inv_T_r, gain)
         P.plant_step(ps, pc, times, torques, noise, u)
         i_meas = complex(ps[P.S_IAB_RE], ps[P.S_IAB_IM])
-        e = step(ep, es, eh, u, i_meas)
+        e = estimator_step(kind, ep, es, eh, u, i_meas)
         if not sensored:
             w_fb, psi_fb = e[3], e[0]
         if not record:
@@ -242,7 +241,7 @@ def _batch_loop(PS, PC, TIMES, TORQUES, NOISE, EP, ES, EH, G, CS, MODEL, FB, W_R
                 rc, rb, ang, record):
     """:func:`_loop` of every run of a batch (the first axis of every array), in parallel."""
     for b in prange(PS.shape[0]):
-        _loop(sensorless_step, PS[b], PC[b], TIMES[b], TORQUES[b], NOISE[b], EP[b], ES[b],
+        _loop(SENSORLESS, PS[b], PC[b], TIMES[b], TORQUES[b], NOISE[b], EP[b], ES[b],
               EH[b], G[b], CS[b], MODEL[b], FB[b], W_REF[b], k0, k1, rf[b], rc[b], rb[b], ang[b],
               record)
 

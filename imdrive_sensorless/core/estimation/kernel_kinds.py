@@ -1,0 +1,39 @@
+"""
+The estimators' kernels by number, so that one compiled loop runs whichever is asked for.
+
+numba caches a kernel that takes another kernel as an argument for the process that compiled
+it only (each new process compiled the closed loop again, ~3.5 s); a number and a branch cache
+like any kernel. Each estimator class names its ``kernel_kind``.
+"""
+
+from __future__ import annotations
+
+from .ekf import ekf_step
+from .mras import mras_step
+from .sensorless_step import _series, _store, sensorless_step
+from ..jit import called, kernel
+
+__all__ = ['SENSORLESS', 'EKF', 'MRAS', 'estimator_step', 'estimator_run']
+
+SENSORLESS, EKF, MRAS = 0, 1, 2
+_SENSORLESS, _EKF, _MRAS = called(sensorless_step), called(ekf_step), called(mras_step)
+
+
+@kernel
+def estimator_step(kind, C, s, h, u, i):
+    """Run the sample kernel of estimator ``kind`` (``SENSORLESS``, ``EKF``, ``MRAS``)."""
+    if kind == EKF:
+        return _EKF(C, s, h, u, i)
+    if kind == MRAS:
+        return _MRAS(C, s, h, u, i)
+    return _SENSORLESS(C, s, h, u, i)
+
+
+@kernel
+def estimator_run(kind, C, s, h, u, i):
+    """Run :func:`estimator_step` over whole arrays; return the estimate fields as arrays."""
+    n = u.shape[0]
+    out = _series(n)
+    for j in range(n):
+        _store(out, j, estimator_step(kind, C, s, h, u[j], i[j]))
+    return out
