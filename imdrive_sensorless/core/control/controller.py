@@ -22,8 +22,8 @@ speed), each overridable:
 
 The step is a kernel (:mod:`..jit`) over the gains as a float64 array (``ControllerGains.pack``,
 slots ``G_*``) and the integrators as another (slots ``C_*``): :class:`PICascade` calls it for
-one drive, :func:`batch_cascade_step` for a batch in parallel, and the compiled closed loop
-(:mod:`..loop.closed_loop`) inlines it.
+one drive, and the compiled closed loop (:mod:`..loop.closed_loop`) inlines it, for one run or
+each run of a batch.
 """
 
 from __future__ import annotations
@@ -37,20 +37,18 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from ..jit import kernel, parallel_kernel, prange
+from ..jit import kernel
 from ..params import CONTROL_PERIOD_S, motor_from, MotorParams, SUBSTITUTE_750W
 from ..validation import dataclass_from
 
 __all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'cascade_step',
-           'batch_cascade_step', 'CurrentModelFlux', 'current_model_step', 'FEEDBACKS',
-           'N_GAINS', 'N_CTRL_STATE']
+           'CurrentModelFlux', 'current_model_step', 'FEEDBACKS', 'N_CTRL_STATE']
 
 FEEDBACKS = ('sensorless', 'sensored')
 
 # slots of the gains array, in the order of the fields of ControllerGains
 (G_KP_I, G_KI_I, G_KP_PSI, G_KI_PSI, G_KP_W, G_KI_W, G_K_AW, G_K_T, G_SIGMA_L_S, G_K_R, G_SLIP,
  G_N_P, G_I_MAX, G_U_MAX, G_PSI_REF, G_T_S, G_DECOUPLING) = range(17)
-N_GAINS = 17
 # slots of the integrators: flux, speed, d and q current, and the flux frame's unit vector
 C_I_PSI, C_I_W, C_I_D, C_I_Q, C_E_RE, C_E_IM = range(6)
 N_CTRL_STATE = 6
@@ -230,14 +228,6 @@ def cascade_step(g, state, out, w_ref, w_fb, psi_fb, i_meas):
     out[C_I_PSI], out[C_I_W], out[C_I_D], out[C_I_Q] = I_psi, I_w, I_d, I_q
     out[C_E_RE], out[C_E_IM] = e.real, e.imag
     return u_ab, i_d_ref, i_q_ref, limited
-
-
-@parallel_kernel
-def batch_cascade_step(g, state, w_ref, w_fb, psi_fb, i_meas, u, i_d_ref, i_q_ref, limited):
-    """:func:`cascade_step` of every drive of a batch (rows of ``g`` and ``state``), committed."""
-    for b in prange(g.shape[0]):
-        u[b], i_d_ref[b], i_q_ref[b], limited[b] = cascade_step(
-            g[b], state[b], state[b], w_ref[b], w_fb[b], psi_fb[b], i_meas[b])
 
 
 class PICascade:

@@ -11,7 +11,7 @@ A drive is five float64 arrays: the constants (:func:`pack`, slots ``K_*``), the
 ``S_*``), the load profile's step times and torques (:func:`load_table`) and a block of
 standard-normal pairs for the current sensors, drawn from the drive's generator
 (:class:`~.sensors.NoiseBlock`); the caller refills the block when ``S_NOISE_K`` reaches its end
-(:func:`needs_noise`), so the draws are those of the Python classes.
+(``DrivePlant.draw_noise``), so the draws are those of the Python classes.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from .inverter import inverse_clarke, inverter_voltage
 from .load import load_torque, LoadProfile
 from .motor import advance, drifted_coefficients, electrical_coefficients, wrap_angle
-from .sensors import NOISE_BLOCK, phase_currents_to_ab, pll_step, sensor_reading
+from .sensors import phase_currents_to_ab, pll_step, sensor_reading
 from ..jit import kernel, parallel_kernel, prange
 
 if TYPE_CHECKING:
@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from ..params import MotorParams
 
 __all__ = ['pack', 'set_motor', 'load_table', 'N_CONSTANTS', 'N_STATE', 'plant_reset',
-           'plant_measure', 'plant_step', 'batch_plant_step', 'needs_noise']
+           'plant_measure', 'plant_step', 'batch_plant_step']
 
 # constants: electrical coefficients (b1 = j K_B1), mechanics, drift and saturation, inverter,
 # sensors, encoder PLL, load
@@ -93,11 +93,6 @@ def load_table(profile: LoadProfile, width: int = 0) -> tuple[NDArray, NDArray]:
     for j, (t, v) in enumerate(profile.steps):
         times[j], torques[j] = t, v
     return times, torques
-
-
-def needs_noise(s: NDArray) -> bool:
-    """Whether the next measurement needs a fresh noise block (``S_NOISE_K`` at its end)."""
-    return s[S_NOISE_K] >= NOISE_BLOCK
 
 
 @kernel

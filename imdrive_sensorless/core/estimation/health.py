@@ -136,15 +136,6 @@ class EstimatorHealth:
         """Clear counters and flags (the number of resets is kept)."""
         health_reset(self.h)
 
-    def accept(self, u: complex, i: complex) -> bool:
-        """Return False (and count) when the sample must be rejected."""
-        return health_accept(self.h, self.limits, complex(u), complex(i))
-
-    def observe(self, psi_abs: float, w_el: float, nis: float, accepted: bool) -> bool:
-        """Update the divergence checks; return the (latched) divergence flag."""
-        return health_observe(self.h, self.limits, float(psi_abs), float(w_el), float(nis),
-                              bool(accepted))
-
     rejected_count = array_slot('h', H_REJECTED, 'Rejected samples so far.', int)
     diverged = array_slot('h', H_DIVERGED, 'Divergence flagged (latched until reset).', bool)
     established = array_slot('h', H_ESTABLISHED, 'The flux has been established once.', bool)
