@@ -243,7 +243,7 @@ class SpeedEKF(EstimatorBase):
         """Return the number of samples since the last reset."""
         return int(self.s[X_K])
 
-    kernel_kind = 1            # kernel_kinds.EKF
+    kernel_step = staticmethod(ekf_step)
 
     @property
     def kernel_arrays(self) -> tuple:

@@ -151,8 +151,8 @@ class EstimatorBase:
         u, i = self._record(u, i, i0)
         arrays = getattr(self, 'kernel_arrays', None)
         if arrays is not None:          # one compiled loop (imported here: it imports the kinds)
-            from .kernel_kinds import estimator_run
-            return EstimateSeries(*estimator_run(self.kernel_kind, *arrays, u, i))
+            from .kernel_kinds import estimator_run, kind_of
+            return EstimateSeries(*estimator_run(kind_of(self), *arrays, u, i))
         step = self.step
         return EstimateSeries.stack([step(a, b) for a, b in zip(u.tolist(), i.tolist())])
 
@@ -203,7 +203,7 @@ class SensorlessEstimator(EstimatorBase):
         """Return the filter's present ``(rotor flux, stator current)`` estimate."""
         return self.xp, self.xi
 
-    kernel_kind = 0            # kernel_kinds.SENSORLESS
+    kernel_step = staticmethod(kernels.sensorless_step)
 
     @property
     def kernel_arrays(self) -> tuple | None:

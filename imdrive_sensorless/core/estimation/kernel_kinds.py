@@ -3,7 +3,8 @@ The estimators' kernels by number, so that one compiled loop runs whichever is a
 
 numba caches a kernel that takes another kernel as an argument for the process that compiled
 it only (each new process compiled the closed loop again, ~3.5 s); a number and a branch cache
-like any kernel. Each estimator class names its ``kernel_kind``.
+like any kernel. Each estimator class names its ``kernel_step``; :func:`kind_of` gives its
+number.
 """
 
 from __future__ import annotations
@@ -13,10 +14,16 @@ from .mras import mras_step
 from .sensorless_step import _series, _store, sensorless_step
 from ..jit import called, kernel
 
-__all__ = ['SENSORLESS', 'EKF', 'MRAS', 'estimator_step', 'estimator_run']
+__all__ = ['SENSORLESS', 'EKF', 'MRAS', 'kind_of', 'estimator_step', 'estimator_run']
 
-SENSORLESS, EKF, MRAS = 0, 1, 2
-_SENSORLESS, _EKF, _MRAS = called(sensorless_step), called(ekf_step), called(mras_step)
+STEPS = (sensorless_step, ekf_step, mras_step)       # a kind's number is its place here
+SENSORLESS, EKF, MRAS = range(len(STEPS))
+_SENSORLESS, _EKF, _MRAS = (called(step) for step in STEPS)
+
+
+def kind_of(estimator) -> int:
+    """Return the number of ``estimator``'s kernel (its class's ``kernel_step``)."""
+    return STEPS.index(estimator.kernel_step)
 
 
 @kernel

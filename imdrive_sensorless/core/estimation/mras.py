@@ -110,7 +110,7 @@ class RotorFluxMRAS(EstimatorBase):
     """Rotor-flux MRAS (kind 'mras'); the flux estimate is the current model's."""
 
     KINDS = ('mras',)
-    kernel_kind = 2            # kernel_kinds.MRAS
+    kernel_step = staticmethod(mras_step)
     last_u = complex_slot('s', M_U_RE, 'The last finite voltage (V).')
     psi_i = complex_slot('s', M_PSI_RE, "The current model's rotor flux (Wb).")
     w_el = array_slot('s', M_W_EL, 'Adapted electrical speed (rad/s).')

@@ -31,7 +31,7 @@ from ..drive.batch_plant import BatchPlant
 from ..drive.plant import DrivePlant
 from ..estimation.batch_estimator import BatchEstimator
 from ..estimation.estimators import make_estimator
-from ..estimation.kernel_kinds import estimator_step, SENSORLESS
+from ..estimation.kernel_kinds import estimator_step, kind_of, SENSORLESS
 from ..jit import kernel, parallel_kernel, prange
 
 __all__ = ['SimResult', 'simulate', 'simulate_batch', 'Run']
@@ -104,27 +104,31 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
     w_ref = np.array([scenario.speed_reference(k * T_s) for k in range(n)])
     # feedback state: w_fb, psi_fb, the current model's psi (complex as two slots)
     fb = np.zeros(5)
-    model = np.array([flux_model.n_p, T_s, flux_model.inv_T_r, flux_model.L_m_over_T_r,
-                      float(feedback == 'sensored')])
+    model = _current_models([ctrl.config], [feedback], T_s)[0]
     compiled = getattr(est, 'kernel_arrays', None)
     t0 = time.perf_counter()
     for k0, k1 in _chunks(n, progress, plant):
         if compiled is not None:
-            _loop(est.kernel_kind, *plant.kernel_arrays, *compiled, *ctrl.kernel_arrays, model,
+            _loop(kind_of(est), *plant.kernel_arrays, *compiled, *ctrl.kernel_arrays, model,
                   fb, w_ref, k0, k1, *rec.arrays, True)
         else:
             _python_loop(plant, est, ctrl, flux_model, model, fb, w_ref, k0, k1, rec)
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(n, n)
-    rf, rc, rb, ang = rec.arrays
+    return _result(*rec.arrays, wall, feedback, ctrl.config.flux_reference_wb, sample0)
+
+
+def _result(rf: NDArray, rc: NDArray, rb: NDArray, ang: NDArray, wall: float, feedback: str,
+            flux_reference_wb: float, sample0: tuple | None = None) -> SimResult:
+    """Return the :class:`SimResult` of one run's recorded arrays (:class:`_Record`)."""
     return SimResult(t_s=rf[:, 0], w_ref=rf[:, 1], w_mech=rf[:, 2], w_encoder=rf[:, 3],
                      w_est=rf[:, 4], psi_r=rc[:, 0], psi_est=rc[:, 1], i_meas=rc[:, 2],
                      i_est=rc[:, 3], i_true=rc[:, 4], u_cmd=rc[:, 5], T_e=rf[:, 5],
                      T_L=rf[:, 6], i_d_ref=rf[:, 7], i_q_ref=rf[:, 8], limited=rb[:, 0],
                      diverged=rb[:, 1], tripped=rb[:, 2], wall_s=wall, feedback=feedback,
                      theta_mech=ang[:, 0], encoder_angle=ang[:, 1], sample0=sample0,
-                     flux_reference_wb=ctrl.config.flux_reference_wb)
+                     flux_reference_wb=flux_reference_wb)
 
 
 class _Record:
@@ -284,19 +288,12 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
         progress(n, n)
     if not record:
         return wall
-    return _batch_results(*rec.arrays[:3], wall, runs, ctrl_cfgs)
+    return _batch_results(*rec.arrays, wall, runs, ctrl_cfgs)
 
 
-def _batch_results(rf: NDArray, rc: NDArray, rb: NDArray, wall: float, runs: Sequence[Run],
-                   ctrl_cfgs: Sequence) -> list[SimResult]:
+def _batch_results(rf: NDArray, rc: NDArray, rb: NDArray, ang: NDArray, wall: float,
+                   runs: Sequence[Run], ctrl_cfgs: Sequence) -> list[SimResult]:
     """Split the recorded batch arrays (run, sample, signal) into one result per run."""
     B = len(runs)
-    return [SimResult(t_s=rf[j, :, 0], w_ref=rf[j, :, 1], w_mech=rf[j, :, 2],
-                      w_encoder=rf[j, :, 3], w_est=rf[j, :, 4], psi_r=rc[j, :, 0],
-                      psi_est=rc[j, :, 1], i_meas=rc[j, :, 2], i_est=rc[j, :, 3],
-                      i_true=rc[j, :, 4], u_cmd=rc[j, :, 5], T_e=rf[j, :, 5], T_L=rf[j, :, 6],
-                      i_d_ref=rf[j, :, 7], i_q_ref=rf[j, :, 8], limited=rb[j, :, 0],
-                      diverged=rb[j, :, 1], tripped=rb[j, :, 2], wall_s=wall / B,
-                      feedback=runs[j].feedback,
-                      flux_reference_wb=ctrl_cfgs[j].flux_reference_wb)
-            for j in range(B)]
+    return [_result(rf[j], rc[j], rb[j], ang[j], wall / B, runs[j].feedback,
+                    ctrl_cfgs[j].flux_reference_wb) for j in range(B)]
