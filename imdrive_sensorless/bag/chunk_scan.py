@@ -11,13 +11,14 @@ rare schema and channel records to ``mcap``'s own parsers.
 
 from __future__ import annotations
 
+from mcap.opcode import Opcode
 import numpy as np
 
 from ..core.jit import kernel
 
 __all__ = ['scan_chunk', 'MESSAGE', 'SCHEMA', 'CHANNEL', 'MESSAGE_HEADER']
 
-SCHEMA, CHANNEL, MESSAGE = 0x03, 0x04, 0x05
+SCHEMA, CHANNEL, MESSAGE = int(Opcode.SCHEMA), int(Opcode.CHANNEL), int(Opcode.MESSAGE)
 MESSAGE_HEADER = 22                     # channel_id, sequence, log_time, publish_time
 
 

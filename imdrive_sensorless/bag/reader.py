@@ -259,11 +259,10 @@ class _FileReader:
 
     def _messages(self, buf: bytes, start, length, channel, log_time) -> None:
         """Take a run of a chunk's messages (arrays from :func:`scan_chunk`)."""
-        first = start + MESSAGE_HEADER
-        end = (start + length).tolist()
+        first, end = start + MESSAGE_HEADER, start + length
         for cid in np.unique(channel).tolist():
             sel = np.flatnonzero(channel == cid)
-            payloads = [buf[a:b] for a, b in zip(first[sel].tolist(), [end[j] for j in sel])]
+            payloads = [buf[a:b] for a, b in zip(first[sel].tolist(), end[sel].tolist())]
             times = log_time[sel].tolist()
             td = self.channels.get(cid)
             if td is not None:

@@ -20,7 +20,7 @@ import numpy as np
 
 from .cdr import decode_joint_state, decode_vector3_stamped, Stamped
 from .reader import BagData, BagError, read_bag, resolve_topic, TopicData
-from .replay_cache import cache_key, load_cached, store
+from .replay_cache import ARRAYS, cache_key, load_cached, store
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.estimation.estimator_config import EstimatorConfig
 from ..core.estimation.estimator_params import config_from_values
@@ -195,14 +195,11 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
         if hit is not None:
             bag = BagData(path, {n: TopicData(n, typ) for n, typ in hit['topics'].items()},
                           list(hit['warnings']), hit['complete'])
-            return ReplayData(*(hit[n] for n in ('k', 't', 'u', 'i', 'w_encoder',
-                                                 'theta_encoder', 'w_true', 'psi_true')),
-                              hit['T_s'], hit['warnings'], bag, cached=True)
+            return ReplayData(*(hit[n] for n in ARRAYS), hit['T_s'], hit['warnings'], bag,
+                              cached=True)
     d = _read_replay(path, name, T_s, progress)
     if key is not None:
-        store(path, key, {n: getattr(d, n) for n in ('k', 't', 'u', 'i', 'w_encoder',
-                                                     'theta_encoder', 'w_true', 'psi_true')},
-              d.T_s, d.bag.complete, d.warnings,
+        store(path, key, {n: getattr(d, n) for n in ARRAYS}, d.T_s, d.bag.complete, d.warnings,
               {n: td.msgtype for n, td in d.bag.topics.items()})
     return d
 

@@ -21,12 +21,13 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['cache_path', 'cache_key', 'load_cached', 'store']
+__all__ = ['ARRAYS', 'cache_path', 'cache_key', 'load_cached', 'store']
 
 FORMAT = 1
 SUFFIX = '.imdrive-replay-cache.npz'
 _TAIL = 64 * 1024
-_ARRAYS = ('k', 't', 'u', 'i', 'w_encoder', 'theta_encoder', 'w_true', 'psi_true')
+# the arrays of a ReplayData, in its field order
+ARRAYS = ('k', 't', 'u', 'i', 'w_encoder', 'theta_encoder', 'w_true', 'psi_true')
 
 
 def cache_path(bag: Path) -> Path:
@@ -69,7 +70,7 @@ def load_cached(bag: Path, key: str) -> dict[str, Any] | None:
         with np.load(path, allow_pickle=False) as z:
             if str(z['key']) != key:
                 return None
-            out: dict[str, Any] = {n: (z[n] if n in z.files else None) for n in _ARRAYS}
+            out: dict[str, Any] = {n: (z[n] if n in z.files else None) for n in ARRAYS}
             out['T_s'] = float(z['T_s'])
             out['complete'] = bool(z['complete'])
             out['warnings'] = [str(w) for w in z['warnings']]
