@@ -183,7 +183,7 @@ def _ros_realtime_factor(composed: bool) -> float:
 
 
 def estimator_node_start_s() -> float:
-    """Start ``estimator_node`` until it logs that it is up (s): rclpy, config, kernels."""
+    """Start ``estimator_node`` until it logs that it is active (s): rclpy, config, kernels."""
     import os
     import random
     import subprocess
@@ -194,9 +194,9 @@ def estimator_node_start_s() -> float:
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         for line in proc.stdout:
-            if 'estimator up' in line:
+            if ': active' in line:
                 return time.perf_counter() - t0
-        raise RuntimeError('estimator_node ended before it was up')
+        raise RuntimeError('estimator_node ended before it was active')
     finally:
         proc.send_signal(2)
         proc.communicate(timeout=30)

@@ -13,23 +13,20 @@ the plant did not apply that command and its PI step is undone (counted).
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.node import Node
 from std_msgs.msg import Float64
 
+from .lifecycle import DriveNode
 from .messaging import (diagnostic, log_events, NewestValue, qos_profile, SamplePublisher,
                         stamp_of, subscribe_drive_reset, subscribe_values, wall_timer)
-from .params import declare_params, node_usage, ParamValidator
+from .params import node_usage
 from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.control.controller import ControllerConfig
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.loop import ControllerLoop
-from ..core.param_specs import (apply_values, CONTROLLER, documented, live, structural,
-                                with_defaults)
+from ..core.param_specs import apply_values, CONTROLLER, documented
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
-
-STRUCTURAL = structural(CONTROLLER)
 
 
 def controller_config(base: ControllerConfig, values: dict) -> ControllerConfig:
@@ -37,40 +34,54 @@ def controller_config(base: ControllerConfig, values: dict) -> ControllerConfig:
     return apply_values(base, CONTROLLER, values)
 
 
-class ControllerNode(Node):
-    """Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.ControllerLoop`."""
+class ControllerNode(DriveNode):
+    """
+    Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.ControllerLoop`; a managed node.
+
+    Inactive, it sends no command (its ``transition_event`` tells the plant, which turns the
+    inverter off); ``activate`` starts a fresh cascade that joins the loop as a restarted
+    process would.
+    """
+
+    TABLE = CONTROLLER
 
     def __init__(self) -> None:
-        super().__init__('controller')
         phase_currents_to_ab(0.0, 0.0)        # a kernel: compiled (or loaded) now, not in the loop
-        v = declare_params(self, STRUCTURAL)
+        super().__init__('controller')
+        self._reference: NewestValue | None = None
+
+    def check_structural(self, v: dict) -> None:
+        """Refuse an unknown feedback or scenario."""
         if v['feedback'] not in ('sensorless', 'sensored'):
             raise ValueError(f"parameter feedback must be 'sensorless' or 'sensored', got "
                              f"{v['feedback']!r}")
+        if v['scenario']:
+            load_scenario(v['scenario'])
+
+    def live_config(self, values: dict) -> tuple[ControllerConfig, dict]:
+        """Return the cascade's configuration of the live values (``ValueError`` naming it)."""
+        return controller_config(self._base, values), values
+
+    def build(self, v: dict) -> None:
+        """Build the cascade's design, parameters, topics, reference reader, timers (configure)."""
         self.T_s = v['sample_period_s']
         self.scenario = load_scenario(v['scenario']) if v['scenario'] else None
         if self.scenario:
             base = self.scenario.controller_config(v['feedback'])
         else:
             base = ControllerConfig(feedback=v['feedback'])
-        base = base.replace(T_s=self.T_s)
-        specs = with_defaults(live(CONTROLLER), base)
-        values = declare_params(self, specs)
-        self.config = controller_config(base, values)
-        self._base = base
-        self.params = ParamValidator(self, specs, values,
-                                     lambda vals: (controller_config(self._base, vals), vals))
-        self.values = values
-        ref_spec = next(s for s in specs if s.name == 'speed_reference_rad_s')
-        self.loop = ControllerLoop(self.config, v['feedback'] == 'sensored', self._profile,
-                                   reference_limit=ref_spec.hi)
-        self._period_samples = 0
+        self._base = base.replace(T_s=self.T_s)
+        self.config, self.values = self.live_config(self.declare_live(self._base))
+        self._sensored = v['feedback'] == 'sensored'
+        self._reference_limit = next(s.hi for s in CONTROLLER
+                                     if s.name == 'speed_reference_rad_s')
+        self.loop = self._new_loop()
         self.pub_u = SamplePublisher(self, T.VOLTAGE_COMMAND)      # sent whoever reads it
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
                                               qos_profile(T.DIAGNOSTICS.qos))
         subscribe_values(self, T.PHASE_CURRENTS, self._on_current)
         subscribe_values(self, T.APPLIED_VOLTAGE, self._on_applied)
-        if self.loop.sensored:
+        if self._sensored:
             subscribe_values(self, T.ENCODER, self._on_encoder)
         else:
             subscribe_values(self, T.ESTIMATED_SPEED, self._on_speed)
@@ -80,10 +91,28 @@ class ControllerNode(Node):
         # speed reference"), the newest handed to the loop at the next sample
         self._reference = NewestValue(self, T.SPEED_REFERENCE, Float64,
                                       lambda msg: float(msg.data))
-        subscribe_drive_reset(self, self.T_s, self.loop.request_reset)
+        subscribe_drive_reset(self, self.T_s, lambda k: self.loop.request_reset(k))
         wall_timer(self, 1.0, self._diagnostics)
-        self.get_logger().info(f'controller up: {v["feedback"]}, scenario '
+        self.get_logger().info(f'controller configured: {v["feedback"]}, scenario '
                                f'{v["scenario"] or "(none)"}')
+
+    def _new_loop(self) -> ControllerLoop:
+        self._period_samples = 0
+        return ControllerLoop(self.config, self._sensored, self._profile,
+                              reference_limit=self._reference_limit)
+
+    def activate(self) -> None:
+        """Start a fresh cascade (integrators at zero) from the next complete sample."""
+        if self.loop.last_k >= 0:
+            reference = self.loop.topic_reference
+            self.loop = self._new_loop()
+            self.loop.topic_reference = reference            # a reference sent stays in force
+
+    def release(self) -> None:
+        """Stop the reference reader."""
+        if self._reference is not None:
+            self._reference.close()
+            self._reference = None
 
     def _profile(self, t: float) -> float:
         if self.scenario is not None:
@@ -106,6 +135,8 @@ class ControllerNode(Node):
         self._put(t_ns, 'enc', velocity[0] if velocity else float('nan'))
 
     def _put(self, t_ns: int, key: str, value) -> None:
+        if not self.active:
+            return
         loop = self.loop
         if key == 'i':
             staged = self.params.take()
@@ -124,7 +155,7 @@ class ControllerNode(Node):
 
     def destroy_node(self) -> None:
         """Stop the reference reader, then this node."""
-        self._reference.close()
+        self.release()
         super().destroy_node()
 
     def _diagnostics(self) -> None:
@@ -135,7 +166,9 @@ class ControllerNode(Node):
         self._period_samples = loop.samples
         frac = loop.limited_count / max(n, 1)
         loop.limited_count = 0
-        if loop.bad_commands:
+        if not self.active:
+            level, msg = DiagnosticStatus.OK, 'inactive: not commanding'
+        elif loop.bad_commands:
             level, msg = DiagnosticStatus.ERROR, 'non-finite commands replaced by 0 V'
         elif n == 0 and loop.last_k >= 0:
             level, msg = DiagnosticStatus.WARN, 'no complete sample in the last period'

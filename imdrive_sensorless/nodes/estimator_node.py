@@ -14,11 +14,11 @@ samples.
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.node import Node
 
+from .lifecycle import DriveNode
 from .messaging import (diagnostic, log_events, qos_profile, refresh_readers, SamplePublisher,
                         stamp_of, subscribe_drive_reset, subscribe_values, wall_timer)
-from .params import declare_params, node_usage, ParamValidator
+from .params import node_usage
 from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.drive.motor import electromagnetic_torque
@@ -28,11 +28,9 @@ from ..core.estimation.estimator_params import config_from_values
 from ..core.estimation.flying_start import candidate_speeds
 from ..core.estimation.uncertainty import UncertaintyBox
 from ..core.loop import EstimatorLoop, FlyingStartSettings
-from ..core.param_specs import documented, ESTIMATOR, live, structural, with_defaults
+from ..core.param_specs import documented, ESTIMATOR
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
-
-STRUCTURAL = structural(ESTIMATOR)
 
 
 def base_config(kind: str, speed_law: str, scenario: str, T_s: float) -> EstimatorConfig:
@@ -44,26 +42,39 @@ def base_config(kind: str, speed_law: str, scenario: str, T_s: float) -> Estimat
     return cfg.replace(speed_law=speed_law, T_s=T_s)
 
 
-class EstimatorNode(Node):
-    """Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.EstimatorLoop`."""
+class EstimatorNode(DriveNode):
+    """
+    Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.EstimatorLoop`; a managed node.
+
+    Inactive, it neither estimates nor publishes; ``activate`` starts a fresh estimator that
+    joins the loop as a restarted process would (a flying start mid-run).
+    """
+
+    TABLE = ESTIMATOR
 
     def __init__(self) -> None:
-        super().__init__('estimator')
         phase_currents_to_ab(0.0, 0.0)        # a kernel: compiled (or loaded) now, not in the loop
-        v = declare_params(self, STRUCTURAL)
+        super().__init__('estimator')
+
+    def check_structural(self, v: dict) -> None:
+        """Refuse a kind, speed law, scenario or flying start that makes no estimator."""
+        base_config(v['kind'], v['speed_law'], v['scenario'], v['sample_period_s'])
+        candidate_speeds(v['flying_start_speed_max'], v['flying_start_speed_step'])
+
+    def live_config(self, values: dict) -> EstimatorConfig:
+        """Return the estimator configuration of the live values (``ValueError`` naming it)."""
+        return config_from_values(self._base, values)
+
+    def build(self, v: dict) -> None:
+        """Build the estimator design, its parameters, topics and timers (configure)."""
         self.T_s = v['sample_period_s']
-        self.structural = v
-        base = base_config(v['kind'], v['speed_law'], v['scenario'], self.T_s)
-        specs = with_defaults(live(ESTIMATOR), base)
-        values = declare_params(self, specs)
-        self.config = config_from_values(base, values)      # a bad file value fails here
-        self._base = base
-        self.params = ParamValidator(self, specs, values,
-                                     lambda vals: config_from_values(self._base, vals))
-        flying = FlyingStartSettings(v['flying_start'], v['flying_start_window'],
-                                     v['flying_start_speed_max'], v['flying_start_speed_step'])
-        candidate_speeds(flying.speed_max, flying.speed_step)          # checked at start-up
-        self.loop = EstimatorLoop(self.config, flying)
+        self._base = base_config(v['kind'], v['speed_law'], v['scenario'], self.T_s)
+        values = self.declare_live(self._base)
+        self.config = self.live_config(values)
+        self.flying = FlyingStartSettings(v['flying_start'], v['flying_start_window'],
+                                          v['flying_start_speed_max'],
+                                          v['flying_start_speed_step'])
+        self.loop = EstimatorLoop(self.config, self.flying)
         self._k_t = self.config.motor.k_t
         self.pub_speed = SamplePublisher(self, T.ESTIMATED_SPEED)
         self.pub_flux = SamplePublisher(self, T.ESTIMATED_FLUX)
@@ -73,9 +84,15 @@ class EstimatorNode(Node):
                                               qos_profile(T.DIAGNOSTICS.qos))
         subscribe_values(self, T.PHASE_CURRENTS, self._on_current)
         subscribe_values(self, T.APPLIED_VOLTAGE, self._on_voltage)
-        subscribe_drive_reset(self, self.T_s, self.loop.request_reset)
+        subscribe_drive_reset(self, self.T_s, lambda k: self.loop.request_reset(k))
         wall_timer(self, 1.0, self._diagnostics)
-        self.get_logger().info(f'estimator up: {self.config.kind} + {self.config.speed_law}')
+        self.get_logger().info(f'estimator configured: {self.config.kind} + '
+                               f'{self.config.speed_law}')
+
+    def activate(self) -> None:
+        """Start a fresh estimator: its first sample starts it (eq. (19) or a flying start)."""
+        if self.loop.k is not None:
+            self.loop = EstimatorLoop(self.config, self.flying)
 
     def _on_current(self, t_ns: int, i_a: float, i_b: float, _i_c: float) -> None:
         self._take(sample_of_ns(t_ns, self.T_s), 'i', phase_currents_to_ab(i_a, i_b))
@@ -84,6 +101,8 @@ class EstimatorNode(Node):
         self._take(sample_of_ns(t_ns, self.T_s), 'u', complex(u_a, u_b))
 
     def _take(self, k: int, key: str, value: complex) -> None:
+        if not self.active:
+            return
         staged = self.params.take()
         if staged is not None:
             self.loop.reconfigure(staged)
@@ -115,7 +134,9 @@ class EstimatorNode(Node):
         log_events(self, loop.log)
         e = loop.last
         h = loop.health
-        if loop.diverged:
+        if not self.active:
+            level, msg = DiagnosticStatus.OK, 'inactive: not estimating'
+        elif loop.diverged:
             level, msg = DiagnosticStatus.ERROR, 'diverged: recovering with a flying start'
         elif loop.search is not None:
             level, msg = DiagnosticStatus.WARN, 'flying start: searching the speed'

@@ -21,18 +21,26 @@ from ..config import load_yaml
 from ..core.param_specs import ParamSpec
 
 __all__ = ['descriptor', 'declare_params', 'ParamValidator', 'check_params_files',
-           'check_overrides', 'node_usage', 'user_args']
+           'check_overrides', 'node_usage', 'user_args', 'STRUCTURAL_NOTE']
+
+# what a structural row's description says (the managed nodes: ``nodes.lifecycle``)
+STRUCTURAL_NOTE = 'structural: set while unconfigured, configure applies it'
 
 
-def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+def descriptor(spec: ParamSpec, settable: bool = False) -> ParameterDescriptor:
     """
     Return the ``ParameterDescriptor`` to declare ``spec`` with.
 
     Bounds become a ``FloatingPointRange`` / ``IntegerRange`` (shown by ``ros2 param
-    describe``); ``read_only`` marks the settings fixed at start.
+    describe``); ``read_only`` marks the settings fixed at start. ``settable``: a structural
+    row of a managed node, not read-only (it may be set while the node is unconfigured), its
+    description saying so.
     """
-    d = ParameterDescriptor(name=spec.name, description=spec.description,
-                            read_only=spec.read_only)
+    text = spec.description
+    if spec.read_only and settable:
+        text = f'{text} ({STRUCTURAL_NOTE})'
+    d = ParameterDescriptor(name=spec.name, description=text,
+                            read_only=spec.read_only and not settable)
     if spec.ranged and isinstance(spec.default, int):
         d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi),
                                         step=1)]
@@ -42,11 +50,16 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     return d
 
 
-def declare_params(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
-    """Declare every spec; return ``{name: value}`` (a bad value in a params file raises)."""
+def declare_params(node: Node, specs: Iterable[ParamSpec],
+                   settable: bool = False) -> dict[str, Any]:
+    """
+    Declare every spec; return ``{name: value}`` (a bad value in a params file raises).
+
+    ``settable``: the structural rows are not read-only (see :func:`descriptor`).
+    """
     values = {}
     for spec in specs:
-        param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+        param = node.declare_parameter(spec.name, spec.default, descriptor(spec, settable))
         values[spec.name] = param.value
     return values
 
@@ -68,8 +81,14 @@ class ParamValidator:
         self.values = dict(values)
         self._build = build
         self._staged: Any = None
+        self._node = node
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._commit)
+
+    def close(self) -> None:
+        """Remove the callbacks from the node (its parameters are about to go)."""
+        self._node.remove_on_set_parameters_callback(self._validate)
+        self._node.remove_post_set_parameters_callback(self._commit)
 
     def _changes(self, params: list[Parameter]) -> dict[str, Any]:
         return {p.name: p.value for p in params if p.name in self._owned}
@@ -149,8 +168,14 @@ def check_params_files(argv: list[str], nodes: Sequence[Node]) -> None:
 
 
 def check_overrides(node: Node) -> None:
-    """Refuse parameter overrides (params files, ``-p``) this node does not declare."""
-    unknown = sorted(set(node._parameter_overrides) - set(node._parameters))
+    """
+    Refuse parameter overrides (params files, ``-p``) this node does not take.
+
+    A managed node's ``parameter_names`` also holds the live parameters it declares at
+    configure; other nodes take what they declared.
+    """
+    known = getattr(node, 'parameter_names', None) or set(node._parameters)
+    unknown = sorted(set(node._parameter_overrides) - set(known))
     if unknown:
         raise ValueError(f'node {node.get_fully_qualified_name()}: unknown parameter(s) '
                          f'{", ".join(unknown)} (ros2 param list shows the known ones)')
@@ -160,9 +185,10 @@ def node_usage(executable: str, doc: str, specs: Iterable[ParamSpec]) -> str:
     """``--help`` text of a node executable: what it is, how to run it, its parameters."""
     lines = [f'usage: {executable} [--ros-args [-p NAME:=VALUE] [--params-file FILE] '
              f'[-r __ns:=/NS] ...]', '', doc.strip().split('\n\n')[0], '',
-             'parameters (ros2 param describe shows ranges; read-only ones are set at start):']
+             'parameters (ros2 param describe shows ranges; structural ones are set while '
+             'the node is unconfigured, and configure applies them):']
     for sp in specs:
-        ro = ' (read-only)' if sp.read_only else ''
+        ro = ' (structural)' if sp.read_only else ''
         rng = f' [{sp.lo:g}, {sp.hi:g}]' if sp.ranged else ''
         lines.append(f'  {sp.name} = {sp.default!r}{rng}{ro}: {sp.description}')
     return '\n'.join(lines)

@@ -15,47 +15,61 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from lifecycle_msgs.msg import State, TransitionEvent
 import numpy as np
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from .lifecycle import DriveNode
 from .messaging import (diagnostic, DRIVE_RESET_QOS, guarded, log_events, qos_profile,
                         refresh_readers, SamplePublisher, stamp_of, subscribe_values, wall_timer)
-from .params import declare_params, node_usage, ParamValidator
+from .params import node_usage
 from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.drive.inverter import inverse_clarke
 from ..core.drive.plant import DrivePlant, PlantConfig
 from ..core.loop import PlantLoop
-from ..core.param_specs import documented, live, PLANT, structural, with_defaults
+from ..core.param_specs import documented, PLANT
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
 START_SETTLE_S = 0.2       # how long the start conditions hold before sample 0 (wall s)
 
-SPECS_STRUCTURAL = structural(PLANT)
-SPECS_LIVE = live(PLANT)
 
+class PlantNode(DriveNode):
+    """
+    Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.PlantLoop`; a managed node.
 
-class PlantNode(Node):
-    """Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.PlantLoop`."""
+    Inactive, the simulation pauses (a command that arrives meanwhile is applied at
+    ``activate``); active, it runs. A controller that leaves the active state (its
+    ``controller/transition_event``) turns the inverter off at once.
+    """
+
+    TABLE = PLANT
 
     def __init__(self) -> None:
-        super().__init__('plant')
         inverse_clarke(0j)        # a kernel: compiled (or loaded) now, not in the loop
+        super().__init__('plant')
         if self.get_parameter('use_sim_time').value:
             raise ValueError('plant_node publishes /clock itself and runs on the wall clock: '
                              'use_sim_time:=true would make it wait for its own clock; set '
                              'use_sim_time only on the nodes that consume /clock')
-        v = declare_params(self, SPECS_STRUCTURAL)
-        if v['mode'] not in ('lockstep', 'free_run'):
+        self._paused_cmd: tuple[int, complex] | None = None
+
+    def check_structural(self, values: dict) -> None:
+        """Refuse an unknown mode or scenario."""
+        if values['mode'] not in ('lockstep', 'free_run'):
             raise ValueError(f"parameter mode must be 'lockstep' or 'free_run', got "
-                             f"{v['mode']!r}")
+                             f"{values['mode']!r}")
+        if values['scenario']:
+            load_scenario(values['scenario'])
+
+    def build(self, v: dict) -> None:
+        """Build the plant of the scenario, its loop, topics, service and timers (configure)."""
         self.scenario = load_scenario(v['scenario']) if v['scenario'] else None
         base = self.scenario.plant_config() if self.scenario else PlantConfig()
-        live_values = declare_params(self, with_defaults(SPECS_LIVE, base))
+        live_values = self.declare_live(base)
         self.T_s = v['sample_period_s']
         self.config = PlantConfig(motor=base.motor, T_s=self.T_s, inverter=base.inverter,
                                   sensors=base.sensors, encoder=base.encoder, load=base.load)
@@ -66,14 +80,12 @@ class PlantNode(Node):
             dur = self.scenario.duration_s if self.scenario else 0.0
         self.n_end = int(round(dur / self.T_s)) if dur > 0 else None
         self.mode = v['mode']
-        self.structural = v
-        self.params = ParamValidator(self, SPECS_LIVE, live_values, self._build_live)
         self.loop = PlantLoop(self.plant, self.mode, n_end=self.n_end,
                               before_step=self._take_params)
         self._apply_live(live_values)
-        self.done = False
         self._reported_done = False
         self._ready_since = None
+        self._paused_cmd = None
         self.pub_i = SamplePublisher(self, T.PHASE_CURRENTS)
         self.pub_u = SamplePublisher(self, T.APPLIED_VOLTAGE)
         self.pub_enc = SamplePublisher(self, T.ENCODER)
@@ -83,11 +95,14 @@ class PlantNode(Node):
         # one plant of a graph publishes /clock (several drives: publish_clock:=false on the
         # others, docs/nodes.md)
         self.pub_clock = self.create_publisher(Clock, T.CLOCK.name, qos_profile(T.CLOCK.qos)) \
-            if self.structural['publish_clock'] else None
+            if v['publish_clock'] else None
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
                                               qos_profile(T.DIAGNOSTICS.qos))
         self.pub_reset = self.create_publisher(Header, T.DRIVE_RESET.name, DRIVE_RESET_QOS)
         subscribe_values(self, T.VOLTAGE_COMMAND, self._on_command)
+        self.create_subscription(TransitionEvent, T.CONTROLLER_TRANSITIONS.name,
+                                 guarded(self, self._on_controller_transition),
+                                 qos_profile(T.CONTROLLER_TRANSITIONS.qos))
         self.create_service(Trigger, T.RESET_FAULT, guarded(self, self._on_reset_fault))
         self._sample_pubs = (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
                              self.pub_psi)
@@ -97,14 +112,31 @@ class PlantNode(Node):
         if self.mode == 'free_run':
             wall_timer(self, 0.001, self._free_tick)
         self.get_logger().info(
-            f'plant up: {self.mode}, scenario {v["scenario"] or "(none)"}, '
+            f'plant configured: {self.mode}, scenario {v["scenario"] or "(none)"}, '
             f'T_s {self.T_s:.3g} s, ' + (f'{self.n_end} samples' if self.n_end else 'no end'))
 
-    # -- parameters -------------------------------------------------------------------------
-    def _build_live(self, values: dict) -> dict:
-        # validated by ranges; the plant takes them as they are (between samples)
-        return dict(values)
+    def activate(self) -> None:
+        """Run (again): a paused run goes on from the sample it stopped at."""
+        if self.loop.started:
+            self.loop.resume(time.monotonic())
+            self.get_logger().info(f'resuming at sample {self.plant.k}')
+            if self._paused_cmd is not None:
+                k, u = self._paused_cmd
+                self._paused_cmd = None
+                self._stepped(self.loop.command(k, u, time.monotonic()))
 
+    def deactivate(self) -> None:
+        """Pause the simulation (the sample in flight stays pending)."""
+        if self.loop.started:
+            self.get_logger().info(f'paused at sample {self.plant.k}')
+
+    def _on_controller_transition(self, msg: TransitionEvent) -> None:
+        if self.active and msg.start_state.id == State.PRIMARY_STATE_ACTIVE:
+            self.loop.commands_stopped(f'the controller left the active state '
+                                       f'({msg.goal_state.label})')
+            self._log()
+
+    # -- parameters -------------------------------------------------------------------------
     def _take_params(self) -> None:
         staged = self.params.take()
         if staged is not None:
@@ -198,11 +230,14 @@ class PlantNode(Node):
     def _on_command(self, t_ns: int, x: float, y: float, _z: float) -> None:
         if not self.context.ok():
             return
+        if not self.active:
+            self._paused_cmd = (sample_of_ns(t_ns, self.T_s), complex(x, y))
+            return
         self._stepped(self.loop.command(sample_of_ns(t_ns, self.T_s), complex(x, y),
                                         time.monotonic()))
 
     def _watchdog(self) -> None:
-        if not self.context.ok() or self.loop.finished:
+        if not self.context.ok() or not self.active or self.loop.finished:
             return
         if not self.loop.started:
             now = time.monotonic()
@@ -223,7 +258,7 @@ class PlantNode(Node):
             self._stepped(self.loop.tick(time.monotonic()))
 
     def _free_tick(self) -> None:
-        if self.context.ok() and self.loop.started:
+        if self.context.ok() and self.active and self.loop.started:
             now = time.monotonic()
             for _ in range(100):                 # each sample is published
                 n = self.loop.tick(now)
@@ -242,8 +277,9 @@ class PlantNode(Node):
                  'info': DiagnosticStatus.OK}[loop.level]
         if level == DiagnosticStatus.OK and loop.log.rejecting:
             level = DiagnosticStatus.WARN
+        state = loop.state if self.active else f'paused (inactive) at sample {s.k}'
         self.pub_diag.publish(diagnostic(
-            self, stamp_of(s.k, self.T_s), level, loop.state,
+            self, stamp_of(s.k, self.T_s), level, state,
             {'sample': s.k, 'sim_time_s': f'{s.t_s:.6f}', 'mode': self.mode,
              'tripped': s.tripped, 'timeouts': loop.timeouts, 'late_commands': loop.late,
              'stale_commands': loop.log.counts.get('stale', 0),

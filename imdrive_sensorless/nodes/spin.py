@@ -82,7 +82,11 @@ def _init(argv: list[str]) -> tuple[bool, str | None]:
 
 def _build(factories: Sequence[Callable[[], Node]], argv: list[str], profile: str | None,
            nodes: list[Node]) -> None:
-    """Build the nodes into ``nodes``, refusing unknown overrides and foreign params files."""
+    """
+    Build the nodes into ``nodes``, refusing unknown overrides and foreign params files.
+
+    A managed node then configures and activates itself (its ``autostart``).
+    """
     for f in factories:
         nodes.append(f())
         check_overrides(nodes[-1])
@@ -90,6 +94,9 @@ def _build(factories: Sequence[Callable[[], Node]], argv: list[str], profile: st
         nodes[0].get_logger().info(f'Fast DDS writers: {heartbeat_ms(profile):g} ms '
                                    f'heartbeats ({profile})')
     check_params_files(argv, nodes)
+    for n in nodes:
+        if hasattr(n, 'autostart'):
+            n.autostart()
 
 
 def _spin(ex, nodes: list[Node]) -> None:

@@ -15,7 +15,8 @@ __all__ = ['VECTOR3_STAMPED', 'JOINT_STATE', 'CLOCK_TYPE', 'DIAGNOSTICS_TYPE', '
            'Topic', 'PHASE_CURRENTS', 'APPLIED_VOLTAGE', 'ENCODER', 'TRUTH_ROTOR',
            'TRUTH_STATOR_CURRENT', 'TRUTH_ROTOR_FLUX', 'ESTIMATED_SPEED', 'ESTIMATED_FLUX',
            'ESTIMATED_CURRENT', 'VOLTAGE_COMMAND', 'CLOCK', 'DIAGNOSTICS', 'SPEED_REFERENCE',
-           'DRIVE_RESET', 'RESET_FAULT', 'RECORDER_MATCHED', 'RECORDED', 'NODE_TOPICS',
+           'DRIVE_RESET', 'RESET_FAULT', 'CONTROLLER_TRANSITIONS', 'RECORDER_MATCHED',
+           'RECORDED', 'NODE_TOPICS',
            'REPLAY_INPUTS', 'REPLAY_TRUTH', 'STAMPED_TYPES']
 
 VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
@@ -82,6 +83,10 @@ SPEED_REFERENCE = Topic('controller/speed_reference', 'std_msgs/msg/Float64',
 DRIVE_RESET = Topic('plant/drive_reset', 'std_msgs/msg/Header', frame_id='reset_fault',
                     qos=QosSpec(durability='transient_local', depth=1))   # a late node sees it
 RESET_FAULT = 'plant/reset_fault'                                  # std_srvs/srv/Trigger
+# the controller's lifecycle transitions (rcl_lifecycle publishes them on ~/transition_event,
+# reliable, keep-last 10): the plant turns the inverter off when the controller leaves active
+CONTROLLER_TRANSITIONS = Topic('controller/transition_event',
+                               'lifecycle_msgs/msg/TransitionEvent', qos=QosSpec(depth=10))
 # imdrive-record: the recorded topics whose every publisher it has matched (space-separated);
 # a launcher starts the loop once its topics are there (no first sample lost)
 RECORDER_MATCHED = Topic('recorder/matched', 'std_msgs/msg/String',

@@ -42,7 +42,7 @@ def test_list_get_describe(estimator):
     desc = _call(probe, client.describe_parameters(['tls_mu', 'kind'])).descriptors
     assert desc[0].floating_point_range[0].to_value == pytest.approx(0.99)
     assert 'step' in desc[0].description
-    assert desc[1].read_only
+    assert not desc[1].read_only and 'structural' in desc[1].description   # set unconfigured
 
 
 def _set(probe, client, name, value):
@@ -59,8 +59,8 @@ def test_set_valid_and_invalid(estimator):
     assert not ok and reason
     ok, reason = _set(probe, client, 'mutual_inductance_h', 1.0)    # L_m > L_s: physics
     assert not ok and 'L_m' in reason
-    ok, reason = _set(probe, client, 'kind', 'ekf')                 # read-only
-    assert not ok
+    ok, reason = _set(probe, client, 'kind', 'ekf')                 # structural, configured
+    assert not ok and 'unconfigured' in reason and 'cleanup' in reason, reason
     assert proc.poll() is None                                      # still alive
     got = _call(probe, client.get_parameters(['q_flux', 'mutual_inductance_h'])).values
     assert got[0].double_value == pytest.approx(0.01)

@@ -178,7 +178,7 @@ def test_launch_runs_the_scenario_to_its_end(ros, launch_file, processes):
     finally:
         run.kill()
     assert 'scenario complete at sample 6000' in run.text
-    assert 'estimator up: dkf + tls' in run.text
+    assert 'estimator configured: dkf + tls' in run.text
     _clean(run.text, processes)
 
 
@@ -230,7 +230,9 @@ def test_param_get_set_describe(ros, drive):
     assert 'Setting parameter failed' in refused and 'q_flux' in refused
     assert 'Double value is: 0.03' in param('get', 'q_flux')
     described = param('describe', 'kind')
-    assert 'Read only: true' in described, described
+    assert 'Read only: false' in described and 'structural' in described, described
+    refused = param('set', 'kind', 'ekf')
+    assert 'Setting parameter failed' in refused and 'unconfigured' in refused, refused
     clock = _run(ros, 'param', 'get', '--no-daemon', '--spin-time', '3', '/drive1/plant',
                  'publish_clock')
     assert 'Boolean value is: False' in clock, clock
@@ -250,9 +252,9 @@ def test_param_dump_loads_into_a_new_node(ros, drive):
     try:
         out = ''
         end = time.monotonic() + 60
-        while 'estimator up' not in out and time.monotonic() < end and proc.poll() is None:
+        while ': active' not in out and time.monotonic() < end and proc.poll() is None:
             out += proc.stdout.readline()
-        assert 'estimator up' in out, out
+        assert ': active' in out, out
     finally:
         os.killpg(proc.pid, signal.SIGINT)
         rest = proc.communicate(timeout=30)[0]
@@ -272,3 +274,28 @@ def test_service_call_reset_fault(ros, drive):
     out = _run(ros, 'service', 'call', '/drive1/plant/reset_fault', 'std_srvs/srv/Trigger',
                timeout=60)
     assert 'success=False' in out and 'no fault latched' in out, out
+
+
+def test_lifecycle_transitions(ros, drive):
+    # last in the module: it takes the drive's controller and estimator through their states
+    def lifecycle(*args):
+        return _run(ros, 'lifecycle', *args)
+
+    assert {'/drive1/plant', '/drive1/estimator', '/drive1/controller'} <= set(
+        lifecycle('nodes', '--no-daemon', '--spin-time', '3').split())
+    assert 'active [3]' in lifecycle('get', '/drive1/controller')
+    assert 'deactivate' in lifecycle('list', '/drive1/controller')
+    assert 'Transitioning successful' in lifecycle('set', '/drive1/controller', 'deactivate')
+    assert 'inactive [2]' in lifecycle('get', '/drive1/controller')
+    drive.wait_for('the controller left the active state (deactivating)', 30.0)
+    assert 'Transitioning successful' in lifecycle('set', '/drive1/controller', 'activate')
+    drive.wait_for('commands are back', 60.0)
+    # the estimator's kind, changed without restarting the process
+    for transition in ('deactivate', 'cleanup'):
+        assert 'Transitioning successful' in lifecycle('set', '/drive1/estimator', transition)
+    assert 'Set parameter successful' in _run(ros, 'param', 'set', '--no-daemon', '--spin-time',
+                                              '3', '/drive1/estimator', 'kind', 'ekf')
+    for transition in ('configure', 'activate'):
+        assert 'Transitioning successful' in lifecycle('set', '/drive1/estimator', transition)
+    drive.wait_for('estimator configured: ekf + tls', 30.0)
+    assert 'active [3]' in lifecycle('get', '/drive1/estimator')

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 from .events import ERROR, EventLog, INFO, WARN
@@ -59,6 +60,7 @@ class PlantLoop:
         self.started = False
         self.finished = False
         self.inverter_off = False
+        self.off_reason = ''
         self.timeouts = 0
         self.late = 0
         self.u_applied = 0j
@@ -80,6 +82,31 @@ class PlantLoop:
         self._last_step = now
         self._free_next = now
         self._cmd_wall = now              # the first command has timeout_s to come
+
+    def resume(self, now: float) -> None:
+        """Go on after a pause (the node was inactive): the watchdog and pace restart now."""
+        self._last_step = now
+        self._free_next = now
+        self._cmd_wall = now
+        self._alive_at = -1e9
+
+    def commands_stopped(self, why: str) -> None:
+        """
+        Turn the inverter off at once: the controller said it stopped commanding (``why``).
+
+        The same state as after a command timeout, without waiting for it: the plant steps
+        slowly with zero voltage, and the first command of a controller back turns it on.
+        """
+        if self.finished or not self.started:
+            return
+        self._cmd = None
+        self._last_step = -math.inf           # lockstep: the next tick steps, inverter off
+        self._cmd_wall = -math.inf
+        if not self.inverter_off:
+            self.inverter_off = True
+            self.off_reason = why
+            self.log.add(WARN, self.plant.k, f'plant: {why} at sample {self.plant.k}: '
+                                             f'inverter off')
 
     def _step(self, u: complex, now: float) -> int:
         if self.before_step is not None:
@@ -135,6 +162,7 @@ class PlantLoop:
         if now - self._last_step > self.timeout_s:
             if not self.inverter_off:
                 self.inverter_off = True
+                self.off_reason = 'command timeout'
                 self.timeouts += 1
                 self.log.add(WARN, self.plant.k, f'plant: no command for sample '
                                                  f'{self.plant.k} in {self.timeout_s:g} s: '
@@ -162,6 +190,7 @@ class PlantLoop:
                 self.log.add(INFO, self.plant.k, 'plant: commands are back: inverter on')
         elif not self.inverter_off and now - self._cmd_wall > self.timeout_s:
             self.inverter_off = True
+            self.off_reason = 'command timeout'
             self.timeouts += 1
             self.log.add(WARN, self.plant.k, f'plant: no command in {self.timeout_s:g} s: '
                                              f'inverter off')
@@ -191,7 +220,7 @@ class PlantLoop:
         if self.plant.sample.tripped:
             return 'over-current trip'
         if self.inverter_off:
-            return 'inverter off: command timeout'
+            return f'inverter off: {self.off_reason}'
         if self.finished:
             return 'done'
         return 'running' if self.started else 'waiting for subscribers'

@@ -1,0 +1,177 @@
+"""Managed nodes over real DDS: autostart, pause, the controller stopping, a kind changed live."""
+
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+from .ros_harness import Probe, start, stop
+
+pytestmark = pytest.mark.ros
+
+# 40 rad/s from 0.5 s, no load; the DKF first (the estimator the fault tests restart)
+SCENARIO = """
+name: ros-lifecycle
+description: 40 rad/s from 0.5 s, no load, for the lifecycle tests
+duration_s: 60.0
+speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.5, 40.0], [60.0, 40.0]]
+estimator:
+  overrides: {q_flux: 2.0e-2}
+"""
+
+
+def _call(probe, future, timeout=15.0):
+    probe.spin_until(future.done, timeout)
+    assert future.done(), 'service did not answer'
+    return future.result()
+
+
+class Lifecycle:
+    """``ros2 lifecycle get/set`` on one node, through its services."""
+
+    def __init__(self, probe: Probe, node: str) -> None:
+        self.probe = probe
+        self.get = probe.node.create_client(GetState, f'{node}/get_state')
+        self.change = probe.node.create_client(ChangeState, f'{node}/change_state')
+        assert probe.spin_until(lambda: self.get.service_is_ready()
+                                and self.change.service_is_ready(), 30.0), node
+
+    def state(self) -> str:
+        return _call(self.probe, self.get.call_async(GetState.Request())).current_state.label
+
+    def go(self, label: str) -> bool:
+        req = ChangeState.Request(transition=Transition(label=label))
+        return _call(self.probe, self.change.call_async(req)).success
+
+
+def _set(probe, client, name, value):
+    res = _call(probe, client.set_parameters([Parameter(name, value=value)])).results[0]
+    return res.successful, res.reason
+
+
+def _latest(d):
+    return max(d) if d else -1
+
+
+@pytest.fixture
+def scenario(tmp_path):
+    path = tmp_path / 'ros-lifecycle.yaml'
+    path.write_text(SCENARIO)
+    return path
+
+
+def _loop(tmp_path, scenario, probe, timeout_s):
+    sc = f'scenario:={scenario}'
+    est = start('estimator_node', '-p', sc, '-p', 'kind:=dkf', log=tmp_path / 'estimator.log')
+    ctl = start('controller_node', '-p', sc, log=tmp_path / 'controller.log')
+    assert probe.wait_for_publishers({'estimator/speed': 1}, 30.0)
+    plant = start('plant_node', '-p', sc, '-p', 'duration_s:=0.0', '-p',
+                  f'command_timeout_s:={timeout_s}', '-p', 'wait_for_subscribers:=3',
+                  log=tmp_path / 'plant.log')
+    return [est, ctl, plant]
+
+
+def _plant_says(probe, prefix, after_k, timeout):
+    return probe.spin_until(lambda: any(
+        d['message'].startswith(prefix) and int(d['sample']) >= after_k
+        for d in probe.diag_values('plant')), timeout)
+
+
+def test_pause_and_controller_deactivate(tmp_path, scenario):
+    # the command timeout is longer than the test: an inverter turned off comes from the
+    # controller's transition event, not from the watchdog
+    probe = Probe('lifecycle_probe', topics=('truth', 'voltage', 'currents'))
+    procs = _loop(tmp_path, scenario, probe, 600.0)     # the probe reads the currents: 3
+    try:
+        plant, controller = Lifecycle(probe, 'plant'), Lifecycle(probe, 'controller')
+        assert plant.state() == 'active' and controller.state() == 'active'
+        assert probe.spin_until(lambda: _latest(probe.truth) > 7000, 120.0)
+        # the plant paused: no sample for 2 s, then it goes on from where it stopped
+        assert plant.go('deactivate') and plant.state() == 'inactive'
+        k_pause = _latest(probe.truth)
+        probe.spin_until(lambda: False, 2.0)
+        assert _latest(probe.truth) - k_pause <= 1, (k_pause, _latest(probe.truth))
+        assert _plant_says(probe, 'paused (inactive)', k_pause - 1, 5.0)
+        assert plant.go('activate')
+        assert probe.spin_until(lambda: _latest(probe.truth) > k_pause + 1200, 60.0)
+        assert all(abs(probe.voltage[k]) > 0 for k in range(k_pause + 100, k_pause + 1200))
+        assert not any(d['inverter_off'] == 'True' for d in probe.diag_values('plant'))
+        # the controller deactivated: the plant turns the inverter off at once, and says so
+        assert controller.go('deactivate') and controller.state() == 'inactive'
+        k_off = _latest(probe.truth)
+        assert _plant_says(probe, 'inverter off: the controller left the active state '
+                           '(deactivating)', k_off, 10.0)
+        assert probe.spin_until(lambda: _latest(probe.voltage) > k_off + 60, 20.0)
+        assert all(probe.voltage[k] == 0 for k in range(k_off + 5, k_off + 60))
+        # activated again: commands are back, and the drive returns to the reference
+        assert controller.go('activate') and controller.state() == 'active'
+        assert probe.spin_until(lambda: any(
+            d['inverter_off'] == 'False' and int(d['sample']) > k_off + 60
+            for d in probe.diag_values('plant')), 60.0)
+        k_back = _latest(probe.truth)
+        assert probe.spin_until(lambda: _latest(probe.truth) > k_back + 6000, 120.0)
+        w = probe.truth[_latest(probe.truth)]
+        assert abs(w - 40.0) < 3.0, (w, k_off, k_back)
+        assert all(p.poll() is None for p in procs)
+    finally:
+        codes = stop(*procs)
+        probe.close()
+    assert codes == [0, 0, 0], codes
+
+
+def test_estimator_kind_changed_without_a_restart(tmp_path, scenario):
+    probe = Probe('kind_probe', topics=('speed', 'truth', 'currents'))
+    procs = _loop(tmp_path, scenario, probe, 2.0)
+    try:
+        est = Lifecycle(probe, 'estimator')
+        params = AsyncParameterClient(probe.node, 'estimator')
+        assert probe.spin_until(params.services_are_ready, 30.0)
+        assert probe.spin_until(lambda: _latest(probe.speed) > 7000, 120.0)
+        ok, reason = _set(probe, params, 'kind', 'ekf')
+        assert not ok and 'unconfigured' in reason, reason          # refused while configured
+        assert est.go('deactivate') and est.go('cleanup')
+        assert est.state() == 'unconfigured'
+        names = _call(probe, params.list_parameters()).result.names
+        assert 'kind' in names and 'q_flux' not in names            # live ones come at configure
+        ok, reason = _set(probe, params, 'kind', 'ukf')
+        assert not ok and 'ukf' in reason, reason                   # checked on set
+        assert _set(probe, params, 'kind', 'ekf') == (True, '')
+        assert est.go('configure') and est.go('activate') and est.state() == 'active'
+        assert probe.spin_until(lambda: any(d['kind'] == 'ekf'
+                                            for d in probe.diag_values('estimator')), 10.0)
+        k0 = _latest(probe.speed)
+        assert probe.spin_until(lambda: _latest(probe.speed) > k0 + 12000, 300.0)
+        k = max(set(probe.speed) & set(probe.truth))
+        assert abs(probe.speed[k] - probe.truth[k]) < 2.0, (probe.speed[k], probe.truth[k])
+        assert abs(probe.truth[k] - 40.0) < 3.0
+        assert all(p.poll() is None for p in procs)
+    finally:
+        stop(*procs)
+        probe.close()
+
+
+def test_autostart_false_waits_unconfigured(tmp_path):
+    probe = Probe('autostart_probe', topics=())
+    proc = start('estimator_node', '-p', 'autostart:=false', '-p', 'q_flux:=0.03',
+                 log=tmp_path / 'estimator.log')
+    try:
+        est = Lifecycle(probe, 'estimator')
+        params = AsyncParameterClient(probe.node, 'estimator')
+        assert probe.spin_until(params.services_are_ready, 30.0)
+        assert est.state() == 'unconfigured'
+        assert not probe.node.count_publishers('estimator/speed')
+        assert not est.go('activate')                              # not from unconfigured
+        ok, reason = _set(probe, params, 'scenario', 'no-such-scenario')
+        assert not ok and 'no-such-scenario' in reason, reason
+        assert est.go('configure') and est.state() == 'inactive'
+        got = _call(probe, params.get_parameters(['q_flux'])).values
+        assert got[0].double_value == pytest.approx(0.03)           # the -p override applies
+        assert probe.spin_until(lambda: probe.node.count_publishers('estimator/speed') == 1,
+                                10.0)
+        assert est.go('activate') and est.state() == 'active'
+        assert est.go('shutdown')
+        assert proc.wait(timeout=20) == 0                           # finalized: the process ends
+    finally:
+        stop(proc)
+        probe.close()
