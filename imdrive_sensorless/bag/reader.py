@@ -350,7 +350,7 @@ def read_bag(path: str | Path, topics: set | None = None,
     if progress is not None:
         progress(total, total)
     _check_counts(data)
-    if not data.topics and not data.warnings:
+    if not data.topics and not data.warnings and not data.skipped:
         raise BagError(f'{path}: the bag holds no messages')
     return data
 

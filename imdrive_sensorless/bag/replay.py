@@ -175,6 +175,14 @@ def _truth(bag: BagData, name: dict, keys: np.ndarray, T_s: float) -> tuple:
     return w_true, psi_true
 
 
+def drive_remap(namespace: str) -> dict[str, str]:
+    """Return the remap that reads the drive of ``namespace`` (``/drive1``) of a bag."""
+    ns = '/' + namespace.strip('/')
+    if ns == '/':
+        return {}
+    return {t: ns + t for t in {**REPLAY_INPUTS, **REPLAY_TRUTH}.values()}
+
+
 def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None = None,
                 progress: Callable[[int, int], None] | None = None,
                 cache: bool = True) -> ReplayData:

@@ -28,7 +28,7 @@ import numpy as np
 
 from ._documents import write_json
 from ._progress import Progress
-from .replay import load_inputs
+from .replay import add_input_arguments, load_inputs
 from ..core.estimation.estimator_params import motor_values
 from ..core.identify import (BETA, DERIVED, IdentificationResult, identify, MAX_NFEV,
                              speed_from_angle)
@@ -55,9 +55,7 @@ def _parser() -> argparse.ArgumentParser:
                          '(default: the substitute 750 W motor)')
     ap.add_argument('--pole-pairs', type=int, default=SUBSTITUTE_750W.n_p,
                     help=f'pole pairs n_p (default {SUBSTITUTE_750W.n_p})')
-    ap.add_argument('--remap', action='append', default=[], metavar='DEFAULT=TOPIC',
-                    help='read a default topic from another name')
-    ap.add_argument('--sample-period', type=float, help='T_s (s); default: from the stamps')
+    add_input_arguments(ap)
     ap.add_argument('--plot', type=Path, help='PNG of the fit (default: next to --out)')
     ap.add_argument('--no-plot', action='store_true', help='skip the PNG')
     return ap
@@ -167,7 +165,7 @@ def run(args: argparse.Namespace) -> tuple[IdentificationResult, MotorParams, li
             math.isfinite(args.sample_period) and 1e-6 <= args.sample_period <= 1.0):
         raise ValueError(f'--sample-period must be in 1e-6..1 s, got {args.sample_period!r}')
     base = _initial(args.initial)
-    d = load_inputs(args.bag, args.remap, args.sample_period)
+    d = load_inputs(args.bag, args.remap, args.sample_period, drive=args.drive)
     sl = _window(d, args.start, args.end)
     n_gap = int(np.count_nonzero(np.diff(d.k[sl]) != 1))
     if n_gap:

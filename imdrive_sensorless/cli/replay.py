@@ -7,7 +7,9 @@ r"""
 ``--estimator KIND[=LABEL]`` may repeat (the same kind twice under two labels, e.g.
 ``--estimator rdkf=rdkf-detuned --set rdkf-detuned:R_r=+40%``). ``--scenario`` takes the
 estimator design of a scenario (what ``estimator_node -p scenario:=...`` uses).
-``--remap /plant/phase_currents=/my/currents`` reads bags recorded by others. Writes
+``--drive /drive2`` reads that drive of a bag that holds several (``imdrive-record
+--all-drives``); ``--remap /plant/phase_currents=/my/currents`` reads bags recorded by
+others. Writes
 ``metrics.json``, ``estimates.csv``, ``replay.png`` and with ``--bag-out DIR`` a copy of the
 inputs with each estimator's estimates added under ``/replay/<label>/...``.
 """
@@ -24,7 +26,8 @@ import numpy as np
 
 from ._documents import write_json
 from ._progress import Progress
-from ..bag.replay import EstimatorSpec, load_replay, replay, ReplayData, ReplayRun
+from ..bag.replay import (drive_remap, EstimatorSpec, load_replay, replay, ReplayData,
+                          ReplayRun)
 from ..config import parse_assignments
 from ..core.estimation.estimator_config import EstimatorConfig
 
@@ -51,9 +54,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="estimator_node parameter file (e.g. imdrive-identify's --out) for one "
                          'estimator (or all); applied before --set')
     ap.add_argument('--scenario', help='take the estimator design of this scenario')
-    ap.add_argument('--remap', action='append', default=[], metavar='DEFAULT=TOPIC',
-                    help='read a default topic from another name')
-    ap.add_argument('--sample-period', type=float, help='T_s (s); default: from the stamps')
+    add_input_arguments(ap)
     ap.add_argument('--out', type=Path, default=Path('replay_out'), help='output directory')
     ap.add_argument('--bag-out', type=Path, metavar='DIR',
                     help='write the inputs plus the estimates as a new bag')
@@ -166,10 +167,24 @@ def _bag_out(path: Path, d, runs) -> None:
                 t_ns)
 
 
+def add_input_arguments(ap: argparse.ArgumentParser) -> None:
+    """Add the options that say where a bag's inputs are (``--drive``, ``--remap``, ...)."""
+    ap.add_argument('--drive', metavar='NS',
+                    help='read the drive of this namespace (/drive1) of a multi-drive bag')
+    ap.add_argument('--remap', action='append', default=[], metavar='DEFAULT=TOPIC',
+                    help='read a default topic from another name')
+    ap.add_argument('--sample-period', type=float, help='T_s (s); default: from the stamps')
+
+
 def load_inputs(bag: Path, remap_items: list[str], sample_period: float | None,
-                cache: bool = True) -> ReplayData:
-    """Read a bag's replay inputs (``--remap DEFAULT=TOPIC`` items) with a progress bar."""
-    remap = {}
+                cache: bool = True, drive: str | None = None) -> ReplayData:
+    """
+    Read a bag's replay inputs with a progress bar.
+
+    ``drive``: the namespace of the drive to read; ``remap_items``: ``DEFAULT=TOPIC`` items
+    (over the drive's names).
+    """
+    remap = drive_remap(drive) if drive else {}
     for item in remap_items:
         a, sep, b = item.partition('=')
         if not sep or not a or not b:
@@ -200,7 +215,7 @@ def replay_bag(bag: Path, out: Path, estimators: list[str] | None = None, *,
                settings: Sequence[str] = (), params: Sequence[str] = (),
                scenario: str | None = None, remap: Sequence[str] = (),
                sample_period: float | None = None, bag_out: Path | None = None,
-               plot: bool = True) -> tuple[dict, dict[str, ReplayRun]]:
+               plot: bool = True, drive: str | None = None) -> tuple[dict, dict[str, ReplayRun]]:
     """
     Replay ``bag`` through the estimators; write the outputs to ``out``; print only warnings.
 
@@ -213,7 +228,7 @@ def replay_bag(bag: Path, out: Path, estimators: list[str] | None = None, *,
         s.settings = by_label[s.label]
     _apply_params(specs, list(params))
     # --bag-out copies the bag's messages: read them (the cache holds the aligned arrays only)
-    d = load_inputs(bag, list(remap), sample_period, cache=bag_out is None)
+    d = load_inputs(bag, list(remap), sample_period, cache=bag_out is None, drive=drive)
     for w in d.warnings:
         print(f'imdrive-replay: warning: {w}', file=sys.stderr)
     ep = Progress(len(specs), 'estimators')
@@ -239,7 +254,7 @@ def run(args: argparse.Namespace) -> tuple[dict, dict[str, ReplayRun]]:
     """Replay as the parsed command line says (:func:`replay_bag`)."""
     return replay_bag(args.bag, args.out, args.estimator, settings=args.set,
                       params=args.params, scenario=args.scenario, remap=args.remap,
-                      sample_period=args.sample_period, bag_out=args.bag_out,
+                      sample_period=args.sample_period, bag_out=args.bag_out, drive=args.drive,
                       plot=not args.no_plot)
 
 

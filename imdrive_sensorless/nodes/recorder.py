@@ -6,6 +6,11 @@ node writes what the executor has not yet delivered, flushes a chunk, and at the
 SIGTERM, ``--duration``) takes every message still queued in its readers before it closes the
 file: a message the middleware has acknowledged is in the bag. Messages the middleware reports
 lost and gaps in the sample stamps are counted and stored in the bag's ``custom_data``.
+
+What it records: the topics given; else the drive of its own namespace, the drives of
+``drives`` (namespaces), or every drive on the graph (``all_drives``: each namespace holding
+a ``plant``, ``estimator`` or ``controller`` node, found at start and while it records);
+``/clock`` and ``/diagnostics`` once.
 """
 
 from __future__ import annotations
@@ -28,8 +33,10 @@ from ..wire.codec import message_stamp_ns
 from ..wire.stamps import sample_of_ns
 from ..wire.topics import NODE_TOPICS, QosSpec, RECORDED, STAMPED_TYPES
 
-_QOS = {'/' + t.name.lstrip('/'): t.qos for t in RECORDED}
+_QOS = {t.name: t.qos for t in RECORDED}      # by the name wire.topics gives (relative or not)
 _STATUS_EVERY_S = 5.0
+_DRIVE_NODES = frozenset({'plant', 'estimator', 'controller'})
+_DISCOVER_EVERY_S = 0.2
 
 
 @dataclass(frozen=True)
@@ -42,6 +49,17 @@ class RecordSettings:
     flush_s: float = 0.5
     sample_period: float = CONTROL_PERIOD_S
     quiet: bool = False
+    drives: tuple[str, ...] = ()          # namespaces of the drives to record (with topics=())
+    all_drives: bool = False              # every drive on the graph, as it appears
+
+    def __post_init__(self) -> None:
+        if self.topics and (self.drives or self.all_drives):
+            raise ValueError('give topics, drives or all drives, not several of them')
+        if self.drives and self.all_drives:
+            raise ValueError('give drives or all drives, not both')
+        for ns in self.drives:
+            if not ns.startswith('/'):
+                raise ValueError(f'drive namespace {ns!r}: start it with / (e.g. /drive1)')
 
 
 def _msg_class(msgtype: str):
@@ -66,22 +84,57 @@ class Recorder(Node):
         self.done = False
         self.t0 = time.monotonic()
         self._last_status = self.t0
-        topics = settings.topics or tuple(NODE_TOPICS)
-        for item in topics:
-            self._subscribe(item)
+        self.drives: list[str] = []
+        if settings.topics:
+            for item in settings.topics:
+                self._subscribe(item)
+            what = f'{len(settings.topics)} topics'
+        elif settings.drives or settings.all_drives:
+            for name, typ in NODE_TOPICS.items():
+                if name.startswith('/'):                       # /clock, /diagnostics: once
+                    self._subscribe(f'{name}:{typ}')
+            for ns in settings.drives:
+                self._add_drive(ns)
+            if settings.all_drives:
+                self.create_timer(_DISCOVER_EVERY_S, self._discover)
+            what = ('every drive on the graph' if settings.all_drives
+                    else 'drives ' + ' '.join(settings.drives))
+        else:
+            for item in NODE_TOPICS:
+                self._subscribe(item)
+            what = f'{len(NODE_TOPICS)} topics'
         self._matched_pub = self.create_publisher(String, T.RECORDER_MATCHED.name,
                                                   qos_profile(T.RECORDER_MATCHED.qos))
         self.create_timer(settings.flush_s, self._flush)
         self.create_timer(0.1, self._report_matches)
-        self.get_logger().info(f'recording {len(topics)} topics to {settings.out}')
+        self.get_logger().info(f'recording {what} to {settings.out}')
 
-    def _subscribe(self, item: str) -> None:
+    def _add_drive(self, ns: str) -> None:
+        """Record the drive in namespace ``ns`` (its nodes' topics)."""
+        ns = ns.rstrip('/')
+        if ns in self.drives:
+            return
+        self.drives.append(ns)
+        n = 0
+        for name, typ in NODE_TOPICS.items():
+            if not name.startswith('/'):
+                self._subscribe(f'{ns}/{name}:{typ}', _QOS[name])
+                n += 1
+        self.get_logger().info(f'recording the drive {ns or "/"} ({n} topics)')
+
+    def _discover(self) -> None:
+        for name, ns in self.get_node_names_and_namespaces():
+            if name in _DRIVE_NODES:
+                self._add_drive(ns)
+
+    def _subscribe(self, item: str, spec: QosSpec | None = None) -> None:
         name, _, typ = item.partition(':')
         typ = typ or NODE_TOPICS.get(name) or NODE_TOPICS.get(name.lstrip('/'))
         if not typ:
             raise ValueError(f'topic {name}: give its type as NAME:pkg/msg/Type')
         full = self.resolve_topic_name(name)
-        spec = _QOS.get(full, QosSpec())
+        if spec is None:
+            spec = _QOS.get(name, _QOS.get(name.lstrip('/'), QosSpec()))
         self.writer.add_topic(full, typ, spec)
         self.lost[full] = 0
         self.gaps[full] = 0

@@ -94,6 +94,7 @@ def test_poor_excitation_warns_and_bad_input_is_named(detuned_bag, tmp_path):
     assert '# WARNING:' in out.read_text()
     for args, msg in (((bag, '--start', 1.0, '--end', 1.05), 'at least 0.1 s'),
                       ((bag, '--remap', '/plant/encoder=/nope'), 'missing topic'),
+                      ((bag, '--drive', '/drive9'), '/drive9/plant/phase_currents'),
                       ((tmp_path / 'absent',), 'no such bag'),
                       ((bag, '--start', 9.0), 'outside the bag'),
                       ((bag, '--initial', tmp_path / 'none.yaml'), 'cannot read')):

@@ -1,13 +1,19 @@
-"""Two namespaced drives on one graph: each loop its own, equal to its own imdrive-sim run."""
+"""Two namespaced drives on one graph: each its own loop, equal to its own imdrive-sim run."""
 
+import subprocess
 import time
 
+from imdrive_sensorless.bag.reader import read_bag
+from imdrive_sensorless.bag.replay import drive_remap, load_replay
+from imdrive_sensorless.cli.executables import executable
 from imdrive_sensorless.config import load_scenario
 from imdrive_sensorless.core.loop.closed_loop import simulate
+from imdrive_sensorless.wire.codec import vector3_stamped_values
+from imdrive_sensorless.wire.stamps import sample_of_ns
 import numpy as np
 import pytest
 
-from .ros_harness import Probe, start, stop
+from .ros_harness import Probe, start, stop, T_S
 
 pytestmark = pytest.mark.ros
 
@@ -18,6 +24,11 @@ def test_two_drives_in_one_domain(tmp_path, short_scenario):
     sc = f'scenario:={short_scenario}'
     probes = {ns: Probe(name=f'probe_{ns}', namespace=f'/{ns}',
                         topics=('speed', 'flux', 'truth', 'currents')) for ns in DRIVES}
+    bag = tmp_path / 'drives_bag'
+    # one recorder for both drives, started first: it finds each drive as its nodes appear
+    recorder = subprocess.Popen([str(executable('imdrive-record')), '--out', str(bag),
+                                 '--all-drives', '--quiet'], stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
     procs = []
     n = int(round(load_scenario(short_scenario).duration_s * 12000))
     try:
@@ -31,8 +42,9 @@ def test_two_drives_in_one_domain(tmp_path, short_scenario):
             assert probe.wait_for_publishers({'estimator/speed': 1, 'estimator/rotor_flux': 1},
                                              timeout=60.0), ns
         for ns, (_, clock) in DRIVES.items():
+            # the currents' readers: estimator, controller, probe and the recorder
             procs.append(start('plant_node', '-r', f'__ns:=/{ns}', '-p', sc,
-                               '-p', 'wait_for_subscribers:=3', '-p', 'exit_when_done:=true',
+                               '-p', 'wait_for_subscribers:=4', '-p', 'exit_when_done:=true',
                                '-p', 'command_timeout_s:=30.0', '-p', f'publish_clock:={clock}',
                                log=tmp_path / f'{ns}-plant.log'))
         # both probes spun in turns, 20 ms each: a reader left alone while its drive runs
@@ -46,11 +58,27 @@ def test_two_drives_in_one_domain(tmp_path, short_scenario):
         names = {st.name for p in probes.values() for arr in p.diagnostics for st in arr.status}
         plant_codes = [p.wait(timeout=60) for p in procs[4:]]
     finally:
-        codes = stop(*procs)
+        codes = stop(*procs, recorder)
         for p in probes.values():
             p.close()
     logs = {p.stem: p.read_text()[-2000:] for p in tmp_path.glob('*.log')}
-    assert plant_codes == [0, 0] and codes == [0] * 6, logs
+    recorded = recorder.stdout.read()
+    assert plant_codes == [0, 0] and codes == [0] * 7, (logs, recorded)
+    assert 'recording the drive /drive1' in recorded and 'recording the drive /drive2' in recorded
+    contents = read_bag(bag)
+    for ns in DRIVES:                                  # each drive's samples, all of them
+        payloads = contents.topics[f'/{ns}/plant/phase_currents'].payloads
+        got = {sample_of_ns(t, T_S): i_a
+               for t, i_a, _, _ in map(vector3_stamped_values, payloads)}
+        assert set(range(n + 1)) <= set(got), (ns, len(got))
+        assert all(got[k] == probes[ns].currents[k][0] for k in range(n + 1)), ns
+    assert '/clock' in contents.topics and '/plant/phase_currents' not in contents.topics
+    # what imdrive-replay --drive /drive2 reads: that drive's samples and truth
+    drive2 = load_replay(bag, drive_remap('/drive2'), cache=False)
+    ks = np.array(sorted(set(drive2.k.tolist()) & set(probes['drive2'].truth)))
+    assert len(ks) >= n
+    at = np.searchsorted(drive2.k, ks)
+    assert np.array_equal(drive2.w_true[at], [probes['drive2'].truth[k] for k in ks])
     assert clock_writers == 1                          # only drive1's plant publishes /clock
     assert {'drive1/plant', 'drive2/plant', 'drive1/estimator', 'drive2/controller'} <= names
     scenario = load_scenario(short_scenario)

@@ -138,3 +138,13 @@ def test_what_the_readers_acknowledged_is_written_even_if_never_delivered(tmp_pa
     assert bag.complete and not bag.warnings
     d = decode_vector3_stamped(bag.topics['/plant/phase_currents'].payloads)
     assert np.array_equal(d.values[:, 0], np.arange(500.0))
+
+
+@pytest.mark.parametrize('args, msg', [(('--drive', 'drive1'), 'start it with /'),
+                                       (('--drive', '/d1', '--all-drives'), 'not both'),
+                                       (('--topic', 'x', '--all-drives'), 'not several')])
+def test_what_to_record_is_checked(tmp_path, capsys, args, msg):
+    from imdrive_sensorless.cli.record import main
+    assert main(['--out', str(tmp_path / 'bag'), *args]) == 2
+    assert msg in capsys.readouterr().err
+    assert not (tmp_path / 'bag').exists()
