@@ -1,10 +1,11 @@
 """
 A live view of a run in Foxglove: a WebSocket server (foxglove-sdk) streaming the loop's signals.
 
-``imdrive-sim --foxglove [PORT]`` starts it: open Foxglove, *Open connection*, *Foxglove
-WebSocket*, ``ws://127.0.0.1:PORT``, and the layout ``docs/foxglove/live-layout.json``. The
-channels carry JSON (a JSON schema each), one message every ``decimate`` samples (12: 1 kHz of
-simulated time), stamped with the simulated time:
+``imdrive-sim --foxglove [PORT]`` and ``imdrive-stack --foxglove [PORT]`` (``live.stack_view``)
+start it: open Foxglove, *Open connection*, *Foxglove WebSocket*, ``ws://127.0.0.1:PORT``, and
+the layout ``docs/foxglove/live-layout.json``. The channels carry JSON (a JSON schema each),
+one message every ``decimate`` samples (12: 1 kHz of simulated time), stamped with the
+simulated time (a value that is not finite is ``null``):
 
 - ``/imdrive/speed``: reference, true, estimated and encoder speed, and the estimation error
   (estimated - true), mechanical rad/s;
@@ -16,6 +17,7 @@ simulated time), stamped with the simulated time:
 
 from __future__ import annotations
 
+import math
 import threading
 from typing import Any
 
@@ -26,7 +28,7 @@ __all__ = ['LiveView', 'CHANNELS']
 
 def _schema(**fields: str) -> dict[str, Any]:
     return {'type': 'object', 'properties': {
-        name: {'type': kind, 'description': text}
+        name: {'type': [kind, 'null'] if kind == 'number' else kind, 'description': text}
         for name, (kind, text) in {'t_s': ('number', 'simulated time (s)'),
                                    **{k: tuple(v.split('|')) for k, v in fields.items()}}.items()}}
 
@@ -47,6 +49,10 @@ CHANNELS = {
                                tripped='boolean|the inverter tripped on over-current',
                                current_limited='boolean|the speed loop is at its current limit'),
 }
+
+
+def _json(x: float) -> float | None:
+    return x if math.isfinite(x) else None
 
 
 class LiveView:
@@ -86,25 +92,38 @@ class LiveView:
     def log(self, r, k0: int, k1: int) -> int:
         """Send rows ``k0 .. k1 - 1`` of run ``r``, every ``decimate``-th; return how many."""
         rows = np.arange(k0 + (-k0) % self.decimate, k1, self.decimate)
-        ch = self.channels
         for j in rows.tolist():
-            t = float(r.t_s[j])
-            stamp = int(round(t * 1e9))
-            i = complex(r.i_meas[j])
-            ch['/imdrive/speed'].log(
-                {'t_s': t, 'reference_rad_s': float(r.w_ref[j]), 'true_rad_s': float(r.w_mech[j]),
-                 'estimated_rad_s': float(r.w_est[j]), 'encoder_rad_s': float(r.w_encoder[j]),
-                 'error_rad_s': float(r.w_est[j] - r.w_mech[j])}, log_time=stamp)
-            ch['/imdrive/flux'].log({'t_s': t, 'true_wb': float(abs(r.psi_r[j])),
-                                     'estimated_wb': float(abs(r.psi_est[j]))}, log_time=stamp)
-            ch['/imdrive/current'].log(
-                {'t_s': t, 'i_alpha_a': i.real, 'i_beta_a': i.imag, 'magnitude_a': abs(i),
-                 'i_d_ref_a': float(r.i_d_ref[j]), 'i_q_ref_a': float(r.i_q_ref[j])},
-                log_time=stamp)
-            ch['/imdrive/status'].log({'t_s': t, 'diverged': bool(r.diverged[j]),
-                                       'tripped': bool(r.tripped[j]),
-                                       'current_limited': bool(r.limited[j])}, log_time=stamp)
+            self.send(float(r.t_s[j]), reference=float(r.w_ref[j]), true=float(r.w_mech[j]),
+                      estimated=float(r.w_est[j]), encoder=float(r.w_encoder[j]),
+                      psi_true=abs(complex(r.psi_r[j])), psi_est=abs(complex(r.psi_est[j])),
+                      i=complex(r.i_meas[j]), i_d_ref=float(r.i_d_ref[j]),
+                      i_q_ref=float(r.i_q_ref[j]), diverged=bool(r.diverged[j]),
+                      tripped=bool(r.tripped[j]), limited=bool(r.limited[j]))
         return len(rows)
+
+    def send(self, t: float, *, reference: float, true: float, estimated: float,
+             encoder: float, psi_true: float, psi_est: float, i: complex, i_d_ref: float,
+             i_q_ref: float, diverged: bool, tripped: bool, limited: bool) -> None:
+        """
+        Send one row at simulated time ``t`` (s) on the four channels.
+
+        A value that is not finite goes as ``null``: JSON has no NaN, and the Foxglove app
+        refuses a message that carries one.
+        """
+        stamp = int(round(t * 1e9))
+        ch = self.channels
+        ch['/imdrive/speed'].log(
+            {'t_s': t, 'reference_rad_s': _json(reference), 'true_rad_s': _json(true),
+             'estimated_rad_s': _json(estimated), 'encoder_rad_s': _json(encoder),
+             'error_rad_s': _json(estimated - true)}, log_time=stamp)
+        ch['/imdrive/flux'].log({'t_s': t, 'true_wb': _json(psi_true),
+                                 'estimated_wb': _json(psi_est)}, log_time=stamp)
+        ch['/imdrive/current'].log(
+            {'t_s': t, 'i_alpha_a': _json(i.real), 'i_beta_a': _json(i.imag),
+             'magnitude_a': _json(abs(i)), 'i_d_ref_a': _json(i_d_ref),
+             'i_q_ref_a': _json(i_q_ref)}, log_time=stamp)
+        ch['/imdrive/status'].log({'t_s': t, 'diverged': diverged, 'tripped': tripped,
+                                   'current_limited': limited}, log_time=stamp)
 
     def close(self) -> None:
         """Stop the server."""

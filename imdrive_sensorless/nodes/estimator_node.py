@@ -127,6 +127,8 @@ class EstimatorNode(DriveNode):
             self.pub_flux.send(t, psi.real, psi.imag, abs(psi))
         if self.pub_cur.read:
             self.pub_cur.send(t, i_hat.real, i_hat.imag, 0.0)
+        if self.tap is not None:
+            self.tap.estimate(k, w_mech, psi, self.loop.diverged)
 
     def _diagnostics(self) -> None:
         loop = self.loop

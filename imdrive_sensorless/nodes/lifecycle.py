@@ -57,6 +57,7 @@ class DriveNode(LifecycleNode):
         self.configured = False
         self.active = False
         self.done = False
+        self.tap = None             # an in-process view of the loop (live.stack_view), or None
         self.params: ParamValidator | None = None
         self._live_names: list[str] = []
         self._before: dict[str, set] = {}

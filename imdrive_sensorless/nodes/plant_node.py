@@ -29,6 +29,7 @@ from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.drive.inverter import inverse_clarke
 from ..core.drive.plant import DrivePlant, PlantConfig
+from ..core.drive.sensors import phase_currents_to_ab
 from ..core.loop import PlantLoop
 from ..core.param_specs import documented, PLANT
 from ..wire import topics as T
@@ -201,6 +202,8 @@ class PlantNode(DriveNode):
                 self.pub_is.send(t, s.i_s.real, s.i_s.imag, 0.0)
             if self.pub_psi.read:
                 self.pub_psi.send(t, s.psi_r.real, s.psi_r.imag, abs(s.psi_r))
+        if self.tap is not None:
+            self.tap.plant(k, self.T_s, s, phase_currents_to_ab(i_a, i_b))
         if self.pub_clock is not None and k % self.structural['clock_every_n'] == 0:
             self.pub_clock.publish(Clock(clock=stamp_of(k, self.T_s)))
         if self.loop.finished and not self._reported_done:

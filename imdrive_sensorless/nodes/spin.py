@@ -120,9 +120,12 @@ def _spin(ex, nodes: list[Node]) -> None:
 
 
 def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
-               executor: str = 'events', usage: str | None = None) -> int:
+               executor: str = 'events', usage: str | None = None,
+               before_spin: Callable[[list[Node]], None] | None = None) -> int:
     """
     Initialise rclpy, build the nodes, spin them on one executor until shutdown.
+
+    ``before_spin(nodes)`` runs once the nodes are built (and active), before the spin.
 
     A node may set ``node.done = True`` to end the spin (e.g. the plant at the end of its
     scenario). ``-h``/``--help`` before ``--ros-args`` prints ``usage`` and returns 0. A bad
@@ -151,6 +154,8 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     status = 0
     try:
         _build(factories, argv, profile, nodes)
+        if before_spin is not None:
+            before_spin(nodes)
         ex = make_executor(executor)
         for n in nodes:
             ex.add_node(n)

@@ -90,3 +90,45 @@ def test_a_client_receives_the_run_live(tmp_path):
     flux = [m['estimated_wb'] for _, m in messages['/imdrive/flux']]
     # (|psi| by Python's abs against numpy's: the last bit may differ)
     assert np.allclose(flux, np.abs(ref.psi_est[rows]), rtol=1e-14, atol=0.0)
+
+
+@pytest.mark.ros
+def test_a_client_receives_the_composed_stack_live(tmp_path, monkeypatch):
+    from imdrive_sensorless.nodes.domain import free_domain_id
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(free_domain_id()))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    path = tmp_path / 'live.yaml'
+    path.write_text(SCENARIO)
+    params = tmp_path / 'stack.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    scenario: {path}\n'
+                      f'plant:\n  ros__parameters:\n    exit_when_done: true\n')
+    exe = Path(sys.executable).with_name('imdrive-stack')
+    proc = subprocess.Popen([str(exe), '--foxglove', '0', '--foxglove-wait', '60',
+                             '--ros-args', '--params-file', str(params)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = proc.stdout.readline()
+        url = re.search(r'ws://[\d.]+:\d+', line)
+        assert url, line
+        channels, messages = _receive(url.group(0))
+        rest = proc.communicate(timeout=120)[0]
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, rest
+    assert {c['topic'] for c in channels.values()} == set(messages)
+    n = int(round(0.6 * 12000))
+    speed = messages['/imdrive/speed']
+    # sample k = 0, 12, ..., n: the client subscribed before the loop started (--foxglove-wait)
+    times = np.array([t for t, _ in speed]) * 1e-9
+    assert len(speed) == n // 12 + 1 and np.allclose(np.diff(times), 12 / 12000, atol=1e-9)
+    # the composed stack's loop is imdrive-sim's: sample k is its row k - 1
+    ref = simulate(load_scenario(path), 'rdkf', 'sensorless')
+    rows = np.round(times[1:] * 12000).astype(int) - 1
+    for key, signal in (('reference_rad_s', ref.w_ref), ('true_rad_s', ref.w_mech),
+                        ('estimated_rad_s', ref.w_est), ('encoder_rad_s', ref.w_encoder)):
+        assert np.array_equal([m[key] for _, m in speed[1:]], signal[rows]), key
+    current = messages['/imdrive/current'][1:]
+    for key, signal in (('i_d_ref_a', ref.i_d_ref), ('i_q_ref_a', ref.i_q_ref)):
+        assert np.array_equal([m[key] for _, m in current], signal[rows]), key
+    assert np.allclose([m['estimated_wb'] for _, m in messages['/imdrive/flux'][1:]],
+                       np.abs(ref.psi_est[rows]), rtol=1e-14, atol=0.0)
