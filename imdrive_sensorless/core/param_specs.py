@@ -1,5 +1,5 @@
 """
-The nodes' parameters, one table per configuration: name, default, range, live or read-only.
+The nodes' parameters, one table per configuration: name, default, range, live or structural.
 
 Each table drives the node's declarations (``ros2 param describe`` shows the ranges), the
 YAML parameter files (``imdrive-identify --out``, ``imdrive-replay --params``), ``--help``
@@ -30,7 +30,7 @@ class ParamSpec:
     description: str
     lo: float | None = None
     hi: float | None = None
-    read_only: bool = False
+    read_only: bool = False      # structural: fixed while the node is configured
     field: str | None = None
 
     @property
@@ -140,7 +140,7 @@ PLANT = (
 
 
 def structural(specs: Iterable[ParamSpec]) -> list[ParamSpec]:
-    """Return the read-only rows (set at start)."""
+    """Return the structural rows (set while a node is unconfigured, applied by configure)."""
     return [s for s in specs if s.read_only]
 
 
@@ -206,7 +206,7 @@ def markdown_table(specs: Iterable[ParamSpec]) -> str:
         rng = f'{_number(kind(s.lo))} .. {_number(kind(s.hi))}' if s.ranged else ''
         default = _number(s.default) if kind in (int, float) else repr(s.default)
         rows.append(f'| `{s.name}` | `{default}` | {rng} | '
-                    f'{"at start" if s.read_only else "live"} | {s.description} |')
+                    f'{"configure" if s.read_only else "live"} | {s.description} |')
     return '\n'.join(rows)
 
 
