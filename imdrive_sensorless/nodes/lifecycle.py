@@ -13,14 +13,13 @@ and activates itself at start, so ``ros2 run`` behaves like a plain node.
 
 from __future__ import annotations
 
-import math
 from typing import Any, Sequence
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 
-from .params import declare_params, ParamValidator
+from .params import checked, declare_params, ParamValidator
 from ..core.param_specs import live, ParamSpec, structural, with_defaults
 
 __all__ = ['DriveNode']
@@ -80,15 +79,7 @@ class DriveNode(LifecycleNode):
             return SetParametersResult(successful=False, reason=(
                 f'{name} is structural: set it while {fqn} is unconfigured (ros2 lifecycle '
                 f'set {fqn} deactivate, then cleanup); configure applies it'))
-        for name, value in changes.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                return SetParametersResult(successful=False,
-                                           reason=f'{name} must be finite, got {value!r}')
-        try:
-            self.check_structural({**self.structural, **changes})
-        except (ValueError, TypeError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=True)
+        return checked(changes, lambda c: self.check_structural({**self.structural, **c}))
 
     def _commit_structural(self, params: list[Parameter]) -> None:
         for p in params:

@@ -21,7 +21,7 @@ from ..config import load_yaml
 from ..core.param_specs import ParamSpec
 
 __all__ = ['descriptor', 'declare_params', 'ParamValidator', 'check_params_files',
-           'check_overrides', 'node_usage', 'user_args', 'STRUCTURAL_NOTE']
+           'check_overrides', 'node_usage', 'user_args', 'STRUCTURAL_NOTE', 'checked']
 
 # what a structural row's description says (the managed nodes: ``nodes.lifecycle``)
 STRUCTURAL_NOTE = 'structural: set while unconfigured, configure applies it'
@@ -64,6 +64,26 @@ def declare_params(node: Node, specs: Iterable[ParamSpec],
     return values
 
 
+def checked(changes: dict[str, Any], build: Callable[[dict[str, Any]], Any]
+            ) -> SetParametersResult:
+    """
+    Return the answer to a set of ``changes`` (an on-set callback's result).
+
+    Refused when one is a float that is not finite, or when ``build(changes)`` raises
+    ``ValueError``/``TypeError`` (its message is the reason).
+    """
+    for name, value in changes.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            return SetParametersResult(successful=False,
+                                       reason=f'{name} must be finite, got {value!r}')
+    if changes:
+        try:
+            build(changes)
+        except (ValueError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+    return SetParametersResult(successful=True)
+
+
 class ParamValidator:
     """
     Live parameter changes: validated on set, applied after the set.
@@ -95,18 +115,10 @@ class ParamValidator:
 
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
         changes = self._changes(params)
-        for name, value in changes.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                return SetParametersResult(successful=False,
-                                           reason=f'{name} must be finite, got {value!r}')
+        for name in changes:
             if self._owned[name].read_only:
                 return SetParametersResult(successful=False, reason=f'{name} is read-only')
-        if changes:
-            try:
-                self._build({**self.values, **changes})
-            except (ValueError, TypeError) as err:
-                return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=True)
+        return checked(changes, lambda c: self._build({**self.values, **c}))
 
     def _commit(self, params: list[Parameter]) -> None:
         changes = self._changes(params)

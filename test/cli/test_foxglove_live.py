@@ -54,14 +54,9 @@ def _receive(url: str) -> tuple[dict, dict]:
     return channels, messages
 
 
-def test_a_client_receives_the_run_live(tmp_path):
-    path = tmp_path / 'live.yaml'
-    path.write_text(SCENARIO)
-    exe = Path(sys.executable).with_name('imdrive-sim')
-    proc = subprocess.Popen([str(exe), '--scenario', str(path), '--foxglove', '0',
-                             '--foxglove-wait', '60', '--foxglove-rtf', '2', '--no-plot',
-                             '--out', str(tmp_path / 'out')],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+def _serve_and_receive(cmd: list[str]) -> tuple[dict, dict]:
+    """Run ``cmd`` (it prints the server's URL first), receive until it ends; exit 0."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         line = proc.stdout.readline()
         url = re.search(r'ws://[\d.]+:\d+', line)
@@ -71,6 +66,16 @@ def test_a_client_receives_the_run_live(tmp_path):
     finally:
         proc.kill()
     assert proc.returncode == 0, rest
+    return channels, messages
+
+
+def test_a_client_receives_the_run_live(tmp_path):
+    path = tmp_path / 'live.yaml'
+    path.write_text(SCENARIO)
+    exe = Path(sys.executable).with_name('imdrive-sim')
+    channels, messages = _serve_and_receive(
+        [str(exe), '--scenario', str(path), '--foxglove', '0', '--foxglove-wait', '60',
+         '--foxglove-rtf', '2', '--no-plot', '--out', str(tmp_path / 'out')])
     assert {c['topic'] for c in channels.values()} == {
         '/imdrive/speed', '/imdrive/flux', '/imdrive/current', '/imdrive/status'}
     assert all(c['encoding'] == 'json' and c['schemaEncoding'] == 'jsonschema'
@@ -103,18 +108,9 @@ def test_a_client_receives_the_composed_stack_live(tmp_path, monkeypatch):
     params.write_text(f'/**:\n  ros__parameters:\n    scenario: {path}\n'
                       f'plant:\n  ros__parameters:\n    exit_when_done: true\n')
     exe = Path(sys.executable).with_name('imdrive-stack')
-    proc = subprocess.Popen([str(exe), '--foxglove', '0', '--foxglove-wait', '60',
-                             '--ros-args', '--params-file', str(params)],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        line = proc.stdout.readline()
-        url = re.search(r'ws://[\d.]+:\d+', line)
-        assert url, line
-        channels, messages = _receive(url.group(0))
-        rest = proc.communicate(timeout=120)[0]
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, rest
+    channels, messages = _serve_and_receive(
+        [str(exe), '--foxglove', '0', '--foxglove-wait', '60', '--ros-args', '--params-file',
+         str(params)])
     assert {c['topic'] for c in channels.values()} == set(messages)
     n = int(round(0.6 * 12000))
     speed = messages['/imdrive/speed']

@@ -6,19 +6,9 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from .ros_harness import Probe, start, stop
+from .ros_harness import LOOP_SCENARIO, Probe, start, stop
 
 pytestmark = pytest.mark.ros
-
-# 40 rad/s from 0.5 s, no load; the DKF first (the estimator the fault tests restart)
-SCENARIO = """
-name: ros-lifecycle
-description: 40 rad/s from 0.5 s, no load, for the lifecycle tests
-duration_s: 60.0
-speed_reference: [[0.0, 0.0], [0.5, 0.0], [0.5, 40.0], [60.0, 40.0]]
-estimator:
-  overrides: {q_flux: 2.0e-2}
-"""
 
 
 def _call(probe, future, timeout=15.0):
@@ -56,8 +46,8 @@ def _latest(d):
 
 @pytest.fixture
 def scenario(tmp_path):
-    path = tmp_path / 'ros-lifecycle.yaml'
-    path.write_text(SCENARIO)
+    path = tmp_path / 'ros-lifecycle.yaml'           # 40 rad/s from 0.5 s, for 60 s
+    path.write_text(LOOP_SCENARIO)
     return path
 
 
