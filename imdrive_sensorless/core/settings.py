@@ -85,7 +85,20 @@ def motor_deviations(base: MotorParams, changes: Mapping[str, Any],
 
 
 def deviate(motor: MotorParams, deviations: Mapping[str, float]) -> MotorParams:
-    """Return ``motor`` with relative ``deviations`` of :data:`MOTOR_KEYS` applied (see above)."""
+    """
+    Return ``motor`` with relative ``deviations`` of :data:`MOTOR_KEYS` applied (see above).
+
+    A key that is not a motor parameter, or a deviation that is not a finite number above
+    -100 %, raises ``ValueError`` naming it.
+    """
+    for key, frac in deviations.items():
+        if key not in MOTOR_KEYS:
+            raise ValueError(f'deviation {key!r} is not a motor parameter; motor keys: '
+                             f'{", ".join(MOTOR_KEYS)}')
+        if isinstance(frac, bool) or not isinstance(frac, (int, float)) \
+                or not math.isfinite(frac) or frac <= -1.0:
+            raise ValueError(f'deviation {key}: a finite fraction above -1 (-100 %), '
+                             f'got {frac!r}')
     held = {k: deviations[k] for k in ('R_s', 'R_r', 'L_m') if k in deviations}
     out = detune(motor, **held) if held else motor
     own = {k: getattr(motor, k) * (1.0 + deviations[k]) for k in ('L_s', 'L_r')

@@ -36,6 +36,17 @@ def test_motor_changes_absolute_and_relative_are_one_motor():
         motor_deviations(M, {'J': 1.0}, 'x')
     with pytest.raises(ValueError, match=r'x\.R_s: an absolute value > 0'):
         motor_deviations(M, {'R_s': -1.0}, 'x')
+    # a scenario built in code is checked too: a key that is no motor parameter deviates
+    # nothing, and would be a silent no-op
+    base = Scenario.from_mapping({'name': 's', 'duration_s': 0.1,
+                                  'speed_reference': [[0.0, 0.0], [0.1, 0.0]]}, where='test')
+    for bad, msg in (({'plant.R_s': 0.2}, "'plant.R_s' is not a motor parameter"),
+                     ({'R_s': -1.0}, 'deviation R_s: a finite fraction above -1'),
+                     ({'R_r': math.nan}, 'deviation R_r')):
+        with pytest.raises(ValueError, match=msg):
+            Scenario(**{**base.__dict__, 'plant_deviations': bad})
+        with pytest.raises(ValueError, match=msg):
+            Scenario(**{**base.__dict__, 'estimator_design_deviations': bad})
 
 
 def test_config_fields_take_absolute_and_relative_values():
