@@ -34,8 +34,8 @@ class DriveNode(LifecycleNode):
 
     A subclass sets ``TABLE`` (its ``core.param_specs`` table) and implements
     ``check_structural(values)`` (raise ``ValueError`` naming what is wrong),
-    ``build(values)`` (the core and the entities, at configure; returns the live base
-    configuration, the one ``with_defaults`` takes the live defaults from, or ``None``),
+    ``build(values)`` (the core and the entities, at configure; it calls
+    :meth:`declare_live` with the configuration the live defaults come from),
     ``live_config(values)`` (the core configuration of the live values, raising
     ``ValueError``), ``activate()``, ``deactivate()`` and ``release()`` (what ``build`` made
     that is not a publisher, subscription, timer, service or client).
