@@ -71,7 +71,7 @@ class ControllerNode(DriveNode):
         else:
             base = ControllerConfig(feedback=v['feedback'])
         self._base = base.replace(T_s=self.T_s)
-        self.config, self.values = self.live_config(self.declare_live(self._base))
+        self.config, self.values = self.declare_live(self._base)
         self._sensored = v['feedback'] == 'sensored'
         self._reference_limit = next(s.hi for s in CONTROLLER
                                      if s.name == 'speed_reference_rad_s')

@@ -69,8 +69,7 @@ class EstimatorNode(DriveNode):
         """Build the estimator design, its parameters, topics and timers (configure)."""
         self.T_s = v['sample_period_s']
         self._base = base_config(v['kind'], v['speed_law'], v['scenario'], self.T_s)
-        values = self.declare_live(self._base)
-        self.config = self.live_config(values)
+        self.config = self.declare_live(self._base)
         self.flying = FlyingStartSettings(v['flying_start'], v['flying_start_window'],
                                           v['flying_start_speed_max'],
                                           v['flying_start_speed_step'])

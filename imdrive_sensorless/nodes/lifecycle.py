@@ -35,7 +35,8 @@ class DriveNode(LifecycleNode):
     A subclass sets ``TABLE`` (its ``core.param_specs`` table) and implements
     ``check_structural(values)`` (raise ``ValueError`` naming what is wrong),
     ``build(values)`` (the core and the entities, at configure; it calls
-    :meth:`declare_live` with the configuration the live defaults come from),
+    :meth:`declare_live` with the configuration the live defaults come from, and gets the
+    ``live_config`` of the declared values),
     ``live_config(values)`` (the core configuration of the live values, raising
     ``ValueError``), ``activate()``, ``deactivate()`` and ``release()`` (what ``build`` made
     that is not a publisher, subscription, timer, service or client).
@@ -48,8 +49,7 @@ class DriveNode(LifecycleNode):
         self.declare_parameter('autostart', True, ParameterDescriptor(
             description='Configure and activate at start (false: stay unconfigured until '
                         '`ros2 lifecycle set` configures it)', read_only=True))
-        self._structural_specs = structural(self.TABLE)
-        self.structural = declare_params(self, self._structural_specs, settable=True)
+        self.structural = declare_params(self, structural(self.TABLE), settable=True)
         self.check_structural(dict(self.structural))          # a bad params file fails here
         self.add_on_set_parameters_callback(self._validate_structural)
         self.add_post_set_parameters_callback(self._commit_structural)
@@ -69,8 +69,7 @@ class DriveNode(LifecycleNode):
 
     # -- structural parameters ------------------------------------------------------------
     def _validate_structural(self, params: list[Parameter]) -> SetParametersResult:
-        owned = {s.name for s in self._structural_specs}
-        changes = {p.name: p.value for p in params if p.name in owned}
+        changes = {p.name: p.value for p in params if p.name in self.structural}
         if not changes:
             return SetParametersResult(successful=True)
         if self.configured:
@@ -87,16 +86,20 @@ class DriveNode(LifecycleNode):
                 self.structural[p.name] = p.value
 
     # -- live parameters --------------------------------------------------------------------
-    def declare_live(self, base: Any) -> dict[str, Any]:
-        """Declare the live parameters with ``base``'s defaults; return their values."""
-        specs = with_defaults(live(self.TABLE), base) if base is not None else live(self.TABLE)
+    def declare_live(self, base: Any) -> Any:
+        """
+        Declare the live parameters with ``base``'s defaults; return ``live_config`` of them.
+
+        A bad value (of a params file, ``-p``) raises, naming it: configure fails.
+        """
+        specs = with_defaults(live(self.TABLE), base)
         values = {}
         for spec in specs:                      # one by one: a failure undeclares what was made
             values.update(declare_params(self, [spec]))
             self._live_names.append(spec.name)
-        self.live_config(values)                # the combination: a bad file value fails here
+        config = self.live_config(values)
         self.params = ParamValidator(self, specs, values, self.live_config)
-        return values
+        return config
 
     def _undeclare_live(self) -> None:
         if self.params is not None:

@@ -90,9 +90,9 @@ class Recorder(Node):
                 self._subscribe(item)
             what = f'{len(settings.topics)} topics'
         elif settings.drives or settings.all_drives:
-            for name, typ in NODE_TOPICS.items():
+            for name in NODE_TOPICS:
                 if name.startswith('/'):                       # /clock, /diagnostics: once
-                    self._subscribe(f'{name}:{typ}')
+                    self._subscribe(name)
             for ns in settings.drives:
                 self._add_drive(ns)
             if settings.all_drives:
