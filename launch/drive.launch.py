@@ -11,24 +11,13 @@ matched), runs the scenario to its end and exits; the launch then stops the othe
 stops every node cleanly.
 """
 
+from imdrive_sensorless.nodes.launch_arguments import DRIVE
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, GroupAction, Shutdown
 from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node, PushRosNamespace
 from launch_ros.substitutions import FindPackageShare
-
-ARGUMENTS = (
-    ('scenario', 'paper-step-detuned', 'scenario name (config/scenarios) or .yaml path'),
-    ('estimator', 'rdkf', 'estimator kind: rdkf | dkf | ekf | mras'),
-    ('feedback', 'sensorless', 'what closes the loop: sensorless | sensored'),
-    ('namespace', '', 'namespace of the three nodes and their topics (e.g. /drive1)'),
-    ('record', 'false', 'record the run with imdrive-record: true | false'),
-    ('bag', 'drive_bag', 'the bag directory when record:=true'),
-    ('publish_clock', 'true', 'the plant publishes /clock: false on all drives of a graph '
-                              'but one'),
-    ('log_level', 'info', "the nodes' log level"),
-)
 
 
 def _params(node: str):
@@ -53,7 +42,7 @@ def generate_launch_description() -> LaunchDescription:
 
     return LaunchDescription([
         *(DeclareLaunchArgument(name, default_value=default, description=text)
-          for name, default, text in ARGUMENTS),
+          for name, default, text in DRIVE),
         GroupAction([
             PushRosNamespace(arg('namespace')),
             Node(package='imdrive_sensorless', executable='estimator_node', name='estimator',

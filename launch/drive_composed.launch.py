@@ -8,19 +8,12 @@ The same nodes, parameters files and arguments as ``drive.launch.py``; the plant
 scenario to its end and the launch ends with it.
 """
 
+from imdrive_sensorless.nodes.launch_arguments import COMPOSED
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, GroupAction, Shutdown
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node, PushRosNamespace
 from launch_ros.substitutions import FindPackageShare
-
-ARGUMENTS = (
-    ('scenario', 'paper-step-detuned', 'scenario name (config/scenarios) or .yaml path'),
-    ('estimator', 'rdkf', 'estimator kind: rdkf | dkf | ekf | mras'),
-    ('feedback', 'sensorless', 'what closes the loop: sensorless | sensored'),
-    ('namespace', '', 'namespace of the nodes and their topics (e.g. /drive1)'),
-    ('log_level', 'info', "the nodes' log level"),
-)
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -32,7 +25,7 @@ def generate_launch_description() -> LaunchDescription:
         files += ['--params-file', PathJoinSubstitution([share, 'config', f'{node}.yaml'])]
     return LaunchDescription([
         *(DeclareLaunchArgument(name, default_value=default, description=text)
-          for name, default, text in ARGUMENTS),
+          for name, default, text in COMPOSED),
         GroupAction([
             PushRosNamespace(arg('namespace')),
             # one process, three nodes: the settings of one node are addressed to it by name
