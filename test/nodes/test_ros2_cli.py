@@ -8,7 +8,7 @@ into the venv's ``ros2-tools-build``, a second build takes under a second). With
 the module is skipped, saying so. Then: ``ros2 launch`` of the drive in its three forms (to
 the end, and stopped by Ctrl-C as a terminal sends it), and on a running namespaced drive
 ``ros2 node list``, ``ros2 param get/set/describe/dump`` (the dump then loaded by a new
-node), ``ros2 topic hz`` and ``ros2 service call``.
+node), ``ros2 topic hz``, ``ros2 service call`` and ``ros2 lifecycle``.
 """
 
 import os
@@ -53,14 +53,6 @@ name: launch-short
 description: a short step for the launch tests
 duration_s: 0.5
 speed_reference: [[0.0, 0.0], [0.2, 0.0], [0.2, 20.0], [0.5, 20.0]]
-estimator:
-  overrides: {q_flux: 2.0e-2}
-"""
-LONG = """
-name: launch-long
-description: 50 rad/s held for longer than the CLI tests take
-duration_s: 100.0
-speed_reference: [[0.0, 0.0], [0.3, 0.0], [0.3, 50.0], [100.0, 50.0]]
 estimator:
   overrides: {q_flux: 2.0e-2}
 """
