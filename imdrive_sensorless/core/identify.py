@@ -1,5 +1,5 @@
 r"""
-Offline identification of the identifiable set (paper Section VI, reading notes section 8).
+Offline identification of the identifiable set (paper Section VI, docs/paper.md section 8).
 
 Model (41)-(42) in complex variables with the scaled rotor flux ``psi~ = (L_m/L_r) psi_r`` and
 ``L_m^2 / L_r = L_s - sigma_L_s``::

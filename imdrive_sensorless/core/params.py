@@ -111,7 +111,7 @@ class MotorParams:
         """
         Build the T-model from the identifiable set with ``sigma_r = 2 sigma_s``.
 
-        Eqs. (44)-(48) with the square root the extraction lost (reading notes section 8)::
+        Eqs. (44)-(48) with the square root the extraction lost (docs/paper.md section 8)::
 
             sigma   = sigma_L_s / L_s
             sigma_s = sqrt(9/16 + sigma / (2 (1 - sigma))) - 3/4        (45)
@@ -182,10 +182,10 @@ class MotorParams:
 
 # The paper's Tables I/II were lost in the text extraction. This is a SUBSTITUTE: motulator's
 # 2.2 kW benchmark motor rescaled per unit to 0.75 kW, 230 V, converted with sigma_r = 2 sigma_s
-# (reading notes section 1). J, f_v are assumptions.
+# (docs/paper.md section 3). J, f_v are assumptions.
 SUBSTITUTE_750W = MotorParams.from_identified(
     R_s=3.60, L_s=0.2375, sigma_L_s=0.0205, T_r=0.1059, n_p=2, J=0.006, f_v=0.002,
-    label='SUBSTITUTE 750 W, 2 pole pairs (reading notes section 1), not the paper Table II')
+    label='SUBSTITUTE 750 W, 2 pole pairs (docs/paper.md section 3), not the paper Table II')
 
 
 def detune(params: MotorParams, *, R_s: float = 0.0, R_r: float = 0.0,

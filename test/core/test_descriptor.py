@@ -1,4 +1,4 @@
-"""Descriptor model (eqs. 9-10) and uncertainty bounds (eqs. 11-14) against the reading notes."""
+"""Descriptor model (eqs. 9-10) and uncertainty bounds (eqs. 11-14) against docs/paper.md."""
 
 from imdrive_sensorless.core.estimation.descriptor import (complex_to_real, DescriptorModel,
                                                            uncertainty_bound)
@@ -45,7 +45,7 @@ def _dF(dev):
 def test_elementwise_bound_matches_the_notes_numbers_and_is_no_valid_bound():
     b = uncertainty_bound(SUBSTITUTE_750W, UncertaintyBox(), TS, 'elementwise')
     assert not b.N_e.any() and np.array_equal(b.M_f, np.eye(2))
-    assert b.N_f[0, 0] == pytest.approx(1.50e-4, rel=0.01)        # reading notes section 2
+    assert b.N_f[0, 0] == pytest.approx(1.50e-4, rel=0.01)        # docs/paper.md section 4
     assert b.N_f[1, 0] == pytest.approx(9.44e-5, rel=0.01)
     assert b.N_f[1, 1] == pytest.approx(8.59e-4, rel=0.01)
     assert b.N_f[0, 1] == 0.0

@@ -61,7 +61,7 @@ def test_model_reproduces_the_plant_currents(nominal_run):
 
 
 def test_derivation_with_sigma_r_twice_sigma_s():
-    # reading notes section 8: sigma = 0.0863 -> sigma_s = 0.0309
+    # docs/paper.md section 8: sigma = 0.0863 -> sigma_s = 0.0309
     d = derive_t_model(1.0, 1.0, 0.0863, 1.0)
     assert d['sigma_s'] == pytest.approx(0.0309, abs=1e-4)            # the notes' 3 digits
     assert d['sigma_r'] == pytest.approx(2 * d['sigma_s'], rel=1e-12)

@@ -12,7 +12,7 @@ import pytest
 def test_substitute_motor_matches_reading_notes_table():
     p = SUBSTITUTE_750W
     assert 'SUBSTITUTE' in p.label
-    # reading notes section 1 (rounded there to 3-4 digits)
+    # docs/paper.md section 3 (rounded there to 3-4 digits)
     assert p.sigma == pytest.approx(0.0863, abs=1e-4)
     assert p.L_m == pytest.approx(0.2304, abs=1e-4)
     assert p.L_r == pytest.approx(0.2446, abs=1e-4)

@@ -8,13 +8,13 @@ Euler discretisation, eqs. (9)-(10)::
     E x_{k+1} = F_k x_k + B u_k + w_k,     z_k = H x_k + v_k
     E = E~,  F_k = E~ + T_s F~(w_el,k),  B = T_s B~
 
-with (reading notes section 2; ``E~`` holds ``L_m/L_r``, stacked in the extraction)::
+with (docs/paper.md section 4; ``E~`` holds ``L_m/L_r``, stacked in the extraction)::
 
     E~ = [[sL, 0, k_r, 0], [0, sL, 0, k_r], [0, 0, 1, 0], [0, 0, 0, 1]],  sL = sigma L_s,
     F~ = [[-R_s, 0, 0, 0], [0, -R_s, 0, 0], [L_m/T_r, 0, -1/T_r, -w], [0, L_m/T_r, w, -1/T_r]]
 
 Uncertainty, eqs. (11)-(14): ``dF = M_f Delta N_f``, ``||Delta|| <= 1``, with the paper's
-approximation ``E + dE ~ E`` (``N_e = 0``). The structured bound (reading notes section 2,
+approximation ``E + dE ~ E`` (``N_e = 0``). The structured bound (docs/paper.md section 4,
 correction) has one signed channel per uncertain parameter (``R_s``, ``R_r``, ``L_m``; ``L_m``
 varied with the leakage inductances held), derived from ``F~`` at the box bounds and scaled by
 the smallest ``kappa`` that covers the box; the element-wise reading ``N_f = T_s max |dF~|``
@@ -213,7 +213,7 @@ def uncertainty_bound(params: MotorParams, box: UncertaintyBox, T_s: float,
     Memoised (a pure function of its arguments, ~25 ms of norms; an estimator is built often,
     e.g. per replayed estimator); the bound's arrays are read-only.
 
-    ``form='structured'`` (the default; reading notes section 2, correction): one signed
+    ``form='structured'`` (the default; docs/paper.md section 4, correction): one signed
     channel per uncertain parameter, ``n_p = T_s (F~(p at its upper bound) - F~(p))`` with the
     other parameters nominal, ``M_f`` the equation it enters (for the motor
     ``M_f = [[1, 0, 0], [0, 1, 1]]``, ``n_Rs = T_s [-dR_s, 0]``,

@@ -3,8 +3,8 @@ Configuration of the sensorless estimators: one validated, frozen dataclass for 
 
 Defaults are the paper's design (Section VII): ``P0 = 50 I4``, ``x0 = 0``, ``R = I2``,
 ``Q = diag{2e-2, 2e-2, 2e-3, 2e-3}``, uncertainty R_s, R_r +-50 %, L_m +-30 %, TLS EXIN speed
-adaptation with the reading notes' scaling; the RDKF's bound is the structured one, its data
-exact (``N_b = 0``) and ``lambda = 3 lambda_l`` (the paper: ``db = dF x^``, 1.5;
+adaptation with the scaling of docs/paper.md section 7; the RDKF's bound is the structured
+one, its data exact (``N_b = 0``) and ``lambda = 3 lambda_l`` (the paper: ``db = dF x^``, 1.5;
 docs/findings.md for why).
 """
 

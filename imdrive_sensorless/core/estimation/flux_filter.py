@@ -10,16 +10,16 @@ Hermitian 2x2 matrix, and the state is ``[i_s, psi_r]`` in complex numbers.
 
 The augmented RDKF recursion (33)-(35) is evaluated through the Woodbury identity on
 ``Q^ + F^ P F^'`` with ``D = blkdiag(D1, I)``, ``D1 = Q - M_f M_f'/lam``, which leaves 2x2
-matrices only (``R^ = R``: ``M_h = 0``, reading notes section 2)::
+matrices only (``R^ = R``: ``M_h = 0``, docs/paper.md section 4)::
 
     K  = P^-1 + F' D1^-1 F + lam N_f'N_f            G  = E' D1^-1 F + lam N_e'N_f
     P+ = [E' D1^-1 E + lam N_e'N_e - G K^-1 G' + H' R^-1 H]^-1
     x+ = P+ [a1 - G K^-1 a2 + H' R^-1 z],  v = F x + B u,
     a1 = E' D1^-1 v + lam N_e'N_f x,        a2 = F' D1^-1 v + lam N_f'N_f x
 
-``lam = 0`` (no uncertainty) is the DKF, eqs. (21)-(22); ``N_e = 0`` is the compact form of the
-reading notes. The step and the initialisation are kernels (:mod:`..jit`): compiled, they
-take the constants as a named tuple made inside the compiled caller from their packed array
+``lam = 0`` (no uncertainty) is the DKF, eqs. (21)-(22); ``N_e = 0`` is the compact form of
+docs/paper.md section 6.3. The step and the initialisation are kernels (:mod:`..jit`): compiled,
+they take the constants as a named tuple made inside the compiled caller from their packed array
 (:func:`unpack_constants`); in Python they take the named tuple itself.
 """
 
@@ -149,8 +149,8 @@ def flux_filter_init(c: FluxFilterConstants, z0):
     """
     Eq. (19): ``P0|0 = (P0^-1 + H' R^-1 H)^-1``, ``x0|0 = P0|0 H' R^-1 z0``.
 
-    With ``N_a = N_b = 0`` at ``k = 0`` (reading notes 4.2) the robust step is the nominal one:
-    ``R``, not ``R - I/lam_-1``.
+    With ``N_a = N_b = 0`` at ``k = 0`` (docs/paper.md section 6.2) the robust step is the
+    nominal one: ``R``, not ``R - I/lam_-1``.
 
     Returns ``(x_i, x_psi, p11, p12, p22)``; ``z0`` is the first measured current (complex).
     """

@@ -2,7 +2,7 @@
 Descriptor Kalman filters in their general real-matrix form: the reference implementation.
 
 ``DescriptorKF`` is the DKF, eqs. (19), (21)-(22), information form; with uncertainty bounds it is
-the robust DKF (RDKF), eqs. (33)-(36) as corrected in the reading notes section 4.3::
+the robust DKF (RDKF), eqs. (33)-(36) as corrected in docs/paper.md section 6.3::
 
     P+ = [ E^' (Q^ + F^ P F^')^-1 E^ + H' R^-1 H ]^-1                                     (33)
     x+ = P+ [ E^' (Q^ + F^ P F^')^-1 (F^ x + B^ u) + H' R^-1 z ]                            (34)
@@ -11,7 +11,7 @@ the robust DKF (RDKF), eqs. (33)-(36) as corrected in the reading notes section 
     lam = 1.5 ||M_f' Q^-1 M_f||  (robustification off when the bounds are zero)            (36)
 
 with ``dF = M_f Delta N_f``, ``dE = M_f Delta N_e`` for any ``M_f`` (default ``I``) and no
-measurement uncertainty (``M_h = 0``, ``N_h = 0``, so ``R^ = R``; reading notes section 2).
+measurement uncertainty (``M_h = 0``, ``N_h = 0``, so ``R^ = R``; docs/paper.md section 4).
 
 It works for any sizes (the tests run it on random problems against the direct robust LS
 solution of :mod:`.robust_ls`). The motor estimator uses the equivalent, much faster complex

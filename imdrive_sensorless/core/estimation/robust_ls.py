@@ -3,7 +3,7 @@ Regularised and robust regularised least squares (paper eqs. (23)-(32), Sayed 20
 
 These general real-matrix solvers are the reference the filters are checked against: the DKF
 step is the regularised LS problem (23) with the identifications (25), the RDKF step the robust
-problem (26) with the identifications (32). Corrected readings (reading notes section 4.1)::
+problem (26) with the identifications (32). Corrected readings (docs/paper.md section 6.1)::
 
     min_x max_{||D|| <= 1}  ||x||^2_Q + ||(A + dA) x - (b + db)||^2_W,  [dA db] = M D [N_a N_b]
     x^ = [Q^ + A' W^ A]^-1 [A' W^ b + lam N_a' N_b]

@@ -8,9 +8,9 @@ Regression (17)-(18), Euler on the flux equations, complex form (``j`` = 90-degr
 
 ``Phi`` and ``y`` are 2-vectors (real and imaginary parts); ``a' b = Re(conj(a) b)``.
 
-TLS EXIN, with the last term of (40) corrected to ``alpha Gamma' Gamma w`` (reading notes 5), on
-the scaled unknown ``theta = w_el / s`` (so ``1 + theta^2`` stays in [1, 2]) with the normalised
-step ``alpha_k = mu (1 + theta^2) / (eps + ||Phi_s||^2)``, ``Phi_s = s Phi``::
+TLS EXIN, with the last term of (40) corrected to ``alpha Gamma' Gamma w`` (docs/paper.md
+section 7), on the scaled unknown ``theta = w_el / s`` (so ``1 + theta^2`` stays in [1, 2])
+with the normalised step ``alpha_k = mu (1 + theta^2) / (eps + ||Phi_s||^2)``, ``Phi_s = s Phi``::
 
     Delta = Phi_s theta - y,   Gamma = Delta / (1 + theta^2)
     theta+ = theta - alpha Gamma' Phi_s + alpha (Gamma' Gamma) theta

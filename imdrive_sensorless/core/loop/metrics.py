@@ -1,5 +1,5 @@
 """
-Figures of merit of a closed-loop run, per run and per time window (reading notes section 7).
+Figures of merit of a closed-loop run, per run and per time window (docs/paper.md section 9).
 
 Conventions: ``speed_error = w_est - w_true`` (mechanical rad/s); the paper's own figure is the
 measured (encoder) minus estimated speed, reported as ``paper_error_*``; tracking is
