@@ -18,23 +18,33 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>launch_xml</exec_depend>
+  <exec_depend>launch_yaml</exec_depend>
+  <exec_depend>ros2launch</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-pyarrow</exec_depend>
-  <exec_depend>python3-distributed</exec_depend>
-  <!-- the live view (imdrive-sim with foxglove) needs foxglove-sdk from pip (the live extra):
-       it has no rosdep key -->
+  <!-- the Python mcap library (bags): rosdistro has no key for it; its pip key
+       mcap-ros2-support depends on mcap, so rosdep installs mcap through it (with pip) -->
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- without a rosdep key, optional, from pip extras: pyarrow (the sweep's Parquet store,
+       extra parquet), distributed (the Dask backend, extra dask), foxglove-sdk (the live
+       view, extra live); a command that needs one says which extra installs it -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

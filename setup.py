@@ -27,18 +27,26 @@ setup(
     ],
     package_data={package_name: ['py.typed']},
     python_requires='>=3.11',
-    install_requires=['setuptools', 'numpy', 'numba', 'scipy', 'PyYAML', 'matplotlib', 'mcap',
-                      'pyarrow'],
+    # The oldest versions are Ubuntu Noble's (ROS 2 Jazzy's rosdep installs them); `make
+    # test-noble` runs the core and node tests on the nearest PyPI releases with Python 3.12
+    # wheels (constraints-noble.txt), `make test` on the newest (constraints.txt).
+    install_requires=['setuptools', 'numpy>=1.26', 'numba>=0.59', 'scipy>=1.11', 'PyYAML>=6.0',
+                      'matplotlib>=3.6', 'mcap>=1.6'],
+    # no rosdep key for these: each feature imports its library when used (optional.py)
     extras_require={
-        'dask': ['distributed'],          # imdrive-sweep --backend dask
-        'live': ['foxglove-sdk'],         # imdrive-sim --foxglove
+        'parquet': ['pyarrow'],                 # imdrive-sweep's store
+        'dask': ['distributed', 'pyarrow'],     # imdrive-sweep --backend dask
+        'live': ['foxglove-sdk'],               # imdrive-sim / imdrive-stack --foxglove
         'test': [
+            'pyarrow',
             'distributed',
             'foxglove-sdk',
             'websockets',
             'pytest',
+            'pytest-xdist',
             'hypothesis',
             'rosbags',
+            'rosdep',
             'flake8',
             'flake8-builtins',
             'flake8-comprehensions',

@@ -36,8 +36,30 @@ def package_config_dir() -> Path:
         return source
 
 
+class DuplicateKeyError(yaml.constructor.ConstructorError):
+    """A mapping names one key twice (YAML forbids it; PyYAML would keep the last silently)."""
+
+
 class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader with YAML 1.2 floats: ``2e-3`` and ``1e12`` are numbers."""
+    """PyYAML's safe loader with YAML 1.2 floats and no duplicate keys."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        """Refuse a key given twice in one mapping, naming it and both lines."""
+        first: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == 'tag:yaml.org,2002:merge':
+                continue              # '<<' merges: the merged keys may be overridden
+            key = self.construct_object(key_node, deep=True)
+            line = key_node.start_mark.line + 1
+            try:
+                seen = key in first
+            except TypeError:         # an unhashable key: the base class says so
+                break
+            if seen:
+                raise DuplicateKeyError(None, None, f'duplicate key {key!r} at line {line} '
+                                        f'(first at line {first[key]})', key_node.start_mark)
+            first[key] = line
+        return super().construct_mapping(node, deep=deep)
 
 
 # YAML 1.1 (PyYAML) wants a dot and a signed exponent, so 2e-3 came back as the string '2e-3';
@@ -57,6 +79,8 @@ def parse_yaml(text: str) -> Any:
     """Parse YAML text (safe, YAML 1.2 floats); bad syntax raises ``ValueError``."""
     try:
         return yaml.load(text, Loader=_Loader)
+    except DuplicateKeyError as err:
+        raise ValueError(f'not valid YAML: {err.problem}') from None
     except yaml.YAMLError as err:
         raise ValueError(f'not valid YAML: {err}') from None
 

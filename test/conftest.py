@@ -16,6 +16,16 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(free_domain_id(
     rng=random.Random(os.getpid() ^ int.from_bytes(os.urandom(4), 'little')))))
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
+# A test of an optional library's feature skips where the library is absent (a ROS user's
+# `colcon test` after `rosdep install`, which cannot install the pip extras). `make test`
+# installs every extra and sets IMDRIVE_REQUIRE_EXTRAS=1: there a missing library is an error,
+# not a skip, so no test can be skipped away unnoticed.
+if os.environ.get('IMDRIVE_REQUIRE_EXTRAS') == '1':
+    def _import_or_fail(modname, minversion=None, reason=None, **kwargs):
+        import importlib
+        return importlib.import_module(modname)
+    pytest.importorskip = _import_or_fail
+
 # The short step both the node tests and the bag tests run: 0.5 s pre-flux, 40 rad/s, 1 N m.
 SHORT_STEP = """
 name: ros-short

@@ -105,6 +105,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     doc = {'scenario': scenario.name, 'description': scenario.description,
            'seed': scenario.seed if args.seed is None else args.seed,
            'estimator_overrides': scenario.estimator_overrides,
+           'estimator_design_deviations': scenario.estimator_design_deviations,
            'paper': scenario.paper,
            'runs': {label: run_metrics(r, scenario.windows) for label, r in results.items()}}
     args.out.mkdir(parents=True, exist_ok=True)

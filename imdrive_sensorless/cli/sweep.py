@@ -19,6 +19,7 @@ from typing import Sequence
 
 from ._progress import Progress
 from ..config import load_scenario, package_config_dir, parse_yaml
+from ..optional import require
 
 __all__ = ['main']
 
@@ -87,6 +88,7 @@ def _load(spec_arg: str):
 
 
 def _run(args: argparse.Namespace) -> int:
+    require('pyarrow')
     from ..sweep import backends
     from ..sweep.store import SweepStore
     if args.workers < 1:
@@ -142,6 +144,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    require('pyarrow')
     from ..sweep import report
     from ..sweep.store import read_runs
     table = read_runs(args.dir)

@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from ..optional import require
+
 __all__ = ['LiveView', 'CHANNELS']
 
 
@@ -59,11 +61,7 @@ class LiveView:
     """The server and its channels; :meth:`log` sends rows of a run (a ``SimResult``)."""
 
     def __init__(self, port: int = 8765, host: str = '127.0.0.1', decimate: int = 12) -> None:
-        try:
-            import foxglove
-        except ImportError:
-            raise ValueError("--foxglove needs the 'foxglove-sdk' package (pip install "
-                             "'imdrive_sensorless[live]')") from None
+        foxglove = require('foxglove')
         if decimate < 1:
             raise ValueError(f'decimate: at least 1, got {decimate}')
         self.decimate = decimate

@@ -20,6 +20,7 @@ from typing import Any, Iterator, Mapping, Sequence
 from ..core.loop.scenario import Scenario
 from ..core.sweep.batch import run_batch
 from ..core.sweep.spec import Batch, SweepSpec
+from ..optional import MissingExtra, require
 
 __all__ = ['run_local', 'run_processes', 'DaskBackend', 'package_version', 'BackendError']
 
@@ -80,10 +81,9 @@ class DaskBackend:
 
     def __init__(self, address: str, timeout_s: float = 5.0) -> None:
         try:
-            from distributed import Client
-        except ImportError:
-            raise BackendError("--backend dask needs the 'distributed' package "
-                               "(pip install 'imdrive_sensorless[dask]')") from None
+            Client = require('distributed').Client
+        except MissingExtra as err:
+            raise BackendError(str(err)) from None
         try:
             self.client = Client(address, timeout=f'{timeout_s}s', set_as_default=False)
         except (OSError, TimeoutError, ValueError) as err:

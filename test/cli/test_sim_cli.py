@@ -48,6 +48,17 @@ def test_short_run_writes_metrics_and_plot(tmp_path, capsys):
     assert 'rdkf' in text and 'window after_step' in text
 
 
+def test_a_percentage_under_set_is_taken_of_the_scenarios_value(tmp_path):
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT.replace('{q_flux: 2.0e-2}', '{q_flux: 2.0e-2, R_s: +30%}'))
+    out = tmp_path / 'out'
+    assert sim.main(['--scenario', str(path), '--estimator', 'dkf', '--out', str(out),
+                     '--no-plot', '--set', 'q_flux=+50%', '--set', 'R_s=+10%']) == 0
+    doc = json.loads((out / 'metrics.json').read_text())
+    assert doc['estimator_overrides']['q_flux'] == pytest.approx(3.0e-2)      # not 3e-3
+    assert doc['estimator_design_deviations']['R_s'] == pytest.approx(1.3 * 1.1 - 1.0)
+
+
 @pytest.mark.parametrize('patch,key', [
     ('duration_s: 1.0', 'duration_s'), ('load: {steps: [[0.8, 2.0]], mode: brake}', 'load'),
     ('windows:', 'windows'), ('estimator:', 'estimator')])
@@ -135,3 +146,22 @@ def test_faults_option_reports_each_fault(tmp_path, capsys):
     assert sim.main(['--scenario', str(path), '--faults', str(faults), '--out', str(out)]) == 2
     err = capsys.readouterr().err
     assert 'faults[0]' in err and 'topic must be' in err and 'Traceback' not in err
+
+
+@pytest.mark.parametrize('text,key,line,first', [
+    ('name: a\nduration_s: 1.0\nname: b\n', 'name', 3, 1),
+    ('estimator:\n  overrides: {q_flux: 2.0e-2, q_flux: 1.0e-2}\n', 'q_flux', 2, 2),
+    ('load:\n  steps: []\n  mode: brake\n  steps: [[0.1, 1.0]]\n', 'steps', 4, 2),
+])
+def test_a_key_given_twice_is_refused_with_its_lines(tmp_path, capsys, text, key, line, first):
+    path = tmp_path / 'dup.yaml'
+    path.write_text(text)
+    assert sim.main(['--scenario', str(path), '--out', str(tmp_path / 'out')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"imdrive-sim: error: {path}: not valid YAML: duplicate key {key!r} at "
+                   f"line {line} (first at line {first})")
+
+
+def test_a_yaml_merge_may_override_what_it_merges():
+    from imdrive_sensorless.config import parse_yaml
+    assert parse_yaml('b: &b {x: 1, y: 2}\nd: {<<: *b, x: 3}\n')['d'] == {'x': 3, 'y': 2}

@@ -13,9 +13,10 @@ import sys
 import time
 
 from imdrive_sensorless.cli import sweep
-import pyarrow.csv as pacsv
-import pyarrow.parquet as pq
 import pytest
+
+pacsv = pytest.importorskip('pyarrow.csv')
+pq = pytest.importorskip('pyarrow.parquet')
 
 SHORT = """
 name: sweep-short
