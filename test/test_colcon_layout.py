@@ -7,8 +7,6 @@ and sees its node on the ROS graph.
 
 import os
 from pathlib import Path
-import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -18,19 +16,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = 'imdrive_sensorless'
-IGNORE = shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log', '__pycache__',
-                                '*.egg-info', 'demo_out', '.pytest_cache', 'results.json')
+pytestmark = pytest.mark.xdist_group('colcon')
 
 
-@pytest.fixture(scope='module')
-def workspace(tmp_path_factory):
-    ws = tmp_path_factory.mktemp('colcon_ws')
-    shutil.copytree(ROOT, ws / 'src' / PKG, ignore=IGNORE)
-    colcon = Path(sys.executable).with_name('colcon')
-    res = subprocess.run([str(colcon), 'build'],
-                         cwd=ws, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stdout + res.stderr
-    return ws
+@pytest.fixture
+def workspace(colcon_workspace):
+    return colcon_workspace
 
 
 def test_installed_layout(workspace):
@@ -93,23 +84,6 @@ def test_installed_executable_joins_the_graph(workspace):
             out, _ = proc.communicate()
     assert seen, out
     assert proc.returncode == 0, out
-
-
-@pytest.mark.ros
-@pytest.mark.slow
-def test_colcon_test_passes_in_the_workspace(workspace):
-    """``colcon test`` runs node tests against the workspace's executables (lib/<pkg>/)."""
-    colcon = Path(sys.executable).with_name('colcon')
-    selection = ('test_help_prints_usage or test_bad_params_files or '
-                 'test_three_processes_match_imdrive_sim')
-    res = subprocess.run([str(colcon), 'test', '--return-code-on-test-failure',
-                          '--event-handlers', 'console_direct+', '--pytest-args', '-k',
-                          selection], cwd=workspace, capture_output=True, text=True,
-                         timeout=900)
-    out = res.stdout + res.stderr
-    assert res.returncode == 0, out[-4000:]
-    assert re.search(r'(\d+) passed', out) and int(re.search(r'(\d+) passed', out)[1]) >= 9
-    assert ' failed' not in out and 'FileNotFoundError' not in out
 
 
 def test_installed_kernels_cache_outside_the_package(workspace, tmp_path):

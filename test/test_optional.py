@@ -1,6 +1,7 @@
 """
-The optional libraries (no rosdep key): absent, their feature says which extra installs it and
-every other command still works.
+The optional libraries (no rosdep key): absent, each feature names its extra.
+
+Every other command still works without them.
 
 Each case runs in a child interpreter where the libraries are blocked (``sys.modules[name] =
 None`` makes ``import name`` raise ImportError), as on a Jazzy install that ran ``rosdep
@@ -49,7 +50,7 @@ def test_setup_declares_the_extras_the_code_names():
     requires = dist.requires or []
     for module, (extra, package, _) in EXTRAS.items():
         assert extra in extras, extra
-        marker = re.compile(rf'''^{re.escape(package)}\b.*extra == ["']{extra}["']''')
+        marker = re.compile(r'^' + re.escape(package) + r'\b.*extra == .' + extra + '.')
         assert any(marker.match(r) for r in requires), (package, extra, requires)
         base = [r for r in requires if r.startswith(package) and 'extra ==' not in r]
         assert not base, f'{package} is an extra, not an install requirement: {base}'

@@ -15,9 +15,9 @@ compiled and in Python; a named tuple passed from Python costs ~3 us per call to
 **The cache.** Compiled kernels are cached on disk, so a process after the first loads them
 instead of compiling. numba checks only the source file of the function it caches, while a
 kernel inlines kernels of other modules; so the cache lives in a directory named after a hash of
-every source file of ``core``, under ``$NUMBA_CACHE_DIR`` when it is set, else
-``$XDG_CACHE_HOME/imdrive_sensorless`` (default ``~/.cache/imdrive_sensorless``). Any change of
-the core's code starts a new directory; directories unused for 30 days are removed. It also
+every source file of ``core`` and of the Python and numba versions, under ``$NUMBA_CACHE_DIR``
+when it is set, else ``$XDG_CACHE_HOME/imdrive_sensorless`` (default
+``~/.cache/imdrive_sensorless``). Any change of the core's code starts a new directory; directories unused for 30 days are removed. It also
 keeps the cache out of an installed package's directory, which may be read-only.
 """
 
@@ -27,6 +27,7 @@ import hashlib
 import os
 from pathlib import Path
 import shutil
+import sys
 import time
 
 import numba
@@ -42,6 +43,9 @@ _PRUNE_AFTER_S = 30 * 86400.0
 def _sources_digest() -> str:
     core = Path(__file__).resolve().parent
     h = hashlib.sha256()
+    # a cache belongs to one interpreter and one numba: two venvs (make test, make test-noble)
+    # share the directory's parent without overwriting each other's entries
+    h.update(f'{sys.version_info[:2]} numba {numba.__version__}'.encode())
     for path in sorted(core.rglob('*.py')):
         h.update(str(path.relative_to(core)).encode())
         h.update(path.read_bytes())

@@ -37,9 +37,18 @@ def domain_is_free(domain_id: int) -> bool:
     return not any(_held(port) for port in ports)
 
 
-def free_domain_id(exclude: int | None = None, rng: random.Random | None = None) -> int:
-    """Return a free domain in 1..100 (not ``exclude``), tried in random order."""
-    ids = [d for d in range(1, 101) if d != exclude]
+def free_domain_id(exclude: int | None = None, rng: random.Random | None = None,
+                   share: tuple[int, int] = (0, 1)) -> int:
+    """
+    Return a free domain in 1..100 (not ``exclude``), tried in random order.
+
+    ``share=(i, n)`` takes only the domains ``d`` with ``d % n == i``: ``n`` callers that
+    pick at the same moment (parallel test workers) then never pick the same one.
+    """
+    i, n = share
+    if not (n >= 1 and 0 <= i < n):
+        raise ValueError(f'share: (i, n) with 0 <= i < n, got {share}')
+    ids = [d for d in range(1, 101) if d != exclude and d % n == i]
     (rng or random.Random()).shuffle(ids)
     for d in ids:
         if domain_is_free(d):

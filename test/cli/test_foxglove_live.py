@@ -98,9 +98,8 @@ def test_a_client_receives_the_run_live(tmp_path):
 
 
 @pytest.mark.ros
-def test_a_client_receives_the_composed_stack_live(tmp_path, monkeypatch):
-    from imdrive_sensorless.nodes.domain import free_domain_id
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(free_domain_id()))
+def test_a_client_receives_the_composed_stack_live(tmp_path, monkeypatch, new_domain):
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(new_domain()))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     path = tmp_path / 'live.yaml'
     path.write_text(SCENARIO)

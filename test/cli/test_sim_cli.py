@@ -158,8 +158,8 @@ def test_a_key_given_twice_is_refused_with_its_lines(tmp_path, capsys, text, key
     path.write_text(text)
     assert sim.main(['--scenario', str(path), '--out', str(tmp_path / 'out')]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == (f"imdrive-sim: error: {path}: not valid YAML: duplicate key {key!r} at "
-                   f"line {line} (first at line {first})")
+    assert err == (f'imdrive-sim: error: {path}: not valid YAML: duplicate key {key!r} at '
+                   f'line {line} (first at line {first})')
 
 
 def test_a_yaml_merge_may_override_what_it_merges():

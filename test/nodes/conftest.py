@@ -1,6 +1,5 @@
 """The node tests: the short step scenario as a file, and a fresh DDS domain per test."""
 
-from imdrive_sensorless.nodes.domain import free_domain_id
 import pytest
 
 
@@ -12,7 +11,7 @@ def short_scenario(tmp_path, short_step_yaml):
 
 
 @pytest.fixture(autouse=True)
-def private_domain(monkeypatch):
+def private_domain(monkeypatch, new_domain):
     """
     Give every node test a fresh DDS domain.
 
@@ -22,5 +21,5 @@ def private_domain(monkeypatch):
     """
     import os
     current = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(free_domain_id(exclude=current)))
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(new_domain(exclude=current)))
     yield

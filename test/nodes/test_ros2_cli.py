@@ -25,29 +25,9 @@ import pytest
 
 from .ros_harness import LOOP_SCENARIO
 
-ROOT = Path(__file__).resolve().parents[2]
 PKG = 'imdrive_sensorless'
 
 
-def _kit() -> Path:
-    """Return where the ros2-tools kit is: ``$IMDRIVE_ROS2_TOOLS``, else beside this tree."""
-    if os.environ.get('IMDRIVE_ROS2_TOOLS'):
-        return Path(os.environ['IMDRIVE_ROS2_TOOLS'])
-    places = [ROOT.parent]
-    # a clone of a local repository: also beside the repository it was cloned from
-    origin = subprocess.run(['git', '-C', str(ROOT), 'config', '--get', 'remote.origin.url'],
-                            capture_output=True, text=True).stdout.strip()
-    if origin and Path(origin).is_dir():
-        places.append(Path(origin).resolve().parent)
-    for place in places:
-        if (place / 'shared' / 'ros2-tools' / 'build.sh').is_file():
-            return place / 'shared' / 'ros2-tools'
-    return ROOT.parent / 'shared' / 'ros2-tools'
-
-
-KIT = _kit()
-IGNORE = shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log', '__pycache__',
-                                '*.egg-info', 'demo_out', '.pytest_cache', 'results.json')
 SHORT = """
 name: launch-short
 description: a short step for the launch tests
@@ -59,7 +39,7 @@ estimator:
 # what a clean stop never prints
 BAD = ('process has died', 'terminate called', '[FATAL]', 'Traceback', 'KeyboardInterrupt')
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.xdist_group('colcon')]
 
 
 def _sourced(env: dict, *scripts: Path) -> dict:
@@ -70,35 +50,28 @@ def _sourced(env: dict, *scripts: Path) -> dict:
     return dict(item.split('=', 1) for item in out.decode().split('\0') if '=' in item)
 
 
-def _ros2_env() -> dict:
+def _ros2_env(kit: Path) -> dict:
     env = dict(os.environ, AMENT_PREFIX_PATH=os.environ.get('AMENT_PREFIX_PATH', sys.prefix),
                VIRTUAL_ENV=sys.prefix)
     if shutil.which('ros2'):
         return env
-    if not (KIT / 'build.sh').is_file():
-        pytest.skip(f'no ros2 on PATH and no ros2-tools kit at {KIT} (set IMDRIVE_ROS2_TOOLS)')
+    if not (kit / 'build.sh').is_file():
+        pytest.skip(f'no ros2 on PATH and no ros2-tools kit at {kit} (set IMDRIVE_ROS2_TOOLS)')
     prefix = Path(sys.prefix) / 'ros2-tools-build'
-    res = subprocess.run(['bash', str(KIT / 'build.sh'), str(prefix)], env=env,
+    res = subprocess.run(['bash', str(kit / 'build.sh'), str(prefix)], env=env,
                          capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     return _sourced(env, Path(res.stdout.strip().splitlines()[-1]))
 
 
 @pytest.fixture(scope='module')
-def ros(tmp_path_factory):
+def ros(colcon_workspace, shared_tool):
     """Return ``(env, workspace)``: a real ros2 and this package built and sourced."""
-    env = _ros2_env()
-    ws = tmp_path_factory.mktemp('ros2_ws')
-    shutil.copytree(ROOT, ws / 'src' / PKG, ignore=IGNORE)
-    colcon = shutil.which('colcon', path=env['PATH']) or str(Path(sys.executable)
-                                                             .with_name('colcon'))
-    res = subprocess.run([colcon, 'build'], cwd=ws, env=env, capture_output=True, text=True,
-                         timeout=600)
-    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
-    env = _sourced(env, ws / 'install' / 'setup.bash')
-    (ws / 'short.yaml').write_text(SHORT)
-    (ws / 'long.yaml').write_text(LOOP_SCENARIO)
-    return env, ws
+    kit = Path(os.environ.get('IMDRIVE_ROS2_TOOLS') or shared_tool('ros2-tools'))
+    env = _sourced(_ros2_env(kit), colcon_workspace / 'install' / 'setup.bash')
+    (colcon_workspace / 'short.yaml').write_text(SHORT)
+    (colcon_workspace / 'long.yaml').write_text(LOOP_SCENARIO)
+    return env, colcon_workspace
 
 
 def _run(ros, *args, timeout=60.0, check=True):
