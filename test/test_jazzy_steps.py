@@ -52,6 +52,10 @@ def test_rosdep_resolves_every_key_for_noble_and_bookworm(shared_tool):
     assert rosdep, "rosdep is not installed: it is a test extra (pip install '.[test]')"
     env = dict(os.environ, PATH=os.pathsep.join([str(Path(rosdep).parent),
                                                  os.environ.get('PATH', '')]))
+    # a machine before `colcon build`: with --ignore-src, rosdep takes a package found on these
+    # paths as there (the venv's rclpy would be), and would not show its key resolved
+    for var in ('AMENT_PREFIX_PATH', 'ROS_PACKAGE_PATH', 'COLCON_PREFIX_PATH'):
+        env.pop(var, None)
     res = subprocess.run(['bash', str(check), str(ROOT), 'ubuntu:noble', 'debian:bookworm'],
                          env=env, capture_output=True, text=True, timeout=300)
     out = res.stdout + res.stderr

@@ -66,12 +66,23 @@ def _ros2_env(kit: Path) -> dict:
 
 @pytest.fixture(scope='module')
 def ros(colcon_workspace, shared_tool):
-    """Return ``(env, workspace)``: a real ros2 and this package built and sourced."""
+    """
+    Return ``(env, workspace)``: a real ros2 and this package built and sourced.
+
+    A ``ros2 daemon`` runs for the module, as it does for a ROS user: the CLI calls ask it for
+    the graph it has been discovering all along, instead of each discovering it anew in a
+    spin time of its own (and missing a node when the drive takes both cores).
+    """
     kit = Path(os.environ.get('IMDRIVE_ROS2_TOOLS') or shared_tool('ros2-tools'))
     env = _sourced(_ros2_env(kit), colcon_workspace / 'install' / 'setup.bash')
     (colcon_workspace / 'short.yaml').write_text(SHORT)
     (colcon_workspace / 'long.yaml').write_text(LOOP_SCENARIO)
-    return env, colcon_workspace
+    ros = env, colcon_workspace
+    _run(ros, 'daemon', 'start')
+    try:
+        yield ros
+    finally:
+        _run(ros, 'daemon', 'stop', check=False)
 
 
 def _run(ros, *args, timeout=60.0, check=True):
@@ -168,6 +179,7 @@ def drive(ros):
                   f'scenario:={ros[1] / "long.yaml"}', 'publish_clock:=false')
     try:
         run.wait_for('starting')
+        _wait_for_nodes(ros, {'/drive1/plant', '/drive1/estimator', '/drive1/controller'})
         yield run
     finally:
         if run.proc.poll() is None:
@@ -177,8 +189,19 @@ def drive(ros):
     assert (bag / 'metadata.yaml').is_file()             # the recorder finished its bag
 
 
+def _wait_for_nodes(ros, names: set, timeout_s: float = 30.0) -> None:
+    """Wait until the daemon has discovered ``names`` (DDS discovery, not the drive)."""
+    end = time.monotonic() + timeout_s
+    while True:
+        seen = set(_run(ros, 'node', 'list').split())
+        if names <= seen or time.monotonic() > end:
+            break
+        time.sleep(0.5)
+    assert names <= seen, seen
+
+
 def test_node_list_shows_the_namespaced_drive(ros, drive):
-    names = _run(ros, 'node', 'list', '--no-daemon', '--spin-time', '3').split()
+    names = _run(ros, 'node', 'list').split()
     assert {'/drive1/plant', '/drive1/estimator', '/drive1/controller'} <= set(names), names
 
 
@@ -186,7 +209,7 @@ def test_param_get_set_describe(ros, drive):
     node = '/drive1/estimator'
 
     def param(*args):
-        return _run(ros, 'param', *args[:1], '--no-daemon', '--spin-time', '3', node, *args[1:])
+        return _run(ros, 'param', *args[:1], node, *args[1:])
 
     assert 'Double value is: 0.02' in param('get', 'q_flux')
     assert 'Set parameter successful' in param('set', 'q_flux', '0.03')
@@ -198,14 +221,13 @@ def test_param_get_set_describe(ros, drive):
     assert 'Read only: true' not in described and 'structural' in described, described
     refused = param('set', 'kind', 'ekf')
     assert 'Setting parameter failed' in refused and 'unconfigured' in refused, refused
-    clock = _run(ros, 'param', 'get', '--no-daemon', '--spin-time', '3', '/drive1/plant',
-                 'publish_clock')
+    clock = _run(ros, 'param', 'get', '/drive1/plant', 'publish_clock')
     assert 'Boolean value is: False' in clock, clock
 
 
 def test_param_dump_loads_into_a_new_node(ros, drive):
     env, ws = ros
-    dump = _run(ros, 'param', 'dump', '--no-daemon', '--spin-time', '3', '/drive1/estimator')
+    dump = _run(ros, 'param', 'dump', '/drive1/estimator')
     assert re.search(r'q_flux: 0\.0[23]', dump), dump
     path = ws / 'estimator_dump.yaml'
     # a second estimator, in another namespace, from the dump (re-keyed to its name)
@@ -244,15 +266,7 @@ def test_service_call_reset_fault(ros, drive):
 def test_lifecycle_transitions(ros, drive):
     # last in the module: it takes the drive's controller and estimator through their states
     def lifecycle(verb, *args):
-        # a fresh CLI participant discovers the graph in its spin time; with the drive taking
-        # both cores it once missed the node's get_state service (Node not found): try again
-        for _ in range(3):
-            out = _run(ros, 'lifecycle', verb, '--no-daemon', '--spin-time', '5', *args,
-                       check=False)
-            if 'Node not found' not in out:
-                break
-        assert 'Node not found' not in out, out
-        return out
+        return _run(ros, 'lifecycle', verb, *args)
 
     assert {'/drive1/plant', '/drive1/estimator', '/drive1/controller'} <= set(
         lifecycle('nodes').split())
@@ -266,8 +280,8 @@ def test_lifecycle_transitions(ros, drive):
     # the estimator's kind, changed without restarting the process
     for transition in ('deactivate', 'cleanup'):
         assert 'Transitioning successful' in lifecycle('set', '/drive1/estimator', transition)
-    assert 'Set parameter successful' in _run(ros, 'param', 'set', '--no-daemon', '--spin-time',
-                                              '3', '/drive1/estimator', 'kind', 'ekf')
+    assert 'Set parameter successful' in _run(ros, 'param', 'set', '/drive1/estimator', 'kind',
+                                              'ekf')
     for transition in ('configure', 'activate'):
         assert 'Transitioning successful' in lifecycle('set', '/drive1/estimator', transition)
     drive.wait_for('estimator configured: ekf + tls', 30.0)
