@@ -17,8 +17,9 @@ instead of compiling. numba checks only the source file of the function it cache
 kernel inlines kernels of other modules; so the cache lives in a directory named after a hash of
 every source file of ``core`` and of the Python and numba versions, under ``$NUMBA_CACHE_DIR``
 when it is set, else ``$XDG_CACHE_HOME/imdrive_sensorless`` (default
-``~/.cache/imdrive_sensorless``). Any change of the core's code starts a new directory; directories unused for 30 days are removed. It also
-keeps the cache out of an installed package's directory, which may be read-only.
+``~/.cache/imdrive_sensorless``). Any change of the core's code starts a new directory;
+directories unused for 30 days are removed. It also keeps the cache out of an installed
+package's directory, which may be read-only.
 """
 
 from __future__ import annotations
