@@ -1,13 +1,15 @@
 """
 The live loop over real DDS through bad input and faults (issue 15's cases).
 
-Each test runs the three installed executables on the default RDKF at 40 rad/s, injects from a
-probe what a broken or hostile participant would send, and checks that the loop went on (the
-plant never timed out), that each rejection was logged once with its reason, and that every
-node stops cleanly (exit 0, nothing fatal in its log).
+Each test runs the three installed executables on the default RDKF at 40 rad/s (the three
+cases that only inject into a running loop share one), injects from a probe what a broken or
+hostile participant would send, and checks that the loop went on (the plant never timed out),
+that each rejection was logged once with its reason, and that every node stops cleanly (exit
+0, nothing fatal in its log).
 """
 
 import math
+import os
 import re
 
 from builtin_interfaces.msg import Time
@@ -82,12 +84,39 @@ def _went_on_without_a_timeout(probe, k: int) -> None:
     assert _tracks(probe)
 
 
-def test_future_stamp_and_bad_references_do_not_lose_the_loop(tmp_path):
-    probe, procs = _loop(tmp_path, LOOP_SCENARIO)
+@pytest.fixture(scope='module')
+def running_loop(tmp_path_factory, new_domain):
+    """
+    Return ``(log directory, probe)`` of one loop at 40 rad/s, past sample 9000.
+
+    The three cases that inject into a running loop and check that it went on share it, one
+    after the other (one xdist group): each case's rejections are logged with their own
+    samples and reasons, and the loop's exit codes and logs are checked once, at the end.
+    """
+    tmp = tmp_path_factory.mktemp('bad_input_loop')
+    saved = os.environ.get('ROS_DOMAIN_ID')
+    os.environ['ROS_DOMAIN_ID'] = str(new_domain(exclude=int(saved or 0)))
+    try:
+        probe, procs = _loop(tmp, LOOP_SCENARIO)
+        try:
+            assert probe.spin_until(lambda: _latest(probe.truth) > 9000, 120.0)
+            yield tmp, probe
+        finally:
+            _stop_clean(tmp, procs)
+            probe.close()
+    finally:
+        if saved is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = saved
+
+
+@pytest.mark.xdist_group('bad_input_loop')
+def test_future_stamp_and_bad_references_do_not_lose_the_loop(running_loop):
+    tmp_path, probe = running_loop
     cur = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
     ref = probe.node.create_publisher(Float64, 'controller/speed_reference', 10)
     try:
-        assert probe.spin_until(lambda: _latest(probe.truth) > 9000, 120.0)
         assert probe.spin_until(lambda: cur.get_subscription_count() >= 3, 10.0)
         # case 1: one sample stamped 2e9 s ahead
         msg = vector3(Time(sec=2_000_000_000, nanosec=0), 'stator_abc', 1.0, -0.5, -0.5)
@@ -107,31 +136,32 @@ def test_future_stamp_and_bad_references_do_not_lose_the_loop(tmp_path):
                   for arr in probe.diagnostics for st in arr.status if st.name == 'controller']
         assert stamps and stamps[-1] > 0             # the controller's diagnostics: its sample
     finally:
-        _stop_clean(tmp_path, procs)
-        probe.close()
+        # the probe heard its own forged sample on plant/phase_currents: it is not the loop's
+        probe.currents.pop(24_000_000_000_000, None)
+        probe.node.destroy_publisher(cur)
+        probe.node.destroy_publisher(ref)
 
 
-def test_a_burst_of_references_does_not_starve_the_loop(tmp_path):
-    probe, procs = _loop(tmp_path, LOOP_SCENARIO)
+@pytest.mark.xdist_group('bad_input_loop')
+def test_a_burst_of_references_does_not_starve_the_loop(running_loop):
+    tmp_path, probe = running_loop
     ref = probe.node.create_publisher(Float64, 'controller/speed_reference', 10)
     try:
-        assert probe.spin_until(lambda: _latest(probe.truth) > 9000, 120.0)
         for _ in range(100_000):
             ref.publish(Float64(data=40.0))
         _went_on_without_a_timeout(probe, _latest(probe.truth))
     finally:
-        _stop_clean(tmp_path, procs)
-        probe.close()
+        probe.node.destroy_publisher(ref)
 
 
-def test_nan_commands_and_nan_samples_ride_through(tmp_path):
-    probe, procs = _loop(tmp_path, LOOP_SCENARIO)
+@pytest.mark.xdist_group('bad_input_loop')
+def test_nan_commands_and_nan_samples_ride_through(running_loop):
+    tmp_path, probe = running_loop
     cmd = probe.node.create_publisher(Vector3Stamped, 'controller/voltage_command', LOOP_QOS)
     cur = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
     vol = probe.node.create_publisher(Vector3Stamped, 'plant/applied_voltage', LOOP_QOS)
     nan = math.nan
     try:
-        assert probe.spin_until(lambda: _latest(probe.truth) > 9000, 120.0)
         assert probe.spin_until(lambda: cmd.get_subscription_count() >= 1
                                 and vol.get_subscription_count() >= 2, 10.0)
         # case 3: 2000 NaN commands, stamped with the samples the plant is at or reaches next
@@ -160,8 +190,8 @@ def test_nan_commands_and_nan_samples_ride_through(tmp_path):
         assert any(k1 <= k < k1 + 200 for k in logged), (k1, ctl[-2000:])
         assert all(math.isfinite(w) for w in probe.speed.values())
     finally:
-        _stop_clean(tmp_path, procs)
-        probe.close()
+        for pub in (cmd, cur, vol):
+            probe.node.destroy_publisher(pub)
 
 
 def test_reset_fault_restarts_the_sensorless_drive(tmp_path):

@@ -127,7 +127,11 @@ class _Launch:
         return self.wait()
 
     def wait(self, timeout: float = 120.0) -> int:
-        rc = self.proc.wait(timeout=timeout)
+        try:
+            rc = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f'ros2 launch still running after {timeout} s:\n'
+                                 f'{self.text[-4000:]}') from None
         self._reader.join(timeout=10)
         return rc
 
@@ -250,7 +254,7 @@ def test_param_dump_loads_into_a_new_node(ros, drive):
 
 def test_topic_hz_of_the_currents(ros, drive):
     env, ws = ros
-    res = subprocess.run(['timeout', '-s', 'INT', '8', 'ros2', 'topic', 'hz',
+    res = subprocess.run(['timeout', '-s', 'INT', '20', 'ros2', 'topic', 'hz',
                           '/drive1/plant/phase_currents', '--window', '200'],
                          cwd=ws, env=env, capture_output=True, text=True, timeout=60)
     rates = [float(r) for r in re.findall(r'average rate: ([0-9.]+)', res.stdout)]
