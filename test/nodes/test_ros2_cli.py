@@ -44,6 +44,8 @@ pytestmark = [pytest.mark.ros, pytest.mark.xdist_group('colcon')]
 
 def _sourced(env: dict, *scripts: Path) -> dict:
     """Return ``env`` after sourcing colcon setup scripts (``set +u``: they fail under -u)."""
+    for script in scripts:
+        assert script.is_file(), f'no {script}'
     line = '; '.join(f'. "{s}"' for s in scripts)
     out = subprocess.run(['bash', '-c', f'set +u; {line}; env -0'], env=env,
                          capture_output=True, check=True).stdout
@@ -74,7 +76,11 @@ def ros(colcon_workspace, shared_tool):
     spin time of its own (and missing a node when the drive takes both cores).
     """
     kit = Path(os.environ.get('IMDRIVE_ROS2_TOOLS') or shared_tool('ros2-tools'))
-    env = _sourced(_ros2_env(kit), colcon_workspace / 'install' / 'setup.bash')
+    # setup.bash comes from colcon-bash, which the kit installs: a workspace built before the
+    # kit (this run's first colcon build, in a fresh venv) has the POSIX setup.sh only
+    install = colcon_workspace / 'install'
+    setup = install / 'setup.bash' if (install / 'setup.bash').is_file() else install / 'setup.sh'
+    env = _sourced(_ros2_env(kit), setup)
     (colcon_workspace / 'short.yaml').write_text(SHORT)
     (colcon_workspace / 'long.yaml').write_text(LOOP_SCENARIO)
     ros = env, colcon_workspace
