@@ -75,13 +75,16 @@ def test_a_client_receives_the_run_live(tmp_path):
     exe = Path(sys.executable).with_name('imdrive-sim')
     channels, messages = _serve_and_receive(
         [str(exe), '--scenario', str(path), '--foxglove', '0', '--foxglove-wait', '60',
-         '--foxglove-rtf', '2', '--no-plot', '--out', str(tmp_path / 'out')])
+         '--foxglove-rtf', '0.5', '--no-plot', '--out', str(tmp_path / 'out')])
     assert {c['topic'] for c in channels.values()} == {
         '/imdrive/speed', '/imdrive/flux', '/imdrive/current', '/imdrive/status'}
     assert all(c['encoding'] == 'json' and c['schemaEncoding'] == 'jsonschema'
                for c in channels.values())
     n = int(round(0.6 * 12000))
     speed = messages['/imdrive/speed']
+    # (paced at half real time, 2000 messages/s in all, which this Python client takes in while
+    # the other test worker loads the machine; at twice real time, 8000/s, a loaded run got 306
+    # of 600: foxglove-sdk drops what does not fit in a slow client's queue)
     # one message every 12 samples (1 kHz of simulated time, the view's >= 100 Hz), in order
     assert len(speed) == n // 12 and all(len(messages[t]) == n // 12 for t in messages)
     times = np.array([t for t, _ in speed]) * 1e-9
@@ -113,6 +116,9 @@ def test_a_client_receives_the_composed_stack_live(tmp_path, monkeypatch, new_do
     assert {c['topic'] for c in channels.values()} == set(messages)
     n = int(round(0.6 * 12000))
     speed = messages['/imdrive/speed']
+    # (paced at half real time, 2000 messages/s in all, which this Python client takes in while
+    # the other test worker loads the machine; at twice real time, 8000/s, a loaded run got 306
+    # of 600: foxglove-sdk drops what does not fit in a slow client's queue)
     # sample k = 0, 12, ..., n: the client subscribed before the loop started (--foxglove-wait)
     times = np.array([t for t, _ in speed]) * 1e-9
     assert len(speed) == n // 12 + 1 and np.allclose(np.diff(times), 12 / 12000, atol=1e-9)
