@@ -1,6 +1,14 @@
 """The node tests: the short step scenario as a file, and a fresh DDS domain per test."""
 
+from pathlib import Path
+import sys
+
 import pytest
+
+# The tests import their helpers as `ros_harness` (a plain module beside them): relative
+# imports under --import-mode=importlib need pytest 8, and Ubuntu Noble (colcon test on a Jazzy
+# install) has pytest 7.4, whose importlib mode finds the standard library's `test` package.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 @pytest.fixture

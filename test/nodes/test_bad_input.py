@@ -16,9 +16,8 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Vector3Stamped
 from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
 import pytest
+from ros_harness import LOOP_SCENARIO, Probe, start, stop, T_S
 from std_msgs.msg import Float64
-
-from .ros_harness import LOOP_SCENARIO, Probe, start, stop, T_S
 
 pytestmark = pytest.mark.ros
 

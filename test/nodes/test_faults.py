@@ -13,7 +13,7 @@ from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
 import numpy as np
 import pytest
 
-from .ros_harness import Probe, start, stop, T_S
+from ros_harness import Probe, start, stop, T_S
 
 pytestmark = pytest.mark.ros
 

@@ -6,9 +6,8 @@ import subprocess
 from imdrive_sensorless.config import load_yaml, package_config_dir
 from imdrive_sensorless.core.params import SUBSTITUTE_750W
 import pytest
+from ros_harness import executable
 import yaml
-
-from .ros_harness import executable
 
 pytestmark = pytest.mark.ros
 

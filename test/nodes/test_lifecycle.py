@@ -6,7 +6,7 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from .ros_harness import LOOP_SCENARIO, Probe, start, stop
+from ros_harness import LOOP_SCENARIO, Probe, start, stop
 
 pytestmark = pytest.mark.ros
 

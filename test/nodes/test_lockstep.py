@@ -5,7 +5,7 @@ from imdrive_sensorless.core.loop.closed_loop import simulate
 import numpy as np
 import pytest
 
-from .ros_harness import Probe, start, stop
+from ros_harness import Probe, start, stop
 
 pytestmark = pytest.mark.ros
 

@@ -13,7 +13,7 @@ from imdrive_sensorless.wire.stamps import sample_of_ns
 import numpy as np
 import pytest
 
-from .ros_harness import Probe, start, stop, T_S
+from ros_harness import Probe, start, stop, T_S
 
 pytestmark = pytest.mark.ros
 

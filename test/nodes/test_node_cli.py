@@ -7,7 +7,7 @@ import subprocess
 import pytest
 from rclpy.parameter_client import AsyncParameterClient
 
-from .ros_harness import executable, Probe, start, stop
+from ros_harness import executable, Probe, start, stop
 
 pytestmark = pytest.mark.ros
 CONFIG = Path(__file__).resolve().parents[2] / 'config'

@@ -9,9 +9,8 @@ from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
 import numpy as np
 import pytest
 from rclpy.duration import Duration
+from ros_harness import executable, Probe, T_S
 import yaml
-
-from .ros_harness import executable, Probe, T_S
 
 pytestmark = pytest.mark.ros
 

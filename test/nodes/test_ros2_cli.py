@@ -23,7 +23,7 @@ import time
 
 import pytest
 
-from .ros_harness import LOOP_SCENARIO
+from ros_harness import LOOP_SCENARIO
 
 PKG = 'imdrive_sensorless'
 
