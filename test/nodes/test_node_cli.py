@@ -55,7 +55,9 @@ def test_namespaced_loop_reads_its_params_files_and_runs_on_sim_time(tmp_path, s
              for n in ('plant', 'estimator', 'controller')}
     sc = ['-p', f'scenario:={short_scenario}']
     sim = ['-p', 'use_sim_time:=true']
-    probe = Probe('ns_probe', topics=('truth', 'speed'), namespace='/drive1')
+    # the probe also takes the currents, so that the plant (wait_for_subscribers:=3) starts
+    # only once it has matched the probe: the probe then hears the run from its first samples
+    probe = Probe('ns_probe', topics=('truth', 'speed', 'currents'), namespace='/drive1')
     est = start('estimator_node', *files['estimator'], *sc, *sim, *ns,
                 log=tmp_path / 'estimator.log')
     ctl = start('controller_node', *files['controller'], *sc, *sim, *ns,
@@ -69,7 +71,8 @@ def test_namespaced_loop_reads_its_params_files_and_runs_on_sim_time(tmp_path, s
         q, st = fut.result().values
         assert q.double_value == pytest.approx(0.02) and st.bool_value     # the file's value
         assert probe.wait_for_publishers({'estimator/speed': 1}, 30.0)
-        plant = start('plant_node', *files['plant'], *sc, '-p', 'duration_s:=0.3', *ns,
+        plant = start('plant_node', *files['plant'], *sc, '-p', 'duration_s:=0.3', '-p',
+                      'wait_for_subscribers:=3', *ns,
                       log=tmp_path / 'plant.log')
         procs.append(plant)
         assert probe.spin_until(lambda: len(probe.truth) > 3000 and len(probe.speed) > 3000,
