@@ -73,9 +73,11 @@ def colcon_workspace(tmp_path_factory):
     The modules that use it (the colcon layout, the README's Jazzy steps, the real ``ros2``
     CLI) are one xdist group, so one worker builds it once.
     """
+    colcon = Path(sys.executable).with_name('colcon')
+    if not colcon.is_file() and os.environ.get('IMDRIVE_REQUIRE_EXTRAS') != '1':
+        pytest.skip(f'no colcon beside {sys.executable} (make test-noble installs none)')
     ws = tmp_path_factory.mktemp('colcon_ws')
     shutil.copytree(ROOT, ws / 'src' / 'imdrive_sensorless', ignore=WORKSPACE_IGNORE)
-    colcon = Path(sys.executable).with_name('colcon')
     res = subprocess.run([str(colcon), 'build'], cwd=ws, capture_output=True, text=True,
                          timeout=600)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
