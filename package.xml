@@ -45,6 +45,8 @@
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-websockets</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
+  <test_depend>python3-pytest-xdist</test_depend>
+  <test_depend>python3-rosdep</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
