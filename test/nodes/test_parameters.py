@@ -96,7 +96,7 @@ def test_live_change_reaches_the_topics(tmp_path):
     probe = Probe('live_probe', topics=('truth',))
     loads = []
     from sensor_msgs.msg import JointState
-    from .ros_harness import KEEP_ALL
+    from ros_harness import KEEP_ALL
     probe.node.create_subscription(JointState, 'plant/truth/rotor',
                                    lambda m: loads.append(m.effort[1]), KEEP_ALL)
     proc = start('plant_node', '-p', 'mode:=free_run', '-p', 'wait_for_subscribers:=0',
