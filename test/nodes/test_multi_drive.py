@@ -50,11 +50,12 @@ def test_two_drives_in_one_domain(tmp_path, short_scenario):
         # both probes spun in turns, 20 ms each: a reader left alone while its drive runs
         # falls behind the writers' history and loses samples
         end = time.monotonic() + 300.0
+        clock_writers = 0        # counted while the drives run: a plant leaves at its end
         while time.monotonic() < end and not all(
                 n in p.speed and n in p.truth for p in probes.values()):
             for p in probes.values():
                 p.ex.spin_until_future_complete(p._never, timeout_sec=0.02)
-        clock_writers = probes['drive1'].node.count_publishers('/clock')
+            clock_writers = max(clock_writers, probes['drive1'].node.count_publishers('/clock'))
         names = {st.name for p in probes.values() for arr in p.diagnostics for st in arr.status}
         plant_codes = [p.wait(timeout=60) for p in procs[4:]]
     finally:
