@@ -150,3 +150,38 @@ class Probe:
         """Destroy the node and shut the private context down."""
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
+
+
+def call(probe: Probe, future, timeout: float = 60.0):
+    """
+    Spin ``probe`` until ``future`` is done; return its result (fail if it is not).
+
+    A node's services are on the graph before its autostart configure ends, and they answer
+    only after it: on a cold kernel cache and a loaded machine that took more than 10 s.
+    """
+    probe.ex.spin_until_future_complete(future, timeout_sec=timeout)
+    assert future.done(), 'service did not answer'
+    return future.result()
+
+
+class Lifecycle:
+    """``ros2 lifecycle get/set`` on one node, through its services."""
+
+    def __init__(self, probe: Probe, node: str) -> None:
+        from lifecycle_msgs.srv import ChangeState, GetState
+        self.probe = probe
+        self.get = probe.node.create_client(GetState, f'{node}/get_state')
+        self.change = probe.node.create_client(ChangeState, f'{node}/change_state')
+        assert probe.spin_until(lambda: self.get.service_is_ready()
+                                and self.change.service_is_ready(), 30.0), node
+
+    def state(self) -> str:
+        from lifecycle_msgs.srv import GetState
+        return call(self.probe, self.get.call_async(GetState.Request())).current_state.label
+
+    def go(self, label: str = '', tid: int = 0) -> bool:
+        """Request the transition ``label`` (or, without a label, ``tid``); return success."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+        req = ChangeState.Request(transition=Transition(id=tid, label=label))
+        return call(self.probe, self.change.call_async(req)).success

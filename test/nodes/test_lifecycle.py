@@ -1,42 +1,16 @@
 """Managed nodes over real DDS: autostart, pause, the controller stopping, a kind changed live."""
 
-from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState, GetState
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from ros_harness import LOOP_SCENARIO, Probe, start, stop
+from ros_harness import call, Lifecycle, LOOP_SCENARIO, Probe, start, stop
 
 pytestmark = pytest.mark.ros
 
 
-def _call(probe, future, timeout=15.0):
-    probe.spin_until(future.done, timeout)
-    assert future.done(), 'service did not answer'
-    return future.result()
-
-
-class Lifecycle:
-    """``ros2 lifecycle get/set`` on one node, through its services."""
-
-    def __init__(self, probe: Probe, node: str) -> None:
-        self.probe = probe
-        self.get = probe.node.create_client(GetState, f'{node}/get_state')
-        self.change = probe.node.create_client(ChangeState, f'{node}/change_state')
-        assert probe.spin_until(lambda: self.get.service_is_ready()
-                                and self.change.service_is_ready(), 30.0), node
-
-    def state(self) -> str:
-        return _call(self.probe, self.get.call_async(GetState.Request())).current_state.label
-
-    def go(self, label: str) -> bool:
-        req = ChangeState.Request(transition=Transition(label=label))
-        return _call(self.probe, self.change.call_async(req)).success
-
-
 def _set(probe, client, name, value):
-    res = _call(probe, client.set_parameters([Parameter(name, value=value)])).results[0]
+    res = call(probe, client.set_parameters([Parameter(name, value=value)])).results[0]
     return res.successful, res.reason
 
 
@@ -122,7 +96,7 @@ def test_estimator_kind_changed_without_a_restart(tmp_path, scenario):
         assert not ok and 'unconfigured' in reason, reason          # refused while configured
         assert est.go('deactivate') and est.go('cleanup')
         assert est.state() == 'unconfigured'
-        names = _call(probe, params.list_parameters()).result.names
+        names = call(probe, params.list_parameters()).result.names
         assert 'kind' in names and 'q_flux' not in names            # live ones come at configure
         ok, reason = _set(probe, params, 'kind', 'ukf')
         assert not ok and 'ukf' in reason, reason                   # checked on set
@@ -155,7 +129,7 @@ def test_autostart_false_waits_unconfigured(tmp_path):
         ok, reason = _set(probe, params, 'scenario', 'no-such-scenario')
         assert not ok and 'no-such-scenario' in reason, reason
         assert est.go('configure') and est.state() == 'inactive'
-        got = _call(probe, params.get_parameters(['q_flux'])).values
+        got = call(probe, params.get_parameters(['q_flux'])).values
         assert got[0].double_value == pytest.approx(0.03)           # the -p override applies
         assert probe.spin_until(lambda: probe.node.count_publishers('estimator/speed') == 1,
                                 10.0)

@@ -8,16 +8,10 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from ros_harness import Probe, start, stop
+from ros_harness import call, Probe, start, stop
 
 pytestmark = pytest.mark.ros
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
-
-
-def _call(probe, future, timeout=10.0):
-    probe.spin_until(future.done, timeout)
-    assert future.done(), 'parameter service did not answer'
-    return future.result()
 
 
 @pytest.fixture
@@ -33,20 +27,20 @@ def estimator(tmp_path):
 
 def test_list_get_describe(estimator):
     probe, client, _ = estimator
-    names = _call(probe, client.list_parameters()).result.names
+    names = call(probe, client.list_parameters()).result.names
     for n in ('kind', 'q_flux', 'tls_mu', 'mutual_inductance_h', 'uncertainty_rotor_resistance'):
         assert n in names
-    got = _call(probe, client.get_parameters(['q_flux', 'kind'])).values
+    got = call(probe, client.get_parameters(['q_flux', 'kind'])).values
     assert got[0].double_value == pytest.approx(2e-3)            # the paper's default
     assert got[1].string_value == 'rdkf'
-    desc = _call(probe, client.describe_parameters(['tls_mu', 'kind'])).descriptors
+    desc = call(probe, client.describe_parameters(['tls_mu', 'kind'])).descriptors
     assert desc[0].floating_point_range[0].to_value == pytest.approx(0.99)
     assert 'step' in desc[0].description
     assert not desc[1].read_only and 'structural' in desc[1].description   # set unconfigured
 
 
 def _set(probe, client, name, value):
-    res = _call(probe, client.set_parameters([Parameter(name, value=value)])).results[0]
+    res = call(probe, client.set_parameters([Parameter(name, value=value)])).results[0]
     return res.successful, res.reason
 
 
@@ -62,7 +56,7 @@ def test_set_valid_and_invalid(estimator):
     ok, reason = _set(probe, client, 'kind', 'ekf')                 # structural, configured
     assert not ok and 'unconfigured' in reason and 'cleanup' in reason, reason
     assert proc.poll() is None                                      # still alive
-    got = _call(probe, client.get_parameters(['q_flux', 'mutual_inductance_h'])).values
+    got = call(probe, client.get_parameters(['q_flux', 'mutual_inductance_h'])).values
     assert got[0].double_value == pytest.approx(0.01)
     assert got[1].double_value == pytest.approx(0.2304, abs=1e-4)
     assert got[1].type == ParameterType.PARAMETER_DOUBLE
@@ -75,7 +69,7 @@ def test_params_file_loads_and_bad_file_fails(tmp_path):
     try:
         client = AsyncParameterClient(probe.node, 'estimator')
         assert probe.spin_until(lambda: client.services_are_ready(), 30.0)
-        got = _call(probe, client.get_parameters(['q_flux', 'scenario'])).values
+        got = call(probe, client.get_parameters(['q_flux', 'scenario'])).values
         assert got[0].double_value == pytest.approx(0.02)
         assert got[1].string_value == 'paper-step-detuned'
     finally:
@@ -149,11 +143,11 @@ def test_identified_parameter_file_loads_into_the_node(tmp_path):
         client = AsyncParameterClient(probe.node, 'estimator')
         assert probe.spin_until(lambda: client.services_are_ready(), 30.0)
         want = motor_values(motor)
-        got = _call(probe, client.get_parameters(list(want))).values
+        got = call(probe, client.get_parameters(list(want))).values
         for (name, v), g in zip(want.items(), got):
             assert g.double_value == pytest.approx(v, rel=1e-12), name
         assert abs(want['rotor_resistance_ohm'] / (1.4 * SUBSTITUTE_750W.R_r) - 1) < 0.02
-        q = _call(probe, client.get_parameters(['q_flux'])).values[0]
+        q = call(probe, client.get_parameters(['q_flux'])).values[0]
         assert q.double_value == pytest.approx(0.02)               # the first file still holds
     finally:
         stop(proc)
@@ -167,11 +161,11 @@ def test_coupled_motor_change_applies_atomically(estimator):
            Parameter('stator_inductance_h', value=0.32),
            Parameter('rotor_inductance_h', value=0.32)]
     # one at a time (as ros2 param load does), in file order: L_m = 0.30 > the present L_s
-    res = _call(probe, client.set_parameters(new)).results
+    res = call(probe, client.set_parameters(new)).results
     assert not res[0].successful and 'L_m' in res[0].reason
-    res = _call(probe, client.set_parameters_atomically(new)).result
+    res = call(probe, client.set_parameters_atomically(new)).result
     assert res.successful, res.reason
-    got = _call(probe, client.get_parameters(['mutual_inductance_h', 'stator_inductance_h',
-                                              'rotor_inductance_h'])).values
+    got = call(probe, client.get_parameters(['mutual_inductance_h', 'stator_inductance_h',
+                                             'rotor_inductance_h'])).values
     assert [g.double_value for g in got] == pytest.approx([0.30, 0.32, 0.32])
     assert proc.poll() is None
