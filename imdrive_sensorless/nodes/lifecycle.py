@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 
@@ -61,6 +62,49 @@ class DriveNode(LifecycleNode):
         self._live_names: list[str] = []
         self._before: dict[str, set] = {}
         self._failure: Exception | None = None
+        self._guard_change_state()
+
+    def _guard_change_state(self) -> None:
+        """
+        Answer a ``ChangeState`` request the current state has no transition for with failure.
+
+        rclpy 7.1.6's service callback calls ``trigger_transition_by_id`` unguarded: an id the
+        current state does not have (the empty request, ``activate`` while active, 99, 255)
+        raises ``RCLError`` "Transition is not registered" out of the executor and ends the
+        process. ``ros2 lifecycle set`` refuses such an id client-side; a raw service call or
+        any other participant does not. The request is checked against the transitions the
+        state machine offers now; an unknown one is answered ``success: false``, logged, and
+        the node carries on. A raise further in (the state machine's own) is answered alike.
+        """
+        service = getattr(self, '_service_change_state', None)
+        if service is None:                                  # no communication interface
+            return
+        inner = service.callback
+        machine = self._state_machine
+
+        def change_state(request, response):
+            t = request.transition
+            offered = {tid: label for tid, label, *_ in machine.available_transitions}
+            state = machine.current_state[1]
+            if t.label:
+                known = t.label in offered.values()
+            else:
+                known = t.id in offered
+            if not known:
+                asked = f"label '{t.label}'" if t.label else f'id {t.id}'
+                self.get_logger().warn(
+                    f'change_state refused: {state} has no transition {asked} (it has '
+                    f'{", ".join(f"{i} {n}" for i, n in sorted(offered.items()))})')
+                response.success = False
+                return response
+            try:
+                return inner(request, response)
+            except RCLError as err:
+                self.get_logger().error(f'change_state {t.id} {t.label!r} failed: {err}')
+                response.success = False
+                return response
+
+        service.callback = change_state
 
     @property
     def parameter_names(self) -> set[str]:
