@@ -160,7 +160,7 @@ def _bag_out(path: Path, d, runs) -> None:
             w.add_topic(f'/replay/{label}/speed', sp.msgtype)
             w.add_topic(f'/replay/{label}/rotor_flux', fl.msgtype)
             w.write_many(f'/replay/{label}/speed', encode_joint_state(
-                t_ns, sp.frame_id, sp.joints, r.theta.reshape(n, 1), r.w_mech.reshape(n, 1),
+                t_ns, sp.frame_id, sp.joints[:1], r.theta.reshape(n, 1), r.w_mech.reshape(n, 1),
                 np.full((n, 1), np.nan)), t_ns)
             w.write_many(f'/replay/{label}/rotor_flux', encode_vector3_stamped(
                 t_ns, fl.frame_id, np.column_stack([r.psi.real, r.psi.imag, np.abs(r.psi)])),

@@ -125,8 +125,10 @@ class ControllerNode(DriveNode):
     def _on_applied(self, t_ns: int, u_a: float, u_b: float, _z: float) -> None:
         self._put(t_ns, 'ua', complex(u_a, u_b))
 
-    def _on_speed(self, t_ns: int, _position, velocity, _effort) -> None:
-        self._put(t_ns, 'w', velocity[0] if velocity else float('nan'))
+    def _on_speed(self, t_ns: int, position, velocity, _effort) -> None:
+        # the second joint, flying_start, says the estimator's speed search runs
+        searching = len(position) > 1 and position[1] > 0.5
+        self._put(t_ns, 'w', (velocity[0], searching) if velocity else float('nan'))
 
     def _on_flux(self, t_ns: int, x: float, y: float, _z: float) -> None:
         self._put(t_ns, 'psi', complex(x, y))

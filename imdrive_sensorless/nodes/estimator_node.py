@@ -121,7 +121,8 @@ class EstimatorNode(DriveNode):
             psi, i_hat, w_mech, theta = est.psi_r_ab, est.i_s_ab, est.w_mech, est.theta_psi
             torque = electromagnetic_torque(self._k_t, i_hat, psi)
         if self.pub_speed.read:
-            self.pub_speed.send(t, (theta,), (w_mech,), (torque,))
+            searching = 1.0 if self.loop.searching else 0.0
+            self.pub_speed.send(t, (theta, searching), (w_mech, 0.0), (torque, 0.0))
         if self.pub_flux.read:
             self.pub_flux.send(t, psi.real, psi.imag, abs(psi))
         if self.pub_cur.read:

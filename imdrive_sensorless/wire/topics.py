@@ -69,7 +69,9 @@ ENCODER = _joints('plant/encoder', 'rotor')                        # angle (rad)
 TRUTH_ROTOR = _joints('plant/truth/rotor', 'rotor', 'load')        # angle, speed, torque
 TRUTH_STATOR_CURRENT = _v3('plant/truth/stator_current', 'stator_ab')
 TRUTH_ROTOR_FLUX = _v3('plant/truth/rotor_flux', 'stator_ab')
-ESTIMATED_SPEED = _joints('estimator/speed', 'rotor')              # flux angle, speed, torque
+# rotor: flux angle, speed, torque; flying_start: position 1 while the estimator's speed search
+# runs (the speed is its best candidate so far: the controller holds its command), else 0
+ESTIMATED_SPEED = _joints('estimator/speed', 'rotor', 'flying_start')
 ESTIMATED_FLUX = _v3('estimator/rotor_flux', 'stator_ab')          # psi_alpha, psi_beta, |psi|
 ESTIMATED_CURRENT = _v3('estimator/stator_current', 'stator_ab')
 VOLTAGE_COMMAND = _v3('controller/voltage_command', 'stator_ab')   # u_alpha, u_beta, 0 (V)

@@ -104,8 +104,13 @@ def test_a_flipped_bit_loses_one_chunk_only_and_repair_keeps_the_rest(sim_bag, t
                 w.write(name, p, t)
     total = sum(t.count for t in read_bag(small).topics.values())
     f = next(small.glob('*.mcap'))
+    from mcap.reader import make_reader
+    with open(f, 'rb') as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    assert len(chunks) > 4
+    mid = chunks[len(chunks) // 2]                   # a bit in the middle chunk's records
     data = bytearray(f.read_bytes())
-    data[len(data) // 2] ^= 0x40
+    data[mid.chunk_start_offset + mid.chunk_length // 2] ^= 0x40
     f.write_bytes(bytes(data))
     r = read_bag(small)
     kept = sum(t.count for t in r.topics.values())

@@ -37,22 +37,71 @@ def test_fault_free_run_equals_imdrive_sim(short_step_yaml):
     assert r.events == [] and r.counters['plant_timeouts'] == 0
 
 
+def _picks(r):
+    """``(sample, chosen speed, conclusive)`` of every flying start that ended."""
+    out = []
+    for _, e in r.events:
+        m = re.search(r'flying start done at sample (\d+): (-?[0-9.]+) rad/s', e.text)
+        if m:
+            out.append((int(m.group(1)), float(m.group(2)), '(conclusive)' in e.text))
+    return out
+
+
+def _check_picks(r, restarts):
+    """Each search ended conclusively within half a spacing (7.5 rad/s) of the machine."""
+    picks = _picks(r)
+    assert len(picks) == len(restarts)
+    T_s = r.t_s[1] - r.t_s[0]
+    for k, w, conclusive in picks:
+        w_true = r.w_mech[np.searchsorted(r.t_s, k * T_s - 1e-9)]
+        assert conclusive and abs(w - w_true) <= 7.5, (k, w, w_true)
+    assert r.counters['estimator_failed_searches'] == 0
+
+
+def _bound(w_ref):
+    return 0.1 * np.abs(w_ref) + 5.0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('load', [False, True])
 def test_twenty_restarts_recover_over_the_speed_range(load):
-    """Issue 15, case 5: 10 restarts without and 10 with a 3 N m brake, all recovered."""
+    """
+    Issue 15, case 5: 10 restarts without and 10 with a 3 N m brake, all recovered.
+
+    Down 2 s: the plant's watchdog (1 s) turns the inverter off, and the 50-80 samples it
+    steps with 0 V short the stator and brake the machine (up to 21 rad/s at 110 rad/s): an
+    underspeed the estimator cannot prevent. While the search runs the controller holds its
+    command (core.loop.controller), so the machine is never driven past its reference.
+    """
     sc, restarts = _restart_scenario(load)
     r = run_faults(sc, [Fault('restart', at, node='estimator', down_s=2.0) for at in restarts])
     for at in restarts:
         m = (r.t_s >= at + 0.4) & (r.t_s < at + 0.9)
         assert np.max(np.abs(r.w_est[m] - r.w_mech[m])) < 3.0, at
         assert np.max(np.abs(r.w_mech[m] - r.w_ref[m])) < 5.0, at
-    done = [e.text for _, e in r.events if 'flying start done' in e.text]
-    assert len(done) == len(restarts)
-    for text in done:                                 # the chosen speed lies in the range
-        w = float(re.search(r': (-?[0-9.]+) rad/s', text).group(1))
-        assert abs(w) <= 150.0 and '(conclusive)' in text
-    assert r.counters['estimator_failed_searches'] == 0
+        m = (r.t_s >= at) & (r.t_s < at + 0.9)
+        over = np.abs(r.w_mech[m]) - np.abs(r.w_ref[m])
+        assert np.max(over) <= np.max(_bound(r.w_ref[m])), at
+    _check_picks(r, restarts)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('load', [False, True])
+def test_a_restarted_estimator_never_drives_the_machine_off_its_reference(load):
+    """
+    Issue 28: the machine stays within 10 % + 5 rad/s of its reference through every search.
+
+    Down 0.5 s (inside the plant's watchdog, as a respawned process or a lifecycle
+    re-activation is), the true speed stays within the bound all the way. Closing the loop
+    on the search's interim estimates drove it 30-45 rad/s past the reference, and the
+    search then picked up to 11 rad/s off.
+    """
+    sc, restarts = _restart_scenario(load)
+    r = run_faults(sc, [Fault('restart', at, node='estimator', down_s=0.5) for at in restarts])
+    for at in restarts:
+        m = (r.t_s >= at) & (r.t_s < at + 0.9)
+        assert np.all(np.abs(r.w_mech[m] - r.w_ref[m]) <= _bound(r.w_ref[m])), at
+    _check_picks(r, restarts)
 
 
 def test_fault_files_are_validated():

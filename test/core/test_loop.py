@@ -143,6 +143,34 @@ def test_controller_never_sends_a_nan_and_holds_the_voltage_through_bad_inputs()
     assert np.allclose(u[100:110], u[99] * rot ** np.arange(1, 11))
 
 
+def test_while_a_flying_start_searches_the_command_is_held_at_the_synchronous_speed():
+    # a steady flux turning at 50 rad/s mechanical (n_p = 2); from sample 100 the estimator
+    # searches, its interim speed wildly off (0 rad/s) and its flux angle frozen
+    c = _controller()
+    n_p = c.core.gains.n_p
+    T_s = c.config.T_s
+    psi, out = 0.8 + 0j, []
+    for k in range(160):
+        searching = k >= 100
+        if not searching:
+            psi = 0.8 * complex(math.cos(n_p * 50.0 * T_s * k), math.sin(n_p * 50.0 * T_s * k))
+        c.put(k, 'ua', out[-1] if out else 0j)
+        c.put(k, 'w', (0.0, True) if searching else 50.0)
+        c.put(k, 'psi', psi)
+        r = c.put(k, 'i', 2.0 * psi / abs(psi))
+        assert r is not None and r[0] == k
+        out.append(r[1])
+    state = c.core.state
+    assert c.held_for_search == 60 and c.samples == 100        # the cascade did not step
+    u = np.array(out)
+    assert np.allclose(np.abs(u[100:]), abs(u[99]))
+    # the held vector turns on at sample 99's synchronous speed: n_p w + the slip
+    g = c.core.gains
+    w_sync = n_p * 50.0 + g.slip_gain * c.core.i_q_ref / 0.8
+    assert np.allclose(u[100:], u[99] * np.exp(1j * w_sync * T_s * np.arange(1, 61)))
+    assert c.put(160, 'ua', u[-1]) is None and state == c.core.state
+
+
 def test_a_command_the_plant_did_not_apply_has_its_pi_step_undone():
     def run(applied: bool) -> tuple[list, list, ControllerLoop]:
         c = _controller()

@@ -1,5 +1,7 @@
 """Managed nodes over real DDS: autostart, pause, the controller stopping, a kind changed live."""
 
+import re
+
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -91,7 +93,16 @@ def test_estimator_kind_changed_without_a_restart(tmp_path, scenario):
         est = Lifecycle(probe, 'estimator')
         params = AsyncParameterClient(probe.node, 'estimator')
         assert probe.spin_until(params.services_are_ready, 30.0)
-        assert probe.spin_until(lambda: _latest(probe.speed) > 7000, 120.0)
+        assert probe.spin_until(lambda: _latest(probe.speed) > 12000, 180.0)
+        settled = _latest(probe.truth)
+        # re-activations: each joins the running loop with a flying start, during which the
+        # controller holds its command (ten of them took the machine from 70 to 106.6 rad/s)
+        for _ in range(5):
+            assert est.go('deactivate')
+            probe.spin_until(lambda: False, 0.3)
+            assert est.go('activate')
+            k0 = _latest(probe.speed)
+            assert probe.spin_until(lambda: _latest(probe.speed) > k0 + 2400, 120.0)
         ok, reason = _set(probe, params, 'kind', 'ekf')
         assert not ok and 'unconfigured' in reason, reason          # refused while configured
         assert est.go('deactivate') and est.go('cleanup')
@@ -113,6 +124,16 @@ def test_estimator_kind_changed_without_a_restart(tmp_path, scenario):
     finally:
         stop(*procs)
         probe.close()
+    # through six flying starts the machine stayed within 10 % + 5 rad/s of its 40 rad/s
+    after = [w for k, w in probe.truth.items() if k >= settled]
+    assert max(abs(w - 40.0) for w in after) <= 9.0, max(after)
+    # and every search picked the machine's speed within half a spacing (7.5 rad/s)
+    picks = re.findall(r'flying start done at sample (\d+): (-?[0-9.]+) rad/s',
+                       (tmp_path / 'estimator.log').read_text())
+    assert len(picks) == 6, picks
+    for k, w in picks:
+        near = min(probe.truth, key=lambda j: abs(j - int(k)))
+        assert abs(float(w) - probe.truth[near]) <= 7.5, (k, w, probe.truth[near])
 
 
 def test_autostart_false_waits_unconfigured(tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cmath
 from collections import deque
 import math
 from typing import Any, Callable
@@ -21,6 +22,19 @@ class ControllerLoop:
     complete and still current, else ``None``. Keys: 'i' (measured current), 'ua' (the
     voltage the plant applied over ``(k-1, k]``) and 'w', 'psi' (sensorless feedback) or
     'enc' (encoder speed, sensored). ``reference`` gives the speed reference at a time (s).
+
+    A sensorless 'w' is ``w_mech`` or ``(w_mech, searching)``: ``searching`` true while the
+    estimator's
+    flying start runs, whose interim speed is the best candidate so far, not the
+    machine's.
+    Closing the speed loop on it drove the machine 30-45 rad/s past its reference while the
+    search ran, and holding only the speed loop is not enough: the current loops then turn
+    the machine's magnetising current with the candidate's flux angle, and the machine
+    follows the candidate (15 rad/s dragged to 29 by a 30 rad/s candidate,
+    ``imdrive-sim --faults``). So while the search runs the controller sends the last command
+    of a trusted sample, turned on at that sample's synchronous speed for every sample since:
+    the machine keeps its flux, slip and torque, as under a held V/f command, and the cascade
+    does not step. ``held_for_search`` counts those samples.
     """
 
     def __init__(self, config: ControllerConfig, sensored: bool,
@@ -43,6 +57,8 @@ class ControllerLoop:
         self.held_inputs = 0
         self.bad_commands = 0
         self.last_k = -1
+        self.held_for_search = 0
+        self._trusted: tuple[int, complex, float] | None = None   # k, u, synchronous rad/s
         self._held = {'i': 0j, 'ua': 0j, 'w': 0.0, 'psi': 0j, 'enc': 0.0}
         self._sent: tuple[int, complex, list] | None = None
         self._recent: deque[complex] = deque(maxlen=24)   # the last commands sent
@@ -127,6 +143,19 @@ class ControllerLoop:
         self._u_last = self._u_last * self._rot
         return self._u_last
 
+    def _hold_for_search(self, k: int) -> tuple[int, complex]:
+        """Return the command while the estimator's flying start runs (the class docstring)."""
+        self.held_for_search += 1
+        if self._trusted is None:            # no trusted sample yet: nothing to hold, 0 V
+            u = 0j
+        else:
+            k0, u0, w_sync = self._trusted
+            u = u0 * cmath.exp(1j * w_sync * self.config.T_s * (k - k0))
+        self._sent = (k, u)
+        self._recent.append(u)
+        self._u_last, self.last_k = u, k
+        return k, u
+
     def _control(self, k: int, slot: dict) -> tuple[int, complex] | None:
         v, ok = self._inputs(slot)
         self._undo_unapplied(k, v['ua'])
@@ -156,6 +185,12 @@ class ControllerLoop:
             w_fb, psi_fb = v['enc'], self.flux_model.psi
         else:
             w_fb, psi_fb = v['w'], v['psi']
+            if isinstance(w_fb, tuple):
+                w_fb, searching = w_fb
+            else:
+                searching = False
+            if searching:
+                return self._hold_for_search(k)
         u = self.core.output(self.reference(k * self.config.T_s), w_fb, psi_fb, i)
         if not finite(u):
             self.bad_commands += 1
@@ -170,6 +205,10 @@ class ControllerLoop:
         self._u_last = u
         if self.sensored:
             self.flux_model.step(i, v['enc'])
+        else:
+            g = self.core.gains
+            w_sync = g.n_p * w_fb + g.slip_gain * self.core.i_q_ref / max(abs(psi_fb), 0.05)
+            self._trusted = (k, u, w_sync)
         self.samples += 1
         self.limited_count += bool(self.core.limited)
         self.last_k = k

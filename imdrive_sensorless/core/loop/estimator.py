@@ -149,6 +149,11 @@ class EstimatorLoop:
                                   f'({est.w_mech:.2f} rad/s)')
 
     @property
+    def searching(self) -> bool:
+        """Return whether a flying start runs (the estimate is its best candidate so far)."""
+        return self.search is not None
+
+    @property
     def health(self):
         """Counters and flags of the running estimator."""
         return self.core.health

@@ -254,7 +254,8 @@ class _Sim:
         else:
             psi, w = e.psi_r_ab, e.w_mech
         self.w_est[k] = w
-        self.publish('speed', k, w, lambda kk, vv: self._to_controller('w', kk, vv))
+        self.publish('speed', k, (w, float(self.est.searching)),
+                     lambda kk, vv: self._to_controller('w', kk, vv))
         self.publish('flux', k, psi, lambda kk, vv: self._to_controller('psi', kk, vv))
 
     def _to_controller(self, key: str, k: int, v: Any) -> None:
