@@ -90,7 +90,19 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         for (k, fb), r in zip(batchable, res):
             results[k if fb == 'sensorless' else f'{k}+sensored'] = r
         done = n * len(batchable)
-    live = _live_view(args)                  # streams the first run of the plan
+    live, view = _live_view(args)            # streams the first run of the plan
+    try:
+        doc = _simulate_plan(args, scenario, plan, batchable, results, done, n, prog, live)
+    finally:
+        # after the results are written: a client that hangs cannot keep them from the disk
+        if view is not None and not view.close():
+            print('Foxglove live view: a client did not close in 2 s; exiting anyway',
+                  flush=True)
+    return doc
+
+
+def _simulate_plan(args, scenario, plan, batchable, results, done, n, prog, live):
+    """Run the plan's remaining runs; write metrics.json, the plot and the bag."""
     for k, fb in plan:
         if (k, fb) in batchable:
             continue
@@ -128,9 +140,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _live_view(args: argparse.Namespace):
-    """Return the ``on_chunk`` that streams a run to Foxglove (``--foxglove``), or None."""
+    """Return the ``on_chunk`` that streams a run to Foxglove and the view, or ``None``s."""
     if args.foxglove is None:
-        return None
+        return None, None
     if args.foxglove_rtf <= 0:
         raise ValueError(f'--foxglove-rtf: a positive number, got {args.foxglove_rtf}')
     if args.batch or args.detuning_grid:
@@ -150,8 +162,7 @@ def _live_view(args: argparse.Namespace):
             time.sleep(ahead)                  # paced: the view follows the simulated time
         if k1 == r.t_s.size:
             time.sleep(0.5)                    # what is in flight reaches the clients
-            view.close()
-    return on_chunk
+    return on_chunk, view
 
 
 def _detuning_grid(args: argparse.Namespace, scenario, kinds: list[str]) -> dict[str, Any]:

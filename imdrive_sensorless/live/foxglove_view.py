@@ -123,6 +123,17 @@ class LiveView:
         ch['/imdrive/status'].log({'t_s': t, 'diverged': diverged, 'tripped': tripped,
                                    'current_limited': limited}, log_time=stamp)
 
-    def close(self) -> None:
-        """Stop the server."""
-        self.server.stop()
+    def close(self, timeout_s: float = 2.0) -> bool:
+        """
+        Stop the server, waiting at most ``timeout_s`` for it; return whether it stopped.
+
+        The SDK's ``stop`` waits for every connection to close: an idle TCP connection to the
+        port (nothing sent, no WebSocket handshake) held it for as long as it stayed open, and
+        a subscribed client that stopped reading for 37 s. It runs on a thread here; one that
+        does not return in time is left to the process's exit.
+        """
+        stopper = threading.Thread(target=self.server.stop, daemon=True,
+                                   name='foxglove-stop')
+        stopper.start()
+        stopper.join(timeout_s)
+        return not stopper.is_alive()

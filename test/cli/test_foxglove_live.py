@@ -133,3 +133,54 @@ def test_a_client_receives_the_composed_stack_live(tmp_path, monkeypatch, new_do
         assert np.array_equal([m[key] for _, m in current], signal[rows]), key
     assert np.allclose([m['estimated_wb'] for _, m in messages['/imdrive/flux'][1:]],
                        np.abs(ref.psi_est[rows]), rtol=1e-14, atol=0.0)
+
+
+def _start_sim(tmp_path, *extra: str) -> tuple[subprocess.Popen, str]:
+    """Start ``imdrive-sim --foxglove`` on the short scenario; return it and its URL."""
+    path = tmp_path / 'live.yaml'
+    path.write_text(SCENARIO)
+    exe = Path(sys.executable).with_name('imdrive-sim')
+    proc = subprocess.Popen([str(exe), '--scenario', str(path), '--foxglove', '0',
+                             '--foxglove-rtf', '0.5', '--no-plot', '--out',
+                             str(tmp_path / 'out'), *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    line = proc.stdout.readline()
+    url = re.search(r'ws://([\d.]+):(\d+)', line)
+    assert url, line
+    return proc, url
+
+
+def test_an_idle_connection_neither_hangs_the_run_nor_keeps_its_results(tmp_path):
+    # a TCP connection to the port that never sends a byte (no WebSocket handshake): the
+    # server's stop waited for it as long as it stayed open, and metrics.json came after
+    import socket
+    proc, url = _start_sim(tmp_path)
+    try:
+        with socket.create_connection((url.group(1), int(url.group(2)))):
+            out = proc.communicate(timeout=120)[0]          # ends while the socket is open
+            assert proc.returncode == 0, out
+            assert (tmp_path / 'out' / 'metrics.json').is_file()
+            assert 'did not close in 2 s; exiting anyway' in out, out
+    finally:
+        proc.kill()
+
+
+def test_a_client_that_stops_reading_does_not_hold_the_run(tmp_path):
+    # subscribed to everything, then it never reads again: its queue fills, the run goes on
+    proc, url = _start_sim(tmp_path, '--foxglove-wait', '60')
+    try:
+        with connect(url.group(0), subprotocols=['foxglove.sdk.v1'], open_timeout=30,
+                     max_queue=1) as ws:
+            assert json.loads(ws.recv(timeout=30))['op'] == 'serverInfo'
+            channels = {}
+            while len(channels) < 4:
+                msg = json.loads(ws.recv(timeout=30))
+                if msg['op'] == 'advertise':
+                    channels.update({c['id']: c for c in msg['channels']})
+            ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                {'id': sid, 'channelId': cid} for sid, cid in enumerate(channels)]}))
+            out = proc.communicate(timeout=120)[0]          # ends while the client stalls
+            assert proc.returncode == 0, out
+            assert (tmp_path / 'out' / 'metrics.json').is_file()
+    finally:
+        proc.kill()
