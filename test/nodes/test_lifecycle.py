@@ -103,6 +103,7 @@ def test_estimator_kind_changed_without_a_restart(tmp_path, scenario):
             assert est.go('activate')
             k0 = _latest(probe.speed)
             assert probe.spin_until(lambda: _latest(probe.speed) > k0 + 2400, 120.0)
+        cycled = _latest(probe.truth)
         ok, reason = _set(probe, params, 'kind', 'ekf')
         assert not ok and 'unconfigured' in reason, reason          # refused while configured
         assert est.go('deactivate') and est.go('cleanup')
@@ -124,9 +125,11 @@ def test_estimator_kind_changed_without_a_restart(tmp_path, scenario):
     finally:
         stop(*procs)
         probe.close()
-    # through six flying starts the machine stayed within 10 % + 5 rad/s of its 40 rad/s
-    after = [w for k, w in probe.truth.items() if k >= settled]
-    assert max(abs(w - 40.0) for w in after) <= 9.0, max(after)
+    # through the five re-activations the machine stayed within 10 % + 5 rad/s of its 40 rad/s
+    # (the kind change is left out: a configure that outlasts the plant's 2 s watchdog, as one
+    # compiling kernels on a loaded machine does, leaves the machine to its 0 V steps)
+    after = [w for k, w in probe.truth.items() if settled <= k <= cycled]
+    assert max(abs(w - 40.0) for w in after) <= 9.0, (min(after), max(after))
     # and every search picked the machine's speed within half a spacing (7.5 rad/s)
     picks = re.findall(r'flying start done at sample (\d+): (-?[0-9.]+) rad/s',
                        (tmp_path / 'estimator.log').read_text())

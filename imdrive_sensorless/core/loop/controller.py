@@ -34,8 +34,15 @@ class ControllerLoop:
     ``imdrive-sim --faults``). So while the search runs the controller sends the last command
     of a trusted sample, turned on at that sample's synchronous speed for every sample since:
     the machine keeps its flux, slip and torque, as under a held V/f command, and the cascade
-    does not step. ``held_for_search`` counts those samples.
+    does not step. That command is only as good as the machine's state is unchanged: after a
+    drive reset, or more than ``hold_limit`` samples after it (the inverter was off, the
+    machine coasted and lost its flux: holding the command then tripped the inverter on
+    over-current, and so did the cascade with its speed error zeroed), the cascade runs on
+    the search's estimates, as without a search. ``held_for_search`` counts the held
+    samples.
     """
+
+    hold_limit = 600                      # samples a trusted command is held for (50 ms)
 
     def __init__(self, config: ControllerConfig, sensored: bool,
                  reference: Callable[[float], float], reference_limit: float = 500.0,
@@ -146,11 +153,8 @@ class ControllerLoop:
     def _hold_for_search(self, k: int) -> tuple[int, complex]:
         """Return the command while the estimator's flying start runs (the class docstring)."""
         self.held_for_search += 1
-        if self._trusted is None:            # no trusted sample yet: nothing to hold, 0 V
-            u = 0j
-        else:
-            k0, u0, w_sync = self._trusted
-            u = u0 * cmath.exp(1j * w_sync * self.config.T_s * (k - k0))
+        k0, u0, w_sync = self._trusted
+        u = u0 * cmath.exp(1j * w_sync * self.config.T_s * (k - k0))
         self._sent = (k, u)
         self._recent.append(u)
         self._u_last, self.last_k = u, k
@@ -171,6 +175,7 @@ class ControllerLoop:
             self._reset_at = None
             self.core.reset()
             self.flux_model.psi = 0j
+            self._trusted = None
             self.log.add(WARN, k, f'controller: drive reset at sample {k}: integrators zeroed')
         if self._staged is not None:
             self.config, self._staged = self._staged, None
@@ -181,15 +186,15 @@ class ControllerLoop:
             self.last_k = k
             return k, u
         i = v['i']
+        searching = False
         if self.sensored:
             w_fb, psi_fb = v['enc'], self.flux_model.psi
         else:
             w_fb, psi_fb = v['w'], v['psi']
             if isinstance(w_fb, tuple):
                 w_fb, searching = w_fb
-            else:
-                searching = False
-            if searching:
+            if searching and self._trusted is not None \
+                    and k - self._trusted[0] <= self.hold_limit:
                 return self._hold_for_search(k)
         u = self.core.output(self.reference(k * self.config.T_s), w_fb, psi_fb, i)
         if not finite(u):
