@@ -116,14 +116,48 @@ def parse_assignments(items: list[str], option: str, labels: list[str] | None = 
     return out
 
 
-def load_yaml(path: str | Path) -> Any:
-    """Parse a YAML file; a missing file or bad syntax raises ``ValueError`` naming it."""
+# the largest configuration file read (a scenario, a params file, a sweep spec, a fault plan):
+# the shipped ones are a few kB; a 50 MB speed profile took minutes and 3.8 GB to parse
+MAX_CONFIG_BYTES = 4 * 2**20
+# the longest file name a path component may have (NAME_MAX on Linux)
+NAME_MAX = 255
+
+
+def read_config_text(path: str | Path, what: str = 'file') -> str:
+    """
+    Return a configuration file's text; ``ValueError`` names the file and what is wrong.
+
+    Refused: a missing or unreadable file, one over ``MAX_CONFIG_BYTES``, one that is not
+    UTF-8 text (a binary file, an image).
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding='utf-8')
-    except (OSError, UnicodeDecodeError) as err:
-        raise ValueError(f'{path}: cannot read: {getattr(err, "strerror", None) or err}'
+        size = path.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ValueError(f'{path}: {size / 2**20:.1f} MiB is over the '
+                             f'{MAX_CONFIG_BYTES // 2**20} MiB a {what} may have')
+        data = path.read_bytes()
+    except OSError as err:
+        raise ValueError(f'{_short(path)}: cannot read the {what}: '
+                         f'{err.strerror or err}') from None
+    try:
+        return data.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise ValueError(f'{path}: not UTF-8 text (byte {err.start}): a {what} is YAML text'
                          ) from None
+
+
+def _short(path: Path, keep: int = 80) -> str:
+    """Return ``path`` for a message, cut in the middle when long."""
+    text = str(path)
+    return text if len(text) <= keep else f'{text[:keep // 2]}...{text[-keep // 2:]} ' \
+        f'({len(text)} characters)'
+
+
+def load_yaml(path: str | Path, what: str = 'file') -> Any:
+    """Parse a YAML file; a missing, oversized or binary file or bad syntax: ``ValueError``."""
+    path = Path(path)
+    text = read_config_text(path, what)
     try:
         return parse_yaml(text)
     except ValueError as err:
@@ -149,7 +183,7 @@ def plant_from_yaml(path: str | Path, key: str = 'plant') -> PlantConfig:
 def scenario_from_yaml(path: str | Path) -> Scenario:
     """Validate one scenario file; errors name the file and the key."""
     try:
-        return Scenario.from_mapping(load_yaml(path), where=str(path))
+        return Scenario.from_mapping(load_yaml(path, 'scenario file'), where=str(path))
     except ValueError as err:
         msg = str(err)
         raise ValueError(msg if msg.startswith(str(path)) else f'{path}: {msg}') from None
@@ -164,7 +198,15 @@ def list_scenarios() -> list[Scenario]:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Return a shipped scenario by name, or a scenario file by path."""
     path = Path(name_or_path)
-    if path.suffix in ('.yaml', '.yml') or path.exists():
+    longest = max((len(part) for part in path.parts), default=0)
+    if longest > NAME_MAX:
+        raise ValueError(f'scenario {_short(path)}: a name (or path component) of {longest} '
+                         f'characters is longer than a file name can be ({NAME_MAX})')
+    try:
+        exists = path.exists()
+    except OSError as err:
+        raise ValueError(f'scenario {_short(path)}: {err.strerror or err}') from None
+    if path.suffix in ('.yaml', '.yml') or exists:
         return scenario_from_yaml(path)
     candidate = package_config_dir() / 'scenarios' / f'{name_or_path}.yaml'
     if candidate.is_file():

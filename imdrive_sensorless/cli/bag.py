@@ -16,6 +16,7 @@ import argparse
 from pathlib import Path
 import sys
 
+from . import interruptible
 from ..bag.reader import read_bag
 from ..bag.writer import BagWriter
 
@@ -34,6 +35,7 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+@interruptible('imdrive-bag')
 def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
     args = _parser().parse_args(argv)

@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 
+from . import interruptible
 from ._progress import Progress
 from ..config import plant_from_yaml
 from ..core.drive.load import LoadProfile
@@ -118,6 +119,7 @@ def _plot(rec: np.ndarray, path: Path) -> None:
     plt.close(fig)
 
 
+@interruptible('imdrive-plant')
 def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
     args = _parser().parse_args(argv)

@@ -21,6 +21,7 @@ from pathlib import Path
 import sys
 from typing import Any
 
+from . import interruptible
 from ._progress import Progress
 from ..config import load_scenario, parse_assignments
 from ..core.loop.robustness import (Case, cases, CORNER_SCENARIOS, MISMATCH_CUBE,
@@ -257,6 +258,7 @@ def run(args: argparse.Namespace) -> list[dict]:
     return results
 
 
+@interruptible('imdrive-robustness')
 def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
     args = _parser().parse_args(argv)

@@ -15,6 +15,7 @@ import sys
 import time
 from typing import Any
 
+from . import interruptible
 from ._documents import write_json
 from ._progress import Progress
 from .faults import print_fault_table, run_fault_study
@@ -214,6 +215,7 @@ def print_table(doc: dict[str, Any]) -> None:
         print(f'  paper, {kind}: {text}')
 
 
+@interruptible('imdrive-sim')
 def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
     args = _parser().parse_args(argv)

@@ -18,7 +18,8 @@ import time
 from typing import Sequence
 
 from ._progress import Progress
-from ..config import load_scenario, package_config_dir, parse_yaml
+from ..config import load_scenario, package_config_dir, parse_yaml, read_config_text
+from ..core.sweep.spec import MAX_RUNS
 from ..optional import require
 
 __all__ = ['main']
@@ -44,6 +45,9 @@ def _run_parser() -> argparse.ArgumentParser:
                     help='run at most N batches now (the rest with --resume later)')
     ap.add_argument('--progress', action='store_true',
                     help='draw the progress bar even when stderr is not a terminal')
+    ap.add_argument('--max-runs', type=int, default=MAX_RUNS, metavar='N',
+                    help=f'refuse a spec of more than N runs (default {MAX_RUNS}), counted '
+                         f'before any is made')
     return ap
 
 
@@ -67,16 +71,16 @@ def _spec_path(text: str) -> Path:
     return shipped if shipped.exists() else path
 
 
-def _load(spec_arg: str):
+def _load(spec_arg: str, max_runs: int = MAX_RUNS):
     """Return ``(spec, its text, its parsed data, scenarios by name)``, or raise ValueError."""
     from ..core.sweep.spec import SweepSpec
     path = _spec_path(spec_arg)
+    text = read_config_text(path, 'sweep spec')
     try:
-        text = path.read_text()
-    except OSError as err:
-        raise ValueError(f'{spec_arg}: cannot read the spec ({err.strerror})') from None
-    data = parse_yaml(text)
-    spec = SweepSpec.from_mapping(data)
+        data = parse_yaml(text)
+    except ValueError as err:
+        raise ValueError(f'{path}: {err}') from None
+    spec = SweepSpec.from_mapping(data, max_runs=max_runs)
     scenarios = {}
     for name in spec.scenarios:
         try:
@@ -97,7 +101,7 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError('--backend dask needs --scheduler ADDRESS (e.g. tcp://host:8786)')
     if args.scheduler and args.backend != 'dask':
         raise ValueError('--scheduler is for --backend dask')
-    spec, text, data, scenarios = _load(args.spec)
+    spec, text, data, scenarios = _load(args.spec, args.max_runs)
     batches = spec.batches({n: s.duration_s for n, s in scenarios.items()})
     dask = backends.DaskBackend(args.scheduler) if args.backend == 'dask' else None
     try:

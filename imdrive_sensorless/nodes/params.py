@@ -20,7 +20,7 @@ from rclpy.parameter import Parameter
 from ..config import load_yaml
 from ..core.param_specs import ParamSpec
 
-__all__ = ['descriptor', 'declare_params', 'ParamValidator', 'check_params_files',
+__all__ = ['descriptor', 'declare_params', 'ParamValidator', 'check_params_files', 'params_files',
            'check_overrides', 'node_usage', 'user_args', 'STRUCTURAL_NOTE', 'checked']
 
 # what a structural row's description says (the managed nodes: ``nodes.lifecycle``)
@@ -138,7 +138,8 @@ def user_args(argv: list[str]) -> list[str]:
     return argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
 
 
-def _params_files(argv: list[str]) -> list[str]:
+def params_files(argv: list[str]) -> list[str]:
+    """Return the ``--params-file`` paths of a command line."""
     out = []
     for i, a in enumerate(argv[:-1]):
         if a == '--params-file':
@@ -163,7 +164,7 @@ def check_params_files(argv: list[str], nodes: Sequence[Node]) -> None:
     ``/**/plant``, ...) and ignores the rest silently; a file with no section for this process
     is a mistake worth one line.
     """
-    for path in _params_files(argv):
+    for path in params_files(argv):
         try:
             data = load_yaml(path)
         except ValueError as err:

@@ -14,7 +14,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 
-from .params import check_overrides, check_params_files, user_args
+from .params import check_overrides, check_params_files, params_files, user_args
+from ..config import read_config_text
 
 __all__ = ['make_executor', 'use_loop_profile', 'spin_nodes', 'FASTDDS_PROFILE_VARS']
 
@@ -144,6 +145,12 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     # signals each node once more, and the interpreter's exit (which restores the default
     # action of the handlers it set) plus Fast DDS's teardown take longer than the gap
     # between the two: the second one killed the node (exit -2)
+    try:                # rcl parses the params files at init: their size is checked first
+        for path in params_files(argv):
+            read_config_text(path, 'params file')
+    except ValueError as err:
+        print(f'[imdrive_sensorless] error: params file {err}', flush=True)
+        return 2
     interrupted: list[int] = []
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(1))
     started, profile = _init(argv)

@@ -28,6 +28,9 @@ __all__ = ['Scenario']
 
 # the longest scenario: imdrive-sim keeps ~200 bytes per sample (12 kHz)
 MAX_DURATION_S = 1000.0
+# a scenario's name names files (OUT/<name>.png) and the description is printed with results
+MAX_NAME = 128
+MAX_DESCRIPTION = 2000
 _TOP = {'name', 'description', 'duration_s', 'speed_reference', 'load', 'plant', 'estimator',
         'controller', 'windows', 'paper', 'seed'}
 
@@ -160,7 +163,15 @@ class Scenario:
         name = data['name']
         if not isinstance(name, str) or not name:
             raise ValueError(f'{where}.name: a non-empty string, got {name!r}')
+        if len(name) > MAX_NAME:
+            raise ValueError(f'{where}.name: at most {MAX_NAME} characters, got {len(name)}')
         where = f'{where} {name!r}'
+        description = data.get('description', '')
+        if not isinstance(description, str) or len(description) > MAX_DESCRIPTION:
+            got = f'{len(description)} characters' if isinstance(description, str) else \
+                type(description).__name__
+            raise ValueError(f'{where}.description: a text of at most {MAX_DESCRIPTION} '
+                             f'characters, got {got}')
         duration = data['duration_s']
         if isinstance(duration, bool) or not isinstance(duration, (int, float)):
             raise ValueError(f'{where}.duration_s: a number of seconds, got {duration!r}')
@@ -168,7 +179,7 @@ class Scenario:
                          {'motor', 'overrides', 'sensors', 'inverter', 'encoder'})
         est = _mapping(data.get('estimator'), f'{where}.estimator', {'overrides'})
         kwargs: dict[str, Any] = {
-            'name': name, 'description': str(data.get('description', '')),
+            'name': name, 'description': description,
             'duration_s': float(duration),
             'speed_reference': SpeedProfile.from_data(data['speed_reference'],
                                                       where=f'{where}.speed_reference'),

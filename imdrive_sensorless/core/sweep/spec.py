@@ -44,7 +44,8 @@ from ..estimation.estimator_config import EstimatorConfig
 from ..loop.scenario import Scenario
 from ..settings import MOTOR_KEYS
 
-__all__ = ['PARAMETERS', 'SweepSpec', 'SweepRun', 'Batch', 'Distribution', 'apply_parameters']
+__all__ = ['MAX_RUNS', 'PARAMETERS', 'SweepSpec', 'SweepRun', 'Batch', 'Distribution',
+           'apply_parameters']
 
 _PARTS = {'sensors': CurrentSensorConfig, 'inverter': InverterConfig, 'encoder': EncoderConfig}
 _CONFIGS = {'estimator': EstimatorConfig, 'controller': ControllerConfig}
@@ -64,6 +65,10 @@ def _parameter_names() -> dict[str, str]:
 
 
 PARAMETERS = _parameter_names()
+# the most runs a spec may expand to unless imdrive-sweep --max-runs says more: a spec of 1e9
+# runs was a MemoryError after 34 s and 5.4 GB (a run's row is a few hundred bytes, and a
+# million runs is days of this machine)
+MAX_RUNS = 1_000_000
 _TOP = {'name', 'description', 'scenarios', 'estimators', 'feedback', 'parameters', 'draws',
         'draw_seed', 'seeds', 'windows', 'batch_size'}
 _FEEDBACKS = ('sensorless', 'sensored')
@@ -242,8 +247,14 @@ class SweepSpec:
     description: str = ''
 
     @classmethod
-    def from_mapping(cls, data: Any, where: str = 'sweep') -> SweepSpec:
-        """Validate a parsed spec file; errors name the key (``sweep.parameters.plant.R_s``)."""
+    def from_mapping(cls, data: Any, where: str = 'sweep', max_runs: int = 0) -> SweepSpec:
+        """
+        Validate a parsed spec file; errors name the key (``sweep.parameters.plant.R_s``).
+
+        The runs are counted before any is made: more than ``max_runs`` (default
+        ``MAX_RUNS``) is refused, naming the factors.
+        """
+        max_runs = max_runs or MAX_RUNS
         d = _mapping(data, where, _TOP)
         for key in ('name', 'scenarios', 'estimators'):
             if key not in d:
@@ -281,11 +292,14 @@ class SweepSpec:
         draws = d.get('draws', 0)
         if isinstance(draws, bool) or not isinstance(draws, int) or draws < 0:
             raise _fail(f'{where}.draws', f'a count >= 0, got {draws!r}')
+        if draws > max_runs:
+            raise _fail(f'{where}.draws', f'{draws} draws are more than the {max_runs} runs a '
+                                          f'sweep may have (imdrive-sweep --max-runs)')
         if any(p.random for p in params.values()) and draws == 0:
             raise _fail(f'{where}.draws', 'random parameters need the number of draws')
         if draws and not any(p.random for p in params.values()):
             raise _fail(f'{where}.draws', 'draws without a random (uniform/normal) parameter')
-        seeds = _seeds(d.get('seeds', [0]), f'{where}.seeds')
+        seeds = _seeds(d.get('seeds', [0]), f'{where}.seeds', max_runs)
         feedback = d.get('feedback', 'sensorless')
         if feedback not in _FEEDBACKS:
             raise _fail(f'{where}.feedback', f'one of {list(_FEEDBACKS)}, got {feedback!r}')
@@ -303,10 +317,17 @@ class SweepSpec:
         seed = d.get('draw_seed', 0)
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise _fail(f'{where}.draw_seed', f'an integer, got {seed!r}')
-        return cls(name=name, scenarios=tuple(scen), estimators=estimators,
+        spec = cls(name=name, scenarios=tuple(scen), estimators=estimators,
                    parameters=dict(sorted(params.items())), seeds=seeds, draws=draws,
                    draw_seed=seed, feedback=feedback, windows=windows, batch_size=batch,
                    description=str(d.get('description', '')))
+        if spec.n_runs > max_runs:
+            grids = ' x '.join(str(len(p.values)) for p in params.values() if not p.random)
+            raise _fail(where, f'{spec.n_runs} runs ({len(scen)} scenarios x '
+                               f'{len(estimators)} estimators x grids {grids or "1"} x '
+                               f'{draws or 1} draws x {len(seeds)} seeds) are more than '
+                               f'{max_runs} (imdrive-sweep --max-runs N raises the limit)')
+        return spec
 
     # -- expansion ------------------------------------------------------------------------------
     def points(self) -> list[dict[str, Any]]:
@@ -386,13 +407,16 @@ class SweepSpec:
                                     f'{sname!r}: {err}') from None
 
 
-def _seeds(data: Any, where: str) -> tuple[int, ...]:
+def _seeds(data: Any, where: str, max_runs: int) -> tuple[int, ...]:
     """Return ``[s, ...]`` or ``{count: N, start: S}`` as a tuple of seeds."""
     if isinstance(data, Mapping):
         d = _mapping(data, where, {'count', 'start'})
         count, start = d.get('count'), d.get('start', 0)
         if isinstance(count, bool) or not isinstance(count, int) or count < 1:
             raise _fail(f'{where}.count', f'a count >= 1, got {count!r}')
+        if count > max_runs:
+            raise _fail(f'{where}.count', f'{count} seeds are more than the {max_runs} runs a '
+                                          f'sweep may have (imdrive-sweep --max-runs)')
         if isinstance(start, bool) or not isinstance(start, int):
             raise _fail(f'{where}.start', f'an integer, got {start!r}')
         return tuple(range(start, start + count))
