@@ -117,6 +117,34 @@ def _stamp_warnings(label: str, t: np.ndarray, k: np.ndarray, values: np.ndarray
     return out
 
 
+# more stamps out of order (or more samples stamped twice with different values) than this
+# share of a stream is not a damaged recording but a wrong one: refused, not warned about
+DISORDER_LIMIT = 0.01
+
+
+def _refuse_disorder(path, label: str, t: np.ndarray, k: np.ndarray, values: np.ndarray,
+                     T_s: float) -> None:
+    """Raise ``BagError`` for a stream whose stamps go back, or clash, in more than 1 %."""
+    limit = max(10, int(DISORDER_LIMIT * t.size))
+    back = int(np.count_nonzero(np.diff(t) < 0))
+    if back > limit:
+        raise BagError(f'{path}: {label}: {back} of {t.size} stamps go backwards: not a '
+                       f'recording in time order')
+    order = np.argsort(k, kind='stable')
+    ks, vs = k[order], values[order]
+    dup = np.flatnonzero(ks[1:] == ks[:-1])
+    a, b = vs[dup], vs[dup + 1]
+    differ = int(np.count_nonzero(np.any((a != b) & ~(np.isnan(a) & np.isnan(b)), axis=1))
+                 ) if dup.size else 0
+    if differ > limit:
+        own = np.diff(np.unique(t))
+        spacing = f'{float(np.median(own)):.4g} s' if own.size else 'unknown'
+        raise BagError(f'{path}: {label}: {differ} of {t.size} messages fall on the sample of '
+                       f'another with a different value at a sample period of {T_s:g} s: the '
+                       f'period does not match the stamps (their spacing: {spacing}); give '
+                       f'the right --sample-period')
+
+
 def _sample_period(path, cur: Stamped, T_s: float | None) -> float:
     """Return the given sample period, or the whole-rate median of the stamps; checked."""
     if T_s is None:
@@ -142,6 +170,7 @@ def _paired_samples(path, cur: Stamped, volt: Stamped, T_s: float, warnings: lis
         volt, kv = _keep(volt, kv, lo, hi)
     for label, t, kk, values in (('currents', cur.t, kc, cur.values),
                                  ('voltages', volt.t, kv, volt.values)):
+        _refuse_disorder(path, label, t, kk, values, T_s)
         warnings.extend(_stamp_warnings(label, t, kk, values))
     keys = np.intersect1d(kc, kv)
     if keys.size < 2:

@@ -23,9 +23,11 @@ import argparse
 import math
 from pathlib import Path
 import sys
+import warnings
 
 import numpy as np
 
+from . import interruptible
 from ._documents import write_json
 from ._progress import Progress
 from .replay import add_input_arguments, load_inputs
@@ -173,8 +175,12 @@ def run(args: argparse.Namespace) -> tuple[IdentificationResult, MotorParams, li
                          f'in recording); choose a window without gaps (--start/--end)')
     w = _speed(d, args.speed, sl)
     fit = Progress(MAX_NFEV, 'fit (model evaluations)')
-    res = identify(d.u[sl], d.i[sl], w, d.T_s, args.pole_pairs, base, t0=float(d.t[sl][0]),
-                   progress=fit.update)
+    # a fit wandering through overflowing trial parameters is judged by _failure below, in
+    # one line: numpy's RuntimeWarnings on the way say nothing more
+    with np.errstate(all='ignore'), warnings.catch_warnings():
+        warnings.simplefilter('ignore', RuntimeWarning)
+        res = identify(d.u[sl], d.i[sl], w, d.T_s, args.pole_pairs, base,
+                       t0=float(d.t[sl][0]), progress=fit.update)
     fit.close()
     if args.speed == 'encoder':
         res.warnings.append('the model speed is the encoder PLL velocity, which lags in '
@@ -197,6 +203,7 @@ def run(args: argparse.Namespace) -> tuple[IdentificationResult, MotorParams, li
     return res, motor, d.warnings
 
 
+@interruptible('imdrive-identify')
 def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
     args = _parser().parse_args(argv)

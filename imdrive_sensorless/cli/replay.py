@@ -24,6 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
+from . import interruptible
 from ._documents import write_json
 from ._progress import Progress
 from ..bag.replay import (drive_remap, EstimatorSpec, load_replay, replay, ReplayData,
@@ -258,6 +259,7 @@ def run(args: argparse.Namespace) -> tuple[dict, dict[str, ReplayRun]]:
                       plot=not args.no_plot)
 
 
+@interruptible('imdrive-replay')
 def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
     args = _parser().parse_args(argv)

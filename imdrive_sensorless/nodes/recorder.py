@@ -78,6 +78,7 @@ class Recorder(Node):
         self.gaps: dict[str, int] = {}
         self.late = 0                      # messages taken by a drain, not by the executor
         self._last_k: dict[str, int] = {}
+        self._step: dict[str, int] = {}    # a topic's own period in samples (the smallest seen)
         self._subs: dict = {}
         self._writes: dict[str, Callable[[bytes], None]] = {}
         self._matched: tuple = ()
@@ -156,9 +157,16 @@ class Recorder(Node):
             t_ns = message_stamp_ns(data) if stamped else None
             if t_ns is not None:
                 k = sample_of_ns(t_ns, T_s)
+                # gaps count the messages missing against the topic's own period (a truth
+                # topic decimated by 120 steps 120 samples a message); a late start is none
                 last = self._last_k.get(topic)
-                if last is not None and k > last + 1:     # a gap in the stamps (a late
-                    self.gaps[topic] += k - last - 1      # start is not one)
+                if last is not None and k > last:
+                    d = k - last
+                    step = self._step.get(topic)
+                    if step is None or d < step:
+                        self._step[topic] = step = d
+                    if d > step:
+                        self.gaps[topic] += round(d / step) - 1
                 self._last_k[topic] = k
         return write
 

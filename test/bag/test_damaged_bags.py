@@ -196,3 +196,28 @@ def test_identify_refuses_bad_pole_pairs_and_a_failed_fit(sim_bag, tmp_path):
                      tmp_path / 'id.yaml', '--report', tmp_path / 'id.json', '--no-plot')
     assert code == 1 and 'fit failed' in out and not (tmp_path / 'id.yaml').exists()
     assert json.loads((tmp_path / 'id.json').read_text())['failed']
+
+
+def test_reversed_stamps_and_a_wrong_sample_period_are_refused_at_once(sim_bag, tmp_path):
+    # every current stamped in reverse order: identify fitted it for 120 s before failing
+    _, bag, _ = sim_bag
+    cur = read_bag(bag).topics[CURRENTS]
+    stamps = [struct.unpack_from('<iI', p, 4) for p in cur.payloads]
+    n = len(stamps)
+
+    def edit(name, j, t, p):
+        if name != CURRENTS:
+            return [(t, p)]
+        sec, nsec = stamps[n - 1 - j]
+        return [(t, _stamp(p, sec * 10**9 + nsec))]
+    rev = _rewrite(bag, tmp_path / 'reversed', edit)
+    for exe in ('imdrive-identify', 'imdrive-replay'):
+        code, out = _cli(exe, rev, '--out', tmp_path / ('x.yaml' if 'identify' in exe else 'o'),
+                         '--no-plot')
+        assert code == 2 and 'stamps go backwards: not a recording in time order' in out, out
+        assert 'RuntimeWarning' not in out, out
+    # 12 kHz stamps read at 1 kHz: eleven of twelve samples clash with another
+    code, out = _cli('imdrive-identify', bag, '--sample-period', '0.001', '--out',
+                     tmp_path / 'p.yaml', '--no-plot')
+    assert code == 2 and 'the period does not match the stamps' in out, out
+    assert 'their spacing: 8.333e-05 s' in out and not (tmp_path / 'p.yaml').exists()

@@ -23,7 +23,7 @@ def _flushed(out) -> int:
         return 0
 
 
-def _record(tmp_path, name, n, stop_signal, k0=0):
+def _record(tmp_path, name, n, stop_signal, k0=0, samples=None):
     import subprocess
     probe = Probe(f'rec_probe_{name}', topics=())
     pub = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
@@ -35,7 +35,7 @@ def _record(tmp_path, name, n, stop_signal, k0=0):
     try:
         assert probe.spin_until(lambda: pub.get_subscription_count() >= 1, 30.0)
         probe.spin_until(lambda: False, 0.5)
-        for k in range(k0, k0 + n):
+        for k in (range(k0, k0 + n) if samples is None else samples):
             pub.publish(vector3(stamp_of(k, T_S), 'stator_abc', float(k), -float(k), 0.0))
             if k % 200 == 0:
                 probe.ex.spin_once(timeout_sec=0.0)
@@ -103,6 +103,16 @@ def test_a_late_start_is_no_stamp_gap_but_a_gap_is(tmp_path):
     assert code == 0, log
     meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['custom_data']['stamp_gaps'] == '0'
+
+
+def test_gaps_are_counted_against_the_topics_own_period(tmp_path):
+    # a topic decimated by 120 (as plant/truth/* with truth_every_n=120) with two messages
+    # missing: 2 gaps, not the 119 samples between every two messages
+    ks = [120 * j for j in range(200) if j not in (50, 120)]
+    out, code, log = _record(tmp_path, 'decimated', len(ks), signal.SIGINT, samples=ks)
+    assert code == 0, log
+    meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['custom_data']['stamp_gaps'] == '2', meta['custom_data']
 
 
 def test_what_the_readers_acknowledged_is_written_even_if_never_delivered(tmp_path):
