@@ -78,6 +78,35 @@ def test_a_consistent_new_time_line_reanchors():
     assert any('re-anchored' in e.text for e in log.drain())
 
 
+def test_forged_samples_of_one_stream_never_reanchor_a_reader_of_two():
+    # a burst of 500 consecutive currents stamped 5000 samples back, between two real samples:
+    # without a voltage for any of them, and with the real line going on, no new time line
+    log = EventLog('t')
+    sync = SamplePairing(('i', 'u'), log)
+    for k in range(6000, 6100):
+        sync.put(k, 'i', 1.0)
+        assert sync.put(k, 'u', 2.0) is not None
+    for k in range(1000, 1500):
+        assert sync.put(k, 'i', 9.0) is None
+    sync.put(6100, 'i', 1.0)
+    assert sync.put(6100, 'u', 2.0) == {'i': 1.0, 'u': 2.0}
+    assert sync.gate.reanchored == 0 and log.counts == {'past': 500}
+    # both streams forged, interleaved with the real line: each real sample starts the count
+    # again, so a forger has to outrun the loop's own samples by `confirm` complete samples
+    for j in range(200):
+        sync.put(1500 + j, 'i', 9.0)
+        sync.put(1500 + j, 'u', 9.0)
+        if j % 10 == 9:
+            k = 6101 + j // 10
+            sync.put(k, 'i', 1.0)
+            assert sync.put(k, 'u', 2.0) is not None
+    assert sync.gate.reanchored == 0
+    # a real new line (a plant restarted from 0, the old line gone) still re-anchors
+    taken = [k for k in range(0, 40) if sync.put(k, 'i', 1.0) is None
+             and sync.put(k, 'u', 2.0) is not None]
+    assert sync.gate.reanchored == 1 and taken == list(range(24, 40))   # 23 re-anchors it
+
+
 def test_stamp_gate_rejects_bad_settings():
     with pytest.raises(ValueError, match='max_gap'):
         StampGate(max_gap=0)

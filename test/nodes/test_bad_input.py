@@ -193,6 +193,30 @@ def test_nan_commands_and_nan_samples_ride_through(running_loop):
             probe.node.destroy_publisher(pub)
 
 
+@pytest.mark.xdist_group('bad_input_loop')
+def test_forged_past_currents_do_not_move_the_time_line(running_loop):
+    # another participant sends 300 currents stamped 5000 samples back, as one burst: they
+    # re-anchored the estimator and the controller, and the plant turned the inverter off
+    # for 0.35 s before the loop came back
+    tmp_path, probe = running_loop
+    cur = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
+    try:
+        assert probe.spin_until(lambda: cur.get_subscription_count() >= 3, 10.0)
+        k0 = _latest(probe.currents) - 5000
+        for k in range(k0, k0 + 300):
+            cur.publish(vector3(stamp_of(k, T_S), 'stator_abc', 1.0, -0.5, -0.5))
+        _went_on_without_a_timeout(probe, _latest(probe.truth))
+        for name in ('estimator', 'controller'):
+            log = _log(tmp_path, name)
+            assert 're-anchored' not in log, log[-2000:]
+            assert f'rejected i at sample {k0} (past)' in log, log[-2000:]
+        assert 'inverter off' not in _log(tmp_path, 'plant')
+    finally:
+        for k in range(k0, k0 + 300):          # the probe heard its own forged samples
+            probe.currents.pop(k, None)
+        probe.node.destroy_publisher(cur)
+
+
 def test_reset_fault_restarts_the_sensorless_drive(tmp_path):
     from std_srvs.srv import Trigger
     probe, procs = _loop(tmp_path, TRIP_SCENARIO)

@@ -17,7 +17,11 @@ Rules
   rejected and counted by reason (``future``, ``past``, ``duplicate``, ``conflict``). A rejected
   stamp, or a NaN, never moves the reader's notion of "now". A *consistent* new time line
   (``confirm`` successive samples with finite values, e.g. a plant restarted from 0)
-  re-anchors the reader, logged; a NaN sample never counts towards a new time line.
+  re-anchors the reader, logged; a NaN sample never counts towards a new time line. A
+  reader of several streams counts a sample of the new line only once every stream has it,
+  and a sample taken on the present line starts the count again: a participant forging one
+  stream (old-stamped currents) cannot move the loop's time line, and a real new line is one
+  the old line has left.
 * Values: a non-finite value is counted (``nonfinite``); a finite value of the same sample
   and stream that arrives while the sample waits replaces it. A sample holding a NaN is taken
   only as the next sample and only with a finite value beside it (every sample of the loop

@@ -28,23 +28,28 @@ class StampGate:
     taken; ``reanchored`` counts the re-anchorings on a consistent new time line.
     """
 
-    def __init__(self, max_gap: int = 24, confirm: int = 24) -> None:
+    def __init__(self, max_gap: int = 24, confirm: int = 24,
+                 streams: Sequence[str] = ('',)) -> None:
         if max_gap < 1 or confirm < 2:
             raise ValueError(f'StampGate needs max_gap >= 1 and confirm >= 2, got {max_gap} '
                              f'and {confirm}')
         self.max_gap = max_gap
         self.confirm = confirm
+        self.streams = frozenset(streams)
         self.newest: int | None = None
         self.reanchored = 0
-        self._cand: tuple[int, int, int] | None = None    # (first, last, count)
+        # a new time line being confirmed: its latest sample, the streams that sample has
+        # come on, and how many successive samples came on every stream
+        self._cand: tuple[int, set, int] | None = None
 
-    def check(self, k: int, last: int, evidence: bool = True) -> str | None:
+    def check(self, k: int, last: int, evidence: bool = True, stream: str = '') -> str | None:
         """
         Return ``None`` (take ``k``) or the reason ('future', 'past', 'reanchor').
 
         ``evidence`` False (a non-finite value): the stamp neither moves ``newest`` nor, when
         rejected, counts towards a new time line, so a run of NaN samples stamped ahead cannot
-        move the readers there.
+        move the readers there. ``stream`` names the stream of a reader of several (the
+        ``streams`` of the gate): a sample counts towards a new line once every stream has it.
         """
         newest = self.newest
         if newest is None:
@@ -56,22 +61,31 @@ class StampGate:
         elif k > max(newest, last) + self.max_gap:
             reason = 'future'
         else:
-            if evidence and k > newest:    # a run of NaN samples cannot walk "now" ahead
-                self.newest = k
+            if evidence:
+                if k > newest:             # a run of NaN samples cannot walk "now" ahead
+                    self.newest = k
+                self._cand = None          # the present line is alive: no new one yet
             return None
         if evidence and (k < last - self.max_gap or reason == 'future'):
-            if self._candidate(k):
+            if self._candidate(k, stream):
                 return 'reanchor'
         return reason
 
-    def _candidate(self, k: int) -> bool:
+    def _candidate(self, k: int, stream: str) -> bool:
         c = self._cand
-        if c is not None and c[1] < k <= c[1] + 2:
-            c = (c[0], k, c[2] + 1)
-        elif c is None or k != c[1]:
-            c = (k, k, 1)
-        self._cand = c
-        if c[2] >= self.confirm:
+        if c is not None and k == c[0]:
+            seen, count = c[1], c[2]
+            if stream in seen:
+                return False                       # the same stream again: no evidence
+            seen = seen | {stream}
+        else:
+            # the next sample of the candidate line, once its latest came on every stream
+            go_on = c is not None and c[0] < k <= c[0] + 2 and c[1] >= self.streams
+            seen, count = {stream}, (c[2] if go_on else 0)
+        if seen >= self.streams:
+            count += 1
+        self._cand = (k, seen, count)
+        if count >= self.confirm:
             self._cand = None
             self.newest = k
             self.reanchored += 1
@@ -100,7 +114,7 @@ class SamplePairing:
 
     def reset(self) -> None:
         """Forget every slot and the time line (the next sample anchors it)."""
-        self.gate = StampGate(*self._gate_args)
+        self.gate = StampGate(*self._gate_args, streams=self.keys)
         self.slots: dict[int, dict] = {}
         self._replaced: set[int] = set()     # samples where a finite value replaced a NaN
         self.last = -1
@@ -116,7 +130,7 @@ class SamplePairing:
         if key not in self._known:
             raise KeyError(f'{key!r} is not one of the keys {self.keys}')
         ok = finite(value)
-        verdict = self.gate.check(k, self.last, ok)
+        verdict = self.gate.check(k, self.last, ok, key)
         if verdict == 'reanchor':
             self.log.add(WARN, k, f'{self.log.name}: the loop time line moved to sample {k} '
                                   f'({self.gate.confirm} successive samples): re-anchored')
