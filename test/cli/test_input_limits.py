@@ -117,7 +117,7 @@ def test_a_binary_sweep_spec_is_named(tmp_path):
 
 
 def test_ctrl_c_while_simulating_is_one_line_and_130(tmp_path):
-    proc = subprocess.Popen([str(BIN / 'imdrive-sim'), '--scenario', 'paper-step-detuned',
+    proc = subprocess.Popen([str(BIN / 'imdrive-sim'), '--scenario', 'paper-load',
                              '--estimator', 'rdkf', '--estimator', 'dkf', '--estimator', 'ekf',
                              '--no-plot', '--out', str(tmp_path / 'out')], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)

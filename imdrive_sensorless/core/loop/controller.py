@@ -34,15 +34,18 @@ class ControllerLoop:
     ``imdrive-sim --faults``). So while the search runs the controller sends the last command
     of a trusted sample, turned on at that sample's synchronous speed for every sample since:
     the machine keeps its flux, slip and torque, as under a held V/f command, and the cascade
-    does not step. That command is only as good as the machine's state is unchanged: after a
-    drive reset, or more than ``hold_limit`` samples after it (the inverter was off, the
-    machine coasted and lost its flux: holding the command then tripped the inverter on
-    over-current, and so did the cascade with its speed error zeroed), the cascade runs on
-    the search's estimates, as without a search. ``held_for_search`` counts the held
-    samples.
+    does not step. That command is only as good as the machine's state is unchanged: for a
+    search that starts after a drive reset, or more than ``hold_limit`` samples after it
+    (decided at the search's first sample, for the whole search), the cascade runs on the
+    search's estimates, as without a search. Those samples were stepped by the plant's
+    watchdog at 0 V, which brakes the machine: after a trip and a coast, holding the command
+    tripped the inverter on over-current (and so did the cascade with its speed error
+    zeroed); after 150-350 of them at -100 rad/s under a 3 N m brake (an estimator respawned
+    in 4-8 s), holding it left the machine at -46 to -24 rad/s through the search, where the
+    cascade had it back at -65 to -40. ``held_for_search`` counts the held samples.
     """
 
-    hold_limit = 600                      # samples a trusted command is held for (50 ms)
+    hold_limit = 120                      # samples a trusted command is held for (10 ms)
 
     def __init__(self, config: ControllerConfig, sensored: bool,
                  reference: Callable[[float], float], reference_limit: float = 500.0,
@@ -66,6 +69,7 @@ class ControllerLoop:
         self.last_k = -1
         self.held_for_search = 0
         self._trusted: tuple[int, complex, float] | None = None   # k, u, synchronous rad/s
+        self._holding: bool | None = None    # this search holds the command (None: no search)
         self._held = {'i': 0j, 'ua': 0j, 'w': 0.0, 'psi': 0j, 'enc': 0.0}
         self._sent: tuple[int, complex, list] | None = None
         self._recent: deque[complex] = deque(maxlen=24)   # the last commands sent
@@ -175,7 +179,7 @@ class ControllerLoop:
             self._reset_at = None
             self.core.reset()
             self.flux_model.psi = 0j
-            self._trusted = None
+            self._trusted = self._holding = None
             self.log.add(WARN, k, f'controller: drive reset at sample {k}: integrators zeroed')
         if self._staged is not None:
             self.config, self._staged = self._staged, None
@@ -193,8 +197,12 @@ class ControllerLoop:
             w_fb, psi_fb = v['w'], v['psi']
             if isinstance(w_fb, tuple):
                 w_fb, searching = w_fb
-            if searching and self._trusted is not None \
-                    and k - self._trusted[0] <= self.hold_limit:
+            if not searching:
+                self._holding = None
+            elif self._holding is None:             # a search begins: hold, or not, for all of it
+                self._holding = self._trusted is not None \
+                    and k - self._trusted[0] <= self.hold_limit
+            if self._holding:
                 return self._hold_for_search(k)
         u = self.core.output(self.reference(k * self.config.T_s), w_fb, psi_fb, i)
         if not finite(u):
