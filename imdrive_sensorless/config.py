@@ -117,8 +117,9 @@ def parse_assignments(items: list[str], option: str, labels: list[str] | None = 
 
 
 # the largest configuration file read (a scenario, a params file, a sweep spec, a fault plan):
-# the shipped ones are a few kB; a 50 MB speed profile took minutes and 3.8 GB to parse
-MAX_CONFIG_BYTES = 4 * 2**20
+# the shipped ones are a few kB; a 50 MB speed profile took minutes and 3.8 GB to parse, and
+# one of 1 MiB (70 000 points) takes about 8 s
+MAX_CONFIG_BYTES = 2**20
 # the longest file name a path component may have (NAME_MAX on Linux)
 NAME_MAX = 255
 

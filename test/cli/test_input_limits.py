@@ -91,14 +91,14 @@ def test_files_over_the_size_limit_are_refused_by_name(tmp_path):
     big = tmp_path / 'big.yaml'
     _big_profile(big)
     code, out = _run('imdrive-sim', '--scenario', big, '--no-plot', '--out', tmp_path / 'o')
-    assert code == 2 and f'{big}: 50.0 MiB is over the 4 MiB' in out, out
+    assert code == 2 and f'{big}: 50.0 MiB is over the 1 MiB' in out, out
     params = tmp_path / 'params.yaml'
     with open(params, 'w') as fh:
         fh.write('estimator:\n  ros__parameters:\n    q_flux: 0.02\n')
         fh.write('#' * 50 * 2**20 + '\n')
     code, out = _run('estimator_node', '--ros-args', '--params-file', params)
-    assert code == 2 and 'params file' in out and 'MiB is over the 4 MiB' in out, out
-    assert MAX_CONFIG_BYTES == 4 * 2**20
+    assert code == 2 and 'params file' in out and 'MiB is over the 1 MiB' in out, out
+    assert MAX_CONFIG_BYTES == 2**20
 
 
 def test_a_long_description_is_refused_and_not_echoed(tmp_path):
@@ -116,15 +116,18 @@ def test_a_binary_sweep_spec_is_named(tmp_path):
     assert code == 2 and f'{png}: not UTF-8 text' in out, out
 
 
-def test_ctrl_c_while_simulating_is_one_line_and_130(tmp_path):
-    proc = subprocess.Popen([str(BIN / 'imdrive-sim'), '--scenario', 'paper-load',
-                             '--estimator', 'rdkf', '--estimator', 'dkf', '--estimator', 'ekf',
-                             '--no-plot', '--out', str(tmp_path / 'out')], stdout=subprocess.PIPE,
+def test_ctrl_c_during_a_long_load_is_one_line_and_130(tmp_path):
+    # a scenario just under the size limit: its speed profile takes seconds to parse
+    path = tmp_path / 'long.yaml'
+    with open(path, 'w') as fh:
+        fh.write('name: long\nduration_s: 1.0\nspeed_reference:\n')
+        row = '  - [0.5, 10.0]\n'
+        fh.write(row * ((MAX_CONFIG_BYTES - 100) // len(row)))
+    proc = subprocess.Popen([str(BIN / 'imdrive-sim'), '--scenario', str(path), '--no-plot',
+                             '--out', str(tmp_path / 'out')], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
-    time.sleep(3.0)                       # loading, compiling or simulating: any of them
+    time.sleep(2.0)                       # importing or parsing
     proc.send_signal(signal.SIGINT)
-    out = proc.communicate(timeout=60)[0]
-    if proc.returncode == 0:
-        pytest.skip('the run ended before the signal')
+    out = proc.communicate(timeout=120)[0]
     assert proc.returncode == 130 and 'imdrive-sim: interrupted' in out, out
     assert 'Traceback' not in out and 'KeyboardInterrupt' not in out, out

@@ -164,6 +164,32 @@ def call(probe: Probe, future, timeout: float = 60.0):
     return future.result()
 
 
+def answered(probe: Probe, request, timeout: float = 60.0, resend_s: float = 5.0):
+    """
+    Send ``request()`` (a service call's future) until one is answered; return the result.
+
+    A client sees a server's request reader before the server's response writer has matched
+    the client's response reader, and a response sent in between is lost: on a loaded machine
+    a first call right after ``service_is_ready`` went unanswered for 60 s. The first call is
+    therefore sent again every ``resend_s`` until one is answered (a discovery wait, as a
+    ``ros2`` CLI user would retry); the calls after it go once.
+    """
+    end = time.monotonic() + timeout
+    while True:
+        future = request()
+        left = end - time.monotonic()
+        probe.ex.spin_until_future_complete(future, timeout_sec=max(min(resend_s, left), 0.0))
+        if future.done():
+            return future.result()
+        assert time.monotonic() < end, 'service did not answer'
+
+
+def params_ready(probe: Probe, client, timeout: float = 60.0) -> None:
+    """Wait until a node's parameter services are on the graph and answer."""
+    assert probe.spin_until(client.services_are_ready, timeout)
+    answered(probe, client.list_parameters, timeout)
+
+
 class Lifecycle:
     """``ros2 lifecycle get/set`` on one node, through its services."""
 
@@ -174,6 +200,7 @@ class Lifecycle:
         self.change = probe.node.create_client(ChangeState, f'{node}/change_state')
         assert probe.spin_until(lambda: self.get.service_is_ready()
                                 and self.change.service_is_ready(), 30.0), node
+        answered(probe, lambda: self.get.call_async(GetState.Request()))
 
     def state(self) -> str:
         from lifecycle_msgs.srv import GetState

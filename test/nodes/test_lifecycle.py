@@ -6,7 +6,7 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from ros_harness import call, Lifecycle, LOOP_SCENARIO, Probe, start, stop
+from ros_harness import call, Lifecycle, LOOP_SCENARIO, params_ready, Probe, start, stop
 
 pytestmark = pytest.mark.ros
 
@@ -92,7 +92,7 @@ def test_estimator_kind_changed_without_a_restart(tmp_path, scenario):
     try:
         est = Lifecycle(probe, 'estimator')
         params = AsyncParameterClient(probe.node, 'estimator')
-        assert probe.spin_until(params.services_are_ready, 30.0)
+        params_ready(probe, params)
         assert probe.spin_until(lambda: _latest(probe.speed) > 12000, 180.0)
         settled = _latest(probe.truth)
         # re-activations: each joins the running loop with a flying start, during which the
@@ -146,7 +146,7 @@ def test_autostart_false_waits_unconfigured(tmp_path):
     try:
         est = Lifecycle(probe, 'estimator')
         params = AsyncParameterClient(probe.node, 'estimator')
-        assert probe.spin_until(params.services_are_ready, 30.0)
+        params_ready(probe, params)
         assert est.state() == 'unconfigured'
         assert not probe.node.count_publishers('estimator/speed')
         assert not est.go('activate')                              # not from unconfigured

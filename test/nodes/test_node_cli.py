@@ -7,7 +7,7 @@ import subprocess
 import pytest
 from rclpy.parameter_client import AsyncParameterClient
 
-from ros_harness import executable, Probe, start, stop
+from ros_harness import call, executable, params_ready, Probe, start, stop
 
 pytestmark = pytest.mark.ros
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
@@ -65,10 +65,8 @@ def test_namespaced_loop_reads_its_params_files_and_runs_on_sim_time(tmp_path, s
     procs = [est, ctl]
     try:
         client = AsyncParameterClient(probe.node, '/drive1/estimator')
-        assert probe.spin_until(lambda: client.services_are_ready(), 30.0)
-        fut = client.get_parameters(['q_flux', 'use_sim_time'])
-        assert probe.spin_until(fut.done, 10.0)
-        q, st = fut.result().values
+        params_ready(probe, client)
+        q, st = call(probe, client.get_parameters(['q_flux', 'use_sim_time'])).values
         assert q.double_value == pytest.approx(0.02) and st.bool_value     # the file's value
         assert probe.wait_for_publishers({'estimator/speed': 1}, 30.0)
         plant = start('plant_node', *files['plant'], *sc, '-p', 'duration_s:=0.3', '-p',

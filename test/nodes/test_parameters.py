@@ -8,7 +8,7 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from ros_harness import call, Probe, start, stop
+from ros_harness import call, params_ready, Probe, start, stop
 
 pytestmark = pytest.mark.ros
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
@@ -19,7 +19,7 @@ def estimator(tmp_path):
     probe = Probe('param_probe', topics=())
     proc = start('estimator_node', log=tmp_path / 'estimator.log')
     client = AsyncParameterClient(probe.node, 'estimator')
-    assert probe.spin_until(lambda: client.services_are_ready(), 30.0)
+    params_ready(probe, client)
     yield probe, client, proc
     stop(proc)
     probe.close()
@@ -68,7 +68,7 @@ def test_params_file_loads_and_bad_file_fails(tmp_path):
                  log=tmp_path / 'ok.log')
     try:
         client = AsyncParameterClient(probe.node, 'estimator')
-        assert probe.spin_until(lambda: client.services_are_ready(), 30.0)
+        params_ready(probe, client)
         got = call(probe, client.get_parameters(['q_flux', 'scenario'])).values
         assert got[0].double_value == pytest.approx(0.02)
         assert got[1].string_value == 'paper-step-detuned'
@@ -99,6 +99,7 @@ def test_live_change_reaches_the_topics(tmp_path):
     try:
         client = AsyncParameterClient(probe.node, 'plant')
         assert probe.spin_until(lambda: client.services_are_ready() and len(loads) > 5, 30.0)
+        params_ready(probe, client)
         assert all(v == 0.0 for v in loads)
         assert _set(probe, client, 'load_torque_offset_n_m', 2.5) == (True, '')
         n = len(loads)
@@ -141,7 +142,7 @@ def test_identified_parameter_file_loads_into_the_node(tmp_path):
                  '--params-file', str(f), log=tmp_path / 'id.log')
     try:
         client = AsyncParameterClient(probe.node, 'estimator')
-        assert probe.spin_until(lambda: client.services_are_ready(), 30.0)
+        params_ready(probe, client)
         want = motor_values(motor)
         got = call(probe, client.get_parameters(list(want))).values
         for (name, v), g in zip(want.items(), got):
