@@ -123,10 +123,12 @@ def test_ctrl_c_during_a_long_load_is_one_line_and_130(tmp_path):
         fh.write('name: long\nduration_s: 1.0\nspeed_reference:\n')
         row = '  - [0.5, 10.0]\n'
         fh.write(row * ((MAX_CONFIG_BYTES - 100) // len(row)))
+    # SIGINT as a terminal has it: a pytest-xdist worker ignores it, and a child inherits that
     proc = subprocess.Popen([str(BIN / 'imdrive-sim'), '--scenario', str(path), '--no-plot',
                              '--out', str(tmp_path / 'out')], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    time.sleep(2.0)                       # importing or parsing
+                            stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(5.0)                       # imported (about 1 s), parsing (8 s or more)
     proc.send_signal(signal.SIGINT)
     out = proc.communicate(timeout=120)[0]
     assert proc.returncode == 130 and 'imdrive-sim: interrupted' in out, out
