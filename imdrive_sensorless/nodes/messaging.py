@@ -16,6 +16,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
 import rclpy
+from rclpy._rclpy_pybind11 import InvalidHandle
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -202,12 +203,15 @@ def guarded(node: Node, fn: Callable) -> Callable:
     A publish racing the shutdown (context gone) is ignored; a SIGINT that lands inside the
     callback (Python raises ``KeyboardInterrupt`` there, and the executor's C++ loop would print
     it as ``[FATAL] Exception in 'subscriptions' callback``) ends the callback quietly: rclpy's
-    signal handler has already shut the context down, so the spin ends.
+    signal handler has already shut the context down, so the spin ends. A callback that meets
+    an entity its node destroyed (``InvalidHandle``: a lifecycle ``cleanup`` destroys the
+    publishers while a timer event of theirs is already queued; it ended the estimator in the
+    ``ChangeState`` sweep of a loaded run) ends quietly too.
     """
     def call(*args):
         try:
             return fn(*args)
-        except (KeyboardInterrupt, ExternalShutdownException):
+        except (KeyboardInterrupt, ExternalShutdownException, InvalidHandle):
             return None
         except Exception as err:  # noqa: B902 - re-raised unless the context is shutting down
             if node.context.ok() and 'context is invalid' not in str(err):
