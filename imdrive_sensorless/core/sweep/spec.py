@@ -321,13 +321,18 @@ class SweepSpec:
                    parameters=dict(sorted(params.items())), seeds=seeds, draws=draws,
                    draw_seed=seed, feedback=feedback, windows=windows, batch_size=batch,
                    description=str(d.get('description', '')))
-        if spec.n_runs > max_runs:
-            grids = ' x '.join(str(len(p.values)) for p in params.values() if not p.random)
-            raise _fail(where, f'{spec.n_runs} runs ({len(scen)} scenarios x '
-                               f'{len(estimators)} estimators x grids {grids or "1"} x '
-                               f'{draws or 1} draws x {len(seeds)} seeds) are more than '
-                               f'{max_runs} (imdrive-sweep --max-runs N raises the limit)')
+        spec.check_size(max_runs, where)
         return spec
+
+    def check_size(self, max_runs: int, where: str = 'sweep') -> None:
+        """Refuse more than ``max_runs`` runs, naming the factors (counted, not expanded)."""
+        if self.n_runs > max_runs:
+            grids = ' x '.join(str(len(p.values)) for p in self.parameters.values()
+                               if not p.random)
+            raise _fail(where, f'{self.n_runs} runs ({len(self.scenarios)} scenarios x '
+                               f'{len(self.estimators)} estimators x grids {grids or "1"} x '
+                               f'{self.draws or 1} draws x {len(self.seeds)} seeds) are more '
+                               f'than {max_runs} (imdrive-sweep --max-runs N raises the limit)')
 
     # -- expansion ------------------------------------------------------------------------------
     def points(self) -> list[dict[str, Any]]:
