@@ -24,8 +24,7 @@ class ControllerLoop:
     'enc' (encoder speed, sensored). ``reference`` gives the speed reference at a time (s).
 
     A sensorless 'w' is ``w_mech`` or ``(w_mech, searching)``: ``searching`` true while the
-    estimator's
-    flying start runs, whose interim speed is the best candidate so far, not the
+    estimator's flying start runs, whose interim speed is the best candidate so far, not the
     machine's.
     Closing the speed loop on it drove the machine 30-45 rad/s past its reference while the
     search ran, and holding only the speed loop is not enough: the current loops then turn
