@@ -65,7 +65,11 @@ def _report_parser() -> argparse.ArgumentParser:
 
 def _spec_path(text: str) -> Path:
     path = Path(text)
-    if path.exists() or path.suffix in ('.yaml', '.yml') and '/' in text:
+    try:
+        exists = path.exists()
+    except OSError as err:             # a name longer than a file name can be (ENAMETOOLONG)
+        raise ValueError(f'{text[:80]}...: {err.strerror or err}') from None
+    if exists or path.suffix in ('.yaml', '.yml') and '/' in text:
         return path
     shipped = package_config_dir() / 'sweeps' / f'{text}.yaml'
     return shipped if shipped.exists() else path

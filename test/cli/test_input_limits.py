@@ -133,3 +133,8 @@ def test_ctrl_c_during_a_long_load_is_one_line_and_130(tmp_path):
     out = proc.communicate(timeout=120)[0]
     assert proc.returncode == 130 and 'imdrive-sim: interrupted' in out, out
     assert 'Traceback' not in out and 'KeyboardInterrupt' not in out, out
+
+
+def test_a_sweep_spec_name_longer_than_a_file_name_is_one_line(tmp_path):
+    code, out = _run('imdrive-sweep', LONG_NAME, '--out', tmp_path / 'out')
+    assert code == 2 and 'File name too long' in out, out
