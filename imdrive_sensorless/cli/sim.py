@@ -96,9 +96,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         doc = _simulate_plan(args, scenario, plan, batchable, results, done, n, prog, live)
     finally:
         # after the results are written: a client that hangs cannot keep them from the disk
-        if view is not None and not view.close():
-            print('Foxglove live view: a client did not close in 2 s; exiting anyway',
-                  flush=True)
+        if view is not None:
+            print('Foxglove live view: stopping the server', flush=True)
+            if not view.close():
+                print('Foxglove live view: a client did not close in 2 s; exiting anyway',
+                      flush=True)
     return doc
 
 

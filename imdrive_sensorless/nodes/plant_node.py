@@ -3,10 +3,10 @@ The ``plant`` node (executable ``plant_node``): motor, inverter, sensors and loa
 
 Lockstep (default): publish sample k, wait for ``controller/voltage_command`` stamped k, step to
 k+1, publish. Free-running: step on a wall-clock timer at ``realtime_factor``, holding the last
-command when one is late (counted). No command for ``command_timeout_s``: the inverter is turned
-off (zero voltage), the plant keeps stepping slowly (one sample per 10 ms) and reports it; as
-soon as a controller answers again (even an older sample) it holds the pending sample, and it
-resumes lockstep when the command for that sample arrives.
+command when one is late (counted). No command for ``command_timeout_s``: the inverter's gates
+are turned off (the stator is open and the machine coasts), the plant keeps stepping slowly (one
+sample per 10 ms) and reports it; as soon as a controller answers again (even an older sample) it
+holds the pending sample, and it resumes lockstep when the command for that sample arrives.
 """
 
 from __future__ import annotations

@@ -12,6 +12,7 @@ import re
 import struct
 import subprocess
 import sys
+import time
 
 from imdrive_sensorless.config import load_scenario
 from imdrive_sensorless.core.loop.closed_loop import simulate
@@ -150,6 +151,19 @@ def _start_sim(tmp_path, *extra: str) -> tuple[subprocess.Popen, str]:
     return proc, url
 
 
+def _line_with(proc, words: str, timeout_s: float) -> str:
+    """Read ``proc``'s output until a line holds ``words``; return what was read."""
+    import select
+    seen, deadline = '', time.monotonic() + timeout_s
+    while words not in seen:
+        left = deadline - time.monotonic()
+        assert left > 0 and select.select([proc.stdout], [], [], left)[0], seen
+        line = proc.stdout.readline()
+        assert line, seen                                  # the process ended first
+        seen += line
+    return seen
+
+
 def test_an_idle_connection_neither_hangs_the_run_nor_keeps_its_results(tmp_path):
     # a TCP connection to the port that never sends a byte (no WebSocket handshake): the
     # server's stop waited for it as long as it stayed open, and metrics.json came after
@@ -166,8 +180,12 @@ def test_an_idle_connection_neither_hangs_the_run_nor_keeps_its_results(tmp_path
 
 
 def test_a_client_that_stops_reading_does_not_hold_the_run(tmp_path):
-    # subscribed to everything, then it never reads again: its queue fills, the run goes on
+    # subscribed to everything, then it never reads again while the test holds it open: its
+    # queue fills and the run goes on. The results are on disk before the server stops, and the
+    # process exits within the stop's 2 s bound of that (a hang detector with a wide margin);
+    # the SDK's stop alone held the exit for 37 s, and the results came after it
     proc, url = _start_sim(tmp_path, '--foxglove-wait', '60')
+    metrics = tmp_path / 'out' / 'metrics.json'
     try:
         with connect(url.group(0), subprotocols=['foxglove.sdk.v1'], open_timeout=30,
                      max_queue=1) as ws:
@@ -179,8 +197,9 @@ def test_a_client_that_stops_reading_does_not_hold_the_run(tmp_path):
                     channels.update({c['id']: c for c in msg['channels']})
             ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
                 {'id': sid, 'channelId': cid} for sid, cid in enumerate(channels)]}))
-            out = proc.communicate(timeout=120)[0]          # ends while the client stalls
-            assert proc.returncode == 0, out
-            assert (tmp_path / 'out' / 'metrics.json').is_file()
+            line = _line_with(proc, 'stopping the server', 180)   # a cold cache compiles
+            assert metrics.is_file(), 'the server stops before the results are written'
+            out = proc.communicate(timeout=20)[0]           # ends while the client stalls
+            assert proc.returncode == 0, line + out
     finally:
         proc.kill()

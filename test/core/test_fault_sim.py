@@ -63,44 +63,32 @@ def _bound(w_ref):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('load', [False, True])
-def test_twenty_restarts_recover_over_the_speed_range(load):
+@pytest.mark.parametrize('down_s', [0.05, 2.0], ids=['re-activation', 'restart'])
+@pytest.mark.parametrize('load', [False, True], ids=['no-load', 'brake'])
+def test_a_restarted_estimator_never_drives_the_machine_off_its_reference(load, down_s):
     """
-    Issue 15, case 5: 10 restarts without and 10 with a 3 N m brake, all recovered.
+    Issues 15 and 28: 20 re-activations and 20 restarts over -150..150 rad/s hold the speed.
 
-    Down 2 s: the plant's watchdog (1 s) turns the inverter off, and the 50-80 samples it
-    steps with 0 V short the stator and brake the machine (up to 21 rad/s at 110 rad/s): an
-    underspeed the estimator cannot prevent. While the search runs the controller holds its
-    command (core.loop.controller), so the machine is never driven past its reference.
-    """
-    sc, restarts = _restart_scenario(load)
-    r = run_faults(sc, [Fault('restart', at, node='estimator', down_s=2.0) for at in restarts])
-    for at in restarts:
-        m = (r.t_s >= at + 0.4) & (r.t_s < at + 0.9)
-        assert np.max(np.abs(r.w_est[m] - r.w_mech[m])) < 3.0, at
-        assert np.max(np.abs(r.w_mech[m] - r.w_ref[m])) < 5.0, at
-        m = (r.t_s >= at) & (r.t_s < at + 0.9)
-        over = np.abs(r.w_mech[m]) - np.abs(r.w_ref[m])
-        assert np.max(over) <= np.max(_bound(r.w_ref[m])), at
-    _check_picks(r, restarts)
+    With and without a 3 N m brake, the true speed stays within 10 % + 5 rad/s of its
+    reference all through the search, every pick is within half a spacing, and the loop is
+    back on the reference.
 
-
-@pytest.mark.slow
-@pytest.mark.parametrize('load', [False, True])
-def test_a_restarted_estimator_never_drives_the_machine_off_its_reference(load):
-    """
-    Issue 28: the machine stays within 10 % + 5 rad/s of its reference through every search.
-
-    Down 0.5 s (inside the plant's watchdog, as a respawned process or a lifecycle
-    re-activation is), the true speed stays within the bound all the way. Closing the loop
-    on the search's interim estimates drove it 30-45 rad/s past the reference, and the
-    search then picked up to 11 rad/s off.
+    A re-activation (down 0.05 s) waits for the plant's 1 s watchdog to step a sample; a
+    respawned process (down 2 s) leaves the inverter off for 50-80 samples, through which the
+    open stator lets the machine coast (a brake takes 3 N m / J = 500 rad/s^2 off it). Closing
+    the loop on the search's interim estimates drove the machine 30-45 rad/s past the
+    reference; a plant that shorted the stator while off braked it 21 rad/s below.
     """
     sc, restarts = _restart_scenario(load)
-    r = run_faults(sc, [Fault('restart', at, node='estimator', down_s=0.5) for at in restarts])
+    r = run_faults(sc, [Fault('restart', at, node='estimator', down_s=down_s)
+                        for at in restarts])
     for at in restarts:
         m = (r.t_s >= at) & (r.t_s < at + 0.9)
         assert np.all(np.abs(r.w_mech[m] - r.w_ref[m]) <= _bound(r.w_ref[m])), at
+        m = (r.t_s >= at + 0.4) & (r.t_s < at + 0.9)
+        assert np.max(np.abs(r.w_est[m] - r.w_mech[m])) < 3.0, at
+        assert np.max(np.abs(r.w_mech[m] - r.w_ref[m])) < 5.0, at
+    assert r.counters['plant_timeouts'] == len(restarts)
     _check_picks(r, restarts)
 
 

@@ -24,9 +24,10 @@ def _run(restart: str, coast: int = 0, w_ref: float = 40.0):
     """
     Close the loop on a DKF; at K_RESTART the estimator is lost and restarts.
 
-    For ``coast`` samples before the restart nothing drives the machine: the plant applies zero
-    voltage (shorted stator, as plant_node does on a command timeout) and the controller, with
-    no estimate to act on, does not step.
+    For ``coast`` samples before the restart nothing drives the machine: the plant applies the
+    zero voltage vector (a shorted stator, which brakes it; a plant node whose gates are off
+    leaves the stator open and the machine coasts) and the controller, with no estimate to act
+    on, does not step.
     """
     sc = Scenario.from_mapping(yaml.safe_load(SCENARIO.replace('REF', str(w_ref))),
                                where='flying')
@@ -78,7 +79,7 @@ def test_flying_start_recovers_where_a_plain_restart_diverges():
 @pytest.mark.parametrize('w_ref, coast', [(40.0, 1000), (40.0, 6000), (100.0, 2000),
                                           (-60.0, 3000)])
 def test_flying_start_recovers_after_the_machine_coasted(w_ref, coast):
-    # zero voltage brakes the machine (40 rad/s -> ~5 rad/s in 1000 samples) and the flux
+    # the zero vector brakes the machine (40 rad/s -> ~5 rad/s in 1000 samples) and the flux
     # decays: the restart meets any speed between standstill and the reference. A flying start
     # whose candidates kept the start-up adaptation freeze (adapt_after_s) lost 2 of 5 such
     # coasts at 40 rad/s and tripped at 100 rad/s; preset_speed lifts the freeze

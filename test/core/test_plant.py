@@ -5,8 +5,9 @@ import math
 from imdrive_sensorless.core.drive.batch_plant import BatchPlant
 from imdrive_sensorless.core.drive.inverter import InverterConfig
 from imdrive_sensorless.core.drive.load import LoadProfile
-from imdrive_sensorless.core.drive.motor import Saturation, ThermalDrift
+from imdrive_sensorless.core.drive.motor import MotorState, Saturation, ThermalDrift
 from imdrive_sensorless.core.drive.plant import DrivePlant, PlantConfig, rated_voltage_vector
+from imdrive_sensorless.core.drive.plant_step import GATES_OFF
 from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
 from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W
 import numpy as np
@@ -91,6 +92,37 @@ def test_over_current_trip_turns_the_drive_off():
     assert abs(s.i_s) < 5.0                               # decays once the inverter is off
     plant.reset()
     assert not plant.step(10 + 0j).tripped
+
+
+@pytest.mark.parametrize('T_load', [0.0, 2.0])
+def test_with_the_gates_off_the_stator_is_open_and_the_machine_coasts(T_load):
+    """
+    GATES_OFF (and a latched trip) open the stator: the analytic coast.
+
+    No current, no torque; the rotor flux decays with T_r while it turns with the rotor, the
+    speed follows friction and load alone.
+
+    Analytic: ``w(t) = (w0 + T/f_v) exp(-f_v t / J) - T/f_v``, ``|psi(t)| = |psi0|
+    exp(-t/T_r)``, the flux angle advances by ``n_p`` times the integral of ``w``.
+    """
+    m = SUBSTITUTE_750W
+    cfg = PlantConfig(load=LoadProfile(steps=((0.0, T_load),)))
+    plant = DrivePlant(cfg, np.random.default_rng(0))
+    w0, psi0 = 100.0, 0.5 * np.exp(0.3j)
+    plant.reset(MotorState(i_s=2.0 + 1.0j, psi_r=psi0, w_mech=w0))
+    n = 1200                                                   # 0.1 s
+    for _ in range(n):
+        s = plant.step(GATES_OFF)
+        assert s.i_s == 0 and s.T_e == 0 and s.u_applied == 0 and not s.tripped
+    t = n * cfg.T_s
+    a, tl = m.f_v / m.J, T_load / m.f_v
+    w = (w0 + tl) * math.exp(-a * t) - tl
+    turned = m.n_p * ((w0 + tl) * (1 - math.exp(-a * t)) / a - tl * t)
+    assert s.w_mech == pytest.approx(w, abs=1e-6)
+    assert abs(s.psi_r) == pytest.approx(abs(psi0) * math.exp(-t / m.T_r), rel=1e-9)
+    assert np.angle(s.psi_r / psi0) == pytest.approx(np.angle(np.exp(1j * turned)), abs=1e-6)
+    s = plant.step(10 + 0j)                                   # gates on: the model goes on
+    assert s.i_s != 0 and s.u_applied == 10
 
 
 def test_load_and_delay_reach_the_motor():

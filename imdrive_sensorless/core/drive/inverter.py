@@ -7,7 +7,8 @@ inscribed circle of the hexagon (``V_dc / sqrt(3)`` in the amplitude-invariant f
 ``-(V_dc t_d f_sw + V_drop) sign(i_x)`` of each phase (the sign is smoothed over a small current
 band so the average model does not chatter). An optional one-sample computation delay applies the
 voltage computed at sample k over period k+1, as on a DSP. The over-current trip latches and turns
-the inverter off; off is modelled as the zero voltage vector.
+the gates off: this model's applied voltage is then zero, and the plant (``plant_step``) opens
+the stator, so the machine coasts.
 """
 
 from __future__ import annotations

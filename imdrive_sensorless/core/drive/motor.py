@@ -21,6 +21,7 @@ one machine, which :class:`InductionMotor` and the compiled plant both call.
 
 from __future__ import annotations
 
+import cmath
 from dataclasses import dataclass
 import math
 
@@ -430,3 +431,26 @@ def advance(a0, b0, b1, c0, d0, g, n_p, J, f_v, k_t, T_s, i0, psi0, w0, u, T_set
         f1 = (T_e1 - drag) / J
     w_h, w1, wa, wb = speed_profile(w0, f0, fh, f1, T_s)
     return i1, psi1, w1, 0.5 * T_s * (wa + wb), T_e1, f0, fh, f1
+
+
+@kernel
+def coast(d0, n_p, J, f_v, T_s, psi0, w0, T_set, brake, smooth, visc, scale, offset):
+    """
+    One step with the stator open (the inverter's gates off): no stator current, no torque.
+
+    The leakage current's energy returns to the DC link through the free-wheeling diodes within
+    a sample or two, so the current is taken as zero from the step's start. The rotor flux then
+    follows eq. (2) with ``i_s = 0``: it decays with the rotor time constant (``d0 = -1/T_r``)
+    and turns with the rotor, exact for the step's mean speed. The speed follows friction and
+    the load (:func:`~.load.load_torque`) at the step's mean speed, two passes. Returns
+    ``(psi1, w1, dtheta, f)``, ``f`` the acceleration (rad/s^2).
+    """
+    w1 = w0
+    f = 0.0
+    for _ in range(2):
+        w_bar = 0.5 * (w0 + w1)
+        f = -(f_v * w_bar + load_torque(T_set, brake, smooth, visc, scale, offset, w_bar)) / J
+        w1 = w0 + T_s * f
+    w_bar = 0.5 * (w0 + w1)
+    psi1 = psi0 * cmath.exp(complex(d0, n_p * w_bar) * T_s)
+    return psi1, w1, T_s * w_bar, f

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from .inverter import inverse_clarke, inverter_voltage
 from .load import load_torque, LoadProfile
-from .motor import advance, drifted_coefficients, electrical_coefficients, wrap_angle
+from .motor import advance, coast, drifted_coefficients, electrical_coefficients, wrap_angle
 from .sensors import phase_currents_to_ab, pll_step, sensor_reading
 from ..jit import kernel, parallel_kernel, prange
 
@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     from .plant import PlantConfig
     from ..params import MotorParams
 
-__all__ = ['pack', 'set_motor', 'load_table', 'N_CONSTANTS', 'N_STATE', 'plant_reset',
+__all__ = ['GATES_OFF', 'pack', 'set_motor', 'load_table', 'N_CONSTANTS', 'N_STATE', 'plant_reset',
            'plant_measure', 'plant_step', 'batch_plant_step']
 
 # constants: electrical coefficients (b1 = j K_B1), mechanics, drift and saturation, inverter,
@@ -49,6 +49,8 @@ N_CONSTANTS = 45
  S_PEND_RE, S_PEND_IM, S_TRIPPED, S_TRIPS, S_U_RE, S_U_IM, S_TH_EST, S_W_EST, S_TL, S_K,
  S_EVENT, S_T_SET, S_NOISE_K, S_IA, S_IB, S_IAB_RE, S_IAB_IM, S_COUNT, S_THETA_Q) = range(30)
 N_STATE = 30
+
+GATES_OFF = complex(math.nan, math.nan)   # the command that turns the inverter's gates off
 
 
 def set_motor(c: NDArray, params: MotorParams) -> None:
@@ -138,22 +140,33 @@ def _set_torque(s, times, torques, t):
 
 @kernel
 def _inverter(s, c, u_ref):
-    """Return the voltage applied over the period for ``u_ref`` (delay line, off, limit)."""
+    """
+    Return the voltage applied over the period for ``u_ref`` and whether the gates are off.
+
+    The delay line, then the trip latch or a NaN command (:data:`GATES_OFF`) turn the gates
+    off; else the limit and the error voltage.
+    """
     if c[K_DELAY] > 0.5:
         u_ref, pending = complex(s[S_PEND_RE], s[S_PEND_IM]), u_ref
         s[S_PEND_RE], s[S_PEND_IM] = pending.real, pending.imag
-    u = inverter_voltage(u_ref, complex(s[S_I_RE], s[S_I_IM]), s[S_TRIPPED] > 0.5, c[K_UMAX],
-                         c[K_EDT], c[K_BAND])
+    off = s[S_TRIPPED] > 0.5 or math.isnan(u_ref.real) or math.isnan(u_ref.imag)
+    u = inverter_voltage(u_ref, complex(s[S_I_RE], s[S_I_IM]), off, c[K_UMAX], c[K_EDT],
+                         c[K_BAND])
     s[S_U_RE], s[S_U_IM] = u.real, u.imag
-    return u
+    return u, off
 
 
 @kernel
 def plant_step(s, c, times, torques, noise, u_ref):
-    """Apply ``u_ref`` (V, alpha-beta) over one period; measure the sample ``k+1``."""
+    """
+    Apply ``u_ref`` (V, alpha-beta) over one period; measure the sample ``k+1``.
+
+    With the gates off (the trip latched, or ``u_ref`` is :data:`GATES_OFF`) the stator is
+    open and the machine coasts (:func:`~.motor.coast`); the applied voltage is zero.
+    """
     t = s[S_K] * c[K_TS]
     i0, psi0 = complex(s[S_I_RE], s[S_I_IM]), complex(s[S_PSI_RE], s[S_PSI_IM])
-    u = _inverter(s, c, u_ref)
+    u, off = _inverter(s, c, u_ref)
     T_set = _set_torque(s, times, torques, t)
     brake, smooth, visc, scale, offset = c[K_BRAKE], c[K_SMOOTH], c[K_VISC], c[K_SCALE], \
         c[K_OFFSET]
@@ -166,13 +179,18 @@ def plant_step(s, c, times, torques, noise, u_ref):
     else:
         a, b0, b1, c0, d0, g, k_t = c[K_A], c[K_B0], complex(0.0, c[K_B1]), c[K_C], c[K_D0], \
             c[K_G], c[K_KT]
-    i1, psi1, w1, dtheta, T_e1, f0, fh, f1 = advance(
-        a, b0, b1, c0, d0, g, c[K_NP], c[K_J], c[K_FV], k_t, c[K_TS], i0, psi0, s[S_W], u,
-        T_set, brake, smooth, visc, scale, offset, s[S_ACC0], s[S_ACC1], s[S_ACC2],
-        s[S_HAS_PREV] > 0.5, int(c[K_PASSES]))
+    if off:                             # the stator is open: the machine coasts
+        psi1, w1, dtheta, f0 = coast(d0, c[K_NP], c[K_J], c[K_FV], c[K_TS], psi0, s[S_W],
+                                     T_set, brake, smooth, visc, scale, offset)
+        i1, T_e1, fh, f1 = 0j, 0.0, f0, f0
+    else:
+        i1, psi1, w1, dtheta, T_e1, f0, fh, f1 = advance(
+            a, b0, b1, c0, d0, g, c[K_NP], c[K_J], c[K_FV], k_t, c[K_TS], i0, psi0, s[S_W], u,
+            T_set, brake, smooth, visc, scale, offset, s[S_ACC0], s[S_ACC1], s[S_ACC2],
+            s[S_HAS_PREV] > 0.5, int(c[K_PASSES]))
     s[S_I_RE], s[S_I_IM], s[S_PSI_RE], s[S_PSI_IM] = i1.real, i1.imag, psi1.real, psi1.imag
     s[S_W], s[S_TE], s[S_ACC0], s[S_ACC1], s[S_ACC2] = w1, T_e1, f0, fh, f1
-    s[S_HAS_PREV] = 1.0
+    s[S_HAS_PREV] = 0.0 if off else 1.0     # the torque jumps when the gates turn on again
     s[S_THETA] = wrap_angle(s[S_THETA] + dtheta)
     s[S_K] += 1.0
     if s[S_TRIPPED] < 0.5 and abs(i1) > c[K_TRIP]:          # the over-current trip latches

@@ -33,18 +33,18 @@ class ControllerLoop:
     ``imdrive-sim --faults``). So while the search runs the controller sends the last command
     of a trusted sample, turned on at that sample's synchronous speed for every sample since:
     the machine keeps its flux, slip and torque, as under a held V/f command, and the cascade
-    does not step. That command is only as good as the machine's state is unchanged: for a
-    search that starts after a drive reset, or more than ``hold_limit`` samples after it
-    (decided at the search's first sample, for the whole search), the cascade runs on the
-    search's estimates, as without a search. Those samples were stepped by the plant's
-    watchdog at 0 V, which brakes the machine: after a trip and a coast, holding the command
-    tripped the inverter on over-current (and so did the cascade with its speed error
-    zeroed); after 150-350 of them at -100 rad/s under a 3 N m brake (an estimator respawned
-    in 4-8 s), holding it left the machine at -46 to -24 rad/s through the search, where the
-    cascade had it back at -65 to -40. ``held_for_search`` counts the held samples.
+    does not step. That command is only as good as the machine's state is unchanged. With the
+    inverter's gates off the stator is open: the flux decays with ``T_r`` and the load slows
+    the machine (``T_L / J``: 500 rad/s^2 for a 3 N m brake on the substitute motor). So for a
+    search that starts after a drive reset, or more than ``hold_limit`` samples after the
+    trusted sample (an open stator's flux keeps 3/4 of itself for ``T_r ln(4/3)``: 365 samples
+    here; decided at the search's first sample, for the whole search), the cascade runs on the
+    search's estimates, as without a search. Measured with ``imdrive-sim --faults`` under a
+    3 N m brake at -100, 40 and 150 rad/s: held after 351 samples off (an estimator respawned
+    in 8 s), the machine stayed within 17 rad/s below its reference (the coast); the cascade
+    on the estimates drove it up to 41 rad/s off; held after 800, it tripped at 150 rad/s.
+    ``held_for_search`` counts the held samples.
     """
-
-    hold_limit = 120                      # samples a trusted command is held for (10 ms)
 
     def __init__(self, config: ControllerConfig, sensored: bool,
                  reference: Callable[[float], float], reference_limit: float = 500.0,
@@ -76,6 +76,11 @@ class ControllerLoop:
         self._rot = 1.0 + 0j
         self._reset_at: int | None = None
         self._staged: ControllerConfig | None = None
+
+    @property
+    def hold_limit(self) -> int:
+        """Return the samples after a trusted command it may be held for (the docstring)."""
+        return int(self.config.motor.T_r * math.log(4.0 / 3.0) / self.config.T_s)
 
     def reconfigure(self, config: ControllerConfig) -> None:
         """Stage a new configuration; it lands before the next controlled sample."""

@@ -8,6 +8,7 @@ from typing import Callable
 from .events import ERROR, EventLog, INFO, WARN
 from .pairing import finite
 from ..drive.plant import DrivePlant
+from ..drive.plant_step import GATES_OFF
 
 __all__ = ['CommandGate', 'PlantLoop']
 
@@ -95,7 +96,7 @@ class PlantLoop:
         Turn the inverter off at once: the controller said it stopped commanding (``why``).
 
         The same state as after a command timeout, without waiting for it: the plant steps
-        slowly with zero voltage, and the first command of a controller back turns it on.
+        slowly with the gates off, and the first command of a controller back turns them on.
         """
         if self.finished or not self.started:
             return
@@ -112,9 +113,10 @@ class PlantLoop:
         if self.before_step is not None:
             self.before_step()
         was = self.plant.sample.tripped
-        # what the inverter applies over the period: nothing while a trip is latched (the
-        # estimator sees the currents decay, and the controller undoes its PI steps)
-        self.u_applied = 0j if was else u
+        # what the inverter applies over the period: nothing with its gates off, a trip latched
+        # or GATES_OFF (the estimator sees the currents vanish, the controller undoes its PI
+        # steps)
+        self.u_applied = 0j if was or not finite(u) else u
         self.plant.step(u)
         self._last_step = now
         s = self.plant.sample
@@ -167,9 +169,10 @@ class PlantLoop:
                 self.log.add(WARN, self.plant.k, f'plant: no command for sample '
                                                  f'{self.plant.k} in {self.timeout_s:g} s: '
                                                  f'inverter off')
-            # keep the simulation going slowly with the inverter off (the motor coasts): one
-            # sample per tick, so a returning controller has a tick to answer it
-            n = self._step(0j, now)
+            # keep the simulation going slowly with the inverter's gates off (the stator is
+            # open and the motor coasts): one sample per tick, so a returning controller has a
+            # tick to answer it
+            n = self._step(GATES_OFF, now)
             self._last_step = now - self.timeout_s + self.off_step_s
             return n
         return 0
@@ -180,7 +183,7 @@ class PlantLoop:
             self._free_next = now                        # do not try to catch up forever
         if now < self._free_next:
             return 0
-        u = 0j
+        u = GATES_OFF
         if self._cmd is not None and now - self._cmd_wall <= self.timeout_s:
             k_cmd, u = self._cmd
             if k_cmd != self.plant.k:
