@@ -42,7 +42,7 @@ $(NOBLE_STAMP): constraints-noble.txt setup.py setup.cfg package.xml
 	$(NOBLE_PY) -m pip --disable-pip-version-check -q install -c constraints-noble.txt pip setuptools wheel
 	$(NOBLE_PY) -m pip --disable-pip-version-check -q install -c constraints-noble.txt $(ROS_PINS)
 	$(NOBLE_PY) -m pip --disable-pip-version-check -q install -c constraints-noble.txt --no-build-isolation -e . \
-		pytest pytest-xdist hypothesis rosbags websockets
+		pytest pytest-xdist hypothesis rosbags websockets motulator
 	@touch $(NOBLE_STAMP)
 
 demo: $(STAMP)

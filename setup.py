@@ -37,11 +37,13 @@ setup(
         'parquet': ['pyarrow'],                 # imdrive-sweep's store
         'dask': ['distributed', 'pyarrow'],     # imdrive-sweep --backend dask
         'live': ['foxglove-sdk'],               # imdrive-sim / imdrive-stack --foxglove
+        'crosscheck': ['motulator; python_version >= "3.12"'],   # imdrive-observer-check
         'test': [
             'pyarrow',
             'distributed',
             'foxglove-sdk',
             'websockets',
+            'motulator; python_version >= "3.12"',
             'pytest',
             'pytest-xdist',
             'hypothesis',
@@ -82,6 +84,7 @@ setup(
             'imdrive-identify = imdrive_sensorless.cli.identify:main',
             'imdrive-robustness = imdrive_sensorless.cli.robustness:main',
             'imdrive-sweep = imdrive_sensorless.cli.sweep:main',
+            'imdrive-observer-check = imdrive_sensorless.cli.observer_check:main',
         ],
     },
 )

@@ -2,10 +2,10 @@
 The optional libraries: pip packages with no rosdep key, each behind a pip extra.
 
 A ROS user's ``rosdep install`` can install only what rosdistro has a key for. ``pyarrow``,
-``distributed`` and ``foxglove-sdk`` have none, so the features that need them import them
-when used (:func:`require`) and, when one is absent, say in one line which extra installs it;
-every other command works without them. ``setup.py``'s ``extras_require`` names the same
-extras (a test checks the two against each other).
+``distributed``, ``foxglove-sdk`` and ``motulator`` have none, so the features that need them
+import them when used (:func:`require`) and, when one is absent, say in one line which extra
+installs it; every other command works without them. ``setup.py``'s ``extras_require`` names
+the same extras (a test checks the two against each other).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ EXTRAS: dict[str, tuple[str, str, str]] = {
     'pyarrow': ('parquet', 'pyarrow', "imdrive-sweep's Parquet store"),
     'distributed': ('dask', 'distributed', 'imdrive-sweep --backend dask'),
     'foxglove': ('live', 'foxglove-sdk', 'the live view (--foxglove)'),
+    'motulator': ('crosscheck', 'motulator', 'imdrive-observer-check (Python >= 3.12)'),
 }
 
 

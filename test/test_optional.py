@@ -99,6 +99,16 @@ def test_the_live_view_without_foxglove_names_the_live_extra(tmp_path):
     assert not (tmp_path / 'out' / 'metrics.json').exists()
 
 
+def test_the_observer_check_without_motulator_names_the_crosscheck_extra(tmp_path):
+    res = _run_blocked(_main('cli.observer_check', ['--out', str(tmp_path / 'out')]),
+                       blocked=['motulator'])
+    assert res.returncode == 2, res.stderr
+    line, = res.stderr.strip().splitlines()
+    assert "imdrive-observer-check (Python >= 3.12) needs the 'motulator' package" in line
+    assert "pip install 'imdrive_sensorless[crosscheck]'" in line
+    assert not (tmp_path / 'out').exists()
+
+
 def test_every_other_command_works_without_the_optional_libraries(tmp_path):
     scripts = [ep for ep in importlib.metadata.entry_points(group='console_scripts')
                if ep.value.startswith('imdrive_sensorless.')]

@@ -25,6 +25,7 @@ from ._progress import Progress
 from .executables import executable
 from .replay import replay_bag, results_table
 from ..config import load_scenario
+from ..core.estimation.estimator_config import ESTIMATOR_KINDS
 from ..core.loop.metrics import error_stats, PRE_FLUX_S
 from ..core.params import CONTROL_PERIOD_S
 from ..nodes.domain import free_domain_id
@@ -35,7 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='imdrive-demo',
                                  description=__doc__.strip().split('\n\n')[0])
     ap.add_argument('--scenario', default='paper-step-detuned')
-    ap.add_argument('--estimator', default='rdkf', choices=('rdkf', 'dkf', 'ekf', 'mras'))
+    ap.add_argument('--estimator', default='rdkf', choices=ESTIMATOR_KINDS)
     ap.add_argument('--out', type=Path, default=Path('demo_out'))
     ap.add_argument('--timeout', type=float, default=600.0, help='wall-time limit (s)')
     ap.add_argument('--replay', action='append', default=None, metavar='KIND',

@@ -30,9 +30,9 @@ from ._progress import Progress
 from ..bag.replay import (drive_remap, EstimatorSpec, load_replay, replay, ReplayData,
                           ReplayRun)
 from ..config import parse_assignments
-from ..core.estimation.estimator_config import EstimatorConfig
+from ..core.estimation.estimator_config import ESTIMATOR_KINDS, EstimatorConfig
 
-KINDS = ('rdkf', 'dkf', 'ekf', 'mras')
+KINDS = ESTIMATOR_KINDS
 TABLE = [('speed_error_vs_encoder_rms_rad_s', 'rms vs enc'),
          ('speed_error_vs_encoder_max_abs_rad_s', 'max vs enc'),
          ('speed_error_rms_rad_s', 'rms vs true'),

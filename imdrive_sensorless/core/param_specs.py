@@ -49,7 +49,7 @@ def _cfg(name: str, field: str, description: str, lo=None, hi=None) -> ParamSpec
 
 
 ESTIMATOR = (
-    _ro('kind', 'rdkf', "Estimator: 'rdkf', 'dkf', 'ekf' or 'mras'"),
+    _ro('kind', 'rdkf', "Estimator: 'rdkf', 'dkf', 'ekf', 'mras' or 'rfo'"),
     _ro('speed_law', 'tls', "Speed law of rdkf/dkf: 'tls' or 'rls'"),
     _ro('scenario', '', 'Scenario whose estimator design (deviations, overrides) to use'),
     _ro('sample_period_s', CONTROL_PERIOD_S, 'Estimation period (s)', 1e-5, 1e-2),
@@ -75,11 +75,16 @@ ESTIMATOR = (
          100.0),
     _cfg('data_uncertainty', 'data_uncertainty', 'RDKF: model uncertainty also on the data, '
          'db = dF x^ as eq. (32) (biased toward zero rotor current)'),
-    _cfg('rs_adaptation', 'rs_adaptation', 'Online stator-resistance adaptation (rdkf/dkf)'),
+    _cfg('rs_adaptation', 'rs_adaptation', 'Online stator-resistance adaptation (rdkf, dkf, '
+         'rfo)'),
     _cfg('rs_adaptation_time_s', 'rs_adaptation_time_s', 'R_s adaptation time constant (s)',
          0.01, 60.0),
     _cfg('tls_mu', 'tls_mu', 'TLS EXIN normalised step per sample (-)', 1e-6, 0.99),
     _cfg('rls_forgetting', 'rls_forgetting', 'RLS forgetting factor tau (-)', 0.5, 1.0),
+    _cfg('rfo_zeta', 'rfo_zeta', 'Reduced-order observer (rfo): k_1 = (alpha/2 + zeta |w_m|) / '
+         '(alpha - j w_m) (-)', 1e-3, 10.0),
+    _cfg('rfo_speed_bandwidth_hz', 'rfo_speed_bandwidth_hz', 'Reduced-order observer (rfo): '
+         'speed adaptation pole (Hz)', 0.1, 1000.0),
     _cfg('psi_min_wb', 'psi_min_wb', 'Speed adaptation frozen below this flux (Wb)', 1e-4, 2.0),
     _cfg('adapt_after_s', 'adapt_after_s', 'Speed adaptation frozen this long after a reset '
          '(s)', 0.0, 60.0),

@@ -10,7 +10,7 @@ __all__ = ['DRIVE', 'COMPOSED']
 
 DRIVE = (
     ('scenario', 'paper-step-detuned', 'scenario name (config/scenarios) or .yaml path'),
-    ('estimator', 'rdkf', 'estimator kind: rdkf | dkf | ekf | mras'),
+    ('estimator', 'rdkf', 'estimator kind: rdkf | dkf | ekf | mras | rfo'),
     ('feedback', 'sensorless', 'what closes the loop: sensorless | sensored'),
     ('namespace', '', 'namespace of the nodes and their topics (e.g. /drive1)'),
     ('record', 'false', 'record the run with imdrive-record: true | false'),

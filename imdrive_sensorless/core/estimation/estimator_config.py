@@ -22,7 +22,7 @@ from ..validation import dataclass_from
 
 __all__ = ['EstimatorConfig', 'ESTIMATOR_KINDS', 'SPEED_LAWS']
 
-ESTIMATOR_KINDS = ('rdkf', 'dkf', 'ekf', 'mras')
+ESTIMATOR_KINDS = ('rdkf', 'dkf', 'ekf', 'mras', 'rfo')
 SPEED_LAWS = ('tls', 'rls')
 _CHOICES = {'kind': ESTIMATOR_KINDS, 'speed_law': SPEED_LAWS,
             'uncertainty_form': UNCERTAINTY_FORMS, 'lambda_rule': ('fixed', 'optimal')}
@@ -30,7 +30,8 @@ _CHOICES = {'kind': ESTIMATOR_KINDS, 'speed_law': SPEED_LAWS,
 _POSITIVE = ('T_s', 'q_current', 'q_flux', 'r', 'p0', 'tls_mu', 'tls_scale_rad_s', 'tls_eps',
              'rls_p0', 'psi_min_wb', 'w_max_el_rad_s', 'i_max_a', 'ekf_q_current',
              'ekf_q_flux', 'ekf_q_speed', 'ekf_r', 'ekf_p0_current', 'ekf_p0_flux',
-             'ekf_p0_speed', 'mras_kp', 'mras_ki', 'mras_cutoff_rad_s', 'nis_upper',
+             'ekf_p0_speed', 'mras_kp', 'mras_ki', 'mras_cutoff_rad_s', 'rfo_zeta',
+             'rfo_speed_bandwidth_hz', 'nis_upper',
              'rs_adaptation_time_s', 'rs_adaptation_min_current_a',
              'rs_adaptation_speed_max_rad_s')
 
@@ -41,7 +42,8 @@ class EstimatorConfig:
     Every setting of an estimator (units in the names or below).
 
     kind : 'rdkf' (robust descriptor KF + speed law), 'dkf' (nominal DKF + speed law),
-        'ekf' (5th-order EKF, speed as random walk), 'mras' (rotor-flux MRAS).
+        'ekf' (5th-order EKF, speed as random walk), 'mras' (rotor-flux MRAS), 'rfo'
+        (reduced-order flux observer with speed adaptation, Hinkkanen et al. 2010).
     motor : nominal motor parameters the estimator is designed on.
     q_current, q_flux, r, p0 : ``Q = diag{q_current x2, q_flux x2}``, ``R = r I2``,
         ``P0 = p0 I4`` (the machine is isotropic: one value per 2-vector).
@@ -80,6 +82,8 @@ class EstimatorConfig:
     ekf_* : EKF covariances (A^2, Wb^2, (el. rad/s)^2 per sample) and initial variances.
     mras_kp, mras_ki, mras_cutoff_rad_s : MRAS PI gains (el. rad/s per rad, per rad s) and the
         cut-off of the drift-free integrators (rad/s).
+    rfo_zeta, rfo_speed_bandwidth_hz : the observer's gain ``k_1 = (alpha/2 + zeta |w_m|) /
+        (alpha - j w_m)`` and its speed adaptation's pole (Hz); motulator's defaults.
     """
 
     kind: str = 'rdkf'
@@ -123,6 +127,8 @@ class EstimatorConfig:
     mras_kp: float = 400.0
     mras_ki: float = 4e4
     mras_cutoff_rad_s: float = 5.0
+    rfo_zeta: float = 0.2
+    rfo_speed_bandwidth_hz: float = 60.0
 
     def __post_init__(self) -> None:
         for name, allowed in _CHOICES.items():

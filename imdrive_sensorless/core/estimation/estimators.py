@@ -13,16 +13,19 @@ from .ekf import SpeedEKF
 from .estimator import SensorlessEstimator
 from .estimator_config import EstimatorConfig
 from .mras import RotorFluxMRAS
+from .reduced_observer import ReducedOrderObserver
 
 __all__ = ['make_estimator', 'AnyEstimator']
 
-AnyEstimator = Union[SensorlessEstimator, SpeedEKF, RotorFluxMRAS]
+AnyEstimator = Union[SensorlessEstimator, SpeedEKF, RotorFluxMRAS, ReducedOrderObserver]
 
 
 def make_estimator(config: EstimatorConfig) -> AnyEstimator:
-    """Return the estimator of ``config.kind`` ('rdkf', 'dkf', 'ekf', 'mras')."""
+    """Return the estimator of ``config.kind`` (``ESTIMATOR_KINDS``)."""
     if config.kind in ('rdkf', 'dkf'):
         return SensorlessEstimator(config)
     if config.kind == 'ekf':
         return SpeedEKF(config)
+    if config.kind == 'rfo':
+        return ReducedOrderObserver(config)
     return RotorFluxMRAS(config)

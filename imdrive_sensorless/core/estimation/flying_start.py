@@ -62,7 +62,7 @@ class FlyingStart:
             raise ValueError(f'flying start contrast must be in (0, 1], got {contrast}')
         if config.kind == 'mras':
             raise ValueError('flying start needs an estimator with a current innovation '
-                             '(rdkf, dkf, ekf); mras has none')
+                             '(rdkf, dkf, ekf, rfo); mras has none')
         speeds = np.asarray(speeds_mech, float)
         if speeds.ndim != 1 or speeds.size == 0 or not np.all(np.isfinite(speeds)):
             raise ValueError('flying start needs a non-empty list of finite candidate speeds')

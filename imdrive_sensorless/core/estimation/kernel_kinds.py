@@ -11,14 +11,15 @@ from __future__ import annotations
 
 from .ekf import ekf_step
 from .mras import mras_step
+from .reduced_observer import rfo_step
 from .sensorless_step import _series, _store, sensorless_step
 from ..jit import called, kernel
 
-__all__ = ['SENSORLESS', 'EKF', 'MRAS', 'kind_of', 'estimator_step', 'estimator_run']
+__all__ = ['SENSORLESS', 'EKF', 'MRAS', 'RFO', 'kind_of', 'estimator_step', 'estimator_run']
 
-STEPS = (sensorless_step, ekf_step, mras_step)       # a kind's number is its place here
-SENSORLESS, EKF, MRAS = range(len(STEPS))
-_SENSORLESS, _EKF, _MRAS = (called(step) for step in STEPS)
+STEPS = (sensorless_step, ekf_step, mras_step, rfo_step)   # a kind's number is its place here
+SENSORLESS, EKF, MRAS, RFO = range(len(STEPS))
+_SENSORLESS, _EKF, _MRAS, _RFO = (called(step) for step in STEPS)
 
 
 def kind_of(estimator) -> int:
@@ -28,11 +29,13 @@ def kind_of(estimator) -> int:
 
 @kernel
 def estimator_step(kind, C, s, h, u, i):
-    """Run the sample kernel of estimator ``kind`` (``SENSORLESS``, ``EKF``, ``MRAS``)."""
+    """Run the sample kernel of estimator ``kind`` (one of ``SENSORLESS`` .. ``RFO``)."""
     if kind == EKF:
         return _EKF(C, s, h, u, i)
     if kind == MRAS:
         return _MRAS(C, s, h, u, i)
+    if kind == RFO:
+        return _RFO(C, s, h, u, i)
     return _SENSORLESS(C, s, h, u, i)
 
 
@@ -57,9 +60,16 @@ def _run_mras(C, s, h, u, i):
     return out
 
 
+def _run_rfo(C, s, h, u, i):
+    out = _series(u.shape[0])
+    for j in range(u.shape[0]):
+        _store(out, j, rfo_step(C, s, h, u[j], i[j]))
+    return out
+
+
 # one loop per kind with its sample inlined, in the order of STEPS (docs/benchmarks.md: `run`
 # against a sample called); each compiles when first asked for
-_RUNS = tuple(called(run) for run in (_run_sensorless, _run_ekf, _run_mras))
+_RUNS = tuple(called(run) for run in (_run_sensorless, _run_ekf, _run_mras, _run_rfo))
 
 
 def estimator_run(kind, C, s, h, u, i):

@@ -268,7 +268,7 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
     Run many closed loops at once; one :class:`SimResult` per run, equal to its :func:`simulate`.
 
     All runs share the control period, the duration and the estimator's kernel (the kinds
-    'rdkf' and 'dkf' share one; 'ekf' and 'mras' have their own; the optimal-lambda RDKF has
+    'rdkf' and 'dkf' share one; 'ekf', 'mras' and 'rfo' have their own; the optimal-lambda RDKF has
     none). With ``record=False`` nothing is stored and the wall time (s) is returned.
     """
     if not runs:

@@ -38,6 +38,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     'dkf': ('dkf', {}),
     'ekf': ('ekf', {}),
     'mras': ('mras', {}),
+    'rfo': ('rfo', {}),
 }
 PAPER_SCENARIOS = ('paper-trapezoid', 'paper-load', 'paper-low-speed', 'paper-low-speed-load',
                    'paper-step-detuned', 'stress-zero-crossing', 'stress-low-speed-regen')

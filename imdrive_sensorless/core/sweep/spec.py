@@ -40,7 +40,7 @@ from ..control.controller import ControllerConfig
 from ..control.reference import SpeedProfile
 from ..drive.inverter import InverterConfig
 from ..drive.sensors import CurrentSensorConfig, EncoderConfig
-from ..estimation.estimator_config import EstimatorConfig
+from ..estimation.estimator_config import ESTIMATOR_KINDS, EstimatorConfig
 from ..loop.scenario import Scenario
 from ..settings import MOTOR_KEYS
 
@@ -72,7 +72,7 @@ MAX_RUNS = 1_000_000
 _TOP = {'name', 'description', 'scenarios', 'estimators', 'feedback', 'parameters', 'draws',
         'draw_seed', 'seeds', 'windows', 'batch_size'}
 _FEEDBACKS = ('sensorless', 'sensored')
-_KINDS = ('rdkf', 'dkf', 'ekf', 'mras')
+_KINDS = ESTIMATOR_KINDS
 
 
 def _fail(where: str, what: str) -> ValueError:
