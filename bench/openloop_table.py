@@ -23,6 +23,7 @@ ROWS = [
      {'kind': 'rdkf', 'data_uncertainty': True, 'lambda_factor': 1.5}),
     ('EKF', {'kind': 'ekf'}),
     ('MRAS', {'kind': 'mras'}),
+    ('reduced-order observer', {'kind': 'rfo'}),
 ]
 
 

@@ -104,8 +104,9 @@ def _table(results: list[dict], variants: list[str]) -> str:
     head = '| case | ' + ' | '.join(variants) + ' |\n|---|' + '---|' * len(variants) + '\n'
     lines = [f'Speed error (estimated - true, mechanical rad/s): worst mean / max |error| over '
              f'the window and seeds {seeds}; "unstable k/n" counts the runs '
-             f'`metrics.stable()` rejects ("tripped": the inverter tripped on over-current and '
-             f'the machine stopped).', '', head.rstrip('\n')]
+             f'`metrics.stable()` rejects ("tripped": the inverter tripped on over-current, its '
+             f'gates off, and the machine coasted to a stop under the load).', '',
+             head.rstrip('\n')]
     nominal = [r for r in results if not r['plant']]
     for sc in dict.fromkeys(r['scenario'] for r in nominal):
         rows = [r for r in nominal if r['scenario'] == sc]

@@ -28,7 +28,8 @@ __all__ = ['VARIANTS', 'PAPER_SCENARIOS', 'CORNER_SCENARIOS', 'MISMATCH_CUBE', '
 # label -> (kind, estimator overrides). 'rdkf' is the shipped default; 'rdkf-paper-data' the
 # paper's data uncertainty (eq. (32), db = dF x^) with the structured bound, 'rdkf-elementwise'
 # the first, element-wise reading of eq. (12) (no valid bound), both with the paper's
-# lambda = 1.5 lambda_l; 'rdkf+rs' the default with the optional online R_s adaptation.
+# lambda = 1.5 lambda_l; 'rdkf+rs' the default with the optional online R_s adaptation; 'rfo'
+# the reduced-order observer, 'rfo+rs' with its R_s adaptation.
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     'rdkf': ('rdkf', {}),
     'rdkf-paper-data': ('rdkf', {'data_uncertainty': True, 'lambda_factor': 1.5}),
@@ -39,6 +40,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     'ekf': ('ekf', {}),
     'mras': ('mras', {}),
     'rfo': ('rfo', {}),
+    'rfo+rs': ('rfo', {'rs_adaptation': True}),
 }
 PAPER_SCENARIOS = ('paper-trapezoid', 'paper-load', 'paper-low-speed', 'paper-low-speed-load',
                    'paper-step-detuned', 'stress-zero-crossing', 'stress-low-speed-regen')
