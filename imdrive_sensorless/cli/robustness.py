@@ -25,7 +25,7 @@ from . import interruptible
 from ._progress import Progress
 from ..config import load_scenario, parse_assignments
 from ..core.loop.robustness import (Case, cases, CORNER_SCENARIOS, MISMATCH_CUBE,
-                                    PAPER_SCENARIOS, run_case, VARIANTS)
+                                    PAPER_SCENARIOS, run_case, VARIANTS, versus)
 from ..core.params import SUBSTITUTE_750W
 from ..core.settings import motor_deviations, Relative
 
@@ -54,6 +54,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--report', type=Path, metavar='RESULTS.json',
                     help='run nothing: write table.md and corners.png of an earlier '
                          'results.json into --out')
+    ap.add_argument('--versus', nargs=2, metavar=('A', 'B'),
+                    help='add to table.md whether variant A beats, ties or loses to B in each '
+                         'case (e.g. --versus rdkf rfo)')
     return ap
 
 
@@ -214,10 +217,29 @@ def _plot(results: list[dict], variants: list[str], path: Path) -> None:
     plt.close(fig)
 
 
+def _versus_table(results: list[dict], a: str, b: str) -> str:
+    rows = versus(results, a, b)
+    if not rows:
+        raise ValueError(f'--versus: the results hold no case run with both {a!r} and {b!r}')
+    tally = {v: sum(r['verdict'] == v for r in rows)
+             for v in ('beats', 'ties', 'loses', 'both unstable')}
+    out = [f'`{a}` against `{b}`: worst speed-error rms over the seeds (rad/s) and the runs '
+           f'stable; a tie is within 10 % + 0.02 rad/s. {a} '
+           + ', '.join(f'{v} {n}' for v, n in tally.items()) + '.', '',
+           f'| case | {a} | {b} | {a} ... {b} |', '|---|---|---|---|']
+    for r in rows:
+        n = r['runs']
+        out.append(f"| `{r['scenario']}` {r['corner']}, {r['window']} | {r[a]:.2f} "
+                   f"({r[a + '_stable']}/{n}) | {r[b]:.2f} ({r[b + '_stable']}/{n}) | "
+                   f"{r['verdict']} |")
+    return '\n'.join(out) + '\n'
+
+
 def _write_report(results: list[dict], variants: list[str], args: argparse.Namespace) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
+    extra = '' if not args.versus else '\n' + _versus_table(results, *args.versus)
     (args.out / 'table.md').write_text(_table(results, variants) + '\n'
-                                       + _paper_table(results, variants))
+                                       + _paper_table(results, variants) + extra)
     if not args.no_plot and any(r['plant'] for r in results):
         _plot(results, variants, args.out / 'corners.png')
 

@@ -3,7 +3,8 @@
 import json
 
 from imdrive_sensorless.cli import robustness
-from imdrive_sensorless.core.loop.robustness import cases, cube_corners, MISMATCH_CUBE, VARIANTS
+from imdrive_sensorless.core.loop.robustness import (cases, cube_corners, MISMATCH_CUBE,
+                                                     VARIANTS, versus)
 import pytest
 
 SHORT = """
@@ -50,6 +51,10 @@ def test_short_study_writes_table_records_and_plot(tmp_path, capsys):
     again = tmp_path / 'again'
     assert robustness.main(['--report', str(out / 'results.json'), '--out', str(again)]) == 0
     assert (again / 'table.md').read_text() == table                # re-rendered, not re-run
+    assert robustness.main(['--report', str(out / 'results.json'), '--out', str(again),
+                            '--versus', 'rdkf', 'dkf']) == 0
+    table = (again / 'table.md').read_text()
+    assert '`rdkf` against `dkf`' in table and table.count('| `short-step` ') == 1 + 8 + 1 + 9
     assert (out / 'corners.png').stat().st_size > 10000
     assert 'runs; wrote' in capsys.readouterr().out
 
@@ -99,3 +104,20 @@ def test_variants_are_valid_configs():
     from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
     for kind, overrides in VARIANTS.values():
         EstimatorConfig(kind=kind, **overrides)
+
+
+def _record(variant, seed, stable, rms, window='w', scenario='s'):
+    return {'scenario': scenario, 'corner': 'nominal', 'variant': variant, 'seed': seed,
+            'stable': stable, 'windows': {window: {'speed_error_rms_rad_s': rms}}}
+
+
+@pytest.mark.parametrize('a, b, verdict', [
+    ((True, 0.10), (True, 0.30), 'beats'), ((True, 0.30), (True, 0.31), 'ties'),
+    ((True, 0.50), (True, 0.20), 'loses'), ((True, 5.0), (False, 0.1), 'beats'),
+    ((False, 0.1), (True, 5.0), 'loses'), ((False, 0.1), (False, 9.0), 'both unstable')])
+def test_versus_says_beats_ties_or_loses(a, b, verdict):
+    results = [_record('x', 0, True, 0.01), _record('y', 0, True, 0.01),
+               _record('x', 1, *a), _record('y', 1, *b), _record('z', 0, False, 0.0)]
+    row, = versus(results, 'x', 'y')
+    assert row['verdict'] == verdict and row['runs'] == 2
+    assert row['x'] == max(0.01, a[1]) and row['y_stable'] == 1 + b[0]

@@ -22,7 +22,7 @@ from .closed_loop import simulate
 from .metrics import run_metrics
 from .scenario import Scenario
 
-__all__ = ['VARIANTS', 'PAPER_SCENARIOS', 'CORNER_SCENARIOS', 'MISMATCH_CUBE', 'Case',
+__all__ = ['VARIANTS', 'PAPER_SCENARIOS', 'CORNER_SCENARIOS', 'MISMATCH_CUBE', 'Case', 'versus',
            'cube_corners', 'cases', 'run_case']
 
 # label -> (kind, estimator overrides). 'rdkf' is the shipped default; 'rdkf-paper-data' the
@@ -120,3 +120,39 @@ def preflux_flux_error(r) -> float:
     k = int(moving[0]) - 1 if moving.size and moving[0] > 0 else r.t_s.size - 1
     true = abs(r.psi_r[k])
     return float(abs(r.psi_est[k]) / true - 1.0) if true > 0 else float('nan')
+
+
+def versus(results: list[dict[str, Any]], a: str, b: str, tie: float = 0.1
+           ) -> list[dict[str, Any]]:
+    """
+    Return, per scenario, corner and window, whether variant ``a`` beats, ties or loses to ``b``.
+
+    On the worst speed-error rms over the seeds: stable in every seed against not ('beats',
+    'loses'), both unstable somewhere ('both unstable'), else within ``tie`` of the larger plus
+    0.02 rad/s ('ties'), else the smaller wins. Rows in the results' order.
+    """
+    groups: dict[tuple, dict[str, list]] = {}
+    for r in results:
+        if r['variant'] not in (a, b):
+            continue
+        for w, m in r['windows'].items():
+            g = groups.setdefault((r['scenario'], r['corner'], w), {a: [], b: []})
+            g[r['variant']].append((bool(r['stable']), float(m['speed_error_rms_rad_s'])))
+    rows = []
+    for (sc, corner, w), g in groups.items():
+        if not (g[a] and g[b]):
+            continue
+        ok_a, ok_b = all(s for s, _ in g[a]), all(s for s, _ in g[b])
+        rms_a, rms_b = max(x for _, x in g[a]), max(x for _, x in g[b])
+        if ok_a != ok_b:
+            verdict = 'beats' if ok_a else 'loses'
+        elif not ok_a:
+            verdict = 'both unstable'
+        elif abs(rms_a - rms_b) <= tie * max(rms_a, rms_b) + 0.02:
+            verdict = 'ties'
+        else:
+            verdict = 'beats' if rms_a < rms_b else 'loses'
+        rows.append({'scenario': sc, 'corner': corner, 'window': w, a: rms_a, b: rms_b,
+                     f'{a}_stable': sum(s for s, _ in g[a]), f'{b}_stable':
+                     sum(s for s, _ in g[b]), 'runs': len(g[a]), 'verdict': verdict})
+    return rows
