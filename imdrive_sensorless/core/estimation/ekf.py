@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .descriptor import DescriptorModel
-from .estimator import Estimate, EstimatorBase
+from .estimator import KernelEstimator
 from .estimator_config import EstimatorConfig
 from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
                      health_reset, HealthConstants)
@@ -213,20 +213,15 @@ def ekf_step(C, s, h, u_in, i_in):
     return est
 
 
-class SpeedEKF(EstimatorBase):
-    """EKF on ``[i_s, psi_r, w_el]`` (kind 'ekf')."""
+class SpeedEKF(KernelEstimator):
+    """EKF on ``[i_s, psi_r, w_el]`` (kind 'ekf'); a reset starts at ``[i0, 0, 0]``."""
 
     KINDS = ('ekf',)
+    kernel_step = staticmethod(ekf_step)
+    kernel_reset = staticmethod(ekf_reset)
+    pack = staticmethod(pack)
+    n_state = N_EKF_STATE
     last_u = complex_slot('s', X_U_RE, 'The last finite voltage (V).')
-
-    def __init__(self, config: EstimatorConfig) -> None:
-        self.s = np.zeros(N_EKF_STATE)
-        super().__init__(config)
-        # load (or compile) the step now, not at the first sample of a running loop
-        ekf_step(self._packed, self.s.copy(), self.health.h.copy(), 0j, 0j)
-
-    def _configure(self, config: EstimatorConfig) -> None:
-        self._packed = pack(config)
 
     @property
     def x(self) -> NDArray[np.float64]:
@@ -243,17 +238,6 @@ class SpeedEKF(EstimatorBase):
         """Return the number of samples since the last reset."""
         return int(self.s[X_K])
 
-    kernel_step = staticmethod(ekf_step)
-
-    @property
-    def kernel_arrays(self) -> tuple:
-        """``(constants, state, health)`` of :func:`ekf_step`."""
-        return self._packed, self.s, self.health.h
-
-    def reset(self, i_s_ab: complex = 0j) -> None:
-        """Restart at ``x = [i_s_ab, 0, 0]`` with the configured initial variances."""
-        ekf_reset(self._packed, self.s, self.health.h, complex(i_s_ab))
-
     def preset_speed(self, w_el: float, hold: bool = False) -> None:
         """
         Start the speed state at ``w_el`` (rad/s, electrical); used by a flying start.
@@ -269,8 +253,3 @@ class SpeedEKF(EstimatorBase):
         """Let the speed state move from the held speed (the flying start's hand-over)."""
         self.s[X_HELD] = 0.0
         self.s[X_ADAPT_K] = self.s[X_K]
-
-    def step(self, u_s_ab: complex, i_s_ab: complex):
-        """Predict with ``u_k``, update with ``i_{k+1}``; return the estimate."""
-        return Estimate._make(ekf_step(self._packed, self.s, self.health.h, complex(u_s_ab),
-                                       complex(i_s_ab)))

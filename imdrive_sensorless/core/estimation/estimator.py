@@ -30,7 +30,7 @@ from .kalman import DescriptorKF
 from .uncertainty import UncertaintyBox
 from ..jit import array_slot, complex_slot
 
-__all__ = ['Estimate', 'EstimateSeries', 'EstimatorBase', 'EstimatorHealth',
+__all__ = ['Estimate', 'EstimateSeries', 'EstimatorBase', 'EstimatorHealth', 'KernelEstimator',
            'SensorlessEstimator', 'design_bound', 'filter_constants', 'packed_constants']
 
 
@@ -166,6 +166,46 @@ class EstimatorBase:
             raise ValueError(f'run: u and i must be 1-D arrays of equal length, got shapes '
                              f'{u.shape} and {i.shape}')
         return u, i
+
+
+class KernelEstimator(EstimatorBase):
+    """
+    A kind whose sample is one kernel over ``(constants, state, health, u, i)``.
+
+    A subclass names ``kernel_step`` and ``kernel_reset`` (``(C, s, h, i0)``), ``pack``
+    (the constants of a configuration) and ``n_state`` (the state's length); this class keeps
+    the arrays, compiles the step at construction and steps and resets through them.
+    """
+
+    n_state: int = 0
+
+    @staticmethod
+    def pack(config: EstimatorConfig) -> NDArray[np.float64]:
+        """Return the constants of ``config`` (the subclass's ``pack``)."""
+        raise NotImplementedError
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.s = np.zeros(self.n_state)
+        super().__init__(config)
+        # load (or compile) the step now, not at the first sample of a running loop
+        self.kernel_step(self._packed, self.s.copy(), self.health.h.copy(), 0j, 0j)
+
+    def _configure(self, config: EstimatorConfig) -> None:
+        self._packed = self.pack(config)
+
+    @property
+    def kernel_arrays(self) -> tuple:
+        """``(constants, state, health)`` of the kind's ``kernel_step``."""
+        return self._packed, self.s, self.health.h
+
+    def reset(self, i_s_ab: complex = 0j) -> None:
+        """Restart the kind (``kernel_reset``) on the present current ``i_s_ab``."""
+        self.kernel_reset(self._packed, self.s, self.health.h, complex(i_s_ab))
+
+    def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
+        """Take ``u_k`` (over period k) and ``i_{k+1}``; return the estimate at ``k+1``."""
+        return Estimate._make(self.kernel_step(self._packed, self.s, self.health.h,
+                                               complex(u_s_ab), complex(i_s_ab)))
 
 
 class SensorlessEstimator(EstimatorBase):

@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from .estimator import Estimate, EstimatorBase
+from .estimator import KernelEstimator
 from .estimator_config import EstimatorConfig
 from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
                      health_reset, HealthConstants)
@@ -106,39 +106,19 @@ def mras_step(C, s, h, u_in, i_in):
     return est
 
 
-class RotorFluxMRAS(EstimatorBase):
+class RotorFluxMRAS(KernelEstimator):
     """Rotor-flux MRAS (kind 'mras'); the flux estimate is the current model's."""
 
     KINDS = ('mras',)
     kernel_step = staticmethod(mras_step)
+    kernel_reset = staticmethod(mras_reset)   # both models demagnetised, the speed at zero
+    pack = staticmethod(pack)
+    n_state = N_MRAS_STATE
     last_u = complex_slot('s', M_U_RE, 'The last finite voltage (V).')
     psi_i = complex_slot('s', M_PSI_RE, "The current model's rotor flux (Wb).")
     w_el = array_slot('s', M_W_EL, 'Adapted electrical speed (rad/s).')
     k = array_slot('s', M_K, 'Samples since the last reset.', int)
 
-    def __init__(self, config: EstimatorConfig) -> None:
-        self.s = np.zeros(N_MRAS_STATE)
-        super().__init__(config)
-        # load (or compile) the step now, not at the first sample of a running loop
-        mras_step(self._packed, self.s.copy(), self.health.h.copy(), 0j, 0j)
-
-    def _configure(self, config: EstimatorConfig) -> None:
-        self._packed = pack(config)
-
-    @property
-    def kernel_arrays(self) -> tuple:
-        """``(constants, state, health)`` of :func:`mras_step`."""
-        return self._packed, self.s, self.health.h
-
-    def reset(self, i_s_ab: complex = 0j) -> None:
-        """Restart with both models demagnetised and the speed at zero."""
-        mras_reset(self._packed, self.s, self.health.h, complex(i_s_ab))
-
     def preset_speed(self, w_el: float) -> None:
         """Start the adaptation at ``w_el`` (rad/s, electrical); used by a flying start."""
         self.s[M_INTEG] = self.s[M_W_EL] = w_el
-
-    def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
-        """Advance both models over period k with ``u_k``, ``i_k``; adapt on ``i_{k+1}``."""
-        return Estimate._make(mras_step(self._packed, self.s, self.health.h, complex(u_s_ab),
-                                        complex(i_s_ab)))

@@ -49,7 +49,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from .estimator import Estimate, EstimatorBase
+from .estimator import KernelEstimator
 from .estimator_config import EstimatorConfig
 from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
                      health_reset, HealthConstants)
@@ -203,35 +203,20 @@ def rfo_step(C, s, h, u_in, i_in):
     return est
 
 
-class ReducedOrderObserver(EstimatorBase):
+class ReducedOrderObserver(KernelEstimator):
     """Reduced-order flux observer with speed adaptation (kind 'rfo'); the module docstring."""
 
     KINDS = ('rfo',)
     kernel_step = staticmethod(rfo_step)
+    kernel_reset = staticmethod(rfo_reset)    # demagnetised, at zero speed, the nominal R_s
+    pack = staticmethod(pack)
+    n_state = N_RFO_STATE
     last_u = complex_slot('s', O_U_RE, 'The last finite voltage (V).')
     psi_s = complex_slot('s', O_PSI_RE, 'Stator flux, estimated synchronous frame (Wb).')
     theta_c = array_slot('s', O_THETA, "The frame's angle (rad).")
     w_mech = array_slot('s', O_W_M, 'Adapted mechanical speed (rad/s).')
     R_s = array_slot('s', O_RS, 'The stator resistance in use (ohm; adapted or nominal).')
     k = array_slot('s', O_K, 'Samples since the last reset.', int)
-
-    def __init__(self, config: EstimatorConfig) -> None:
-        self.s = np.zeros(N_RFO_STATE)
-        super().__init__(config)
-        # load (or compile) the step now, not at the first sample of a running loop
-        rfo_step(self._packed, self.s.copy(), self.health.h.copy(), 0j, 0j)
-
-    def _configure(self, config: EstimatorConfig) -> None:
-        self._packed = pack(config)
-
-    @property
-    def kernel_arrays(self) -> tuple:
-        """``(constants, state, health)`` of :func:`rfo_step`."""
-        return self._packed, self.s, self.health.h
-
-    def reset(self, i_s_ab: complex = 0j) -> None:
-        """Restart demagnetised, at zero speed, with the nominal R_s."""
-        rfo_reset(self._packed, self.s, self.health.h, complex(i_s_ab))
 
     def state(self, i_s_ab: complex) -> tuple[complex, complex]:
         """Return the present ``(rotor flux, stator current)`` (Wb, A; alpha-beta)."""
@@ -254,8 +239,3 @@ class ReducedOrderObserver(EstimatorBase):
         """Let the speed adapt from the held speed (the flying start's hand-over)."""
         self.s[O_HELD] = 0.0
         self.s[O_ADAPT_K] = self.s[O_K]
-
-    def step(self, u_s_ab: complex, i_s_ab: complex) -> Estimate:
-        """Take ``u_k`` (over period k) and ``i_{k+1}``; return the estimate at ``k+1``."""
-        return Estimate._make(rfo_step(self._packed, self.s, self.health.h, complex(u_s_ab),
-                                       complex(i_s_ab)))
