@@ -85,6 +85,7 @@ setup(
             'imdrive-robustness = imdrive_sensorless.cli.robustness:main',
             'imdrive-sweep = imdrive_sensorless.cli.sweep:main',
             'imdrive-observer-check = imdrive_sensorless.cli.observer_check:main',
+            'imdrive-tune = imdrive_sensorless.cli.tune:main',
         ],
     },
 )
