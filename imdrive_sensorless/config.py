@@ -20,7 +20,7 @@ from .core.settings import as_setting
 
 __all__ = ['load_yaml', 'parse_yaml', 'parse_assignments', 'motor_from_yaml', 'plant_from_yaml',
            'package_config_dir', 'load_scenario', 'list_scenarios', 'scenario_from_yaml',
-           'estimator_values_from_yaml']
+           'estimator_values_from_yaml', 'estimator_presets', 'resolve_estimator']
 
 
 def package_config_dir() -> Path:
@@ -240,3 +240,33 @@ def estimator_values_from_yaml(path: str | Path, node: str = 'estimator') -> dic
     if unknown:
         raise ValueError(f'{path}: unknown estimator parameter(s) {", ".join(unknown)}')
     return {k: v for k, v in section.items() if k in LIVE_NAMES}
+
+
+def estimator_presets() -> dict[str, tuple[str, dict[str, Any]]]:
+    """
+    Return the shipped estimator presets, ``config/presets/NAME.yaml``: name -> (kind, overrides).
+
+    A preset is what ``imdrive-tune`` wrote (``kind``, ``overrides``, with the command and
+    budget that made it); each is checked to make a valid configuration.
+    """
+    from .core.estimation.estimator_config import EstimatorConfig
+    out = {}
+    for path in sorted((package_config_dir() / 'presets').glob('*.yaml')):
+        data = load_yaml(path)
+        if not isinstance(data, dict) or not isinstance(data.get('overrides'), dict):
+            raise ValueError(f'{path}: a preset needs a kind and a mapping of overrides')
+        EstimatorConfig(kind=data.get('kind')).replace(**data['overrides'])
+        out[path.stem] = (data['kind'], dict(data['overrides']))
+    return out
+
+
+def resolve_estimator(name: str) -> tuple[str, dict[str, Any]]:
+    """Return ``(kind, overrides)`` of an estimator kind (no overrides) or a shipped preset."""
+    from .core.estimation.estimator_config import ESTIMATOR_KINDS
+    if name in ESTIMATOR_KINDS:
+        return name, {}
+    presets = estimator_presets()
+    if name not in presets:
+        raise ValueError(f'estimator {name!r}: neither a kind {list(ESTIMATOR_KINDS)} nor a '
+                         f'preset {sorted(presets)}')
+    return presets[name]

@@ -23,7 +23,7 @@ from typing import Any
 
 from . import interruptible
 from ._progress import Progress
-from ..config import load_scenario, parse_assignments
+from ..config import estimator_presets, load_scenario, parse_assignments
 from ..core.loop.robustness import (Case, cases, CORNER_SCENARIOS, MISMATCH_CUBE,
                                     PAPER_SCENARIOS, run_case, VARIANTS, versus)
 from ..core.params import SUBSTITUTE_750W
@@ -33,7 +33,7 @@ from ..core.settings import motor_deviations, Relative
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='imdrive-robustness',
                                  description=__doc__.strip().split('\n\n')[0])
-    ap.add_argument('--estimator', action='append', choices=list(VARIANTS),
+    ap.add_argument('--estimator', action='append', choices=list(_variants()),
                     help='estimator variant (repeat); default all')
     ap.add_argument('--seed', action='append', type=int, help='noise seed (repeat); default 0')
     ap.add_argument('--scenario', action='append', metavar='NAME',
@@ -65,8 +65,14 @@ def _scenario(name: str):
     return load_scenario(name)
 
 
+@functools.lru_cache(maxsize=None)
+def _variants() -> dict[str, tuple[str, dict[str, Any]]]:
+    """Return the variants: the built-in ones and the shipped presets (config/presets/)."""
+    return {**VARIANTS, **estimator_presets()}
+
+
 def _run(case: Case) -> dict[str, Any]:
-    return run_case(case, _scenario(case.scenario))
+    return run_case(case, _scenario(case.scenario), _variants()[case.variant])
 
 
 def _plants(items: list[str], corner_scenarios: tuple[str, ...]) -> list[dict[str, float]]:
@@ -255,11 +261,11 @@ def run(args: argparse.Namespace) -> list[dict]:
         variants = [v for v in (args.estimator or present) if v in present]
         _write_report(results, variants, args)
         return results
-    variants = args.estimator or list(VARIANTS)
+    variants = args.estimator or list(_variants())
     nominal = () if args.no_nominal else tuple(args.scenario or PAPER_SCENARIOS)
     corners = () if args.no_corners else tuple(args.corner_scenario or CORNER_SCENARIOS)
     todo = cases(variants, args.seed or [0], nominal, corners,
-                 _plants(args.plant, corners) if args.plant else None)
+                 _plants(args.plant, corners) if args.plant else None, known=_variants())
     for name in {c.scenario for c in todo}:
         _scenario(name)                                  # a bad name fails before any run
     weights = [_scenario(c.scenario).duration_s for c in todo]

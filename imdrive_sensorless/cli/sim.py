@@ -20,7 +20,8 @@ from ._documents import write_json
 from ._progress import Progress
 from .faults import print_fault_table, run_fault_study
 from .plots import plot_runs
-from ..config import list_scenarios, load_scenario, parse_assignments
+from ..config import (estimator_presets, list_scenarios, load_scenario, parse_assignments,
+                      resolve_estimator)
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS
 from ..core.loop.closed_loop import Run, simulate, simulate_batch
 from ..core.loop.metrics import run_metrics
@@ -31,8 +32,10 @@ def _parser() -> argparse.ArgumentParser:
                                  description=__doc__.strip().split('\n\n')[0])
     ap.add_argument('--list', action='store_true', help='list the scenarios and exit')
     ap.add_argument('--scenario', help='scenario name (see --list) or path to a .yaml')
-    ap.add_argument('--estimator', action='append', choices=ESTIMATOR_KINDS,
-                    help='estimator kind (repeat to compare); default rdkf')
+    ap.add_argument('--estimator', action='append',
+                    choices=list(ESTIMATOR_KINDS) + sorted(estimator_presets()),
+                    help='estimator kind or shipped preset (config/presets/, e.g. ekf-tuned; '
+                         'repeat to compare); default rdkf')
     ap.add_argument('--sensored', action='store_true',
                     help='also run with encoder + current-model feedback (the RDKF alongside)')
     ap.add_argument('--set', '--estimator-set', dest='settings', action='append', default=[],
@@ -112,7 +115,8 @@ def _simulate_plan(args, scenario, plan, batchable, results, done, n, prog, live
         base = done
         extra = {'on_chunk': live, 'chunk': 120} if live else {}
         live = None
-        r = simulate(scenario, k, fb, seed=args.seed,
+        kind, overrides = resolve_estimator(k)
+        r = simulate(scenario, kind, fb, seed=args.seed, estimator_overrides=overrides,
                      progress=lambda i, _n, b=base: prog.update(b + i), **extra)
         results[k if fb == 'sensorless' else f'{k}+sensored'] = r
         done += n

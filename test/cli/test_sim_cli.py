@@ -59,6 +59,17 @@ def test_a_percentage_under_set_is_taken_of_the_scenarios_value(tmp_path):
     assert doc['estimator_design_deviations']['R_s'] == pytest.approx(1.3 * 1.1 - 1.0)
 
 
+def test_a_preset_runs_under_its_name_and_differs_from_its_kind(tmp_path):
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    out = tmp_path / 'out'
+    assert sim.main(['--scenario', str(path), '--estimator', 'ekf', '--estimator', 'ekf-tuned',
+                     '--out', str(out), '--no-plot']) == 0
+    runs = json.loads((out / 'metrics.json').read_text())['runs']
+    assert set(runs) == {'ekf', 'ekf-tuned'}
+    assert runs['ekf']['speed_error_rms_rad_s'] != runs['ekf-tuned']['speed_error_rms_rad_s']
+
+
 @pytest.mark.parametrize('patch,key', [
     ('duration_s: 1.0', 'duration_s'), ('load: {steps: [[0.8, 2.0]], mode: brake}', 'load'),
     ('windows:', 'windows'), ('estimator:', 'estimator')])

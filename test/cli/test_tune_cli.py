@@ -66,3 +66,16 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, says):
     assert tune.main(argv + ['--out', str(tmp_path / 'o')]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and says in err[0]
+
+
+def test_the_shipped_presets_are_valid_and_resolve_by_name():
+    from imdrive_sensorless.config import estimator_presets, resolve_estimator
+    presets = estimator_presets()
+    assert 'ekf-tuned' in presets
+    kind, overrides = resolve_estimator('ekf-tuned')
+    assert kind == 'ekf' and set(overrides) == {p.field for p in space('ekf')}
+    assert resolve_estimator('rfo') == ('rfo', {})
+    with pytest.raises(ValueError, match='neither a kind'):
+        resolve_estimator('ekf-best')
+    from imdrive_sensorless.cli.robustness import _variants
+    assert _variants()['ekf-tuned'] == presets['ekf-tuned']

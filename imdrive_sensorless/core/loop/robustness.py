@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-from typing import Any, NamedTuple
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
@@ -73,15 +73,17 @@ class Case(NamedTuple):
 
 def cases(variants: list[str], seeds: list[int], scenarios: tuple[str, ...] = PAPER_SCENARIOS,
           corners: tuple[str, ...] = CORNER_SCENARIOS,
-          deviations: list[dict[str, float]] | None = None) -> list[Case]:
+          deviations: list[dict[str, float]] | None = None,
+          known: Mapping[str, Any] = VARIANTS) -> list[Case]:
     """
     Return the nominal-plant runs of ``scenarios`` and the deviated-plant runs of ``corners``.
 
-    ``deviations`` are the plants of the second part (default: the cube's 8 corners).
+    ``deviations`` are the plants of the second part (default: the cube's 8 corners);
+    ``known`` the variants by label (default :data:`VARIANTS`; presets may join them).
     """
     for v in variants:
-        if v not in VARIANTS:
-            raise ValueError(f'unknown estimator variant {v!r}; known: {list(VARIANTS)}')
+        if v not in known:
+            raise ValueError(f'unknown estimator variant {v!r}; known: {list(known)}')
     out = [Case(s, (), v, seed) for seed in seeds for s in scenarios for v in variants]
     plants = cube_corners() if deviations is None else deviations
     out += [Case(s, tuple(sorted(d.items())), v, seed) for seed in seeds for s in corners
@@ -89,9 +91,14 @@ def cases(variants: list[str], seeds: list[int], scenarios: tuple[str, ...] = PA
     return out
 
 
-def run_case(case: Case, scenario: Scenario) -> dict[str, Any]:
-    """Simulate one case (``scenario`` is the loaded scenario of ``case.scenario``)."""
-    kind, overrides = VARIANTS[case.variant]
+def run_case(case: Case, scenario: Scenario,
+             definition: tuple[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """
+    Simulate one case (``scenario`` is the loaded scenario of ``case.scenario``).
+
+    ``definition`` is the variant's ``(kind, overrides)`` (default: its entry of VARIANTS).
+    """
+    kind, overrides = definition if definition is not None else VARIANTS[case.variant]
     sc = scenario
     if case.plant:
         sc = dataclasses.replace(scenario, plant_deviations={**scenario.plant_deviations,
