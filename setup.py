@@ -23,6 +23,7 @@ setup(
         ('share/' + package_name + '/config/scenarios', _config_files('scenarios')),
         ('share/' + package_name + '/config/faults', _config_files('faults')),
         ('share/' + package_name + '/config/sweeps', _config_files('sweeps')),
+        ('share/' + package_name + '/config/presets', _config_files('presets')),
         ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.*'))),
     ],
     package_data={package_name: ['py.typed']},

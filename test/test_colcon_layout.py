@@ -27,12 +27,13 @@ def workspace(colcon_workspace):
 def test_installed_layout(workspace):
     prefix = workspace / 'install' / PKG
     for exe in ('plant_node', 'estimator_node', 'controller_node', 'imdrive-stack',
-                'imdrive-sim', 'imdrive-demo', 'imdrive-plant'):
+                'imdrive-sim', 'imdrive-demo', 'imdrive-plant', 'imdrive-tune',
+                'imdrive-observer-check'):
         path = prefix / 'lib' / PKG / exe
         assert path.is_file() and os.access(path, os.X_OK), exe
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PKG).is_file()
     assert (prefix / 'share' / PKG / 'package.xml').is_file()
-    for sub in ('', 'scenarios', 'faults', 'sweeps'):
+    for sub in ('', 'scenarios', 'faults', 'sweeps', 'presets'):
         shipped = sorted(p.name for p in (ROOT / 'config' / sub).glob('*.yaml'))
         installed = sorted(p.name for p in (prefix / 'share' / PKG / 'config' / sub)
                            .glob('*.yaml'))
