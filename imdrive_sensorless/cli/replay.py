@@ -29,7 +29,7 @@ from ._documents import write_json
 from ._progress import Progress
 from ..bag.replay import (drive_remap, EstimatorSpec, load_replay, replay, ReplayData,
                           ReplayRun)
-from ..config import parse_assignments
+from ..config import parse_assignments, resolve_estimator
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS, EstimatorConfig
 
 KINDS = ESTIMATOR_KINDS
@@ -48,7 +48,8 @@ def _parser() -> argparse.ArgumentParser:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('bag', type=Path, help='bag directory (metadata.yaml + .mcap) or .mcap')
     ap.add_argument('--estimator', action='append', metavar='KIND[=LABEL]',
-                    help=f'estimator to run ({", ".join(KINDS)}); repeat (default rdkf)')
+                    help=f'estimator to run ({", ".join(KINDS)}, or a shipped preset such as '
+                         f'ekf-tuned); repeat (default rdkf)')
     ap.add_argument('--set', action='append', default=[], metavar='[LABEL:]KEY=VALUE',
                     help='setting of one estimator (or all): R_s=+30%%, q_flux=2e-3, ...')
     ap.add_argument('--params', action='append', default=[], metavar='[LABEL:]FILE',
@@ -66,10 +67,12 @@ def _parser() -> argparse.ArgumentParser:
 def _specs(items: list[str] | None) -> list[EstimatorSpec]:
     specs = []
     for item in items or ['rdkf']:
-        kind, _, label = item.partition('=')
-        if kind not in KINDS:
-            raise ValueError(f'--estimator {item!r}: kind must be one of {", ".join(KINDS)}')
-        specs.append(EstimatorSpec(label or kind, kind, {}))
+        name, _, label = item.partition('=')
+        try:
+            kind, overrides = resolve_estimator(name)   # a kind, or a preset's kind and values
+        except ValueError as err:
+            raise ValueError(f'--estimator {item!r}: {err}') from None
+        specs.append(EstimatorSpec(label or name, kind, dict(overrides)))
     labels = [s.label for s in specs]
     if len(set(labels)) != len(labels):
         raise ValueError('--estimator: labels repeat; name them KIND=LABEL')
@@ -226,7 +229,7 @@ def replay_bag(bag: Path, out: Path, estimators: list[str] | None = None, *,
     specs = _specs(estimators)
     by_label = parse_assignments(list(settings), '--set', [s.label for s in specs])
     for s in specs:
-        s.settings = by_label[s.label]
+        s.settings = {**s.settings, **by_label[s.label]}     # a preset, then --set
     _apply_params(specs, list(params))
     # --bag-out copies the bag's messages: read them (the cache holds the aligned arrays only)
     d = load_inputs(bag, list(remap), sample_period, cache=bag_out is None, drive=drive)

@@ -206,6 +206,21 @@ def test_replay_cli_outputs_and_errors(sim_bag, tmp_path):
     assert p.returncode == 2 and "no estimator labelled 'zz'" in p.stderr
 
 
+def test_replay_runs_a_preset_beside_its_kind(sim_bag, tmp_path):
+    from imdrive_sensorless.config import resolve_estimator
+    _, bag, _ = sim_bag
+    out = tmp_path / 'out'
+    p = subprocess.run([sys.executable, '-m', 'imdrive_sensorless.cli.replay', str(bag),
+                        '--estimator', 'ekf', '--estimator', 'ekf-tuned', '--out', str(out),
+                        '--no-plot'], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    import json
+    est = json.loads((out / 'metrics.json').read_text())['estimators']
+    assert est['ekf-tuned']['kind'] == 'ekf' and est['ekf']['settings'] == {}
+    assert est['ekf-tuned']['settings'] == resolve_estimator('ekf-tuned')[1]
+    assert 'ekf-tuned' in p.stdout
+
+
 def test_the_replay_cache_is_used_only_for_the_unchanged_bag(sim_bag, tmp_path):
     import os
     import shutil
