@@ -54,6 +54,7 @@ class EstimatorLoop:
         self._next_recovery = -1
         self._reset_at: int | None = None
         self._staged: EstimatorConfig | None = None
+        self._gates_off = False         # the speed is held: the inverter applies nothing
 
     def reconfigure(self, config: EstimatorConfig) -> None:
         """Stage a new configuration; it lands between samples (not during a search)."""
@@ -97,6 +98,7 @@ class EstimatorLoop:
                 self._fly(k, i0, 'joined a running loop')
             return None
         self.k = k
+        self._hold_while_off(u)
         if self.search is not None:
             est = self.search.step(u, i)
             if self.search.done:
@@ -106,6 +108,28 @@ class EstimatorLoop:
             self._watch(k, est, i)
         self.last = est
         return est
+
+    def _hold_while_off(self, u: complex) -> None:
+        """
+        Hold the speed while the inverter applies nothing; let it adapt again after.
+
+        With its gates off the plant applies nothing (``u`` exactly 0) and the stator is open:
+        no current, no information on the speed, and the speed law adapts on the model's
+        mismatch (a driven stator against an open one): the DKF's speed fell from 37 to 5
+        rad/s in 90 such samples while the machine coasted at 40 (``imdrive-sim --faults``, a
+        controller down). The machine keeps its speed through a short coast, so the estimate
+        keeps it too.
+        """
+        off = u == 0j
+        if off == self._gates_off or self.search is not None or self.config.kind == 'mras':
+            return
+        if off and self.last is not None and not self.diverged \
+                and math.isfinite(self.last.w_el):
+            self.core.preset_speed(self.last.w_el, hold=True)
+            self._gates_off = True
+        elif not off:
+            self.core.release_speed()
+            self._gates_off = False
 
     def _fly(self, k: int, i: complex, why: str) -> None:
         f = self.flying
