@@ -104,30 +104,23 @@ def training_runs(load: Callable[[str], Scenario], draws: int = 2, seeds: Sequen
     Each on the nominal plant and on ``draws`` plants of the mismatch box, once per seed (the
     scenario's ``seed``).
     """
-    plants = [{}] + _draws(draws, draw_seed)
-    out = []
-    for name in TRAINING_SCENARIOS:
-        sc = load(name)
-        cut = dataclasses.replace(sc, duration_s=min(duration_s, sc.duration_s), windows={})
-        for dev in plants:
-            for seed in seeds:
-                out.append(dataclasses.replace(
-                    cut, plant_deviations={**sc.plant_deviations, **dev}, seed=seed))
-    return out
+    cut = [dataclasses.replace(sc, duration_s=min(duration_s, sc.duration_s), windows={})
+           for sc in map(load, TRAINING_SCENARIOS)]
+    return _on_plants(cut, [{}] + _draws(draws, draw_seed), seeds)
 
 
 def held_out_runs(load: Callable[[str], Scenario], draws: int = 2, seeds: Sequence[int] = (7,),
                   draw_seed: int = 99) -> list[Scenario]:
     """Return the held-out set: other scenarios at full length, other draws and seeds."""
-    plants = [{}] + _draws(draws, draw_seed)
-    out = []
-    for name in HELD_OUT_SCENARIOS:
-        sc = load(name)
-        for dev in plants:
-            for seed in seeds:
-                out.append(dataclasses.replace(
-                    sc, plant_deviations={**sc.plant_deviations, **dev}, seed=seed))
-    return out
+    return _on_plants([load(n) for n in HELD_OUT_SCENARIOS], [{}] + _draws(draws, draw_seed),
+                      seeds)
+
+
+def _on_plants(scenarios: Sequence[Scenario], plants: Sequence[dict[str, float]],
+               seeds: Sequence[int]) -> list[Scenario]:
+    """Return every scenario on every plant deviation (over its own), once per seed."""
+    return [dataclasses.replace(sc, plant_deviations={**sc.plant_deviations, **dev}, seed=seed)
+            for sc in scenarios for dev in plants for seed in seeds]
 
 
 def cost(kind: str, overrides: dict[str, Any], runs: Sequence[Scenario]) -> dict[str, Any]:
