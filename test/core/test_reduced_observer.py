@@ -101,3 +101,18 @@ def test_the_observer_agrees_with_motulator():
     assert r['flux_difference_max_relative'] < DEFAULT_BOUND
     assert r['speed_difference_max_rad_s'] < DEFAULT_BOUND * 1200.0
     assert r['speed_error_rms_rad_s']['imdrive_rfo'] < 0.5
+
+
+def test_the_observer_holds_the_detuned_step_because_its_speed_adapts_from_the_start():
+    # kind 'rfo' has no start-up freeze (reduced_observer's docstring): with the design 30 %
+    # off in R_s and R_r and 20 % in L_m the frame turns during the pre-flux, and only an
+    # adapting speed keeps the machine at standstill; a 0.5 s freeze ran it to -64 rad/s
+    from imdrive_sensorless.config import load_scenario
+    from imdrive_sensorless.core.loop.closed_loop import Run, simulate_batch
+    from imdrive_sensorless.core.loop.metrics import PRE_FLUX_S, stable
+    r, = simulate_batch([Run(load_scenario('paper-step-detuned'), 'rfo', 'sensorless', 0)])
+    pre = r.t_s < PRE_FLUX_S
+    assert np.max(np.abs(r.w_mech[pre])) < 2.0
+    # at zero stator frequency the speed is not observable: the estimate wanders a little
+    assert np.max(np.abs(r.w_est[pre] - r.w_mech[pre])) < 5.0
+    assert stable(r)

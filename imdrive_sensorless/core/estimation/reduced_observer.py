@@ -30,6 +30,15 @@ model's flux by ``dR i_s T_s`` a sample, so ``e = dR i_s`` and ``dR_s/dt = -Re(e
 a reset and below ``rs_adaptation_min_current_a``, it fades to nothing at
 ``rs_adaptation_speed_max_rad_s`` as the filter kinds' law does.
 
+The speed adapts from the first sample, as motulator's does: ``adapt_after_s`` (the filter
+kinds' start-up freeze) does not apply here, only the flux threshold ``psi_min_wb``. The gain
+``k_2`` keeps the flux-error dynamics stable whatever the speed estimate, so there is nothing
+to wait for, and a frozen speed would be harmful: with a design error the correction turns the
+frame (``w_r`` above) while the speed is held at zero, the current vector turns with it and
+drags the machine along. On the detuned step (R_s, R_r +30 %, L_m -20 %) a 0.5 s freeze let
+the machine run to -64 rad/s before the step; without it the machine stays within 1.3 rad/s
+of standstill (``test_reduced_observer.py``).
+
 Discretised as motulator 0.18 does (Bottura et al. 1993; Hinkkanen et al., IEEE TIA 2018):
 at each sampling instant the estimate is corrected with the error the period before left,
 ``e = (psi_R,pred - psi_R) / T_s``, then both models are predicted to the next instant with the
@@ -86,7 +95,7 @@ def pack(config: EstimatorConfig) -> NDArray[np.float64]:
     k_w = -math.expm1(-_TWO_PI * config.rfo_speed_bandwidth_hz * T) / T
     return np.concatenate([[
         p.R_s, R_R, L_sgm, R_R / L_M, R_R * (1.0 / L_sgm + 1.0 / L_M), float(p.n_p), T,
-        config.rfo_zeta, k_w, float(math.ceil(config.adapt_after_s / T)),
+        config.rfo_zeta, k_w, 0.0,              # no start-up freeze (the module docstring)
         float(config.auto_reset), p.L_r / p.L_m, float(config.rs_adaptation),
         config.rs_adaptation_time_s, float(math.ceil(config.rs_adaptation_after_s / T)),
         config.rs_adaptation_min_current_a, config.rs_adaptation_speed_max_rad_s],
