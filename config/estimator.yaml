@@ -2,7 +2,7 @@
 # paper's defaults without a scenario).
 /**/estimator:                        # any namespace (-r __ns:=/drive1)
   ros__parameters:
-    kind: rdkf                        # read-only: rdkf | dkf | ekf | mras
+    kind: rdkf                        # read-only: rdkf | dkf | ekf | mras | rfo, or a preset (config/presets/)
     speed_law: tls                    # read-only: tls | rls
     scenario: paper-step-detuned      # read-only
     sample_period_s: 8.333333333333333e-05

@@ -24,7 +24,7 @@ from ._documents import write_json
 from ._progress import Progress
 from .executables import executable
 from .replay import replay_bag, results_table
-from ..config import load_scenario
+from ..config import estimator_presets, load_scenario, resolve_estimator
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS
 from ..core.loop.metrics import error_stats, PRE_FLUX_S
 from ..core.params import CONTROL_PERIOD_S
@@ -36,7 +36,9 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='imdrive-demo',
                                  description=__doc__.strip().split('\n\n')[0])
     ap.add_argument('--scenario', default='paper-step-detuned')
-    ap.add_argument('--estimator', default='rdkf', choices=ESTIMATOR_KINDS)
+    ap.add_argument('--estimator', default='rdkf',
+                    choices=list(ESTIMATOR_KINDS) + sorted(estimator_presets()),
+                    help='estimator kind or shipped preset (config/presets/; default rdkf)')
     ap.add_argument('--out', type=Path, default=Path('demo_out'))
     ap.add_argument('--timeout', type=float, default=600.0, help='wall-time limit (s)')
     ap.add_argument('--replay', action='append', default=None, metavar='KIND',
@@ -195,7 +197,8 @@ def _follow(mon: _Monitor, procs: _Processes, n: int, label: str, timeout: float
 def _compare(mon: _Monitor, scenario, estimator: str, n: int) -> tuple[dict, tuple]:
     """Compare the run with ``imdrive-sim`` of the same scenario; the figures, the plot data."""
     from ..core.loop.closed_loop import simulate
-    ref = simulate(scenario, estimator, 'sensorless')
+    kind, overrides = resolve_estimator(estimator)
+    ref = simulate(scenario, kind, 'sensorless', estimator_overrides=overrides)
     # the monitor is not in the loop: it may miss the first samples while DDS matches it
     ks = np.array(sorted(set(range(1, n + 1)) & set(mon.est) & set(mon.truth)))
     w_est = np.array([mon.est[k] for k in ks])

@@ -18,7 +18,8 @@ import time
 from typing import Sequence
 
 from ._progress import Progress
-from ..config import load_scenario, package_config_dir, parse_yaml, read_config_text
+from ..config import (estimator_presets, load_scenario, package_config_dir, parse_yaml,
+                      read_config_text)
 from ..core.sweep.spec import MAX_RUNS
 from ..optional import require
 
@@ -84,7 +85,7 @@ def _load(spec_arg: str, max_runs: int = MAX_RUNS):
         data = parse_yaml(text)
     except ValueError as err:
         raise ValueError(f'{path}: {err}') from None
-    spec = SweepSpec.from_mapping(data, max_runs=max_runs)
+    spec = SweepSpec.from_mapping(data, max_runs=max_runs, presets=estimator_presets())
     scenarios = {}
     for name in spec.scenarios:
         try:

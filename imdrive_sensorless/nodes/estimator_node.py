@@ -20,7 +20,7 @@ from .messaging import (diagnostic, log_events, qos_profile, refresh_readers, Sa
                         stamp_of, subscribe_drive_reset, subscribe_values, wall_timer)
 from .params import node_usage
 from .spin import spin_nodes
-from ..config import load_scenario
+from ..config import load_scenario, resolve_estimator
 from ..core.drive.motor import electromagnetic_torque
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.estimation.estimator_config import EstimatorConfig
@@ -33,12 +33,18 @@ from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
 
-def base_config(kind: str, speed_law: str, scenario: str, T_s: float) -> EstimatorConfig:
-    """Estimator design of the scenario (or the defaults) for this kind."""
+def base_config(name: str, speed_law: str, scenario: str, T_s: float) -> EstimatorConfig:
+    """
+    Estimator design of the scenario (or the defaults) for a kind or a shipped preset.
+
+    A preset (``config/presets/NAME.yaml``, e.g. ``ekf-tuned``) is its kind with its values
+    over the scenario's; the live parameters start from them.
+    """
+    kind, overrides = resolve_estimator(name)
     if scenario:
-        cfg = load_scenario(scenario).estimator_config(kind)
+        cfg = load_scenario(scenario).estimator_config(kind, **overrides)
     else:
-        cfg = EstimatorConfig(kind=kind)
+        cfg = EstimatorConfig(kind=kind).replace(**overrides)
     return cfg.replace(speed_law=speed_law, T_s=T_s)
 
 
@@ -85,8 +91,9 @@ class EstimatorNode(DriveNode):
         subscribe_values(self, T.APPLIED_VOLTAGE, self._on_voltage)
         subscribe_drive_reset(self, self.T_s, lambda k: self.loop.request_reset(k))
         wall_timer(self, 1.0, self._diagnostics)
+        preset = '' if v['kind'] == self.config.kind else f' (preset {v["kind"]})'
         self.get_logger().info(f'estimator configured: {self.config.kind} + '
-                               f'{self.config.speed_law}')
+                               f'{self.config.speed_law}{preset}')
 
     def activate(self) -> None:
         """Start a fresh estimator: its first sample starts it (eq. (19) or a flying start)."""

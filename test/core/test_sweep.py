@@ -60,6 +60,19 @@ def test_validate_names_a_bad_value_and_a_bad_window():
     _spec().validate(SCEN)
 
 
+def test_an_estimator_may_name_a_preset_with_its_own_overrides_over_it():
+    presets = {'ekf-tuned': ('ekf', {'ekf_q_speed': 4.9, 'ekf_r': 0.4})}
+    data = {'name': 't', 'scenarios': ['short'], 'estimators': {
+        'tuned': 'ekf-tuned', 'tuned-r': {'kind': 'ekf-tuned', 'overrides': {'ekf_r': 0.1}}}}
+    spec = SweepSpec.from_mapping(data, presets=presets)
+    assert spec.estimators == {'tuned': ('ekf', {'ekf_q_speed': 4.9, 'ekf_r': 0.4}),
+                               'tuned-r': ('ekf', {'ekf_q_speed': 4.9, 'ekf_r': 0.1})}
+    spec.validate(SCEN)
+    with pytest.raises(ValueError, match=r"sweep.estimators.x.kind: one of .* or a preset "
+                                         r"\['ekf-tuned'\], got 'ekf-tunde'"):
+        SweepSpec.from_mapping({**data, 'estimators': {'x': 'ekf-tunde'}}, presets=presets)
+
+
 def test_runs_are_numbered_in_a_fixed_order_with_seeded_draws():
     spec = _spec()
     runs = spec.runs()

@@ -6,6 +6,8 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
+from imdrive_sensorless.config import estimator_presets
+
 from ros_harness import call, Lifecycle, LOOP_SCENARIO, params_ready, Probe, start, stop
 
 pytestmark = pytest.mark.ros
@@ -112,8 +114,10 @@ def test_estimator_kind_changed_without_a_restart(tmp_path, scenario):
         assert 'kind' in names and 'q_flux' not in names            # live ones come at configure
         ok, reason = _set(probe, params, 'kind', 'ukf')
         assert not ok and 'ukf' in reason, reason                   # checked on set
-        assert _set(probe, params, 'kind', 'ekf') == (True, '')
+        assert _set(probe, params, 'kind', 'ekf-tuned') == (True, '')       # a shipped preset
         assert est.go('configure') and est.go('activate') and est.state() == 'active'
+        got = call(probe, params.get_parameters(['ekf_q_speed'])).result.values[0]
+        assert got.double_value == estimator_presets()['ekf-tuned'][1]['ekf_q_speed']
         assert probe.spin_until(lambda: any(d['kind'] == 'ekf'
                                             for d in probe.diag_values('estimator')), 10.0)
         k0 = _latest(probe.speed)

@@ -2,7 +2,8 @@
 A sweep as data: scenarios x estimators x swept parameters x seeds, expanded into numbered runs.
 
 A spec (``config/sweeps/*.yaml``, parsed by :meth:`SweepSpec.from_mapping`) names the scenarios,
-the estimators (a label per kind and design overrides), the swept parameters (grids and seeded
+the estimators (a label per kind, or per shipped preset such as ``ekf-tuned``, and design
+overrides over it), the swept parameters (grids and seeded
 random draws), the noise seeds and the metric windows. Every error names the offending key, and
 all of them are found before a run starts (:meth:`SweepSpec.validate` builds each scenario at the
 extremes of every parameter).
@@ -247,14 +248,20 @@ class SweepSpec:
     description: str = ''
 
     @classmethod
-    def from_mapping(cls, data: Any, where: str = 'sweep', max_runs: int = 0) -> SweepSpec:
+    def from_mapping(cls, data: Any, where: str = 'sweep', max_runs: int = 0,
+                     presets: Mapping[str, tuple[str, dict[str, Any]]] | None = None
+                     ) -> SweepSpec:
         """
         Validate a parsed spec file; errors name the key (``sweep.parameters.plant.R_s``).
+
+        An estimator's ``kind`` may name one of ``presets`` (name -> kind and overrides, the
+        shipped ones: ``config.estimator_presets``); its own ``overrides`` apply over the preset's.
 
         The runs are counted before any is made: more than ``max_runs`` (default
         ``MAX_RUNS``) is refused, naming the factors.
         """
         max_runs = max_runs or MAX_RUNS
+        presets = presets or {}
         d = _mapping(data, where, _TOP)
         for key in ('name', 'scenarios', 'estimators'):
             if key not in d:
@@ -274,10 +281,14 @@ class SweepSpec:
             if isinstance(body, str):
                 body = {'kind': body}
             e = _mapping(body, w, {'kind', 'overrides'})
-            kind = e.get('kind')
+            kind, base = e.get('kind'), {}
+            if kind not in _KINDS and isinstance(kind, str) and kind in presets:
+                kind, base = presets[kind]                  # a preset: its kind and values
             if kind not in _KINDS:
-                raise _fail(f'{w}.kind', f'one of {list(_KINDS)}, got {kind!r}')
-            estimators[str(label)] = (kind, _mapping(e.get('overrides') or {}, f'{w}.overrides'))
+                raise _fail(f'{w}.kind', f'one of {list(_KINDS)} or a preset '
+                            f'{sorted(presets)}, got {e.get("kind")!r}')
+            estimators[str(label)] = (kind, {**base, **_mapping(e.get('overrides') or {},
+                                                                 f'{w}.overrides')})
         if not estimators:
             raise _fail(f'{where}.estimators', 'name at least one estimator')
         params = {}
