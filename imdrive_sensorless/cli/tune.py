@@ -15,18 +15,23 @@ it stopped (the optimiser is deterministic for its ``--seed``, so the evaluation
 are read back, not simulated again). At the end the defaults and the best set are scored on the
 held-out runs, and ``OUT/preset.yaml`` holds the best set with the command and budget that made
 it; ``OUT/tune.json`` the figures.
+
+``--backend dask --scheduler ADDRESS`` costs each population of the optimiser at once, one task
+per trial on the cluster's workers (scipy's deferred updating: the same method, the population
+updated once a generation instead of trial by trial, so its trials differ from a local study's).
 """
 
 from __future__ import annotations
 
 import argparse
+from functools import partial
 import json
 import math
 from pathlib import Path
 import shlex
 import sys
 import time
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from scipy.optimize import differential_evolution
@@ -62,10 +67,14 @@ class _Trials:
     def key(unit) -> str:
         return ','.join(f'{float(x):.12g}' for x in unit)
 
-    def add(self, trial: dict[str, Any]) -> None:
-        self.done[self.key(trial['unit'])] = trial
+    def record(self, unit, overrides: dict[str, Any], c: dict[str, Any]) -> dict[str, Any]:
+        """Keep one evaluation (:func:`~..core.tune.cost`'s result) and return its trial."""
+        trial = {'n': len(self.done), 'unit': [float(x) for x in unit], 'overrides': overrides,
+                 'cost': c['cost'], 'unstable': c['unstable']}
+        self.done[self.key(unit)] = trial
         with self.path.open('a') as f:
             f.write(json.dumps(trial) + '\n')
+        return trial
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -83,6 +92,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--seed', type=int, default=0, help="the optimiser's seed (default 0)")
     ap.add_argument('--out', type=Path, required=True, help='output directory')
     ap.add_argument('--resume', action='store_true', help='go on with the study in --out')
+    ap.add_argument('--backend', choices=('local', 'dask'), default='local',
+                    help='where the cost evaluations run (dask: a population at a time, one '
+                         'task per trial)')
+    ap.add_argument('--scheduler', metavar='ADDRESS',
+                    help='the Dask scheduler (tcp://host:8786) for --backend dask')
     ap.add_argument('--no-held-out', action='store_true', help='skip the held-out scoring')
     return ap
 
@@ -94,12 +108,51 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError('--draws: 0 .. 100 and --seeds: 1 .. 100')
     if not (math.isfinite(args.duration) and 1.0 <= args.duration <= 60.0):
         raise ValueError(f'--duration: 1 .. 60 s, got {args.duration}')
+    if args.backend == 'dask' and not args.scheduler:
+        raise ValueError('--backend dask needs --scheduler ADDRESS (e.g. tcp://host:8786)')
+    if args.scheduler and args.backend != 'dask':
+        raise ValueError('--scheduler is for --backend dask')
 
 
-def _study(args: argparse.Namespace, params, runs, trials: _Trials) -> dict[str, Any]:
-    """Run the optimiser within the budget; return the best trial."""
+def _base(args: argparse.Namespace) -> dict[str, Any]:
+    """Return the overrides every trial shares (the R_s adaptation switched on)."""
+    return {'rs_adaptation': True} if args.rs_adaptation else {}
+
+
+class _Population:
+    """
+    A map-like for the optimiser (``workers``): a population's new trials as Dask tasks.
+
+    The trials not yet in ``trials`` (within the budget left) are costed on the cluster and
+    recorded; the optimiser's own function then reads every one back.
+    """
+
+    def __init__(self, backend, kind: str, base: dict, params, runs, trials: '_Trials',
+                 left: Callable[[], int]) -> None:
+        self.backend, self.kind, self.base, self.params = backend, kind, base, params
+        self.runs, self.trials, self.left = runs, trials, left
+
+    def __call__(self, func: Callable, population) -> list[float]:
+        units = [np.asarray(u, dtype=float) for u in population]
+        new, seen = [], set()
+        for u in units:
+            key = self.trials.key(u)
+            if key not in self.trials.done and key not in seen:
+                seen.add(key)
+                new.append(u)
+        new = new[:max(self.left(), 0)]
+        overrides = [{**self.base, **to_overrides(self.params, u)} for u in new]
+        for u, o, c in zip(new, overrides,
+                           self.backend.map(partial(cost, self.kind), overrides, self.runs)):
+            self.trials.record(u, o, c)
+        return [func(u) for u in units]
+
+
+def _study(args: argparse.Namespace, params, runs, trials: _Trials,
+           backend=None) -> dict[str, Any]:
+    """Run the optimiser within the budget; return the best trial (``backend``: Dask)."""
     kind = args.kind
-    base = {'rs_adaptation': True} if args.rs_adaptation else {}
+    base = _base(args)
     defaults = EstimatorConfig(kind=kind)
     x0 = to_unit(params, {p.field: getattr(defaults, p.field) for p in params})
     prog = Progress(args.trials, f'imdrive-tune {kind} ({len(runs)} runs a trial)',
@@ -114,10 +167,7 @@ def _study(args: argparse.Namespace, params, runs, trials: _Trials) -> dict[str,
         t = trials.done.get(key)
         if t is None:
             overrides = {**base, **to_overrides(params, unit)}
-            c = cost(kind, overrides, runs)
-            t = {'n': len(trials.done), 'unit': [float(x) for x in unit],
-                 'overrides': overrides, 'cost': c['cost'], 'unstable': c['unstable']}
-            trials.add(t)
+            t = trials.record(unit, overrides, cost(kind, overrides, runs))
         count[0] += 1
         prog.update(count[0])
         if not best or t['cost'] < best['cost']:
@@ -126,10 +176,16 @@ def _study(args: argparse.Namespace, params, runs, trials: _Trials) -> dict[str,
         return t['cost']
 
     popsize = max(2, min(15, args.trials // (5 * len(params))))
+    # on Dask the population is costed at once (scipy's deferred updating); here one trial
+    # after the other (immediate updating, the shipped presets' algorithm)
+    parallel = {} if backend is None else {
+        'updating': 'deferred',
+        'workers': _Population(backend, kind, base, params, runs, trials,
+                               lambda: args.trials - count[0])}
     differential_evolution(f, [(0.0, 1.0)] * len(params), x0=x0, seed=args.seed,
                            popsize=popsize, maxiter=10**6, polish=False, tol=0.0, atol=0.0,
                            init='latinhypercube',
-                           callback=lambda *a, **k: count[0] >= args.trials)
+                           callback=lambda *a, **k: count[0] >= args.trials, **parallel)
     prog.close()
     return best
 
@@ -139,12 +195,22 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     _check(args)
     params = space(args.kind, args.rs_adaptation)
     runs = training_runs(load_scenario, args.draws, range(args.seeds), args.duration)
-    args.out.mkdir(parents=True, exist_ok=True)
-    trials = _Trials(args.out / 'trials.jsonl', args.resume)
+    backend = None
+    if args.backend == 'dask':                  # before anything is written: it may not answer
+        from ..sweep.backends import DaskBackend
+        backend = DaskBackend(args.scheduler)
+        print(f'imdrive-tune: dask at {args.scheduler} ({backend.n_workers} workers)',
+              flush=True)
     t0 = time.perf_counter()
-    best = _study(args, params, runs, trials)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        trials = _Trials(args.out / 'trials.jsonl', args.resume)
+        best = _study(args, params, runs, trials, backend)
+    finally:
+        if backend is not None:
+            backend.close()
     wall = time.perf_counter() - t0
-    base = {'rs_adaptation': True} if args.rs_adaptation else {}
+    base = _base(args)
     default_train = cost(args.kind, base, runs)
     doc: dict[str, Any] = {
         'kind': args.kind, 'overrides': best['overrides'], 'trials': args.trials,
@@ -173,10 +239,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 @interruptible('imdrive-tune')
 def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
+    from ..sweep.backends import BackendError
     args = _parser().parse_args(argv)
     try:
         doc = run(args)
-    except ValueError as err:
+    except (ValueError, BackendError) as err:
         print(f'imdrive-tune: error: {err}', file=sys.stderr)
         return 2
     tr = doc['training']

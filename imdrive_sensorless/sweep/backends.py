@@ -7,7 +7,8 @@ row is the same wherever it ran. Results come back as batches finish (not in ord
 ``dask``: a batch is one task of a ``distributed`` cluster (``dask scheduler`` and ``dask worker
 ADDRESS`` on the hosts). The spec and the loaded scenarios travel to the workers once (scattered);
 the workers run this package's code, so they need the package installed, at the version of the
-client (checked before any task is sent).
+client (checked before any task is sent). :meth:`DaskBackend.map` sends other work the same way
+(``imdrive-tune``'s cost evaluations, a population at a time).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from __future__ import annotations
 from concurrent.futures import as_completed, ProcessPoolExecutor
 import multiprocessing
 import os
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from ..core.loop.scenario import Scenario
 from ..core.sweep.batch import run_batch
@@ -123,6 +124,19 @@ class DaskBackend:
                 yield futures[f], f.result()
         finally:
             self.client.cancel(list(futures))
+
+    def map(self, fn: Callable[..., Any], items: Sequence[Any], *shared: Any) -> list[Any]:
+        """
+        Return ``[fn(item, *shared) for item in items]``, one task per item, in order.
+
+        ``shared`` travels to the workers once (scattered); ``fn`` must be importable there.
+        """
+        shared_f = self.client.scatter(list(shared), broadcast=True, hash=False)
+        futures = [self.client.submit(fn, item, *shared_f, pure=False) for item in items]
+        try:
+            return self.client.gather(futures)
+        finally:
+            self.client.cancel(futures)
 
     def close(self) -> None:
         """Close the connection (the cluster keeps running)."""

@@ -79,3 +79,29 @@ def test_the_shipped_presets_are_valid_and_resolve_by_name():
         resolve_estimator('ekf-best')
     from imdrive_sensorless.cli.robustness import _variants
     assert _variants()['ekf-tuned'] == presets['ekf-tuned']
+
+
+def test_a_study_on_a_dask_cluster_costs_its_trials_as_here(tmp_path, capsys):
+    distributed = pytest.importorskip('distributed')
+    from imdrive_sensorless.core.tune import cost
+    argv = ['rfo', '--trials', '6', '--draws', '0', '--duration', '1', '--no-held-out',
+            '--backend', 'dask']
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, host='127.0.0.1') as cluster:
+        assert tune.main(argv + ['--scheduler', cluster.scheduler_address,
+                                 '--out', str(tmp_path / 'd')]) == 0
+    assert '(2 workers)' in capsys.readouterr().out
+    trials = [json.loads(t) for t in (tmp_path / 'd' / 'trials.jsonl').read_text().splitlines()]
+    assert len(trials) == 6 and trials[0]['overrides']['rfo_zeta'] == pytest.approx(0.2)
+    runs = training_runs(load_scenario, draws=0, duration_s=1.0)
+    for t in (trials[0], trials[-1]):                       # each one what this process gets
+        assert cost('rfo', t['overrides'], runs)['cost'] == t['cost']
+
+
+def test_dask_needs_a_scheduler_that_answers(tmp_path, capsys):
+    assert tune.main(['rfo', '--backend', 'dask', '--out', str(tmp_path / 'o')]) == 2
+    assert '--scheduler' in capsys.readouterr().err
+    assert tune.main(['rfo', '--backend', 'dask', '--scheduler', 'tcp://127.0.0.1:9',
+                      '--out', str(tmp_path / 'o')]) == 2
+    assert 'does not answer' in capsys.readouterr().err
+    assert not (tmp_path / 'o').exists()
