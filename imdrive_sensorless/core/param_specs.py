@@ -49,7 +49,8 @@ def _cfg(name: str, field: str, description: str, lo=None, hi=None) -> ParamSpec
 
 
 ESTIMATOR = (
-    _ro('kind', 'rdkf', "Estimator: 'rdkf', 'dkf', 'ekf', 'mras' or 'rfo'"),
+    _ro('kind', 'rdkf', "Estimator: 'rdkf', 'dkf', 'ekf', 'mras' or 'rfo', or a shipped "
+        "preset (config/presets/, e.g. 'ekf-tuned')"),
     _ro('speed_law', 'tls', "Speed law of rdkf/dkf: 'tls' or 'rls'"),
     _ro('scenario', '', 'Scenario whose estimator design (deviations, overrides) to use'),
     _ro('sample_period_s', CONTROL_PERIOD_S, 'Estimation period (s)', 1e-5, 1e-2),

@@ -82,7 +82,10 @@ class EstimatorConfig:
         model's other errors (Euler discretisation) would drive it.
     ekf_* : EKF covariances (A^2, Wb^2, (el. rad/s)^2 per sample) and initial variances.
     mras_kp, mras_ki, mras_cutoff_rad_s : MRAS PI gains (el. rad/s per rad, per rad s) and the
-        cut-off of the drift-free integrators (rad/s).
+        cut-off of the drift-free integrators (rad/s). 1 rad/s: at 5 rad/s the filters' phase
+        at the few rad/s of stator frequency of low-speed regeneration lost the loop
+        (``stress-low-speed-regen``, ``stress-zero-crossing``); at 1 rad/s both hold, and so do
+        the paper's scenarios on the nominal design (docs/findings.md).
     rfo_zeta, rfo_speed_bandwidth_hz : the observer's gain ``k_1 = (alpha/2 + zeta |w_m|) /
         (alpha - j w_m)`` and its speed adaptation's pole (Hz); motulator's defaults.
     """
@@ -127,7 +130,7 @@ class EstimatorConfig:
     ekf_p0_speed: float = 1e2
     mras_kp: float = 400.0
     mras_ki: float = 4e4
-    mras_cutoff_rad_s: float = 5.0
+    mras_cutoff_rad_s: float = 1.0
     rfo_zeta: float = 0.2
     rfo_speed_bandwidth_hz: float = 60.0
 
