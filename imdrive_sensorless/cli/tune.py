@@ -5,7 +5,7 @@
     imdrive-tune rdkf --rs-adaptation --trials 200 --out tune_rdkf_rs
 
 Every kind is tuned the same way (:mod:`..core.tune`): its search space, the same training set
-(the nominal paper scenarios cut to ``--duration`` seconds, on the nominal plant and
+(the paper's five scenarios cut to ``--duration`` seconds, on the nominal plant and
 ``--draws`` plants of the mismatch box, ``--seeds`` noise seeds: 20 runs by default), the same
 cost (mean speed-error rms after the pre-flux, an unstable run counting 20 rad/s) and the same
 budget (``--trials`` cost evaluations). The optimiser is scipy's differential evolution on the
@@ -41,7 +41,8 @@ from ._documents import write_json
 from ._progress import Progress
 from ..config import load_scenario
 from ..core.estimation.estimator_config import EstimatorConfig
-from ..core.tune import cost, held_out_runs, space, to_overrides, to_unit, training_runs
+from ..core.tune import (cost, held_out_runs, space, to_overrides, to_unit, training_runs,
+                         UNSTABLE_COST)
 
 __all__ = ['main']
 
@@ -84,8 +85,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--rs-adaptation', action='store_true',
                     help='tune with the R_s adaptation on (rdkf, dkf, rfo): its time constant too')
     ap.add_argument('--trials', type=int, default=200, help='cost evaluations (default 200)')
-    ap.add_argument('--draws', type=int, default=4,
-                    help='mismatch-box plants besides the nominal one (default 4)')
+    ap.add_argument('--draws', type=int, default=3,
+                    help='mismatch-box plants besides the nominal one (default 3)')
     ap.add_argument('--seeds', type=int, default=1, help='noise seeds per run (default 1)')
     ap.add_argument('--duration', type=float, default=3.0,
                     help='training runs cut to this many seconds (default 3)')
@@ -219,7 +220,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                      'default_unstable': default_train['unstable'],
                      'tuned_unstable': best['unstable']},
         'space': {p.field: [p.low, p.high] for p in params},
-        'command': 'imdrive-tune ' + ' '.join(shlex.quote(a) for a in sys.argv[1:]),
+        'command': 'imdrive-tune ' + ' '.join(shlex.quote(a) for a in args.argv),
     }
     if not args.no_held_out:
         held = held_out_runs(load_scenario)
@@ -232,8 +233,26 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
               'training_cost_rad_s': best['cost'],
               'held_out_cost_rad_s': doc.get('held_out', {}).get('tuned')}
     import yaml
-    (args.out / 'preset.yaml').write_text(yaml.safe_dump(preset, sort_keys=False))
+    (args.out / 'preset.yaml').write_text(_preset_header(doc)
+                                          + yaml.safe_dump(preset, sort_keys=False))
     return doc
+
+
+def _preset_header(doc: dict[str, Any]) -> str:
+    """Return the comment a preset file opens with: what made it and what it scored."""
+    tr = doc['training']
+    lines = [f"{doc['kind']} tuned by imdrive-tune (docs/findings.md): {doc['command']}",
+             f"{doc['trials']} trials of {doc['training_runs']} training runs in "
+             f"{doc['wall_s']:g} s.",
+             'Cost (the mean speed-error rms after the pre-flux, an unstable run counting '
+             f'{UNSTABLE_COST:g} rad/s):',
+             f"training {tr['default']:.3f} -> {tr['tuned']:.3f} rad/s (unstable "
+             f"{tr['default_unstable']} -> {tr['tuned_unstable']})"]
+    if 'held_out' in doc:
+        h = doc['held_out']
+        lines[-1] += (f"; held out ({h['runs']} runs) {h['default']:.3f} -> {h['tuned']:.3f} "
+                      f"rad/s (unstable {h['default_unstable']} -> {h['tuned_unstable']}).")
+    return ''.join(f'# {line}\n' for line in lines)
 
 
 @interruptible('imdrive-tune')
@@ -241,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
     from ..sweep.backends import BackendError
     args = _parser().parse_args(argv)
+    args.argv = sys.argv[1:] if argv is None else list(argv)       # the command, as given
     try:
         doc = run(args)
     except (ValueError, BackendError) as err:

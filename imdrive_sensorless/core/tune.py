@@ -8,12 +8,13 @@ between stated bounds. The cost of a parameter set (:func:`cost`) is the mean ov
 closed-loop runs of the speed-error rms after the pre-flux (mechanical rad/s, capped at
 :data:`UNSTABLE_COST`), an unstable run (``metrics.stable``) counting :data:`UNSTABLE_COST`.
 
-The training set (:func:`training_runs`) is the nominal paper scenarios, cut to a common
-length so that they run as one batch of the compiled closed loop, on the nominal plant and on
-plants drawn from the mismatch box (R_s +-20 %, R_r +-30 %, L_m +-10 %, uniform), over a few
-noise seeds. The held-out set (:func:`held_out_runs`) is what the tuner never sees: the other
-scenarios at full length (the detuned step, the zero crossing, regeneration, 150 rad/s under
-5 N m, 3 rad/s under 4 N m) on other draws and seeds.
+The training set (:func:`training_runs`) is the paper's five scenarios (the detuned step among
+them) on the nominal plant and on plants drawn from the mismatch box (R_s +-20 %, R_r +-30 %,
+L_m +-10 %, uniform), over a few noise seeds, cut to a common length so that they run as one
+batch of the compiled closed loop (3 s keeps the detuned step's transient). The held-out set
+(:func:`held_out_runs`) is what the tuner never sees: the other scenarios at full length (the
+zero crossing and regeneration under rated load, 150 rad/s under 5 N m, 3 rad/s under 4 N m) on
+other draws and seeds.
 """
 
 from __future__ import annotations
@@ -61,8 +62,8 @@ SPACES: dict[str, tuple[TunedParameter, ...]] = {
 _RS = TunedParameter('rs_adaptation_time_s', 0.02, 5.0)
 
 TRAINING_SCENARIOS = ('paper-trapezoid', 'paper-load', 'paper-low-speed',
-                      'paper-low-speed-load')
-HELD_OUT_SCENARIOS = ('paper-step-detuned', 'stress-zero-crossing', 'stress-low-speed-regen',
+                      'paper-low-speed-load', 'paper-step-detuned')
+HELD_OUT_SCENARIOS = ('stress-zero-crossing', 'stress-low-speed-regen',
                       'corner-high-speed-load', 'corner-low-speed-load')
 
 
@@ -96,7 +97,7 @@ def _draws(n: int, seed: int) -> list[dict[str, float]]:
             for _ in range(n)]
 
 
-def training_runs(load: Callable[[str], Scenario], draws: int = 2, seeds: Sequence[int] = (0,),
+def training_runs(load: Callable[[str], Scenario], draws: int = 3, seeds: Sequence[int] = (0,),
                   duration_s: float = 3.0, draw_seed: int = 1) -> list[Scenario]:
     """
     Return the training set: the training scenarios cut to ``duration_s``.
@@ -109,7 +110,7 @@ def training_runs(load: Callable[[str], Scenario], draws: int = 2, seeds: Sequen
     return _on_plants(cut, [{}] + _draws(draws, draw_seed), seeds)
 
 
-def held_out_runs(load: Callable[[str], Scenario], draws: int = 2, seeds: Sequence[int] = (7,),
+def held_out_runs(load: Callable[[str], Scenario], draws: int = 3, seeds: Sequence[int] = (7,),
                   draw_seed: int = 99) -> list[Scenario]:
     """Return the held-out set: other scenarios at full length, other draws and seeds."""
     return _on_plants([load(n) for n in HELD_OUT_SCENARIOS], [{}] + _draws(draws, draw_seed),

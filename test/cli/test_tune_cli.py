@@ -32,25 +32,28 @@ def test_the_r_s_time_constant_is_tuned_only_where_there_is_an_r_s_law():
 
 
 def test_training_and_held_out_sets_do_not_share_a_run():
-    train = training_runs(load_scenario, draws=4)
+    train = training_runs(load_scenario, draws=3)
     held = held_out_runs(load_scenario)
     assert len(train) == 20 and {s.duration_s for s in train} == {3.0}
+    assert len(held) == 16 and 'paper-step-detuned' in TRAINING_SCENARIOS
     assert {s.name for s in train} == set(TRAINING_SCENARIOS)
     assert not {s.name for s in train} & {s.name for s in held}
     devs = {tuple(sorted(s.plant_deviations.items())) for s in train}
-    assert len(devs) == 5 and () in devs
+    assert len(devs) == 4 and () in devs
 
 
 def test_a_small_study_writes_its_preset_and_resumes(tmp_path, capsys):
     argv = ['rfo', '--trials', '3', '--draws', '0', '--out', str(tmp_path), '--no-held-out']
     assert tune.main(argv) == 0
     out = capsys.readouterr().out
-    assert 'rfo: 3 trials of 4 runs' in out and 'wrote' in out
+    assert 'rfo: 3 trials of 5 runs' in out and 'wrote' in out
     trials = (tmp_path / 'trials.jsonl').read_text().splitlines()
     assert len(trials) == 3
     first = [json.loads(t) for t in trials]
     assert first[0]['overrides']['rfo_zeta'] == pytest.approx(0.2)      # the defaults first
-    preset = yaml.safe_load((tmp_path / 'preset.yaml').read_text())
+    text = (tmp_path / 'preset.yaml').read_text()
+    assert text.startswith('# rfo tuned by imdrive-tune (docs/findings.md): imdrive-tune rfo')
+    preset = yaml.safe_load(text)
     assert preset['kind'] == 'rfo' and preset['made_by'].startswith('imdrive-tune')
     assert preset['training_cost_rad_s'] == min(t['cost'] for t in first)
     assert tune.main(argv) == 2                                     # not over a study
