@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--report', type=Path, metavar='RESULTS.json',
                     help='run nothing: write table.md and corners.png of an earlier '
                          'results.json into --out')
-    ap.add_argument('--versus', nargs=2, metavar=('A', 'B'),
+    ap.add_argument('--versus', nargs=2, metavar=('A', 'B'), action='append', default=[],
                     help='add to table.md whether variant A beats, ties or loses to B in each '
                          'case (e.g. --versus rdkf rfo)')
     return ap
@@ -106,6 +106,29 @@ def _cell(records: list[dict], window: str) -> str:
     if bad:
         text += f' (unstable {bad}/{len(records)}' + (f', tripped {trips})' if trips else ')')
     return text
+
+
+def _stability_table(results: list[dict], variants: list[str]) -> str:
+    """Count each variant's unstable runs: the paper's scenarios, the others, each corner set."""
+    nominal = [r for r in results if not r['plant']]
+    groups = {'paper scenarios, nominal plant': [r for r in nominal
+                                                 if r['scenario'].startswith('paper-')],
+              'other scenarios, nominal plant': [r for r in nominal
+                                                 if not r['scenario'].startswith('paper-')]}
+    for sc in dict.fromkeys(r['scenario'] for r in results if r['plant']):
+        groups[f'`{sc}`, deviated plants'] = [r for r in results
+                                              if r['plant'] and r['scenario'] == sc]
+    lines = ['Unstable runs (`metrics.stable()` rejects them) of each variant, of the runs made:',
+             '', '| runs | ' + ' | '.join(variants) + ' |', '|---|' + '---|' * len(variants)]
+    for label, rows in groups.items():
+        if not rows:
+            continue
+        cells = []
+        for v in variants:
+            mine = [r for r in rows if r['variant'] == v]
+            cells.append(f"{sum(not r['stable'] for r in mine)}/{len(mine)}" if mine else '-')
+        lines.append(f'| {label} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines) + '\n'
 
 
 def _table(results: list[dict], variants: list[str]) -> str:
@@ -243,8 +266,9 @@ def _versus_table(results: list[dict], a: str, b: str) -> str:
 
 def _write_report(results: list[dict], variants: list[str], args: argparse.Namespace) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
-    extra = '' if not args.versus else '\n' + _versus_table(results, *args.versus)
-    (args.out / 'table.md').write_text(_table(results, variants) + '\n'
+    extra = ''.join('\n' + _versus_table(results, *pair) for pair in args.versus)
+    (args.out / 'table.md').write_text(_stability_table(results, variants) + '\n'
+                                       + _table(results, variants) + '\n'
                                        + _paper_table(results, variants) + extra)
     if not args.no_plot and any(r['plant'] for r in results):
         _plot(results, variants, args.out / 'corners.png')

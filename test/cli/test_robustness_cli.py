@@ -46,15 +46,19 @@ def test_short_study_writes_table_records_and_plot(tmp_path, capsys):
         assert abs(w['speed_error_mean_rad_s']) < 5.0 and isinstance(r['stable'], bool)
     table = (out / 'table.md').read_text()
     assert '| case | rdkf | dkf |' in table and 'R_s-20% R_r+30%' not in table.split('corner')[0]
-    assert table.count('short-step') == 1 + 8 + 1               # the paper's table: nominal
+    assert table.count('short-step') == 1 + 1 + 8 + 1      # stability, the paper's table: nominal
     assert '| scenario, window | paper | rdkf | dkf |' in table
+    bad = {v: sum(not r['stable'] for r in records if r['variant'] == v and r['plant'])
+           for v in ('rdkf', 'dkf')}
+    assert f"| `short-step`, deviated plants | {bad['rdkf']}/8 | {bad['dkf']}/8 |" in table
     again = tmp_path / 'again'
     assert robustness.main(['--report', str(out / 'results.json'), '--out', str(again)]) == 0
     assert (again / 'table.md').read_text() == table                # re-rendered, not re-run
     assert robustness.main(['--report', str(out / 'results.json'), '--out', str(again),
-                            '--versus', 'rdkf', 'dkf']) == 0
+                            '--versus', 'rdkf', 'dkf', '--versus', 'dkf', 'rdkf']) == 0
     table = (again / 'table.md').read_text()
-    assert '`rdkf` against `dkf`' in table and table.count('| `short-step` ') == 1 + 8 + 1 + 9
+    assert '`rdkf` against `dkf`' in table and '`dkf` against `rdkf`' in table
+    assert table.count('| `short-step` ') == 1 + 8 + 1 + 9 + 9
     assert (out / 'corners.png').stat().st_size > 10000
     assert 'runs; wrote' in capsys.readouterr().out
 
