@@ -88,7 +88,7 @@ ESTIMATOR = (
          'speed adaptation pole (Hz)', 0.1, 1000.0),
     _cfg('psi_min_wb', 'psi_min_wb', 'Speed adaptation frozen below this flux (Wb)', 1e-4, 2.0),
     _cfg('adapt_after_s', 'adapt_after_s', 'Speed adaptation frozen this long after a reset '
-         '(s; the observer, kind rfo, adapts from the start)', 0.0, 60.0),
+         '(s; kind rfo: the current model alone meanwhile)', 0.0, 60.0),
     _cfg('i_max_a', 'i_max_a', 'Current vector beyond this is rejected as absurd (A)', 0.1,
          1e4),
     _cfg('auto_reset', 'auto_reset', 'Reset automatically on divergence'),

@@ -103,16 +103,18 @@ def test_the_observer_agrees_with_motulator():
     assert r['speed_error_rms_rad_s']['imdrive_rfo'] < 0.5
 
 
-def test_the_observer_holds_the_detuned_step_because_its_speed_adapts_from_the_start():
-    # kind 'rfo' has no start-up freeze (reduced_observer's docstring): with the design 30 %
-    # off in R_s and R_r and 20 % in L_m the frame turns during the pre-flux, and only an
-    # adapting speed keeps the machine at standstill; a 0.5 s freeze ran it to -64 rad/s
+def test_the_observer_holds_the_detuned_step_on_the_current_model_during_the_pre_flux():
+    # the start-up freeze runs the current model alone (reduced_observer's docstring): with the
+    # design 30 % off in R_s and R_r and 20 % in L_m, adapting from the first sample let the
+    # estimate drift to 30 rad/s at standstill and over-flux the machine 4x (seeds 1, 2), and a
+    # held speed with the correction on ran the machine to -64 rad/s
     from imdrive_sensorless.config import load_scenario
     from imdrive_sensorless.core.loop.closed_loop import Run, simulate_batch
     from imdrive_sensorless.core.loop.metrics import PRE_FLUX_S, stable
-    r, = simulate_batch([Run(load_scenario('paper-step-detuned'), 'rfo', 'sensorless', 0)])
-    pre = r.t_s < PRE_FLUX_S
-    assert np.max(np.abs(r.w_mech[pre])) < 2.0
-    # at zero stator frequency the speed is not observable: the estimate wanders a little
-    assert np.max(np.abs(r.w_est[pre] - r.w_mech[pre])) < 5.0
-    assert stable(r)
+    runs = [Run(load_scenario('paper-step-detuned'), 'rfo', 'sensorless', seed)
+            for seed in (0, 1, 2)]
+    for r in simulate_batch(runs):
+        pre = r.t_s < PRE_FLUX_S
+        assert np.max(np.abs(r.w_mech[pre])) < 0.5 and np.all(r.w_est[pre] == 0.0)
+        assert np.max(np.abs(r.psi_r[pre])) < 1.3 * r.flux_reference_wb
+        assert stable(r)

@@ -64,7 +64,7 @@ class EstimatorConfig:
     psi_min_wb, adapt_after_s : speed adaptation frozen until ``|psi_r^|`` exceeds this (Wb)
         and this long (s) after a reset (the paper fluxes the machine for 0.5 s first; during
         the DC build-up the regressor carries no speed information). The observer (kind
-        'rfo') has no start-up freeze (:mod:`.reduced_observer`).
+        'rfo') runs as the current model meanwhile (:mod:`.reduced_observer`).
     w_max_el_rad_s : speed estimate clipped to +- this (el. rad/s); reaching it flags divergence.
     i_max_a : a measured current vector beyond this (A) is rejected as absurd.
     nis_window, nis_upper, nis_persist : NIS averaged over windows of ``nis_window`` samples;

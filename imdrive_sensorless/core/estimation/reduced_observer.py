@@ -30,14 +30,15 @@ model's flux by ``dR i_s T_s`` a sample, so ``e = dR i_s`` and ``dR_s/dt = -Re(e
 a reset and below ``rs_adaptation_min_current_a``, it fades to nothing at
 ``rs_adaptation_speed_max_rad_s`` as the filter kinds' law does.
 
-The speed adapts from the first sample, as motulator's does: ``adapt_after_s`` (the filter
-kinds' start-up freeze) does not apply here, only the flux threshold ``psi_min_wb``. The gain
-``k_2`` keeps the flux-error dynamics stable whatever the speed estimate, so there is nothing
-to wait for, and a frozen speed would be harmful: with a design error the correction turns the
-frame (``w_r`` above) while the speed is held at zero, the current vector turns with it and
-drags the machine along. On the detuned step (R_s, R_r +30 %, L_m -20 %) a 0.5 s freeze let
-the machine run to -64 rad/s before the step; without it the machine stays within 1.3 rad/s
-of standstill (``test_reduced_observer.py``).
+During the filter kinds' start-up freeze (``adapt_after_s`` after a reset: the paper's DC
+pre-flux, where the speed carries no information) the speed is held at zero and the observer
+is the current model alone (the stator flux set from its rotor-flux prediction, no correction):
+at the held zero speed that model is exact, so the frame stays put. Neither of motulator's
+choices holds the detuned step (R_s, R_r +30 %, L_m -20 %): adapting from the first sample, the
+speed estimate drifts to 30 rad/s at standstill and the machine over-fluxes 4x (2 of 3 seeds
+unstable); holding the speed but correcting, the correction turns the frame and the current
+vector drags the machine to -64 rad/s. With the current model it holds in every seed, peak
+17.6 rad/s (``test_reduced_observer.py``). ``imdrive-observer-check`` sets no freeze.
 
 Discretised as motulator 0.18 does (Bottura et al. 1993; Hinkkanen et al., IEEE TIA 2018):
 at each sampling instant the estimate is corrected with the error the period before left,
@@ -95,7 +96,7 @@ def pack(config: EstimatorConfig) -> NDArray[np.float64]:
     k_w = -math.expm1(-_TWO_PI * config.rfo_speed_bandwidth_hz * T) / T
     return np.concatenate([[
         p.R_s, R_R, L_sgm, R_R / L_M, R_R * (1.0 / L_sgm + 1.0 / L_M), float(p.n_p), T,
-        config.rfo_zeta, k_w, 0.0,              # no start-up freeze (the module docstring)
+        config.rfo_zeta, k_w, float(math.ceil(config.adapt_after_s / T)),
         float(config.auto_reset), p.L_r / p.L_m, float(config.rs_adaptation),
         config.rs_adaptation_time_s, float(math.ceil(config.rs_adaptation_after_s / T)),
         config.rs_adaptation_min_current_a, config.rs_adaptation_speed_max_rad_s],
@@ -187,6 +188,11 @@ def rfo_step(C, s, h, u_in, i_in):
     adapting = _speed(C, s, eps, fresh, psi_abs)
     if fresh:
         _adapt_rs(C, s, e, i)
+    if fresh and s[O_K] <= s[O_ADAPT_K] and s[O_HELD] == 0.0:
+        # the start-up freeze: the current model alone (the module docstring)
+        pred = complex(s[O_PRED_RE], s[O_PRED_IM]) + L * i
+        s[O_PSI_RE], s[O_PSI_IM] = pred.real, pred.imag
+        e = 0j
     _correct_and_predict(C, s, rot * u_ab, i, e, w_m, w_c)
     s[O_STARTED] = 1.0
     if accepted:
