@@ -144,7 +144,7 @@ class _Population:
         new = new[:max(self.left(), 0)]
         overrides = [{**self.base, **to_overrides(self.params, u)} for u in new]
         for u, o, c in zip(new, overrides,
-                           self.backend.map(partial(cost, self.kind), overrides, self.runs)):
+                           self.backend.map_tasks(partial(cost, self.kind), overrides, self.runs)):
             self.trials.record(u, o, c)
         return [func(u) for u in units]
 

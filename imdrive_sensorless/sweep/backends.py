@@ -7,8 +7,8 @@ row is the same wherever it ran. Results come back as batches finish (not in ord
 ``dask``: a batch is one task of a ``distributed`` cluster (``dask scheduler`` and ``dask worker
 ADDRESS`` on the hosts). The spec and the loaded scenarios travel to the workers once (scattered);
 the workers run this package's code, so they need the package installed, at the version of the
-client (checked before any task is sent). :meth:`DaskBackend.map` sends other work the same way
-(``imdrive-tune``'s cost evaluations, a population at a time).
+client (checked before any task is sent). :meth:`DaskBackend.map_tasks` sends other work the
+same way (``imdrive-tune``'s cost evaluations, a population at a time).
 """
 
 from __future__ import annotations
@@ -125,7 +125,7 @@ class DaskBackend:
         finally:
             self.client.cancel(list(futures))
 
-    def map(self, fn: Callable[..., Any], items: Sequence[Any], *shared: Any) -> list[Any]:
+    def map_tasks(self, fn: Callable[..., Any], items: Sequence[Any], *shared: Any) -> list[Any]:
         """
         Return ``[fn(item, *shared) for item in items]``, one task per item, in order.
 

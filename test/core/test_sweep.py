@@ -68,7 +68,7 @@ def test_an_estimator_may_name_a_preset_with_its_own_overrides_over_it():
     assert spec.estimators == {'tuned': ('ekf', {'ekf_q_speed': 4.9, 'ekf_r': 0.4}),
                                'tuned-r': ('ekf', {'ekf_q_speed': 4.9, 'ekf_r': 0.1})}
     spec.validate(SCEN)
-    with pytest.raises(ValueError, match=r"sweep.estimators.x.kind: one of .* or a preset "
+    with pytest.raises(ValueError, match=r'sweep.estimators.x.kind: one of .* or a preset '
                                          r"\['ekf-tuned'\], got 'ekf-tunde'"):
         SweepSpec.from_mapping({**data, 'estimators': {'x': 'ekf-tunde'}}, presets=presets)
 

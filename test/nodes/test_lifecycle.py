@@ -2,11 +2,10 @@
 
 import re
 
+from imdrive_sensorless.config import estimator_presets
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-
-from imdrive_sensorless.config import estimator_presets
 
 from ros_harness import call, Lifecycle, LOOP_SCENARIO, params_ready, Probe, start, stop
 

@@ -287,8 +287,8 @@ class SweepSpec:
             if kind not in _KINDS:
                 raise _fail(f'{w}.kind', f'one of {list(_KINDS)} or a preset '
                             f'{sorted(presets)}, got {e.get("kind")!r}')
-            estimators[str(label)] = (kind, {**base, **_mapping(e.get('overrides') or {},
-                                                                 f'{w}.overrides')})
+            own = _mapping(e.get('overrides') or {}, f'{w}.overrides')
+            estimators[str(label)] = (kind, {**base, **own})
         if not estimators:
             raise _fail(f'{where}.estimators', 'name at least one estimator')
         params = {}
