@@ -18,6 +18,7 @@ import json
 import math
 import os
 from pathlib import Path
+import statistics
 import sys
 from typing import Any
 
@@ -159,8 +160,11 @@ def _table(results: list[dict], variants: list[str]) -> str:
     corner = [r for r in results if r['plant']]
     if corner:
         lines += ['', 'Plant deviated from the nominal design (by default the corners of the '
-                      'mismatch cube):', '',
-                  head.rstrip('\n')]
+                      'mismatch cube); "slip bound": the mean error any estimator on the design '
+                      'R_r must make there in steady state (`metrics.slip_bound`, at the '
+                      "window's torque and flux; the median over the runs):", '',
+                  '| case | ' + ' | '.join(variants) + ' | slip bound |',
+                  '|---|' + '---|' * (len(variants) + 1)]
         for sc in dict.fromkeys(r['scenario'] for r in corner):
             for label in dict.fromkeys(r['corner'] for r in corner):
                 rows = [r for r in corner if r['scenario'] == sc and r['corner'] == label]
@@ -169,8 +173,18 @@ def _table(results: list[dict], variants: list[str]) -> str:
                 window = next(iter(rows[0]['windows']))
                 cells = [_cell([r for r in rows if r['variant'] == v], window)
                          if any(r['variant'] == v for r in rows) else '-' for v in variants]
-                lines.append(f'| `{sc}` {label} | ' + ' | '.join(cells) + ' |')
+                lines.append(f'| `{sc}` {label} | ' + ' | '.join(cells) + ' | '
+                             + _bound_cell(rows, window) + ' |')
     return '\n'.join(lines) + '\n'
+
+
+def _bound_cell(records: list[dict], window: str) -> str:
+    """Return the median slip bound of the stable runs of a row (of all if none is stable)."""
+    vals = [r['windows'][window].get('slip_bound_rad_s', math.nan) for r in records
+            if r['stable']] or [r['windows'][window].get('slip_bound_rad_s', math.nan)
+                                for r in records]
+    vals = [v for v in vals if math.isfinite(v)]
+    return f'{statistics.median(vals):+.2f}' if vals else '-'
 
 
 def _paper_table(results: list[dict], variants: list[str]) -> str:

@@ -3,13 +3,16 @@ A sweep's summary and plots, from its table of runs.
 
 The summary has one line per scenario and estimator: runs, the share that stayed stable, and the
 quantiles of the absolute mean speed error and of the rms speed error in a window (stable runs
-only). The plots: for two swept parameters, the stability map and the heat map of the mean
+only), and under each scenario's estimators the slip bound: the |speed error| any estimator on
+the design R_r must make in steady state, over the same runs (``metrics.slip_bound``). The
+plots: for two swept parameters, the stability map and the heat map of the mean
 absolute speed error (one panel per estimator, binned), and the distribution of the error per
 estimator.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -91,7 +94,23 @@ def summary(table: pa.Table, window: str | None = None) -> list[dict[str, Any]]:
                     row[f'{name} p{100 * q:g}'] = float(np.quantile(v[good], q)) \
                         if good.any() else float('nan')
             rows.append(row)
+        bound = _errors(table, w, 'slip_bound_rad_s') \
+            if f'{w}:slip_bound_rad_s' in table.column_names else None
+        if bound is not None:
+            rows.append(_bound_row(scen == s, s, w, np.abs(bound)))
     return rows
+
+
+def _bound_row(m: np.ndarray, scenario: str, window: str, bound: np.ndarray) -> dict[str, Any]:
+    """Return the line under a scenario's estimators: the slip bound's |value| over its runs."""
+    good = m & np.isfinite(bound)
+    row: dict[str, Any] = {'scenario': scenario, 'window': window, 'estimator': 'slip bound',
+                           'runs': int(m.sum()), 'stable': float('nan')}
+    for q in QUANTILES:
+        row[f'abs mean p{100 * q:g}'] = float(np.quantile(bound[good], q)) if good.any() \
+            else float('nan')
+        row[f'rms p{100 * q:g}'] = float('nan')
+    return row
 
 
 def format_summary(rows: list[dict[str, Any]]) -> str:
@@ -106,7 +125,9 @@ def format_summary(rows: list[dict[str, Any]]) -> str:
         cells = []
         for k in keys:
             v = r[k]
-            if k == 'stable':
+            if isinstance(v, float) and math.isnan(v):
+                cells.append('-')
+            elif k == 'stable':
                 cells.append(f'{100 * v:.1f} %')
             elif isinstance(v, float):
                 cells.append(f'{v:.3g}')

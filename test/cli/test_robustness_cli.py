@@ -51,6 +51,10 @@ def test_short_study_writes_table_records_and_plot(tmp_path, capsys):
     bad = {v: sum(not r['stable'] for r in records if r['variant'] == v and r['plant'])
            for v in ('rdkf', 'dkf')}
     assert f"| `short-step`, deviated plants | {bad['rdkf']}/8 | {bad['dkf']}/8 |" in table
+    assert '| case | rdkf | dkf | slip bound |' in table
+    for r in records:                       # under load, the sign of the plant's R_r error
+        bound = r['windows']['after_step']['slip_bound_rad_s']
+        assert bound == 0.0 if not r['plant'] else (bound > 0) == (r['plant']['R_r'] > 0)
     again = tmp_path / 'again'
     assert robustness.main(['--report', str(out / 'results.json'), '--out', str(again)]) == 0
     assert (again / 'table.md').read_text() == table                # re-rendered, not re-run

@@ -8,6 +8,7 @@ this machine, talking TCP) and checks that every run's row equals the local back
 from pathlib import Path
 import signal
 import socket
+import statistics
 import subprocess
 import sys
 import time
@@ -81,6 +82,13 @@ def test_sweep_runs_resumes_and_reports(tmp_path, capsys):
     assert sweep.main(['report', str(full)]) == 0
     report = capsys.readouterr().out
     assert '| sweep-short | after | rdkf | 4 |' in report
+    # the slip bound's line: its sign follows the drawn R_r, and the report gives its |value|
+    for r in rows:
+        assert (r['after:slip_bound_rad_s'] > 0) == (r['p:plant.R_r'] > 0)
+    bounds = sorted(abs(r['after:slip_bound_rad_s']) for r in rows)
+    line, = [ln for ln in report.splitlines() if '| slip bound |' in ln]
+    assert line.startswith('| sweep-short | after | slip bound | 8 | - |')
+    assert f'{statistics.median(bounds):.3g}' in line
     assert (full / 'maps.png').stat().st_size > 10_000
     assert (full / 'error_distribution.png').stat().st_size > 10_000
 

@@ -1,13 +1,14 @@
 """Induction-motor model against analytic results: circuit, power balance, solve_ivp."""
 
 import cmath
+import dataclasses
 import math
 
 from imdrive_sensorless.core.drive.load import LoadProfile
 from imdrive_sensorless.core.drive.motor import (continuous_rhs, electrical_matrix,
                                                  ElectricalCoefficients, InductionMotor,
                                                  MotorState, Saturation, ThermalDrift)
-from imdrive_sensorless.core.drive.steady_state import steady_state
+from imdrive_sensorless.core.drive.steady_state import slip_speed_error, steady_state
 from imdrive_sensorless.core.params import SUBSTITUTE_750W
 import numpy as np
 import pytest
@@ -202,3 +203,18 @@ def test_reset_and_bad_settings():
         Saturation(psi_ref_wb=-1.0)
     with pytest.raises(ValueError, match='ramp_time_s'):
         ThermalDrift(ramp_time_s=0.0)
+
+
+@pytest.mark.parametrize('dev', [-0.3, 0.3])
+def test_a_design_r_r_cannot_tell_the_machine_from_one_at_another_speed(dev):
+    # the slip bound (steady_state's docstring): the design model at the slip scaled by
+    # R_r^ / R_r draws the same stator current from the same voltage, at another speed
+    true = dataclasses.replace(P, R_r=P.R_r * (1.0 + dev))
+    slip = 0.04
+    ss = steady_state(true, V_N, W_S, slip)
+    seen = steady_state(P, V_N, W_S, slip * P.R_r / true.R_r)
+    assert abs(seen.I_s - ss.I_s) < 1e-12 * abs(ss.I_s)
+    bound = slip_speed_error(P.R_r, true.R_r, P.n_p, ss.torque, abs(ss.psi_r))
+    assert bound == pytest.approx(seen.w_mech - ss.w_mech, rel=1e-9)
+    assert (bound > 0) == (dev > 0) and abs(bound) > 1.0        # rad/s at this load
+    assert slip_speed_error(P.R_r, P.R_r, P.n_p, ss.torque, abs(ss.psi_r)) == 0.0

@@ -19,7 +19,7 @@ from typing import Any, Mapping, NamedTuple
 import numpy as np
 
 from .closed_loop import simulate
-from .metrics import run_metrics
+from .metrics import run_metrics, slip_bound
 from .scenario import Scenario
 
 __all__ = ['VARIANTS', 'PAPER_SCENARIOS', 'CORNER_SCENARIOS', 'MISMATCH_CUBE', 'Case', 'versus',
@@ -110,6 +110,11 @@ def run_case(case: Case, scenario: Scenario,
             'flux_magnitude_error_mean_wb')
     windows = {name: {k: w[k] for k in keep if k in w}
                for name, w in m['windows'].items()}
+    design, true = sc.design_motor(), sc.plant_config().motor
+    for name, (t0, t1) in sc.windows.items():
+        if name in windows:
+            windows[name]['slip_bound_rad_s'] = slip_bound(r, t0, t1, design.R_r, true.R_r,
+                                                           true.n_p)
     return {'scenario': scenario.name, 'plant': dict(case.plant),
             'corner': corner_label(dict(case.plant)), 'variant': case.variant,
             'seed': case.seed, 'stable': m['stable'], 'tripped': m['tripped'],

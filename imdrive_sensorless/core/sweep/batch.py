@@ -3,7 +3,8 @@ One batch of a sweep: its runs as one compiled batched closed loop, and a row of
 
 A run's row holds its number, scenario, estimator label and kind, seed, the swept values
 (``p:<key>`` columns), the stability verdict and the speed and flux errors per metric window
-(``<window>:<metric>``; the window ``run`` is the whole run after the pre-flux), and the wall
+(``<window>:<metric>``; the window ``run`` is the whole run after the pre-flux) with the
+window's slip bound (the speed error the design R_r must make there), and the wall
 time of its batch. The figures are those of :mod:`..loop.metrics` (``speed_error = w_est -
 w_true``, mechanical rad/s).
 """
@@ -17,14 +18,15 @@ import numpy as np
 
 from .spec import apply_parameters, Batch, SweepSpec
 from ..loop.closed_loop import Run, SimResult, simulate_batch
-from ..loop.metrics import error_stats, FLUX_FROM_S, PRE_FLUX_S, stable
+from ..loop.metrics import error_stats, FLUX_FROM_S, PRE_FLUX_S, slip_bound, stable
 from ..loop.scenario import Scenario
 
 __all__ = ['run_batch', 'run_windows', 'METRICS']
 
-# the figures of each window, in column order
+# the figures of each window, in column order; the slip bound is the speed error any
+# estimator on the design R_r must make there (``metrics.slip_bound``)
 METRICS = ('speed_error_mean_rad_s', 'speed_error_rms_rad_s', 'speed_error_max_abs_rad_s',
-           'flux_magnitude_error_mean_wb')
+           'flux_magnitude_error_mean_wb', 'slip_bound_rad_s')
 
 
 def run_windows(spec: SweepSpec, scenario: Scenario) -> dict[str, tuple[float, float]]:
@@ -34,9 +36,12 @@ def run_windows(spec: SweepSpec, scenario: Scenario) -> dict[str, tuple[float, f
             **own}
 
 
-def _window_figures(r: SimResult, t0: float, t1: float) -> dict[str, float]:
+def _window_figures(r: SimResult, t0: float, t1: float, scenario: Scenario) -> dict[str, float]:
     m = (r.t_s >= t0) & (r.t_s < t1)
     out = dict.fromkeys(METRICS, float('nan'))
+    true = scenario.plant_config().motor
+    out['slip_bound_rad_s'] = slip_bound(r, t0, t1, scenario.design_motor().R_r, true.R_r,
+                                         true.n_p)
     out.update(error_stats('speed_error', r.w_est[m] - r.w_mech[m]))
     f = m & (r.t_s >= FLUX_FROM_S)
     if f.any():
@@ -69,7 +74,8 @@ def run_batch(spec: SweepSpec, batch: Batch, scenarios: Mapping[str, Scenario]
         row['tripped'] = bool(r.tripped.any())
         row['diverged'] = bool(r.diverged.any())
         for wname, (w0, w1) in run_windows(spec, run.scenario).items():
-            row.update({f'{wname}:{k}': v for k, v in _window_figures(r, w0, w1).items()})
+            row.update({f'{wname}:{k}': v
+                        for k, v in _window_figures(r, w0, w1, run.scenario).items()})
         rows.append(row)
     wall = time.perf_counter() - t0
     for row in rows:
