@@ -150,3 +150,21 @@ def test_config_from_mapping_names_bad_keys():
     with pytest.raises(ValueError, match='T_s'):
         PlantConfig(T_s=0.5)
     assert math.isclose(PlantConfig().T_s, 1 / 12000)
+
+
+def test_a_scenario_warms_the_plant_and_names_a_bad_drift():
+    from imdrive_sensorless.config import load_scenario
+    from imdrive_sensorless.core.loop.scenario import Scenario
+    sc = load_scenario('thermal-low-speed')
+    cfg = sc.plant_config()
+    assert cfg.thermal.scales(30.0) == pytest.approx((1.3125, 1.3125))
+    # the shipped drift: the design's R_s and R_r -20 % at the start, +30 % at 60 s
+    for t, want in ((0.0, 0.8), (60.0, 1.3), (62.0, 1.3)):
+        r_s, r_r = (cfg.motor.R_s * cfg.thermal.scales(t)[0],
+                    cfg.motor.R_r * cfg.thermal.scales(t)[1])
+        assert r_s == pytest.approx(want * SUBSTITUTE_750W.R_s)
+        assert r_r == pytest.approx(want * SUBSTITUTE_750W.R_r)
+    data = {'name': 'x', 'duration_s': 1.0, 'speed_reference': [[0.0, 0.0]],
+            'plant': {'thermal': {'R_s_scale_final': -1.0}}}
+    with pytest.raises(ValueError, match=r"scenario 'x'.plant.thermal: .*R_s_scale_final"):
+        Scenario.from_mapping(data)

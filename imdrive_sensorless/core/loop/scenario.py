@@ -16,6 +16,7 @@ from ..control.controller import ControllerConfig
 from ..control.reference import SpeedProfile
 from ..drive.inverter import InverterConfig
 from ..drive.load import LoadProfile
+from ..drive.motor import ThermalDrift
 from ..drive.plant import PlantConfig
 from ..drive.sensors import CurrentSensorConfig, EncoderConfig
 from ..estimation.estimator_config import EstimatorConfig
@@ -75,6 +76,7 @@ class Scenario:
         noise_std_a=0.02))
     inverter: InverterConfig = field(default_factory=InverterConfig)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    thermal: ThermalDrift | None = None     # the plant's resistances drifting with temperature
     estimator_design_deviations: dict[str, float] = field(default_factory=dict)
     estimator_overrides: dict[str, Any] = field(default_factory=dict)
     controller_overrides: dict[str, Any] = field(default_factory=dict)
@@ -102,7 +104,7 @@ class Scenario:
         """Return the true drive: motor with the plant deviations, sensors, inverter, load."""
         return PlantConfig(motor=deviate(self.motor, self.plant_deviations),
                            inverter=self.inverter, sensors=self.sensors, encoder=self.encoder,
-                           load=self.load)
+                           load=self.load, thermal=self.thermal)
 
     def design_motor(self) -> MotorParams:
         """Return the motor the estimator and the controller are designed on."""
@@ -176,7 +178,7 @@ class Scenario:
         if isinstance(duration, bool) or not isinstance(duration, (int, float)):
             raise ValueError(f'{where}.duration_s: a number of seconds, got {duration!r}')
         plant = _mapping(data.get('plant'), f'{where}.plant',
-                         {'motor', 'overrides', 'sensors', 'inverter', 'encoder'})
+                         {'motor', 'overrides', 'sensors', 'inverter', 'encoder', 'thermal'})
         est = _mapping(data.get('estimator'), f'{where}.estimator', {'overrides'})
         kwargs: dict[str, Any] = {
             'name': name, 'description': description,
@@ -214,12 +216,12 @@ class Scenario:
 
 
 def _plant_parts(plant: Mapping, where: str) -> dict[str, Any]:
-    """Return the scenario's plant motor, sensors, inverter and encoder that the file sets."""
+    """Return the scenario's plant motor, sensors, inverter, encoder and drift the file sets."""
     out: dict[str, Any] = {}
     if 'motor' in plant:
         out['motor'] = MotorParams.from_mapping(plant['motor'], where=f'{where}.plant.motor')
     for key, typ in (('sensors', CurrentSensorConfig), ('inverter', InverterConfig),
-                     ('encoder', EncoderConfig)):
+                     ('encoder', EncoderConfig), ('thermal', ThermalDrift)):
         if key in plant:
             sub = _mapping(plant[key], f'{where}.plant.{key}',
                            {f.name for f in dataclasses.fields(typ)})
