@@ -42,7 +42,7 @@ def write_sim_bag(path: str | Path, res, T_s: float, k_t: float,
     t_ns = stamp_ns(k, T_s)
     i0, enc_a0, enc_w0 = res.sample0
     i_meas = np.concatenate([[i0], res.i_meas])
-    u_app = np.concatenate([[0j], res.u_cmd])
+    u_app = np.concatenate([[0j], res.u_cmd if res.u_applied is None else res.u_applied])
     nan = np.full((n + 1, 1), np.nan)
     col = lambda a0, a: np.concatenate([[a0], a]).reshape(-1, 1)  # noqa: E731
     psi_e = np.concatenate([[0j], res.psi_est])

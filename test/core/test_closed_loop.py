@@ -172,3 +172,37 @@ def test_current_limit_is_respected():
     assert np.max(i_ref) <= 6.0 + 1e-9
     assert np.max(np.abs(r.i_true[r.t_s > 0.1])) < 6.0 * 1.15     # PI transients only
     assert r.limited.any()
+
+
+def test_the_estimator_is_fed_the_command_through_the_dead_time_compensation():
+    # at 3 rad/s under 4 N m a 2 us dead time at 12 kHz on 325 V (7.8 V) and a 1.5 V device
+    # drop are most of the stator voltage: the estimator must be told what was applied
+    import dataclasses
+    from imdrive_sensorless.core.drive.inverter import InverterConfig
+    from imdrive_sensorless.core.loop.metrics import stable
+    base = load_scenario('paper-low-speed-load')
+    real = InverterConfig(dead_time_s=2e-6, device_drop_v=1.5)
+    cases = [dataclasses.replace(base, inverter=real),                      # compensated
+             dataclasses.replace(base, inverter=real, compensation=InverterConfig()),
+             dataclasses.replace(base, inverter=real, estimator_voltage='applied')]
+    comp, raw, applied = simulate_batch([Run(sc, 'rdkf', 'sensorless', 0) for sc in cases])
+    late = comp.t_s > 1.0
+    assert np.all(raw.u_est == raw.u_cmd) and np.all(applied.u_est == applied.u_applied)
+    error = real.error_voltage                                   # 9.3 V a phase
+    assert np.mean(np.abs(raw.u_est - raw.u_applied)[late]) > error
+    assert np.mean(np.abs(comp.u_est - comp.u_applied)[late]) < 0.05 * error
+    assert stable(comp) and stable(applied) and not stable(raw)
+    with pytest.raises(ValueError, match='estimator.voltage must be one of'):
+        dataclasses.replace(base, estimator_voltage='sensed')
+
+
+def test_a_scenario_names_its_voltage_input_and_compensation():
+    data = {'name': 'v', 'duration_s': 1.0, 'speed_reference': [[0.0, 0.0]],
+            'estimator': {'voltage': 'applied',
+                          'compensation': {'dead_time_s': 2e-6, 'device_drop_v': 1.5}}}
+    sc = Scenario.from_mapping(data)
+    assert sc.estimator_voltage == 'applied' and sc.voltage_compensation().dead_time_s == 2e-6
+    assert Scenario.from_mapping({**data, 'estimator': {}}).voltage_compensation() == sc.inverter
+    data['estimator']['compensation'] = {'deadtime': 1e-6}
+    with pytest.raises(ValueError, match=r'estimator.compensation: unknown key.*deadtime'):
+        Scenario.from_mapping(data)

@@ -3,7 +3,10 @@ Closed-loop simulation in one process: plant + sensors + estimator + PI cascade 
 
 Per period ``k`` (the package's sample timing, :mod:`.plant`): the controller computes ``u_k``
 from the feedback at ``k`` and the measured current ``i_k``; the plant applies it and is
-measured at ``k+1``; the estimator takes ``(u_k, i_{k+1})``. Sensorless feedback is the
+measured at ``k+1``; the estimator takes ``(u_k, i_{k+1})``, ``u_k`` what it is told the inverter
+applied: by default the command through the dead-time and device-drop compensation
+(``inverter_voltage`` on the scenario's design inverter and the current ``i_k``), or the applied
+voltage itself (``estimator.voltage: applied``). Sensorless feedback is the
 estimator's speed and flux; sensored feedback the encoder's PLL speed and a current-model flux
 (the estimator still runs alongside, so its errors are recorded in both modes). Deterministic
 for a seed. ``simulate_batch`` runs many scenario / estimator / feedback combinations in
@@ -28,6 +31,7 @@ from ..control.controller import (cascade_step, ControllerGains, current_model_s
                                   CurrentModelFlux, N_CTRL_STATE, PICascade)
 from ..drive import plant_step as P
 from ..drive.batch_plant import BatchPlant
+from ..drive.inverter import inverter_voltage
 from ..drive.plant import DrivePlant
 from ..estimation.estimators import make_estimator
 from ..estimation.kernel_kinds import estimator_step, kind_of
@@ -65,6 +69,8 @@ class SimResult(NamedTuple):
     encoder_angle: NDArray | None = None  # encoder angle (rad)
     sample0: tuple | None = None         # sample 0: (i_meas, encoder angle, encoder speed)
     flux_reference_wb: float = 0.5       # the controller's rotor-flux reference (Wb)
+    u_applied: NDArray | None = None     # voltage the inverter applied over that period (V)
+    u_est: NDArray | None = None         # voltage the estimator was fed for it (V)
 
 
 class Run(NamedTuple):
@@ -111,7 +117,7 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
     w_ref = np.array([scenario.speed_reference(k * T_s) for k in range(n)])
     # feedback state: w_fb, psi_fb, the current model's psi (complex as two slots)
     fb = np.zeros(5)
-    model = _current_models([ctrl.config], [feedback], T_s)[0]
+    model = _models([scenario], [ctrl.config], [feedback], T_s)[0]
     compiled = getattr(est, 'kernel_arrays', None)
     t0 = time.perf_counter()
     for k0, k1 in _chunks(n, progress, plant, chunk):
@@ -138,7 +144,7 @@ def _result(rf: NDArray, rc: NDArray, rb: NDArray, ang: NDArray, wall: float, fe
                      T_L=rf[:, 6], i_d_ref=rf[:, 7], i_q_ref=rf[:, 8], limited=rb[:, 0],
                      diverged=rb[:, 1], tripped=rb[:, 2], wall_s=wall, feedback=feedback,
                      theta_mech=ang[:, 0], encoder_angle=ang[:, 1], sample0=sample0,
-                     flux_reference_wb=flux_reference_wb)
+                     flux_reference_wb=flux_reference_wb, u_applied=rc[:, 6], u_est=rc[:, 7])
 
 
 class _Record:
@@ -146,7 +152,7 @@ class _Record:
 
     def __init__(self, n: int, B: int | None = None) -> None:
         head = () if B is None else (B,)
-        self.arrays = (np.zeros(head + (n, 9)), np.zeros(head + (n, 6), complex),
+        self.arrays = (np.zeros(head + (n, 9)), np.zeros(head + (n, 8), complex),
                        np.zeros(head + (n, 3), bool), np.zeros(head + (n, 2)))
 
 
@@ -176,7 +182,8 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
     ``ps .. noise`` are the plant's arrays (:mod:`..drive.plant_step`), ``ep, es, eh`` the
     estimator's, whose kernel is number ``kind`` (:mod:`..estimation.kernel_kinds`), ``g, cs``
     the cascade's gains and integrators; ``model`` is ``(n_p, T_s, 1/T_r, L_m/T_r,
-    sensored)`` of the current model and ``fb`` the feedback carried between chunks. With
+    sensored)`` of the current model and the estimator's voltage input (:func:`_models`), ``fb``
+    the feedback carried between chunks. With
     ``record``, rows ``k`` of ``rf, rc, rb, ang`` get sample ``k + 1``.
     """
     n_p, T_s, inv_T_r, gain, sensored = model[0], model[1], model[2], model[3], model[4] > 0.5
@@ -191,7 +198,12 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
             psi_m = current_model_step(psi_m, i_k, n_p * enc, T_s, inv_T_r, gain)
         P.plant_step(ps, pc, times, torques, noise, u)
         i_meas = complex(ps[P.S_IAB_RE], ps[P.S_IAB_IM])
-        e = estimator_step(kind, ep, es, eh, u, i_meas)
+        u_app = complex(ps[P.S_U_RE], ps[P.S_U_IM])
+        if model[5] > 0.5:
+            u_e = u_app                             # the applied voltage, sensed
+        else:                                       # the command through the compensation
+            u_e = inverter_voltage(u, i_k, False, model[6], model[7], model[8])
+        e = estimator_step(kind, ep, es, eh, u_e, i_meas)
         if not sensored:
             w_fb, psi_fb = e[3], e[0]
         if not record:
@@ -201,6 +213,7 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
         rf[k, 5], rf[k, 6], rf[k, 7], rf[k, 8] = ps[P.S_TE], ps[P.S_TL], i_d_ref, i_q_ref
         rc[k, 0], rc[k, 1], rc[k, 2] = complex(ps[P.S_PSI_RE], ps[P.S_PSI_IM]), e[0], i_meas
         rc[k, 3], rc[k, 4], rc[k, 5] = e[1], complex(ps[P.S_I_RE], ps[P.S_I_IM]), u
+        rc[k, 6], rc[k, 7] = u_app, u_e
         rb[k, 0], rb[k, 1], rb[k, 2] = limited, e[9], ps[P.S_TRIPPED] > 0.5
         ang[k, 0], ang[k, 1] = ps[P.S_THETA], ps[P.S_THETA_Q]
     fb[0], fb[1], fb[2], fb[3], fb[4] = w_fb, psi_fb.real, psi_fb.imag, psi_m.real, psi_m.imag
@@ -222,22 +235,36 @@ def _python_loop(plant: DrivePlant, est, ctrl: PICascade, flux_model: CurrentMod
         if sensored:
             flux_model.step(i_k, s.encoder_speed)
         s = plant.step(u)
-        e = est.step(u, s.i_s_ab_meas)
+        u_e = s.u_applied if model[5] > 0.5 else inverter_voltage(u, i_k, False, model[6],
+                                                                  model[7], model[8])
+        e = est.step(u_e, s.i_s_ab_meas)
         if not sensored:
             w_fb, psi_fb = e.w_mech, e.psi_r_ab
         rf[k] = (s.t_s, w_ref[k], s.w_mech, s.encoder_speed, e.w_mech, s.T_e, s.T_L,
                  ctrl.i_d_ref, ctrl.i_q_ref)
-        rc[k] = (s.psi_r, e.psi_r_ab, s.i_s_ab_meas, e.i_s_ab, s.i_s, u)
+        rc[k] = (s.psi_r, e.psi_r_ab, s.i_s_ab_meas, e.i_s_ab, s.i_s, u, s.u_applied, u_e)
         rb[k] = (ctrl.limited, e.diverged, s.tripped)
         ang[k] = (s.theta_mech, s.encoder_angle)
     fb[0], fb[1], fb[2] = w_fb, psi_fb.real, psi_fb.imag
 
 
-def _current_models(ctrl_cfgs: Sequence, feedbacks: Sequence[str], T_s: float) -> NDArray:
-    """Return each run's current model ``(n_p, T_s, 1/T_r, L_m/T_r, sensored)`` (rows)."""
-    mods = [CurrentModelFlux(c.motor, T_s) for c in ctrl_cfgs]
-    return np.array([(m.n_p, T_s, m.inv_T_r, m.L_m_over_T_r, float(f == 'sensored'))
-                     for m, f in zip(mods, feedbacks)])
+def _models(scenarios: Sequence[Scenario], ctrl_cfgs: Sequence, feedbacks: Sequence[str],
+            T_s: float) -> NDArray:
+    """
+    Return each run's ``model`` row of :func:`_loop`.
+
+    The controller's current model ``(n_p, T_s, 1/T_r, L_m/T_r, sensored)``, then what the
+    estimator is fed: ``applied`` (1: the applied voltage) or the command through the
+    compensation of its scenario's design inverter, ``(u_max, error voltage, current band)``
+    (:func:`~..drive.inverter.inverter_voltage`, the plant's own model of the inverter).
+    """
+    rows = []
+    for sc, c, f in zip(scenarios, ctrl_cfgs, feedbacks):
+        m, inv = CurrentModelFlux(c.motor, T_s), sc.voltage_compensation()
+        rows.append((m.n_p, T_s, m.inv_T_r, m.L_m_over_T_r, float(f == 'sensored'),
+                     float(sc.estimator_voltage == 'applied'), inv.u_max, inv.error_voltage,
+                     inv.current_band_a))
+    return np.array(rows)
 
 
 def _reference_table(runs: Sequence[Run], T_s: float, n: int) -> NDArray:
@@ -297,7 +324,7 @@ def simulate_batch(runs: Sequence[Run], progress: ProgressFn | None = None,
     CS[:, 4] = 1.0                                       # the flux frame starts along alpha
     T_s = plant.T_s
     n = int(round(durations.pop() / T_s))
-    model = _current_models(ctrl_cfgs, [r.feedback for r in runs], T_s)
+    model = _models([r.scenario for r in runs], ctrl_cfgs, [r.feedback for r in runs], T_s)
     w_ref = _reference_table(runs, T_s, n)
     for e, i0 in zip(ests, plant.sample.i_s_ab_meas):
         e.reset(complex(i0))

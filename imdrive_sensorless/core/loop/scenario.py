@@ -25,13 +25,15 @@ from ..params import MotorParams, SUBSTITUTE_750W
 from ..settings import (as_setting, defaults, deviate, motor_deviations, MOTOR_KEYS, resolve,
                         split_motor)
 
-__all__ = ['Scenario']
+__all__ = ['Scenario', 'VOLTAGE_INPUTS']
 
 # the longest scenario: imdrive-sim keeps ~200 bytes per sample (12 kHz)
 MAX_DURATION_S = 1000.0
 # a scenario's name names files (OUT/<name>.png) and the description is printed with results
 MAX_NAME = 128
 MAX_DESCRIPTION = 2000
+# what the estimator is fed: the controller's command (compensated) or the applied voltage
+VOLTAGE_INPUTS = ('command', 'applied')
 _TOP = {'name', 'description', 'duration_s', 'speed_reference', 'load', 'plant', 'estimator',
         'controller', 'windows', 'paper', 'seed'}
 
@@ -79,6 +81,11 @@ class Scenario:
     thermal: ThermalDrift | None = None     # the plant's resistances drifting with temperature
     estimator_design_deviations: dict[str, float] = field(default_factory=dict)
     estimator_overrides: dict[str, Any] = field(default_factory=dict)
+    # what the estimator is told the inverter applied: the controller's command through the
+    # dead-time and device-drop compensation designed on ``compensation`` (None: the plant's
+    # own inverter, an exact compensation), or the applied voltage (a drive with voltage sensing)
+    estimator_voltage: str = 'command'
+    compensation: InverterConfig | None = None
     controller_overrides: dict[str, Any] = field(default_factory=dict)
     windows: dict[str, tuple[float, float]] = field(default_factory=dict)
     paper: dict[str, str] = field(default_factory=dict)
@@ -90,6 +97,9 @@ class Scenario:
             raise ValueError(f'scenario {self.name!r}: duration_s must be in (0, '
                              f'{MAX_DURATION_S:g}] s, got {self.duration_s!r} (the simulator '
                              f'records every sample: ~2.4 GB for {MAX_DURATION_S:g} s)')
+        if self.estimator_voltage not in VOLTAGE_INPUTS:
+            raise ValueError(f'scenario {self.name!r}: estimator.voltage must be one of '
+                             f'{list(VOLTAGE_INPUTS)}, got {self.estimator_voltage!r}')
         for wname, (t0, t1) in self.windows.items():
             if not (0.0 <= t0 < t1 <= self.duration_s):
                 raise ValueError(f'scenario {self.name!r}: windows.{wname} = [{t0}, {t1}] must '
@@ -105,6 +115,10 @@ class Scenario:
         return PlantConfig(motor=deviate(self.motor, self.plant_deviations),
                            inverter=self.inverter, sensors=self.sensors, encoder=self.encoder,
                            load=self.load, thermal=self.thermal)
+
+    def voltage_compensation(self) -> InverterConfig:
+        """Return the inverter the estimator's voltage compensation is designed on."""
+        return self.inverter if self.compensation is None else self.compensation
 
     def design_motor(self) -> MotorParams:
         """Return the motor the estimator and the controller are designed on."""
@@ -179,7 +193,8 @@ class Scenario:
             raise ValueError(f'{where}.duration_s: a number of seconds, got {duration!r}')
         plant = _mapping(data.get('plant'), f'{where}.plant',
                          {'motor', 'overrides', 'sensors', 'inverter', 'encoder', 'thermal'})
-        est = _mapping(data.get('estimator'), f'{where}.estimator', {'overrides'})
+        est = _mapping(data.get('estimator'), f'{where}.estimator',
+                       {'overrides', 'voltage', 'compensation'})
         kwargs: dict[str, Any] = {
             'name': name, 'description': description,
             'duration_s': float(duration),
@@ -204,6 +219,15 @@ class Scenario:
         kwargs['estimator_design_deviations'] = motor_deviations(
             motor, design, f'{where}.estimator.overrides')
         kwargs['estimator_overrides'] = other
+        if 'voltage' in est:
+            kwargs['estimator_voltage'] = est['voltage']
+        if 'compensation' in est:
+            comp = _mapping(est['compensation'], f'{where}.estimator.compensation',
+                            {f.name for f in dataclasses.fields(InverterConfig)})
+            try:
+                kwargs['compensation'] = InverterConfig(**comp)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f'{where}.estimator.compensation: {err}') from None
         kwargs['windows'] = _windows(data.get('windows'), f'{where}.windows')
         if 'seed' in data:
             if isinstance(data['seed'], bool) or not isinstance(data['seed'], int):
