@@ -2,7 +2,6 @@
 
 import re
 
-from imdrive_sensorless.config import estimator_presets
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -115,8 +114,6 @@ def test_estimator_kind_changed_without_a_restart(tmp_path, scenario):
         assert not ok and 'ukf' in reason, reason                   # checked on set
         assert _set(probe, params, 'kind', 'ekf-tuned') == (True, '')       # a shipped preset
         assert est.go('configure') and est.go('activate') and est.state() == 'active'
-        got = call(probe, params.get_parameters(['ekf_q_speed'])).result.values[0]
-        assert got.double_value == estimator_presets()['ekf-tuned'][1]['ekf_q_speed']
         assert probe.spin_until(lambda: any(d['kind'] == 'ekf'
                                             for d in probe.diag_values('estimator')), 10.0)
         k0 = _latest(probe.speed)
@@ -134,8 +131,9 @@ def test_estimator_kind_changed_without_a_restart(tmp_path, scenario):
     after = [w for k, w in probe.truth.items() if settled <= k <= cycled]
     assert max(abs(w - 40.0) for w in after) <= 9.0, (min(after), max(after))
     # and every search picked the machine's speed within half a spacing (7.5 rad/s)
-    picks = re.findall(r'flying start done at sample (\d+): (-?[0-9.]+) rad/s',
-                       (tmp_path / 'estimator.log').read_text())
+    log = (tmp_path / 'estimator.log').read_text()
+    assert 'estimator configured: ekf + tls (preset ekf-tuned)' in log
+    picks = re.findall(r'flying start done at sample (\d+): (-?[0-9.]+) rad/s', log)
     assert len(picks) == 6, picks
     for k, w in picks:
         near = min(probe.truth, key=lambda j: abs(j - int(k)))
