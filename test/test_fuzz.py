@@ -162,3 +162,11 @@ def test_pairing_never_goes_back_and_never_raises(messages):
             last = sync.last
     assert all(isinstance(n, int) and n > 0 for n in sync.log.counts.values())
     assert not math.isnan(sync.last)
+
+
+def test_a_sample_stamped_before_the_loop_starts_is_rejected():
+    # found by the property above: a NaN and a value at sample -1 made a sample before 0
+    sync = SamplePairing(('i', 'u'), EventLog('fuzz'))
+    assert sync.put(-1, 'u', math.inf) is None and sync.put(-1, 'i', 0.0) is None
+    assert sync.log.counts and sync.last == -1
+    assert sync.put(0, 'u', 1.0) is None and sync.put(0, 'i', 0.0) == {'i': 0.0, 'u': 1.0}

@@ -20,6 +20,7 @@ optimal-lambda RDKF runs the same period from Python (:func:`_python_loop`).
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Callable, NamedTuple, Sequence
 
@@ -255,14 +256,17 @@ def _models(scenarios: Sequence[Scenario], ctrl_cfgs: Sequence, feedbacks: Seque
 
     The controller's current model ``(n_p, T_s, 1/T_r, L_m/T_r, sensored)``, then what the
     estimator is fed: ``applied`` (1: the applied voltage) or the command through the
-    compensation of its scenario's design inverter, ``(u_max, error voltage, current band)``
-    (:func:`~..drive.inverter.inverter_voltage`, the plant's own model of the inverter).
+    compensation of its scenario's design inverter, ``(inf, error voltage, current band)``
+    (:func:`~..drive.inverter.inverter_voltage`, the plant's own model of the inverter, without
+    the limit: the controller limits its command to the same circle, and the compensation adds
+    only the dead-time and device-drop error to it, so on an ideal inverter the estimator gets
+    the command bit for bit, as the nodes give it).
     """
     rows = []
     for sc, c, f in zip(scenarios, ctrl_cfgs, feedbacks):
         m, inv = CurrentModelFlux(c.motor, T_s), sc.voltage_compensation()
         rows.append((m.n_p, T_s, m.inv_T_r, m.L_m_over_T_r, float(f == 'sensored'),
-                     float(sc.estimator_voltage == 'applied'), inv.u_max, inv.error_voltage,
+                     float(sc.estimator_voltage == 'applied'), math.inf, inv.error_voltage,
                      inv.current_band_a))
     return np.array(rows)
 

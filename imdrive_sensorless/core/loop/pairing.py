@@ -53,6 +53,8 @@ class StampGate:
         """
         newest = self.newest
         if newest is None:
+            if k <= last:                  # before the loop's first sample (stamps are >= 0)
+                return 'past'
             if evidence:                   # a NaN takes its slot but anchors nothing
                 self.newest = k
             return None
