@@ -261,7 +261,6 @@ class SweepSpec:
         ``MAX_RUNS``) is refused, naming the factors.
         """
         max_runs = max_runs or MAX_RUNS
-        presets = presets or {}
         d = _mapping(data, where, _TOP)
         for key in ('name', 'scenarios', 'estimators'):
             if key not in d:
@@ -275,31 +274,8 @@ class SweepSpec:
         if not isinstance(scen, Sequence) or not scen \
                 or not all(isinstance(s, str) and s for s in scen):
             raise _fail(f'{where}.scenarios', f'a non-empty list of scenario names, got {scen!r}')
-        estimators = {}
-        for label, body in _mapping(d['estimators'], f'{where}.estimators').items():
-            w = f'{where}.estimators.{label}'
-            if isinstance(body, str):
-                body = {'kind': body}
-            e = _mapping(body, w, {'kind', 'overrides'})
-            kind, base = e.get('kind'), {}
-            if kind not in _KINDS and isinstance(kind, str) and kind in presets:
-                kind, base = presets[kind]                  # a preset: its kind and values
-            if kind not in _KINDS:
-                raise _fail(f'{w}.kind', f'one of {list(_KINDS)} or a preset '
-                            f'{sorted(presets)}, got {e.get("kind")!r}')
-            own = _mapping(e.get('overrides') or {}, f'{w}.overrides')
-            estimators[str(label)] = (kind, {**base, **own})
-        if not estimators:
-            raise _fail(f'{where}.estimators', 'name at least one estimator')
-        params = {}
-        for key, body in _mapping(d.get('parameters') or {}, f'{where}.parameters').items():
-            if key not in PARAMETERS:
-                close = [p for p in PARAMETERS if p.split('.')[-1] == str(key).split('.')[-1]]
-                hint = f'; did you mean {close[0]!r}?' if close else \
-                    '; groups: plant, design, estimator, controller, sensors, inverter, ' \
-                    'encoder, speed.max_rad_s, load.max_n_m'
-                raise _fail(f'{where}.parameters.{key}', f'not a sweepable parameter{hint}')
-            params[key] = Distribution.from_data(body, f'{where}.parameters.{key}')
+        estimators = _estimators(d['estimators'], f'{where}.estimators', presets or {})
+        params = _parameters(d.get('parameters') or {}, f'{where}.parameters')
         draws = d.get('draws', 0)
         if isinstance(draws, bool) or not isinstance(draws, int) or draws < 0:
             raise _fail(f'{where}.draws', f'a count >= 0, got {draws!r}')
@@ -314,14 +290,7 @@ class SweepSpec:
         feedback = d.get('feedback', 'sensorless')
         if feedback not in _FEEDBACKS:
             raise _fail(f'{where}.feedback', f'one of {list(_FEEDBACKS)}, got {feedback!r}')
-        windows = None
-        if d.get('windows') is not None:
-            windows = {}
-            for wname, span in _mapping(d['windows'], f'{where}.windows').items():
-                if not isinstance(span, Sequence) or isinstance(span, str) or len(span) != 2:
-                    raise _fail(f'{where}.windows.{wname}', f'[t0_s, t1_s], got {span!r}')
-                t0, t1 = (_number(v, f'{where}.windows.{wname}') for v in span)
-                windows[str(wname)] = (t0, t1)
+        windows = _windows(d.get('windows'), f'{where}.windows')
         batch = d.get('batch_size', 64)
         if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
             raise _fail(f'{where}.batch_size', f'a count >= 1, got {batch!r}')
@@ -421,6 +390,55 @@ class SweepSpec:
                     except (ValueError, TypeError) as err:
                         raise _fail(f'sweep.parameters.{key}', f'{value!r} on scenario '
                                     f'{sname!r}: {err}') from None
+
+
+def _estimators(data: Any, where: str, presets: Mapping[str, tuple[str, dict[str, Any]]]
+                ) -> dict[str, tuple[str, dict[str, Any]]]:
+    """Parse ``estimators``: label -> kind (or preset) and overrides over the preset's."""
+    estimators = {}
+    for label, body in _mapping(data, where).items():
+        w = f'{where}.{label}'
+        if isinstance(body, str):
+            body = {'kind': body}
+        e = _mapping(body, w, {'kind', 'overrides'})
+        kind, base = e.get('kind'), {}
+        if kind not in _KINDS and isinstance(kind, str) and kind in presets:
+            kind, base = presets[kind]                  # a preset: its kind and values
+        if kind not in _KINDS:
+            raise _fail(f'{w}.kind', f'one of {list(_KINDS)} or a preset '
+                        f'{sorted(presets)}, got {e.get("kind")!r}')
+        own = _mapping(e.get('overrides') or {}, f'{w}.overrides')
+        estimators[str(label)] = (kind, {**base, **own})
+    if not estimators:
+        raise _fail(where, 'name at least one estimator')
+    return estimators
+
+
+def _parameters(data: Any, where: str) -> dict[str, Distribution]:
+    """Parse ``parameters``: each a sweepable key (a hint for a near miss) and its values."""
+    params = {}
+    for key, body in _mapping(data, where).items():
+        if key not in PARAMETERS:
+            close = [p for p in PARAMETERS if p.split('.')[-1] == str(key).split('.')[-1]]
+            hint = f'; did you mean {close[0]!r}?' if close else \
+                '; groups: plant, design, estimator, controller, sensors, inverter, ' \
+                'encoder, speed.max_rad_s, load.max_n_m'
+            raise _fail(f'{where}.{key}', f'not a sweepable parameter{hint}')
+        params[key] = Distribution.from_data(body, f'{where}.{key}')
+    return params
+
+
+def _windows(data: Any, where: str) -> dict[str, tuple[float, float]] | None:
+    """Parse ``windows`` (None: each scenario's own)."""
+    if data is None:
+        return None
+    windows = {}
+    for wname, span in _mapping(data, where).items():
+        if not isinstance(span, Sequence) or isinstance(span, str) or len(span) != 2:
+            raise _fail(f'{where}.{wname}', f'[t0_s, t1_s], got {span!r}')
+        t0, t1 = (_number(v, f'{where}.{wname}') for v in span)
+        windows[str(wname)] = (t0, t1)
+    return windows
 
 
 def _seeds(data: Any, where: str, max_runs: int) -> tuple[int, ...]:
