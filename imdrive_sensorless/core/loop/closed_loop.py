@@ -175,6 +175,14 @@ def _chunks(n: int, progress: ProgressFn | None, plant: DrivePlant | BatchPlant,
 
 
 @kernel
+def _estimator_voltage(model, u, i_k, u_applied):
+    """Return what the estimator is told period ``k`` applied (``model``: :func:`_models`)."""
+    if model[5] > 0.5:
+        return u_applied                            # the applied voltage, sensed
+    return inverter_voltage(u, i_k, False, model[6], model[7], model[8])    # compensated
+
+
+@kernel
 def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_ref, k0, k1, rf,
           rc, rb, ang, record):
     """
@@ -200,10 +208,7 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
         P.plant_step(ps, pc, times, torques, noise, u)
         i_meas = complex(ps[P.S_IAB_RE], ps[P.S_IAB_IM])
         u_app = complex(ps[P.S_U_RE], ps[P.S_U_IM])
-        if model[5] > 0.5:
-            u_e = u_app                             # the applied voltage, sensed
-        else:                                       # the command through the compensation
-            u_e = inverter_voltage(u, i_k, False, model[6], model[7], model[8])
+        u_e = _estimator_voltage(model, u, i_k, u_app)
         e = estimator_step(kind, ep, es, eh, u_e, i_meas)
         if not sensored:
             w_fb, psi_fb = e[3], e[0]
@@ -236,8 +241,7 @@ def _python_loop(plant: DrivePlant, est, ctrl: PICascade, flux_model: CurrentMod
         if sensored:
             flux_model.step(i_k, s.encoder_speed)
         s = plant.step(u)
-        u_e = s.u_applied if model[5] > 0.5 else inverter_voltage(u, i_k, False, model[6],
-                                                                  model[7], model[8])
+        u_e = _estimator_voltage(model, u, i_k, s.u_applied)
         e = est.step(u_e, s.i_s_ab_meas)
         if not sensored:
             w_fb, psi_fb = e.w_mech, e.psi_r_ab
