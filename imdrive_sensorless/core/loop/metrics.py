@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .closed_loop import SimResult
+from .scenario import Scenario
 from ..drive.steady_state import slip_speed_error
 
 __all__ = ['run_metrics', 'window_metrics', 'estimation_errors', 'error_stats', 'settling_time',
@@ -50,20 +51,21 @@ def settling_time(t: np.ndarray, w: np.ndarray, w_ref: np.ndarray, t_change: flo
     return float(t[m][last + 1] - t_change)
 
 
-def slip_bound(r: SimResult, t0: float, t1: float, R_r_design: float, R_r_true: float,
-               n_p: int) -> float:
+def slip_bound(r: SimResult, scenario: Scenario, t0: float, t1: float) -> float:
     """
-    Return the slip bound over ``[t0, t1)``.
+    Return the slip bound of run ``r`` of ``scenario`` over ``[t0, t1)``.
 
-    That is the speed error (estimated - true, rad/s) that any estimator on ``R_r_design`` must
-    make in steady state, at the window's mean torque and rotor flux
-    (``steady_state.slip_speed_error``); nan for a window without flux.
+    That is the speed error (estimated - true, rad/s) that any estimator on the scenario's
+    design R_r must make in steady state against its plant's R_r, at the window's mean torque
+    and rotor flux (``steady_state.slip_speed_error``); nan for a window without flux.
     """
     m = (r.t_s >= t0) & (r.t_s < t1)
     psi = float(np.mean(np.abs(r.psi_r[m]))) if m.any() else 0.0
     if not psi > 0.0:
         return float('nan')
-    return slip_speed_error(R_r_design, R_r_true, n_p, float(np.mean(r.T_e[m])), psi)
+    true = scenario.plant_config().motor
+    return slip_speed_error(scenario.design_motor().R_r, true.R_r, true.n_p,
+                            float(np.mean(r.T_e[m])), psi)
 
 
 def stable(r: SimResult) -> bool:

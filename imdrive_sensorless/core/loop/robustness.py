@@ -110,11 +110,9 @@ def run_case(case: Case, scenario: Scenario,
             'flux_magnitude_error_mean_wb')
     windows = {name: {k: w[k] for k in keep if k in w}
                for name, w in m['windows'].items()}
-    design, true = sc.design_motor(), sc.plant_config().motor
     for name, (t0, t1) in sc.windows.items():
         if name in windows:
-            windows[name]['slip_bound_rad_s'] = slip_bound(r, t0, t1, design.R_r, true.R_r,
-                                                           true.n_p)
+            windows[name]['slip_bound_rad_s'] = slip_bound(r, sc, t0, t1)
     return {'scenario': scenario.name, 'plant': dict(case.plant),
             'corner': corner_label(dict(case.plant)), 'variant': case.variant,
             'seed': case.seed, 'stable': m['stable'], 'tripped': m['tripped'],

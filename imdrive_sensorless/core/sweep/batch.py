@@ -39,9 +39,7 @@ def run_windows(spec: SweepSpec, scenario: Scenario) -> dict[str, tuple[float, f
 def _window_figures(r: SimResult, t0: float, t1: float, scenario: Scenario) -> dict[str, float]:
     m = (r.t_s >= t0) & (r.t_s < t1)
     out = dict.fromkeys(METRICS, float('nan'))
-    true = scenario.plant_config().motor
-    out['slip_bound_rad_s'] = slip_bound(r, t0, t1, scenario.design_motor().R_r, true.R_r,
-                                         true.n_p)
+    out['slip_bound_rad_s'] = slip_bound(r, scenario, t0, t1)
     out.update(error_stats('speed_error', r.w_est[m] - r.w_mech[m]))
     f = m & (r.t_s >= FLUX_FROM_S)
     if f.any():
