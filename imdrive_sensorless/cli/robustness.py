@@ -180,10 +180,9 @@ def _table(results: list[dict], variants: list[str]) -> str:
 
 def _bound_cell(records: list[dict], window: str) -> str:
     """Return the median slip bound of the stable runs of a row (of all if none is stable)."""
-    vals = [r['windows'][window].get('slip_bound_rad_s', math.nan) for r in records
-            if r['stable']] or [r['windows'][window].get('slip_bound_rad_s', math.nan)
-                                for r in records]
-    vals = [v for v in vals if math.isfinite(v)]
+    chosen = [r for r in records if r['stable']] or records
+    vals = [v for v in (r['windows'][window].get('slip_bound_rad_s', math.nan) for r in chosen)
+            if math.isfinite(v)]
     return f'{statistics.median(vals):+.2f}' if vals else '-'
 
 

@@ -102,10 +102,7 @@ def _run(args: argparse.Namespace) -> int:
     from ..sweep.store import SweepStore
     if args.workers < 1:
         raise ValueError(f'--workers: at least 1, got {args.workers}')
-    if args.backend == 'dask' and not args.scheduler:
-        raise ValueError('--backend dask needs --scheduler ADDRESS (e.g. tcp://host:8786)')
-    if args.scheduler and args.backend != 'dask':
-        raise ValueError('--scheduler is for --backend dask')
+    backends.check_backend(args.backend, args.scheduler)
     spec, text, data, scenarios = _load(args.spec, args.max_runs)
     batches = spec.batches({n: s.duration_s for n, s in scenarios.items()})
     dask = backends.DaskBackend(args.scheduler) if args.backend == 'dask' else None

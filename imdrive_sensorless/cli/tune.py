@@ -109,10 +109,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError('--draws: 0 .. 100 and --seeds: 1 .. 100')
     if not (math.isfinite(args.duration) and 1.0 <= args.duration <= 60.0):
         raise ValueError(f'--duration: 1 .. 60 s, got {args.duration}')
-    if args.backend == 'dask' and not args.scheduler:
-        raise ValueError('--backend dask needs --scheduler ADDRESS (e.g. tcp://host:8786)')
-    if args.scheduler and args.backend != 'dask':
-        raise ValueError('--scheduler is for --backend dask')
+    from ..sweep.backends import check_backend
+    check_backend(args.backend, args.scheduler)
 
 
 def _base(args: argparse.Namespace) -> dict[str, Any]:

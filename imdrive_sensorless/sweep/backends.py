@@ -23,13 +23,22 @@ from ..core.sweep.batch import run_batch
 from ..core.sweep.spec import Batch, SweepSpec
 from ..optional import MissingExtra, require
 
-__all__ = ['run_local', 'run_processes', 'DaskBackend', 'package_version', 'BackendError']
+__all__ = ['run_local', 'run_processes', 'DaskBackend', 'package_version', 'BackendError',
+           'check_backend']
 
 Rows = list[dict[str, Any]]
 
 
 class BackendError(RuntimeError):
     """A backend cannot run the sweep (the message says why)."""
+
+
+def check_backend(backend: str, scheduler: str | None) -> None:
+    """Refuse ``--backend dask`` without ``--scheduler``, and a scheduler for another backend."""
+    if backend == 'dask' and not scheduler:
+        raise ValueError('--backend dask needs --scheduler ADDRESS (e.g. tcp://host:8786)')
+    if scheduler and backend != 'dask':
+        raise ValueError('--scheduler is for --backend dask')
 
 
 def package_version() -> str:
