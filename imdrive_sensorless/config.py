@@ -13,14 +13,16 @@ from typing import Any
 
 import yaml
 
+from .core.drive.inverter import InverterConfig
 from .core.drive.plant import PlantConfig
+from .core.loop.estimator import VoltageInput
 from .core.loop.scenario import Scenario
 from .core.params import MotorParams
 from .core.settings import as_setting
 
 __all__ = ['load_yaml', 'parse_yaml', 'parse_assignments', 'motor_from_yaml', 'plant_from_yaml',
            'package_config_dir', 'load_scenario', 'list_scenarios', 'scenario_from_yaml',
-           'estimator_values_from_yaml', 'estimator_presets', 'resolve_estimator']
+           'estimator_values_from_yaml', 'estimator_presets', 'resolve_estimator', 'voltage_input']
 
 
 def package_config_dir() -> Path:
@@ -270,3 +272,16 @@ def resolve_estimator(name: str) -> tuple[str, dict[str, Any]]:
         raise ValueError(f'estimator {name!r}: neither a kind {list(ESTIMATOR_KINDS)} nor a '
                          f'preset {sorted(presets)}')
     return presets[name]
+
+
+def voltage_input(mode: str, scenario: str) -> VoltageInput:
+    """
+    Return the estimator's voltage input: ``mode`` ('command', 'applied', '' for the scenario's).
+
+    The compensation is designed on the scenario's inverter (its ``estimator.compensation``, else
+    its plant's inverter); without a scenario, on the ideal inverter the plant node then runs.
+    """
+    if scenario:
+        sc = load_scenario(scenario)
+        return VoltageInput.design(mode or sc.estimator_voltage, sc.voltage_compensation())
+    return VoltageInput.design(mode or 'command', InverterConfig())

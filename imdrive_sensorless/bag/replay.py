@@ -2,7 +2,8 @@
 Offline replay: recorded voltages and currents through the core estimators, no DDS between.
 
 The estimators see exactly what ``estimator_node`` sees: per sample ``k`` (header stamp
-``k T_s``) the pair (``plant/applied_voltage`` = the voltage over ``(k-1, k]``,
+``k T_s``) the pair (``plant/applied_voltage`` = the command the inverter took over ``(k-1, k]``
+through the dead-time and device-drop compensation, or ``plant/terminal_voltage`` as sensed;
 ``plant/phase_currents`` at ``k``); the first pair initialises (eq. (19)), every later one is
 ``step(u_k, i_k)``. Figures are those of ``imdrive-sim`` (``core.loop.metrics``):
 against the encoder always, against the simulation truth when the bag has it.
@@ -26,14 +27,16 @@ from ..core.estimation.estimator_config import EstimatorConfig
 from ..core.estimation.estimator_params import config_from_values
 from ..core.estimation.estimators import make_estimator
 from ..core.estimation.flying_start import candidate_speeds, run_joined
-from ..core.loop import FlyingStartSettings
+from ..core.loop import FlyingStartSettings, VoltageInput
 from ..core.loop.metrics import estimation_errors, PRE_FLUX_S
 from ..core.params import CONTROL_PERIOD_S
 from ..core.settings import apply_settings, deviate, motor_deviations, split_motor
 from ..wire.stamps import sample_of_ns
-from ..wire.topics import JOINT_STATE, REPLAY_INPUTS, REPLAY_TRUTH, VECTOR3_STAMPED
+from ..wire.topics import (JOINT_STATE, REPLAY_INPUTS, REPLAY_SENSED, REPLAY_TRUTH,
+                           VECTOR3_STAMPED)
 
-__all__ = ['ReplayData', 'load_replay', 'EstimatorSpec', 'build_config', 'replay', 'ReplayRun']
+__all__ = ['ReplayData', 'load_replay', 'EstimatorSpec', 'build_config', 'replay', 'ReplayRun',
+           'sensed_remap', 'drive_remap']
 
 
 @dataclass
@@ -42,7 +45,9 @@ class ReplayData:
 
     k: np.ndarray
     t: np.ndarray
-    u: np.ndarray              # applied voltage (complex, V) over (k-1, k]
+    # voltage (complex, V) over (k-1, k]: the command the inverter took, or the sensed
+    # terminal voltage (REPLAY_SENSED)
+    u: np.ndarray
     i: np.ndarray              # measured current (complex, A) at k
     w_encoder: np.ndarray      # encoder speed (rad/s), NaN where absent
     theta_encoder: np.ndarray  # encoder angle (rad), NaN where absent
@@ -209,7 +214,13 @@ def drive_remap(namespace: str) -> dict[str, str]:
     ns = '/' + namespace.strip('/')
     if ns == '/':
         return {}
-    return {t: ns + t for t in {**REPLAY_INPUTS, **REPLAY_TRUTH}.values()}
+    return {t: ns + t for t in {**REPLAY_INPUTS, **REPLAY_TRUTH, **REPLAY_SENSED}.values()}
+
+
+def sensed_remap(remap: Mapping[str, str]) -> dict[str, str]:
+    """Return ``remap`` reading the voltage from the sensed terminal voltage (its remap too)."""
+    term = REPLAY_SENSED['terminal']
+    return {**remap, REPLAY_INPUTS['voltage']: remap.get(term, term)}
 
 
 def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None = None,
@@ -324,10 +335,18 @@ def _metrics(d: ReplayData, w_est, psi, i_hat, diverged, wall: float) -> dict:
 
 
 def replay(d: ReplayData, base: Callable[[str], EstimatorConfig], specs: list[EstimatorSpec],
-           progress: Callable[[int, int], None] | None = None) -> dict[str, ReplayRun]:
-    """Run each spec on the data; ``base(kind)`` gives the design the settings apply to."""
+           progress: Callable[[int, int], None] | None = None,
+           voltage: VoltageInput = VoltageInput()) -> dict[str, ReplayRun]:
+    """
+    Run each spec on the data; ``base(kind)`` gives the design the settings apply to.
+
+    ``voltage`` says what ``d.u`` is and what the estimators are fed, as ``estimator_node``
+    (the command through the compensation, with the current of the sample before; or the
+    sensed voltage as it is).
+    """
     out = {}
     n = len(d.k)
+    u = voltage.estimate_series(d.u[1:], d.i[:-1])
     for j, spec in enumerate(specs):
         cfg = build_config(config_from_values(base(spec.kind).replace(T_s=d.T_s), spec.values),
                            spec.settings)
@@ -335,10 +354,10 @@ def replay(d: ReplayData, base: Callable[[str], EstimatorConfig], specs: list[Es
         if d.k[0] > 0 and cfg.kind != 'mras':
             # the recording joined a running loop: start as estimator_node does there
             fs = FlyingStartSettings()
-            ser, _ = run_joined(cfg, d.u[1:], d.i[1:], d.i[0],
+            ser, _ = run_joined(cfg, u, d.i[1:], d.i[0],
                                 candidate_speeds(fs.speed_max, fs.speed_step), fs.window)
         else:
-            ser = make_estimator(cfg).run(d.u[1:], d.i[1:], i0=d.i[0])
+            ser = make_estimator(cfg).run(u, d.i[1:], i0=d.i[0])
         wall = time.perf_counter() - t0
         w = np.concatenate([[0.0], ser.w_mech])
         psi = np.concatenate([[0j], ser.psi_r_ab])

@@ -42,7 +42,11 @@ def write_sim_bag(path: str | Path, res, T_s: float, k_t: float,
     t_ns = stamp_ns(k, T_s)
     i0, enc_a0, enc_w0 = res.sample0
     i_meas = np.concatenate([[i0], res.i_meas])
-    u_app = np.concatenate([[0j], res.u_cmd if res.u_applied is None else res.u_applied])
+    # the command the inverter took over (k-1, k] (none with the gates off: a trip latched
+    # before the period), and the voltage it put on the terminals
+    off = np.concatenate([[False], res.tripped[:-1]])
+    u_took = np.concatenate([[0j], np.where(off, 0j, res.u_cmd)])
+    u_term = u_took if res.u_applied is None else np.concatenate([[0j], res.u_applied])
     nan = np.full((n + 1, 1), np.nan)
     col = lambda a0, a: np.concatenate([[a0], a]).reshape(-1, 1)  # noqa: E731
     psi_e = np.concatenate([[0j], res.psi_est])
@@ -60,7 +64,8 @@ def write_sim_bag(path: str | Path, res, T_s: float, k_t: float,
         t_ns, topic.frame_id, topic.joints, *cols)
     streams = {
         T.PHASE_CURRENTS: v3(T.PHASE_CURRENTS, _abc(i_meas)),
-        T.APPLIED_VOLTAGE: v3(T.APPLIED_VOLTAGE, _ab(u_app)),
+        T.APPLIED_VOLTAGE: v3(T.APPLIED_VOLTAGE, _ab(u_took)),
+        T.TERMINAL_VOLTAGE: v3(T.TERMINAL_VOLTAGE, _ab(u_term)),
         T.ENCODER: js(T.ENCODER, col(enc_a0, res.encoder_angle), col(enc_w0, res.w_encoder),
                       nan),
         T.TRUTH_ROTOR: js(T.TRUTH_ROTOR, np.hstack([theta, theta]), np.hstack([w, w]),

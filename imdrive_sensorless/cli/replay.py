@@ -6,7 +6,9 @@ r"""
 
 ``--estimator KIND[=LABEL]`` may repeat (the same kind twice under two labels, e.g.
 ``--estimator rdkf=rdkf-detuned --set rdkf-detuned:R_r=+40%``). ``--scenario`` takes the
-estimator design of a scenario (what ``estimator_node -p scenario:=...`` uses).
+estimator design of a scenario (what ``estimator_node -p scenario:=...`` uses), and with it the
+inverter the voltage compensation is designed on. ``--voltage applied`` feeds the estimators the
+recorded terminal voltage (a drive with voltage sensing) instead of the compensated command.
 ``--drive /drive2`` reads that drive of a bag that holds several (``imdrive-record
 --all-drives``); ``--remap /plant/phase_currents=/my/currents`` reads bags recorded by
 others. Writes
@@ -27,10 +29,12 @@ import numpy as np
 from . import interruptible
 from ._documents import write_json
 from ._progress import Progress
+from ..bag.reader import resolve_topic
 from ..bag.replay import (drive_remap, EstimatorSpec, load_replay, replay, ReplayData,
-                          ReplayRun)
-from ..config import parse_assignments, resolve_estimator
+                          ReplayRun, sensed_remap)
+from ..config import parse_assignments, resolve_estimator, voltage_input
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS, EstimatorConfig
+from ..core.loop.estimator import VOLTAGE_INPUTS
 
 KINDS = ESTIMATOR_KINDS
 TABLE = [('speed_error_vs_encoder_rms_rad_s', 'rms vs enc'),
@@ -56,6 +60,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="estimator_node parameter file (e.g. imdrive-identify's --out) for one "
                          'estimator (or all); applied before --set')
     ap.add_argument('--scenario', help='take the estimator design of this scenario')
+    ap.add_argument('--voltage', choices=VOLTAGE_INPUTS,
+                    help="what the estimators are fed: 'command' (plant/applied_voltage through "
+                         "the compensation) or 'applied' (plant/terminal_voltage); default: "
+                         "the scenario's, else 'command'")
     add_input_arguments(ap)
     ap.add_argument('--out', type=Path, default=Path('replay_out'), help='output directory')
     ap.add_argument('--bag-out', type=Path, metavar='DIR',
@@ -181,12 +189,13 @@ def add_input_arguments(ap: argparse.ArgumentParser) -> None:
 
 
 def load_inputs(bag: Path, remap_items: list[str], sample_period: float | None,
-                cache: bool = True, drive: str | None = None) -> ReplayData:
+                cache: bool = True, drive: str | None = None,
+                sensed: bool = False) -> ReplayData:
     """
     Read a bag's replay inputs with a progress bar.
 
     ``drive``: the namespace of the drive to read; ``remap_items``: ``DEFAULT=TOPIC`` items
-    (over the drive's names).
+    (over the drive's names); ``sensed``: the voltage is the terminal voltage.
     """
     remap = drive_remap(drive) if drive else {}
     for item in remap_items:
@@ -194,6 +203,8 @@ def load_inputs(bag: Path, remap_items: list[str], sample_period: float | None,
         if not sep or not a or not b:
             raise ValueError(f'--remap expects DEFAULT=TOPIC, got {item!r}')
         remap[a] = b
+    if sensed:
+        remap = sensed_remap({resolve_topic(a): resolve_topic(b) for a, b in remap.items()})
     files = [bag] if bag.is_file() else list(bag.glob('*.mcap'))
     size = sum(f.stat().st_size for f in files) if bag.exists() else 0
     prog = Progress(max(size, 1), f'read {bag}')
@@ -219,7 +230,8 @@ def replay_bag(bag: Path, out: Path, estimators: list[str] | None = None, *,
                settings: Sequence[str] = (), params: Sequence[str] = (),
                scenario: str | None = None, remap: Sequence[str] = (),
                sample_period: float | None = None, bag_out: Path | None = None,
-               plot: bool = True, drive: str | None = None) -> tuple[dict, dict[str, ReplayRun]]:
+               plot: bool = True, drive: str | None = None,
+               voltage: str | None = None) -> tuple[dict, dict[str, ReplayRun]]:
     """
     Replay ``bag`` through the estimators; write the outputs to ``out``; print only warnings.
 
@@ -231,12 +243,15 @@ def replay_bag(bag: Path, out: Path, estimators: list[str] | None = None, *,
     for s in specs:
         s.settings = {**s.settings, **by_label[s.label]}     # a preset, then --set
     _apply_params(specs, list(params))
+    fed = voltage_input(voltage or '', scenario or '')
     # --bag-out copies the bag's messages: read them (the cache holds the aligned arrays only)
-    d = load_inputs(bag, list(remap), sample_period, cache=bag_out is None, drive=drive)
+    d = load_inputs(bag, list(remap), sample_period, cache=bag_out is None, drive=drive,
+                    sensed=fed.sensed)
     for w in d.warnings:
         print(f'imdrive-replay: warning: {w}', file=sys.stderr)
     ep = Progress(len(specs), 'estimators')
-    runs = replay(d, _base(scenario), specs, progress=lambda k, _n: ep.update(k))
+    runs = replay(d, _base(scenario), specs, progress=lambda k, _n: ep.update(k),
+                  voltage=fed)
     ep.close()
     out.mkdir(parents=True, exist_ok=True)
     doc = {'bag': str(bag), 'samples': int(len(d.k)), 'sample_period_s': d.T_s,
@@ -259,7 +274,7 @@ def run(args: argparse.Namespace) -> tuple[dict, dict[str, ReplayRun]]:
     return replay_bag(args.bag, args.out, args.estimator, settings=args.set,
                       params=args.params, scenario=args.scenario, remap=args.remap,
                       sample_period=args.sample_period, bag_out=args.bag_out, drive=args.drive,
-                      plot=not args.no_plot)
+                      plot=not args.no_plot, voltage=args.voltage)
 
 
 @interruptible('imdrive-replay')

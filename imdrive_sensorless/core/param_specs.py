@@ -54,6 +54,10 @@ ESTIMATOR = (
     _ro('speed_law', 'tls', "Speed law of rdkf/dkf: 'tls' or 'rls'"),
     _ro('scenario', '', 'Scenario whose estimator design (deviations, overrides) to use'),
     _ro('sample_period_s', CONTROL_PERIOD_S, 'Estimation period (s)', 1e-5, 1e-2),
+    _ro('voltage_input', '', "The voltage fed to the estimator: 'command' (plant/applied_voltage, "
+        'the command the inverter took, through the dead-time and device-drop compensation of '
+        "the scenario's inverter), 'applied' (plant/terminal_voltage, as a drive with voltage "
+        "sensing measures it); empty: the scenario's (estimator.voltage), else 'command'"),
     _ro('flying_start', True, 'Joining a running loop (first sample > 0): search the speed '
         'before estimating (not for mras)'),
     _ro('flying_start_window', 600, 'Flying start: samples the search lasts once the flux is '

@@ -1,14 +1,18 @@
 """
 The ``estimator`` node (executable ``estimator_node``): RDKF + TLS by default.
 
-Takes ``plant/phase_currents`` and ``plant/applied_voltage`` of the same sample, runs the core
-estimator (``step(u_k, i_{k+1})``) and publishes ``estimator/speed``, ``estimator/rotor_flux``
+Takes ``plant/phase_currents`` and the voltage of the same sample, runs the core estimator
+(``step(u_k, i_{k+1})``) and publishes ``estimator/speed``, ``estimator/rotor_flux``
 and ``estimator/stator_current`` stamped with that sample. The first sample it sees (at start or
 after a restart mid-run) initialises it (eq. (19)); joining a loop already running (first sample
 k > 0) it starts with a flying start (``core.estimation.flying_start``: a speed search over a
 bank of estimators) because a machine turning at speed is outside the basin of a start from
 rest. Live parameter changes are validated through the core configuration and applied between
-samples.
+samples. The voltage (``voltage_input``) is what a drive without voltage sensors knows: the
+command the inverter took (``plant/applied_voltage``, zero with its gates off) through the
+dead-time and device-drop compensation designed on the scenario's inverter, as the paper feeds
+its filter "the supplied voltages computed by the controller"; or, for a drive that senses it,
+the terminal voltage (``plant/terminal_voltage``).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from .messaging import (diagnostic, log_events, qos_profile, refresh_readers, Sa
                         stamp_of, subscribe_drive_reset, subscribe_values, wall_timer)
 from .params import node_usage
 from .spin import spin_nodes
-from ..config import load_scenario, resolve_estimator
+from ..config import load_scenario, resolve_estimator, voltage_input
 from ..core.drive.motor import electromagnetic_torque
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.estimation.estimator_config import EstimatorConfig
@@ -65,6 +69,7 @@ class EstimatorNode(DriveNode):
     def check_structural(self, v: dict) -> None:
         """Refuse a kind, speed law, scenario or flying start that makes no estimator."""
         base_config(v['kind'], v['speed_law'], v['scenario'], v['sample_period_s'])
+        voltage_input(v['voltage_input'], v['scenario'])
         candidate_speeds(v['flying_start_speed_max'], v['flying_start_speed_step'])
 
     def live_config(self, values: dict) -> EstimatorConfig:
@@ -79,7 +84,8 @@ class EstimatorNode(DriveNode):
         self.flying = FlyingStartSettings(v['flying_start'], v['flying_start_window'],
                                           v['flying_start_speed_max'],
                                           v['flying_start_speed_step'])
-        self.loop = EstimatorLoop(self.config, self.flying)
+        self.voltage = voltage_input(v['voltage_input'], v['scenario'])
+        self.loop = EstimatorLoop(self.config, self.flying, voltage=self.voltage)
         self._k_t = self.config.motor.k_t
         self.pub_speed = SamplePublisher(self, T.ESTIMATED_SPEED)
         self.pub_flux = SamplePublisher(self, T.ESTIMATED_FLUX)
@@ -88,17 +94,20 @@ class EstimatorNode(DriveNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
                                               qos_profile(T.DIAGNOSTICS.qos))
         subscribe_values(self, T.PHASE_CURRENTS, self._on_current)
-        subscribe_values(self, T.APPLIED_VOLTAGE, self._on_voltage)
+        subscribe_values(self, T.TERMINAL_VOLTAGE if self.voltage.sensed else T.APPLIED_VOLTAGE,
+                         self._on_voltage)
         subscribe_drive_reset(self, self.T_s, lambda k: self.loop.request_reset(k))
         wall_timer(self, 1.0, self._diagnostics)
         preset = '' if v['kind'] == self.config.kind else f' (preset {v["kind"]})'
+        fed = 'sensed terminal voltage' if self.voltage.sensed else \
+            f'command, compensated on {self.voltage.error_voltage:g} V per phase'
         self.get_logger().info(f'estimator configured: {self.config.kind} + '
-                               f'{self.config.speed_law}{preset}')
+                               f'{self.config.speed_law}{preset}; voltage: {fed}')
 
     def activate(self) -> None:
         """Start a fresh estimator: its first sample starts it (eq. (19) or a flying start)."""
         if self.loop.k is not None:
-            self.loop = EstimatorLoop(self.config, self.flying)
+            self.loop = EstimatorLoop(self.config, self.flying, voltage=self.voltage)
 
     def _on_current(self, t_ns: int, i_a: float, i_b: float, _i_c: float) -> None:
         self._take(sample_of_ns(t_ns, self.T_s), 'i', phase_currents_to_ab(i_a, i_b))

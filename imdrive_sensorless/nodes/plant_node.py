@@ -89,6 +89,7 @@ class PlantNode(DriveNode):
         self._paused_cmd = None
         self.pub_i = SamplePublisher(self, T.PHASE_CURRENTS)
         self.pub_u = SamplePublisher(self, T.APPLIED_VOLTAGE)
+        self.pub_term = SamplePublisher(self, T.TERMINAL_VOLTAGE)
         self.pub_enc = SamplePublisher(self, T.ENCODER)
         self.pub_rotor = SamplePublisher(self, T.TRUTH_ROTOR)
         self.pub_is = SamplePublisher(self, T.TRUTH_STATOR_CURRENT)
@@ -105,8 +106,8 @@ class PlantNode(DriveNode):
                                  guarded(self, self._on_controller_transition),
                                  qos_profile(T.CONTROLLER_TRANSITIONS.qos))
         self.create_service(Trigger, T.RESET_FAULT, guarded(self, self._on_reset_fault))
-        self._sample_pubs = (self.pub_i, self.pub_u, self.pub_enc, self.pub_rotor, self.pub_is,
-                             self.pub_psi)
+        self._sample_pubs = (self.pub_i, self.pub_u, self.pub_term, self.pub_enc,
+                             self.pub_rotor, self.pub_is, self.pub_psi)
         self._refresh_readers = refresh_readers(self, self._sample_pubs)
         wall_timer(self, 0.01, self._watchdog)
         wall_timer(self, 1.0, self._diagnostics)
@@ -170,14 +171,16 @@ class PlantNode(DriveNode):
 
     # -- loop -------------------------------------------------------------------------------
     def _ready(self) -> bool:
-        # also the applied voltage's readers (estimator and controller): sample 0 is published
+        # also the voltage's readers (estimator and controller; an estimator told the drive
+        # senses its voltage reads the terminal voltage instead): sample 0 is published
         # only to readers matched by then, and an estimator that misses it joins "a running
         # loop" (flying start) instead of starting at sample 0; and every reader the graph
         # shows on a sample topic matched (DDS matches each writer-reader pair on its own: a
         # recorder matched on the currents need not be on the encoder yet)
         need = self.structural['wait_for_subscribers']
         return (self.pub_i.pub.get_subscription_count() >= need
-                and self.pub_u.pub.get_subscription_count() >= min(need, 2)
+                and self.pub_u.pub.get_subscription_count()
+                + self.pub_term.pub.get_subscription_count() >= min(need, 2)
                 and (need == 0 or self.count_publishers(T.VOLTAGE_COMMAND.name) >= 1)
                 and all(self.count_subscribers(p.pub.topic_name) <= p.pub.get_subscription_count()
                         for p in self._sample_pubs))
@@ -192,6 +195,8 @@ class PlantNode(DriveNode):
             self.pub_i.send(t, i_a, i_b, -i_a - i_b)
         if self.pub_u.read:
             self.pub_u.send(t, u.real, u.imag, 0.0)
+        if self.pub_term.read:
+            self.pub_term.send(t, s.u_applied.real, s.u_applied.imag, 0.0)
         if self.pub_enc.read:
             self.pub_enc.send(t, (s.encoder_angle,), (s.encoder_speed,), (math.nan,))
         if k % self.structural['truth_every_n'] == 0:

@@ -12,12 +12,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = ['VECTOR3_STAMPED', 'JOINT_STATE', 'CLOCK_TYPE', 'DIAGNOSTICS_TYPE', 'QosSpec',
-           'Topic', 'PHASE_CURRENTS', 'APPLIED_VOLTAGE', 'ENCODER', 'TRUTH_ROTOR',
-           'TRUTH_STATOR_CURRENT', 'TRUTH_ROTOR_FLUX', 'ESTIMATED_SPEED', 'ESTIMATED_FLUX',
-           'ESTIMATED_CURRENT', 'VOLTAGE_COMMAND', 'CLOCK', 'DIAGNOSTICS', 'SPEED_REFERENCE',
-           'DRIVE_RESET', 'RESET_FAULT', 'CONTROLLER_TRANSITIONS', 'RECORDER_MATCHED',
-           'RECORDED', 'NODE_TOPICS',
-           'REPLAY_INPUTS', 'REPLAY_TRUTH', 'STAMPED_TYPES']
+           'Topic', 'PHASE_CURRENTS', 'APPLIED_VOLTAGE', 'TERMINAL_VOLTAGE', 'ENCODER',
+           'TRUTH_ROTOR', 'TRUTH_STATOR_CURRENT', 'TRUTH_ROTOR_FLUX', 'ESTIMATED_SPEED',
+           'ESTIMATED_FLUX', 'ESTIMATED_CURRENT', 'VOLTAGE_COMMAND', 'CLOCK', 'DIAGNOSTICS',
+           'SPEED_REFERENCE', 'DRIVE_RESET', 'RESET_FAULT', 'CONTROLLER_TRANSITIONS',
+           'RECORDER_MATCHED', 'RECORDED', 'NODE_TOPICS', 'REPLAY_INPUTS', 'REPLAY_TRUTH',
+           'REPLAY_SENSED', 'STAMPED_TYPES']
 
 VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
@@ -64,7 +64,12 @@ def _joints(name: str, *joints: str) -> Topic:
 
 
 PHASE_CURRENTS = _v3('plant/phase_currents', 'stator_abc')         # i_a, i_b, i_c (A)
+# the voltage reference the inverter applied over (k-1, k]: the command it took, zero with its
+# gates off (what the drive's modulator knows; the controller checks its commands against it)
 APPLIED_VOLTAGE = _v3('plant/applied_voltage', 'stator_ab')        # u_alpha, u_beta, 0 (V)
+# the voltage the inverter put on the motor's terminals over (k-1, k]: the reference through
+# its limit, dead time and device drop (what a drive with voltage sensing measures)
+TERMINAL_VOLTAGE = _v3('plant/terminal_voltage', 'stator_ab')      # u_alpha, u_beta, 0 (V)
 ENCODER = _joints('plant/encoder', 'rotor')                        # angle (rad), speed (rad/s)
 TRUTH_ROTOR = _joints('plant/truth/rotor', 'rotor', 'load')        # angle, speed, torque
 TRUTH_STATOR_CURRENT = _v3('plant/truth/stator_current', 'stator_ab')
@@ -95,11 +100,13 @@ RECORDER_MATCHED = Topic('recorder/matched', 'std_msgs/msg/String',
                          qos=QosSpec(durability='transient_local', depth=1))
 
 # everything the three nodes publish (what imdrive-record records by default)
-RECORDED = (PHASE_CURRENTS, APPLIED_VOLTAGE, ENCODER, TRUTH_ROTOR, TRUTH_STATOR_CURRENT,
-            TRUTH_ROTOR_FLUX, ESTIMATED_SPEED, ESTIMATED_FLUX, ESTIMATED_CURRENT,
-            VOLTAGE_COMMAND, CLOCK, DIAGNOSTICS)
+RECORDED = (PHASE_CURRENTS, APPLIED_VOLTAGE, TERMINAL_VOLTAGE, ENCODER, TRUTH_ROTOR,
+            TRUTH_STATOR_CURRENT, TRUTH_ROTOR_FLUX, ESTIMATED_SPEED, ESTIMATED_FLUX,
+            ESTIMATED_CURRENT, VOLTAGE_COMMAND, CLOCK, DIAGNOSTICS)
 NODE_TOPICS = {t.name: t.msgtype for t in RECORDED}
 # what the replay needs (role -> topic as recorded); truth is optional
 REPLAY_INPUTS = {'currents': '/' + PHASE_CURRENTS.name, 'voltage': '/' + APPLIED_VOLTAGE.name,
                  'encoder': '/' + ENCODER.name}
 REPLAY_TRUTH = {'rotor': '/' + TRUTH_ROTOR.name, 'flux': '/' + TRUTH_ROTOR_FLUX.name}
+# what the replay reads when told the drive senses its voltage (--voltage applied)
+REPLAY_SENSED = {'terminal': '/' + TERMINAL_VOLTAGE.name}

@@ -3,7 +3,8 @@
 import cmath
 import math
 
-from imdrive_sensorless.core.drive.inverter import clarke, inverse_clarke, Inverter, InverterConfig
+from imdrive_sensorless.core.drive.inverter import (clarke, compensated_voltage, inverse_clarke,
+                                                    Inverter, InverterConfig)
 import pytest
 
 
@@ -34,6 +35,22 @@ def test_dead_time_error_opposes_the_phase_currents():
     small = inv.apply(50 + 0j, 0.01 + 0j)
     assert 50 - 4 / 3 * e < small.real < 50
     assert Inverter(InverterConfig()).apply(50 + 0j, 5 + 0j) == 50
+
+
+def test_the_compensation_recovers_what_the_inverter_applied():
+    cfg = InverterConfig(dead_time_s=2e-6, device_drop_v=1.5)
+    e, band = cfg.error_voltage, cfg.current_band_a
+    for u, i in ((3.0 + 1.0j, 2.0 - 0.5j), (-20.0j, -1.0 + 3.0j), (5.0, 0.01 + 0.02j)):
+        applied = Inverter(cfg).apply(u, i)
+        assert applied != u                                   # the error is there to undo
+        assert compensated_voltage(u, i, e, band) == pytest.approx(applied, abs=1e-12)
+        # designed 20 % low it leaves a fifth of the error
+        off = compensated_voltage(u, i, 0.8 * e, band) - applied
+        assert abs(off) == pytest.approx(0.2 * abs(u - applied), rel=1e-9)
+    assert compensated_voltage(0j, 2.0 + 1.0j, e, band) == 0j      # the gates off
+    assert compensated_voltage(3.0 + 1.0j, 2.0, 0.0, band) == 3.0 + 1.0j   # ideal: the command
+    nan = complex(math.nan, 1.0)
+    assert math.isnan(compensated_voltage(nan, 2.0, e, band).real)  # rejected downstream
 
 
 def test_one_sample_delay():

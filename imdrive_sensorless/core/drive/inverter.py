@@ -20,7 +20,7 @@ from ..jit import kernel
 from ..validation import require_positive
 
 __all__ = ['InverterConfig', 'Inverter', 'clarke', 'inverse_clarke', 'inverter_voltage',
-           'A_PHASOR']
+           'compensated_voltage', 'A_PHASOR']
 
 A_PHASOR = complex(-0.5, math.sqrt(3.0) / 2.0)       # a = exp(j 2 pi / 3)
 _SQRT3 = math.sqrt(3.0)
@@ -119,6 +119,23 @@ def inverter_voltage(u_ref, i_s, off, u_max, e_dt, band):
         s_c = max(-1.0, min(1.0, i_c / band))
         u_ref = u_ref - e_dt * clarke(s_a, s_b, s_c)
     return u_ref
+
+
+@kernel
+def compensated_voltage(u_ref, i_s, e_dt, band):
+    """
+    Return what a drive without voltage sensing knows it applied for the reference ``u_ref``.
+
+    The dead-time and device-drop compensation: :func:`inverter_voltage` with the error voltage
+    ``e_dt`` (V per phase) and ``band`` (A) of the inverter it is designed on, and the current
+    ``i_s`` the drive measured when it set the period (no limit: the controller limits its
+    command to the same circle). A reference of exactly zero is the gates off (the inverter
+    applied nothing) and stays zero; a non-finite one stays as it is (the estimator rejects
+    it). ``e_dt = 0`` returns ``u_ref`` itself.
+    """
+    if u_ref == 0j or not (math.isfinite(u_ref.real) and math.isfinite(u_ref.imag)):
+        return u_ref
+    return inverter_voltage(u_ref, i_s, False, math.inf, e_dt, band)
 
 
 class Inverter:

@@ -48,11 +48,11 @@ once; counters keep the totals for the diagnostics.
 """
 
 from .controller import ControllerLoop
-from .estimator import EstimatorLoop, FlyingStartSettings
+from .estimator import EstimatorLoop, FlyingStartSettings, VoltageInput
 from .events import ERROR, Event, EventLog, INFO, WARN
 from .pairing import finite, SamplePairing, StampGate
 from .plant import CommandGate, PlantLoop
 
 __all__ = ['Event', 'EventLog', 'StampGate', 'SamplePairing', 'CommandGate', 'PlantLoop',
-           'EstimatorLoop', 'ControllerLoop', 'FlyingStartSettings', 'finite', 'INFO', 'WARN',
-           'ERROR']
+           'EstimatorLoop', 'VoltageInput', 'ControllerLoop', 'FlyingStartSettings', 'finite',
+           'INFO', 'WARN', 'ERROR']

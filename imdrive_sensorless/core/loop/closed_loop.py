@@ -4,9 +4,10 @@ Closed-loop simulation in one process: plant + sensors + estimator + PI cascade 
 Per period ``k`` (the package's sample timing, :mod:`.plant`): the controller computes ``u_k``
 from the feedback at ``k`` and the measured current ``i_k``; the plant applies it and is
 measured at ``k+1``; the estimator takes ``(u_k, i_{k+1})``, ``u_k`` what it is told the inverter
-applied: by default the command through the dead-time and device-drop compensation
-(``inverter_voltage`` on the scenario's design inverter and the current ``i_k``), or the applied
-voltage itself (``estimator.voltage: applied``). Sensorless feedback is the
+applied: by default the reference the inverter executed (the command; zero with its gates off)
+through the dead-time and device-drop compensation (``compensated_voltage`` on the scenario's
+design inverter and the current ``i_k``), or the applied voltage itself
+(``estimator.voltage: applied``). Sensorless feedback is the
 estimator's speed and flux; sensored feedback the encoder's PLL speed and a current-model flux
 (the estimator still runs alongside, so its errors are recorded in both modes). Deterministic
 for a seed. ``simulate_batch`` runs many scenario / estimator / feedback combinations in
@@ -20,7 +21,6 @@ optimal-lambda RDKF runs the same period from Python (:func:`_python_loop`).
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Callable, NamedTuple, Sequence
 
@@ -32,7 +32,7 @@ from ..control.controller import (cascade_step, ControllerGains, current_model_s
                                   CurrentModelFlux, N_CTRL_STATE, PICascade)
 from ..drive import plant_step as P
 from ..drive.batch_plant import BatchPlant
-from ..drive.inverter import inverter_voltage
+from ..drive.inverter import compensated_voltage
 from ..drive.plant import DrivePlant
 from ..estimation.estimators import make_estimator
 from ..estimation.kernel_kinds import estimator_step, kind_of
@@ -175,11 +175,16 @@ def _chunks(n: int, progress: ProgressFn | None, plant: DrivePlant | BatchPlant,
 
 
 @kernel
-def _estimator_voltage(model, u, i_k, u_applied):
-    """Return what the estimator is told period ``k`` applied (``model``: :func:`_models`)."""
+def _estimator_voltage(model, u, i_k, u_applied, off):
+    """
+    Return what the estimator is told period ``k`` applied (``model``: :func:`_models`).
+
+    The applied voltage (sensed), or the reference the inverter executed (the command, zero
+    with its gates ``off``) through the compensation, as ``estimator_node`` computes it.
+    """
     if model[5] > 0.5:
-        return u_applied                            # the applied voltage, sensed
-    return inverter_voltage(u, i_k, False, model[6], model[7], model[8])    # compensated
+        return u_applied
+    return compensated_voltage(0j if off else u, i_k, model[6], model[7])
 
 
 @kernel
@@ -205,10 +210,11 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
         u, i_d_ref, i_q_ref, limited = cascade_step(g, cs, cs, w_ref[k], w_fb, psi_fb, i_k)
         if sensored:
             psi_m = current_model_step(psi_m, i_k, n_p * enc, T_s, inv_T_r, gain)
+        off = ps[P.S_TRIPPED] > 0.5
         P.plant_step(ps, pc, times, torques, noise, u)
         i_meas = complex(ps[P.S_IAB_RE], ps[P.S_IAB_IM])
         u_app = complex(ps[P.S_U_RE], ps[P.S_U_IM])
-        u_e = _estimator_voltage(model, u, i_k, u_app)
+        u_e = _estimator_voltage(model, u, i_k, u_app, off)
         e = estimator_step(kind, ep, es, eh, u_e, i_meas)
         if not sensored:
             w_fb, psi_fb = e[3], e[0]
@@ -240,8 +246,9 @@ def _python_loop(plant: DrivePlant, est, ctrl: PICascade, flux_model: CurrentMod
         u = ctrl.step(w_ref[k], w_fb, psi_fb, i_k)
         if sensored:
             flux_model.step(i_k, s.encoder_speed)
+        off = s.tripped
         s = plant.step(u)
-        u_e = _estimator_voltage(model, u, i_k, s.u_applied)
+        u_e = _estimator_voltage(model, u, i_k, s.u_applied, off)
         e = est.step(u_e, s.i_s_ab_meas)
         if not sensored:
             w_fb, psi_fb = e.w_mech, e.psi_r_ab
@@ -260,18 +267,15 @@ def _models(scenarios: Sequence[Scenario], ctrl_cfgs: Sequence, feedbacks: Seque
 
     The controller's current model ``(n_p, T_s, 1/T_r, L_m/T_r, sensored)``, then what the
     estimator is fed: ``applied`` (1: the applied voltage) or the command through the
-    compensation of its scenario's design inverter, ``(inf, error voltage, current band)``
-    (:func:`~..drive.inverter.inverter_voltage`, the plant's own model of the inverter, without
-    the limit: the controller limits its command to the same circle, and the compensation adds
-    only the dead-time and device-drop error to it, so on an ideal inverter the estimator gets
-    the command bit for bit, as the nodes give it).
+    compensation of its scenario's design inverter, ``(error voltage, current band)``
+    (:func:`~..drive.inverter.compensated_voltage`: on an ideal inverter the estimator gets the
+    command bit for bit, as the nodes give it).
     """
     rows = []
     for sc, c, f in zip(scenarios, ctrl_cfgs, feedbacks):
-        m, inv = CurrentModelFlux(c.motor, T_s), sc.voltage_compensation()
+        m, v = CurrentModelFlux(c.motor, T_s), sc.voltage_input()
         rows.append((m.n_p, T_s, m.inv_T_r, m.L_m_over_T_r, float(f == 'sensored'),
-                     float(sc.estimator_voltage == 'applied'), math.inf, inv.error_voltage,
-                     inv.current_band_a))
+                     float(v.sensed), v.error_voltage, v.current_band_a))
     return np.array(rows)
 
 

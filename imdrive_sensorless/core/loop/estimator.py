@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
+
+import numpy as np
 
 from .events import ERROR, EventLog, INFO, WARN
 from .pairing import finite, SamplePairing
+from ..drive.inverter import compensated_voltage, InverterConfig
 from ..estimation.estimator import Estimate
 from ..estimation.estimator_config import EstimatorConfig
 from ..estimation.estimators import AnyEstimator, make_estimator
 from ..estimation.flying_start import candidate_speeds, FlyingStart
 
-__all__ = ['FlyingStartSettings', 'EstimatorLoop']
+__all__ = ['FlyingStartSettings', 'VoltageInput', 'VOLTAGE_INPUTS', 'EstimatorLoop']
+
+# what the estimator is fed: the controller's command (compensated) or the applied voltage
+VOLTAGE_INPUTS = ('command', 'applied')
 
 
 class FlyingStartSettings(NamedTuple):
@@ -25,20 +31,61 @@ class FlyingStartSettings(NamedTuple):
     verify: int = 3000           # samples the hand-over is watched for
 
 
+class VoltageInput(NamedTuple):
+    """
+    What the estimator is told the inverter applied over a period.
+
+    ``sensed``: the applied voltage, measured (a drive with voltage sensing). Otherwise the
+    reference the inverter executed (the controller's command, zero with the gates off) through
+    the dead-time and device-drop compensation designed on an inverter's error voltage (V per
+    phase) and current band (A): :func:`~..drive.inverter.compensated_voltage` with the current
+    measured when the period was set.
+    """
+
+    sensed: bool = False
+    error_voltage: float = 0.0
+    current_band_a: float = 0.05
+
+    @classmethod
+    def design(cls, mode: str, inverter: InverterConfig) -> 'VoltageInput':
+        """Return the input ``mode`` ('command' or 'applied') compensated on ``inverter``."""
+        if mode not in VOLTAGE_INPUTS:
+            raise ValueError(f'the voltage input of the estimator must be one of '
+                             f'{list(VOLTAGE_INPUTS)}, got {mode!r}')
+        return cls(mode == 'applied', inverter.error_voltage, inverter.current_band_a)
+
+    def estimate(self, u: complex, i_prev: complex) -> complex:
+        """Return the voltage the estimator is fed for ``u`` (the input on the wire)."""
+        if self.sensed:
+            return u
+        return compensated_voltage(u, i_prev, self.error_voltage, self.current_band_a)
+
+    def estimate_series(self, u: Sequence[complex], i_prev: Sequence[complex]) -> np.ndarray:
+        """:meth:`estimate` of each sample (a recording: ``i_prev[k]`` set period ``k``)."""
+        u = np.asarray(u, dtype=complex)
+        if self.sensed or self.error_voltage == 0.0:
+            return u.copy()
+        return np.array([self.estimate(a, b) for a, b in zip(u, np.asarray(i_prev))],
+                        dtype=complex)
+
+
 class EstimatorLoop:
     """
     The estimator's side: pairs currents and voltage, runs the estimator (see the rules).
 
-    ``put(k, key, value)`` with key 'i' (A, alpha-beta) or 'u' (V) returns ``(k, estimate)``
+    ``put(k, key, value)`` with key 'i' (A, alpha-beta) or 'u' (V: the input ``voltage`` names)
+    returns ``(k, estimate)``
     once sample ``k`` is complete (``estimate`` is ``None`` for the initial state, eq. (19),
     whose flux and current are ``initial()``), else ``None``.
     """
 
     def __init__(self, config: EstimatorConfig,
                  flying: FlyingStartSettings = FlyingStartSettings(), max_gap: int = 24,
-                 confirm: int = 24) -> None:
+                 confirm: int = 24, voltage: VoltageInput = VoltageInput()) -> None:
         self.config = config
         self.flying = flying
+        self.voltage = voltage
+        self._i_prev = 0j               # the current measured when the period was set
         self.log = EventLog('estimator')
         self.pairing = SamplePairing(('i', 'u'), self.log, max_gap=max_gap, confirm=confirm)
         self.core: AnyEstimator = make_estimator(config)
@@ -91,6 +138,7 @@ class EstimatorLoop:
                                       f'restarting')
             self.k = k
             i0 = i if finite(i) else 0j
+            self._i_prev = i0
             self.core = make_estimator(self.config)
             self.core.reset(i0)
             self.diverged = False
@@ -99,6 +147,9 @@ class EstimatorLoop:
             return None
         self.k = k
         self._hold_while_off(u)
+        u = self.voltage.estimate(u, self._i_prev)
+        if finite(i):
+            self._i_prev = i
         if self.search is not None:
             est = self.search.step(u, i)
             if self.search.done:

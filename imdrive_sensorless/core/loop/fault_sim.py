@@ -168,6 +168,7 @@ class _Sim:
         self.plant = PlantLoop(DrivePlant(pc, np.random.default_rng(seed)), n_end=self.n_end)
         self.est_cfg, self.ctl_cfg, self.flying = est_cfg, ctl_cfg, flying
         self.scenario = scenario
+        self.voltage = scenario.voltage_input()
         self.est: EstimatorLoop | None = self._new_estimator()
         self.ctl: ControllerLoop | None = self._new_controller()
         self.faults = list(faults)
@@ -182,7 +183,7 @@ class _Sim:
         self.rec: list[tuple] = []
 
     def _new_estimator(self) -> EstimatorLoop:
-        return EstimatorLoop(self.est_cfg, self.flying)
+        return EstimatorLoop(self.est_cfg, self.flying, voltage=self.voltage)
 
     def _new_controller(self) -> ControllerLoop:
         return ControllerLoop(self.ctl_cfg, False, self.scenario.speed_reference)
@@ -221,7 +222,14 @@ class _Sim:
         self.rec.append((s.t_s, s.w_mech, self._ref(k), k, s.tripped,
                          self.plant.inverter_off))
         self.publish('currents', k, s.i_s_ab_meas, self._to_both('i', 'i'))
-        self.publish('voltage', k, self.plant.u_applied, self._to_both('u', 'ua'))
+        if self.voltage.sensed:
+            # the estimator reads the terminal voltage (no fault acts on that topic)
+            self.publish('voltage', k, self.plant.u_applied,
+                         lambda kk, v: self._to_controller('ua', kk, v))
+            self.publish('terminal_voltage', k, s.u_applied,
+                         lambda kk, v: self._to_estimator('u', kk, v))
+        else:
+            self.publish('voltage', k, self.plant.u_applied, self._to_both('u', 'ua'))
         for j, f in enumerate(self.faults):                   # injected extra messages
             if self._hits[j] >= f.samples or k * self.T_s < f.at_s:
                 continue

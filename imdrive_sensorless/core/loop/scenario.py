@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import math
 from typing import Any, Mapping
 
+from .estimator import VOLTAGE_INPUTS, VoltageInput
 from ..control.controller import ControllerConfig
 from ..control.reference import SpeedProfile
 from ..drive.inverter import InverterConfig
@@ -32,8 +33,6 @@ MAX_DURATION_S = 1000.0
 # a scenario's name names files (OUT/<name>.png) and the description is printed with results
 MAX_NAME = 128
 MAX_DESCRIPTION = 2000
-# what the estimator is fed: the controller's command (compensated) or the applied voltage
-VOLTAGE_INPUTS = ('command', 'applied')
 _TOP = {'name', 'description', 'duration_s', 'speed_reference', 'load', 'plant', 'estimator',
         'controller', 'windows', 'paper', 'seed'}
 
@@ -119,6 +118,10 @@ class Scenario:
     def voltage_compensation(self) -> InverterConfig:
         """Return the inverter the estimator's voltage compensation is designed on."""
         return self.inverter if self.compensation is None else self.compensation
+
+    def voltage_input(self) -> VoltageInput:
+        """Return what the estimator is fed (its voltage input and compensation)."""
+        return VoltageInput.design(self.estimator_voltage, self.voltage_compensation())
 
     def design_motor(self) -> MotorParams:
         """Return the motor the estimator and the controller are designed on."""
