@@ -3,6 +3,8 @@
 
 The paper and stress scenarios on the nominal plant, and plants at the 8 corners of a mismatch
 cube (R_s +-20 %, R_r +-30 %, L_m +-10 %) at 150 rad/s with 5 N m and at 3 rad/s with 4 N m.
+``--inverter realistic --compensation-error -0.2`` runs every case on a 1 kW IGBT inverter whose
+dead-time compensation is designed 20 % low.
 
 Runs the closed loops in ``--workers`` processes (one run each), shows progress, and writes
 ``OUT/results.json`` (one record per run), ``OUT/table.md`` (the tables of docs/findings.md) and
@@ -25,7 +27,7 @@ from typing import Any
 from . import interruptible
 from ._progress import Progress
 from ..config import estimator_presets, load_scenario, parse_assignments
-from ..core.loop.robustness import (Case, cases, CORNER_SCENARIOS, MISMATCH_CUBE,
+from ..core.loop.robustness import (Case, cases, CORNER_SCENARIOS, INVERTERS, MISMATCH_CUBE,
                                     PAPER_SCENARIOS, run_case, VARIANTS, versus)
 from ..core.params import SUBSTITUTE_750W
 from ..core.settings import motor_deviations, Relative
@@ -48,6 +50,13 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--plant', action='append', metavar='KEY=VALUE[,...]',
                     help="plant run instead of the cube's corners (repeat), e.g. 'R_s=+20%%' "
                          "or 'R_s=-20%%,R_r=+30%%' (a signed percentage, or an absolute value)")
+    ap.add_argument('--inverter', choices=list(INVERTERS),
+                    help="the plant's inverter in every run: 'ideal', or 'realistic' (a 1 kW "
+                         'IGBT inverter: 2 us dead time, 1.5 V device drop); default: each '
+                         "scenario's own")
+    ap.add_argument('--compensation-error', type=float, default=0.0, metavar='E',
+                    help='with --inverter: the dead-time compensation designed on the '
+                         "inverter's values times 1 + E (-0.2: 20 %% low)")
     ap.add_argument('--workers', type=int, default=os.cpu_count() or 1,
                     help='processes (default: the number of cores)')
     ap.add_argument('--out', type=Path, default=Path('robustness_out'), help='output directory')
@@ -277,10 +286,20 @@ def _versus_table(results: list[dict], a: str, b: str) -> str:
     return '\n'.join(out) + '\n'
 
 
+def _inverter_line(results: list[dict]) -> str:
+    """Say which inverter the runs ran on (records before the option have none)."""
+    kinds = sorted({(r.get('inverter', 'scenario'), r.get('compensation_error', 0.0))
+                    for r in results})
+    said = '; '.join("each scenario's own" if inv == 'scenario' else
+                     f'{inv}, compensation error {100 * e:+.0f} %' for inv, e in kinds)
+    return f"The plant's inverter: {said}.\n\n"
+
+
 def _write_report(results: list[dict], variants: list[str], args: argparse.Namespace) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     extra = ''.join('\n' + _versus_table(results, *pair) for pair in args.versus)
-    (args.out / 'table.md').write_text(_stability_table(results, variants) + '\n'
+    (args.out / 'table.md').write_text(_inverter_line(results)
+                                       + _stability_table(results, variants) + '\n'
                                        + _table(results, variants) + '\n'
                                        + _paper_table(results, variants) + extra)
     if not args.no_plot and any(r['plant'] for r in results):
@@ -301,8 +320,11 @@ def run(args: argparse.Namespace) -> list[dict]:
     variants = args.estimator or list(_variants())
     nominal = () if args.no_nominal else tuple(args.scenario or PAPER_SCENARIOS)
     corners = () if args.no_corners else tuple(args.corner_scenario or CORNER_SCENARIOS)
+    if args.compensation_error and not args.inverter:
+        raise ValueError('--compensation-error needs --inverter')
     todo = cases(variants, args.seed or [0], nominal, corners,
-                 _plants(args.plant, corners) if args.plant else None, known=_variants())
+                 _plants(args.plant, corners) if args.plant else None, known=_variants(),
+                 inverter=args.inverter or '', compensation_error=args.compensation_error)
     for name in {c.scenario for c in todo}:
         _scenario(name)                                  # a bad name fails before any run
     weights = [_scenario(c.scenario).duration_s for c in todo]

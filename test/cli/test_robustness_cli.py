@@ -26,7 +26,7 @@ def test_cube_corners_and_cases():
     for c in corners:
         assert {k: abs(v) for k, v in c.items()} == MISMATCH_CUBE
     todo = cases(['rdkf', 'dkf'], [0, 1])
-    assert len(todo) == 2 * 2 * (7 + 16)
+    assert len(todo) == 2 * 2 * (12 + 16)           # 12 scenarios, 2 corner ones x 8 plants
     with pytest.raises(ValueError, match='variant'):
         cases(['rdkf-best'], [0])
 
@@ -85,6 +85,21 @@ def test_plant_deviations_replace_the_cube(tmp_path):
     assert [r['plant'] for r in records] == [{'R_s': 0.2}, {'R_r': 0.3, 'R_s': -0.2}]
     table = (out / 'table.md').read_text()
     assert '`short-step` R_s+20% |' in table and '`short-step` R_r+30% R_s-20% |' in table
+
+
+def test_the_inverter_of_every_run_is_chosen_and_said(tmp_path, capsys):
+    path = tmp_path / 'short.yaml'
+    path.write_text(SHORT)
+    out = tmp_path / 'out'
+    assert robustness.main(['--no-corners', '--scenario', str(path), '--estimator', 'dkf',
+                            '--inverter', 'realistic', '--compensation-error', '-0.2',
+                            '--workers', '1', '--no-plot', '--out', str(out)]) == 0
+    (rec,) = json.loads((out / 'results.json').read_text())
+    assert rec['inverter'] == 'realistic' and rec['compensation_error'] == -0.2
+    assert "The plant's inverter: realistic, compensation error -20 %." in \
+        (out / 'table.md').read_text()
+    assert robustness.main(['--compensation-error', '0.1', '--out', str(out)]) == 2
+    assert '--compensation-error needs --inverter' in capsys.readouterr().err
 
 
 @pytest.mark.parametrize('bad, says', [('R_x=+20%', 'not a motor parameter'),

@@ -100,6 +100,16 @@ def test_parameters_change_the_scenario_as_documented():
     assert sc.load.steps == ((0.4, 4.0),)
 
 
+def test_the_compensation_error_scales_the_plant_inverter_it_is_designed_on():
+    sc, _ = apply_parameters(SHORT, {'inverter.dead_time_s': 2e-6, 'inverter.device_drop_v': 1.5,
+                                     'compensation.error': -0.2})
+    assert sc.inverter.dead_time_s == 2e-6 and sc.inverter.device_drop_v == 1.5
+    v = sc.voltage_input()
+    assert not v.sensed and v.error_voltage == pytest.approx(0.8 * sc.inverter.error_voltage)
+    with pytest.raises(ValueError, match=r'compensation error must be within \[-1, 1\]'):
+        apply_parameters(SHORT, {'compensation.error': 1.5})
+
+
 def test_a_batch_row_is_the_run_simulated_alone():
     spec = _spec(estimators={'rdkf': 'rdkf', 'ekf': 'ekf',
                              'rdkf-q': {'kind': 'rdkf', 'overrides': {'q_flux': 5e-2}}})

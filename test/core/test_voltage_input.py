@@ -1,4 +1,4 @@
-"""What the estimator is fed: the same compensated command in imdrive-sim, the nodes' rules, the replay."""
+"""The estimator's voltage: one compensated command in imdrive-sim, the nodes' rules, a replay."""
 
 import dataclasses
 
@@ -18,7 +18,7 @@ REAL = InverterConfig(dead_time_s=2e-6, device_drop_v=1.5)
 
 @pytest.fixture(scope='module')
 def real_inverter(short_step_yaml):
-    """The short step on a real inverter, the compensation designed 20 % low."""
+    """Return the short step on a real inverter, the compensation designed 20 % low."""
     base = Scenario.from_mapping(yaml.safe_load(short_step_yaml), where='short')
     low = dataclasses.replace(REAL, device_drop_v=0.8 * REAL.device_drop_v,
                               dead_time_s=0.8 * REAL.dead_time_s)

@@ -20,7 +20,7 @@ from ..jit import kernel
 from ..validation import require_positive
 
 __all__ = ['InverterConfig', 'Inverter', 'clarke', 'inverse_clarke', 'inverter_voltage',
-           'compensated_voltage', 'A_PHASOR']
+           'compensated_voltage', 'A_PHASOR', 'REALISTIC_1KW']
 
 A_PHASOR = complex(-0.5, math.sqrt(3.0) / 2.0)       # a = exp(j 2 pi / 3)
 _SQRT3 = math.sqrt(3.0)
@@ -96,6 +96,14 @@ class InverterConfig:
     def error_voltage(self) -> float:
         """Per-phase dead-time plus device-drop error amplitude (V)."""
         return self.V_dc * self.dead_time_s * self.switching_frequency_hz + self.device_drop_v
+
+
+# A 1 kW IGBT inverter as the low-speed studies run it (docs/findings.md): a 2 us dead time, the
+# dead time the 600 V / 5 A intelligent power modules of that size are driven with (onsemi
+# FSBS5CH60 and Infineon AIM5D05K060M2S datasheets: recommended minimum input dead time 2 us,
+# IGBT V_CE(sat) and diode V_F about 1.5-2 V at a few amperes), and a 1.5 V device drop: 9.3 V a
+# phase at 12 kHz on 325 V, more than the stator voltage at 3 rad/s
+REALISTIC_1KW = InverterConfig(dead_time_s=2.0e-6, device_drop_v=1.5)
 
 
 @kernel

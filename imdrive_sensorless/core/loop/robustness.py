@@ -21,9 +21,10 @@ import numpy as np
 from .closed_loop import simulate
 from .metrics import run_metrics, slip_bound
 from .scenario import Scenario
+from ..drive.inverter import InverterConfig, REALISTIC_1KW
 
-__all__ = ['VARIANTS', 'PAPER_SCENARIOS', 'CORNER_SCENARIOS', 'MISMATCH_CUBE', 'Case', 'versus',
-           'cube_corners', 'cases', 'run_case']
+__all__ = ['VARIANTS', 'PAPER_SCENARIOS', 'CORNER_SCENARIOS', 'MISMATCH_CUBE', 'INVERTERS', 'Case',
+           'versus', 'cube_corners', 'cases', 'run_case']
 
 # label -> (kind, estimator overrides). 'rdkf' is the shipped default; 'rdkf-paper-data' the
 # paper's data uncertainty (eq. (32), db = dF x^) with the structured bound, 'rdkf-elementwise'
@@ -43,7 +44,12 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     'rfo+rs': ('rfo', {'rs_adaptation': True}),
 }
 PAPER_SCENARIOS = ('paper-trapezoid', 'paper-load', 'paper-low-speed', 'paper-low-speed-load',
-                   'paper-step-detuned', 'stress-zero-crossing', 'stress-low-speed-regen')
+                   'paper-step-detuned', 'stress-zero-crossing', 'stress-low-speed-regen',
+                   'stress-zero-crossing-rs-20', 'stress-zero-crossing-rs+20',
+                   'stress-low-speed-regen-rs-20', 'stress-low-speed-regen-rs+20',
+                   'thermal-low-speed')
+# the plant's inverter of a study: the scenario's own, the ideal one, or a 1 kW IGBT inverter
+INVERTERS = {'ideal': InverterConfig(), 'realistic': REALISTIC_1KW}
 CORNER_SCENARIOS = ('corner-high-speed-load', 'corner-low-speed-load')
 # plant against the nominal design: inside the design box (R_s, R_r +-50 %, L_m +-30 %)
 MISMATCH_CUBE = {'R_s': 0.2, 'R_r': 0.3, 'L_m': 0.1}
@@ -69,24 +75,32 @@ class Case(NamedTuple):
     plant: tuple[tuple[str, float], ...]     # plant deviations (sorted items)
     variant: str
     seed: int
+    inverter: str = ''                       # INVERTERS key, '' for the scenario's own
+    compensation_error: float = 0.0          # its compensation's error (with an inverter)
 
 
 def cases(variants: list[str], seeds: list[int], scenarios: tuple[str, ...] = PAPER_SCENARIOS,
           corners: tuple[str, ...] = CORNER_SCENARIOS,
           deviations: list[dict[str, float]] | None = None,
-          known: Mapping[str, Any] = VARIANTS) -> list[Case]:
+          known: Mapping[str, Any] = VARIANTS, inverter: str = '',
+          compensation_error: float = 0.0) -> list[Case]:
     """
     Return the nominal-plant runs of ``scenarios`` and the deviated-plant runs of ``corners``.
 
     ``deviations`` are the plants of the second part (default: the cube's 8 corners);
-    ``known`` the variants by label (default :data:`VARIANTS`; presets may join them).
+    ``known`` the variants by label (default :data:`VARIANTS`; presets may join them);
+    ``inverter`` (an :data:`INVERTERS` key) and ``compensation_error`` the plant's inverter
+    and its compensation's error in every case (default: each scenario's own).
     """
     for v in variants:
         if v not in known:
             raise ValueError(f'unknown estimator variant {v!r}; known: {list(known)}')
-    out = [Case(s, (), v, seed) for seed in seeds for s in scenarios for v in variants]
+    if inverter and inverter not in INVERTERS:
+        raise ValueError(f'unknown inverter {inverter!r}; known: {list(INVERTERS)}')
+    inv = (inverter, float(compensation_error))
+    out = [Case(s, (), v, seed, *inv) for seed in seeds for s in scenarios for v in variants]
     plants = cube_corners() if deviations is None else deviations
-    out += [Case(s, tuple(sorted(d.items())), v, seed) for seed in seeds for s in corners
+    out += [Case(s, tuple(sorted(d.items())), v, seed, *inv) for seed in seeds for s in corners
             for d in plants for v in variants]
     return out
 
@@ -100,6 +114,8 @@ def run_case(case: Case, scenario: Scenario,
     """
     kind, overrides = definition if definition is not None else VARIANTS[case.variant]
     sc = scenario
+    if case.inverter:
+        sc = sc.on_inverter(INVERTERS[case.inverter], case.compensation_error)
     if case.plant:
         sc = dataclasses.replace(scenario, plant_deviations={**scenario.plant_deviations,
                                                              **dict(case.plant)})
@@ -115,7 +131,9 @@ def run_case(case: Case, scenario: Scenario,
             windows[name]['slip_bound_rad_s'] = slip_bound(r, sc, t0, t1)
     return {'scenario': scenario.name, 'plant': dict(case.plant),
             'corner': corner_label(dict(case.plant)), 'variant': case.variant,
-            'seed': case.seed, 'stable': m['stable'], 'tripped': m['tripped'],
+            'seed': case.seed, 'inverter': case.inverter or 'scenario',
+            'compensation_error': case.compensation_error,
+            'stable': m['stable'], 'tripped': m['tripped'],
             'windows': windows,
             'preflux_flux_error': preflux_flux_error(r)}
 

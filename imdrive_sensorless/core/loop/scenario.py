@@ -119,6 +119,22 @@ class Scenario:
         """Return the inverter the estimator's voltage compensation is designed on."""
         return self.inverter if self.compensation is None else self.compensation
 
+    def on_inverter(self, inverter: InverterConfig, compensation_error: float = 0.0
+                    ) -> 'Scenario':
+        """
+        Return this scenario on ``inverter``, its compensation off by ``compensation_error``.
+
+        The compensation is designed on the inverter's dead time and device drop times
+        ``1 + compensation_error`` (``-0.2``: it undoes 80 % of the error).
+        """
+        if not (math.isfinite(compensation_error) and -1.0 <= compensation_error <= 1.0):
+            raise ValueError(f'the compensation error must be within [-1, 1], got '
+                             f'{compensation_error!r}')
+        scale = 1.0 + compensation_error
+        comp = dataclasses.replace(inverter, dead_time_s=inverter.dead_time_s * scale,
+                                   device_drop_v=inverter.device_drop_v * scale)
+        return dataclasses.replace(self, inverter=inverter, compensation=comp)
+
     def voltage_input(self) -> VoltageInput:
         """Return what the estimator is fed (its voltage input and compensation)."""
         return VoltageInput.design(self.estimator_voltage, self.voltage_compensation())

@@ -19,7 +19,10 @@ The swept parameters (:data:`PARAMETERS`), each a key ``group.name``:
 - ``sensors.<field>``, ``inverter.<field>``, ``encoder.<field>``: absolute values of the plant's
   parts (``sensors.noise_std_a``);
 - ``speed.max_rad_s``, ``load.max_n_m``: the operating point; the speed reference (the load
-  steps) scaled so that its largest magnitude is the value.
+  steps) scaled so that its largest magnitude is the value;
+- ``compensation.error``: the estimator's dead-time compensation designed on the plant's
+  inverter values times ``1 + error`` (``-0.2``: 20 % low; :meth:`~..loop.scenario.Scenario.
+  on_inverter`).
 
 Runs are numbered in a fixed order (scenario, estimator, parameter point, seed), so a run's
 number and its values are the same on every backend and on a resumed sweep.
@@ -62,6 +65,7 @@ def _parameter_names() -> dict[str, str]:
                 out[f'{group}.{f.name}'] = f'{typ.__name__}.{f.name}, absolute'
     out['speed.max_rad_s'] = 'largest |speed reference| (rad/s)'
     out['load.max_n_m'] = 'largest |load step| (N m)'
+    out['compensation.error'] = "dead-time compensation against the plant's inverter, relative"
     return out
 
 
@@ -197,6 +201,7 @@ def apply_parameters(scenario: Scenario, params: Mapping[str, Any]) -> tuple[Sce
     ctrl = dict(sc.controller_overrides)
     parts: dict[str, dict[str, Any]] = {}
     changes: dict[str, Any] = {}
+    comp_error = None
     for key, value in params.items():
         group, name = key.split('.', 1)
         if group == 'plant':
@@ -215,6 +220,8 @@ def apply_parameters(scenario: Scenario, params: Mapping[str, Any]) -> tuple[Sce
         elif key == 'load.max_n_m':
             changes['load'] = dataclasses.replace(sc.load, steps=_scaled(sc.load.steps,
                                                                          float(value), key))
+        elif key == 'compensation.error':
+            comp_error = float(value)
     for group, values in parts.items():
         try:
             changes[group] = dataclasses.replace(getattr(sc, group), **values)
@@ -224,6 +231,8 @@ def apply_parameters(scenario: Scenario, params: Mapping[str, Any]) -> tuple[Sce
         sc = dataclasses.replace(sc, plant_deviations=plant_dev,
                                  estimator_design_deviations=design_dev,
                                  controller_overrides=ctrl, **changes)
+        if comp_error is not None:
+            sc = sc.on_inverter(sc.inverter, comp_error)
         if est:
             sc.estimator_config('rdkf', **est)
     except ValueError as err:
