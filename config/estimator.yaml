@@ -2,12 +2,11 @@
 # paper's defaults without a scenario).
 /**/estimator:                        # any namespace (-r __ns:=/drive1)
   ros__parameters:
-    kind: rdkf                        # read-only: rdkf | dkf | ekf | mras | rfo, or a preset (config/presets/)
+    kind: rdkf+rs                     # read-only: rdkf | dkf | ekf | mras | rfo, or a preset (config/presets/)
     speed_law: tls                    # read-only: tls | rls
     scenario: paper-step-detuned      # read-only
     sample_period_s: 8.333333333333333e-05
     q_flux: 0.02
     lambda_factor: 3.0                # RDKF: lambda = 3 lambda_l (the paper: 1.5)
     data_uncertainty: false           # RDKF: exact data, N_b = 0 (the paper's eq. (32): true)
-    rs_adaptation: false              # online R_s adaptation (Kubota et al. 1993)
     tls_mu: 0.05

@@ -2,7 +2,8 @@
 The drive: plant_node, estimator_node and controller_node (and the recorder on request).
 
     ros2 launch imdrive_sensorless drive.launch.py [scenario:=paper-step-detuned]
-        [estimator:=rdkf|dkf|ekf|mras|rfo] [feedback:=sensorless|sensored] [namespace:=/drive1]
+        [estimator:=rdkf+rs|rdkf|dkf|ekf|mras|rfo|PRESET] [feedback:=sensorless|sensored]
+        [namespace:=/drive1]
         [record:=true bag:=DIR] [publish_clock:=true|false] [log_level:=info]
 
 Each node reads its params file from ``share/imdrive_sensorless/config`` and the launch

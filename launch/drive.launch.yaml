@@ -4,7 +4,7 @@
 #   [log_level:=info]
 launch:
   - arg: {name: scenario, default: paper-step-detuned, description: "scenario name (config/scenarios) or .yaml path"}
-  - arg: {name: estimator, default: rdkf, description: "estimator kind: rdkf | dkf | ekf | mras | rfo"}
+  - arg: {name: estimator, default: rdkf+rs, description: "estimator kind (rdkf | dkf | ekf | mras | rfo) or shipped preset (config/presets/)"}
   - arg: {name: feedback, default: sensorless, description: "what closes the loop: sensorless | sensored"}
   - arg: {name: namespace, default: "", description: "namespace of the nodes and their topics (e.g. /drive1)"}
   - arg: {name: record, default: "false", description: "record the run with imdrive-record: true | false"}

@@ -27,6 +27,7 @@ from .replay import replay_bag, results_table
 from ..config import estimator_presets, load_scenario, resolve_estimator
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS
 from ..core.loop.metrics import error_stats, PRE_FLUX_S
+from ..core.param_specs import DEFAULT_ESTIMATOR
 from ..core.params import CONTROL_PERIOD_S
 from ..nodes.domain import free_domain_id
 from ..wire import topics as T
@@ -36,9 +37,10 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='imdrive-demo',
                                  description=__doc__.strip().split('\n\n')[0])
     ap.add_argument('--scenario', default='paper-step-detuned')
-    ap.add_argument('--estimator', default='rdkf',
+    ap.add_argument('--estimator', default=DEFAULT_ESTIMATOR,
                     choices=list(ESTIMATOR_KINDS) + sorted(estimator_presets()),
-                    help='estimator kind or shipped preset (config/presets/; default rdkf)')
+                    help=f'estimator kind or shipped preset (config/presets/; default '
+                         f'{DEFAULT_ESTIMATOR})')
     ap.add_argument('--out', type=Path, default=Path('demo_out'))
     ap.add_argument('--timeout', type=float, default=600.0, help='wall-time limit (s)')
     ap.add_argument('--replay', action='append', default=None, metavar='KIND',

@@ -25,6 +25,7 @@ from ..config import (estimator_presets, list_scenarios, load_scenario, parse_as
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS
 from ..core.loop.closed_loop import Run, simulate, simulate_batch
 from ..core.loop.metrics import run_metrics
+from ..core.param_specs import DEFAULT_ESTIMATOR
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -35,7 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--estimator', action='append',
                     choices=list(ESTIMATOR_KINDS) + sorted(estimator_presets()),
                     help='estimator kind or shipped preset (config/presets/, e.g. ekf-tuned; '
-                         'repeat to compare); default rdkf')
+                         f'repeat to compare); default {DEFAULT_ESTIMATOR}')
     ap.add_argument('--sensored', action='store_true',
                     help='also run with encoder + current-model feedback (the RDKF alongside)')
     ap.add_argument('--set', '--estimator-set', dest='settings', action='append', default=[],
@@ -75,7 +76,7 @@ def _fmt(v: Any) -> str:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Simulate, write metrics.json and the plot; return the metrics document."""
     scenario = load_scenario(args.scenario)
-    kinds = args.estimator or ['rdkf']
+    kinds = args.estimator or [DEFAULT_ESTIMATOR]
     scenario = scenario.with_estimator_settings(
         parse_assignments(args.settings, '--set')[''])
     if args.detuning_grid:

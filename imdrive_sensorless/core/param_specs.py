@@ -17,8 +17,9 @@ from typing import Any, Iterable, Sequence
 
 from .params import CONTROL_PERIOD_S
 
-__all__ = ['ParamSpec', 'ESTIMATOR', 'CONTROLLER', 'PLANT', 'with_defaults', 'field_value',
-           'apply_values', 'structural', 'live', 'names', 'markdown_table', 'documented']
+__all__ = ['DEFAULT_ESTIMATOR', 'ParamSpec', 'ESTIMATOR', 'CONTROLLER', 'PLANT', 'with_defaults',
+           'field_value', 'apply_values', 'structural', 'live', 'names', 'markdown_table',
+           'documented']
 
 
 @dataclass(frozen=True)
@@ -48,9 +49,15 @@ def _cfg(name: str, field: str, description: str, lo=None, hi=None) -> ParamSpec
     return ParamSpec(name, None, description, lo, hi, field=field)
 
 
+# the estimator of a drive not told otherwise (the node, the launch files, imdrive-sim and
+# imdrive-demo): the shipped preset config/presets/rdkf+rs.yaml, the RDKF + TLS with its R_s law,
+# the configuration that holds most of the low-speed goals on a real inverter (docs/findings.md)
+DEFAULT_ESTIMATOR = 'rdkf+rs'
+
 ESTIMATOR = (
-    _ro('kind', 'rdkf', "Estimator: 'rdkf', 'dkf', 'ekf', 'mras' or 'rfo', or a shipped "
-        "preset (config/presets/, e.g. 'ekf-tuned')"),
+    _ro('kind', DEFAULT_ESTIMATOR, "Estimator: 'rdkf', 'dkf', 'ekf', 'mras' or 'rfo', or a "
+        "shipped preset (config/presets/, e.g. 'ekf-tuned'; the default 'rdkf+rs' is the RDKF "
+        'with its R_s law)'),
     _ro('speed_law', 'tls', "Speed law of rdkf/dkf: 'tls' or 'rls'"),
     _ro('scenario', '', 'Scenario whose estimator design (deviations, overrides) to use'),
     _ro('sample_period_s', CONTROL_PERIOD_S, 'Estimation period (s)', 1e-5, 1e-2),

@@ -6,11 +6,14 @@ XML and YAML variants of the drive write them out, and ``test/test_launch_files.
 that they say the same. No ROS import (a launch file imports it before anything starts).
 """
 
+from ..core.param_specs import DEFAULT_ESTIMATOR
+
 __all__ = ['DRIVE', 'COMPOSED']
 
 DRIVE = (
     ('scenario', 'paper-step-detuned', 'scenario name (config/scenarios) or .yaml path'),
-    ('estimator', 'rdkf', 'estimator kind: rdkf | dkf | ekf | mras | rfo'),
+    ('estimator', DEFAULT_ESTIMATOR, 'estimator kind (rdkf | dkf | ekf | mras | rfo) or shipped '
+                                     'preset (config/presets/)'),
     ('feedback', 'sensorless', 'what closes the loop: sensorless | sensored'),
     ('namespace', '', 'namespace of the nodes and their topics (e.g. /drive1)'),
     ('record', 'false', 'record the run with imdrive-record: true | false'),

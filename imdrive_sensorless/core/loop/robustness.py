@@ -29,14 +29,13 @@ __all__ = ['VARIANTS', 'PAPER_SCENARIOS', 'CORNER_SCENARIOS', 'MISMATCH_CUBE', '
 # label -> (kind, estimator overrides). 'rdkf' is the shipped default; 'rdkf-paper-data' the
 # paper's data uncertainty (eq. (32), db = dF x^) with the structured bound, 'rdkf-elementwise'
 # the first, element-wise reading of eq. (12) (no valid bound), both with the paper's
-# lambda = 1.5 lambda_l; 'rdkf+rs' the default with the optional online R_s adaptation; 'rfo'
+# lambda = 1.5 lambda_l (the default with the R_s law is the preset 'rdkf+rs'); 'rfo'
 # the reduced-order observer, 'rfo+rs' with its R_s adaptation.
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     'rdkf': ('rdkf', {}),
     'rdkf-paper-data': ('rdkf', {'data_uncertainty': True, 'lambda_factor': 1.5}),
     'rdkf-elementwise': ('rdkf', {'uncertainty_form': 'elementwise', 'data_uncertainty': True,
                                   'lambda_factor': 1.5}),
-    'rdkf+rs': ('rdkf', {'rs_adaptation': True}),
     'dkf': ('dkf', {}),
     'ekf': ('ekf', {}),
     'mras': ('mras', {}),
