@@ -3,9 +3,10 @@
 import json
 
 from imdrive_sensorless.cli import robustness
-from imdrive_sensorless.core.loop.robustness import (cases, cube_corners, MISMATCH_CUBE,
+from imdrive_sensorless.core.loop.robustness import (Case, cases, cube_corners, MISMATCH_CUBE,
                                                      VARIANTS, versus)
 import pytest
+import yaml
 
 SHORT = """
 name: short-step
@@ -100,6 +101,27 @@ def test_the_inverter_of_every_run_is_chosen_and_said(tmp_path, capsys):
         (out / 'table.md').read_text()
     assert robustness.main(['--compensation-error', '0.1', '--out', str(out)]) == 2
     assert '--compensation-error needs --inverter' in capsys.readouterr().err
+
+
+def test_a_deviated_plant_runs_on_the_chosen_inverter(monkeypatch):
+    import imdrive_sensorless.core.loop.robustness as study
+    from imdrive_sensorless.core.loop.scenario import Scenario
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def capture(sc, *args, **kwargs):
+        seen.append(sc)
+        raise Stop
+
+    monkeypatch.setattr(study, 'simulate', capture)
+    sc = Scenario.from_mapping(yaml.safe_load(SHORT), where='short')
+    with pytest.raises(Stop):
+        study.run_case(Case('short', (('R_s', 0.2),), 'dkf', 0, 'realistic', -0.2), sc)
+    (ran,) = seen
+    assert ran.plant_deviations['R_s'] == 0.2 and ran.inverter == study.INVERTERS['realistic']
+    assert ran.voltage_input().error_voltage == pytest.approx(0.8 * ran.inverter.error_voltage)
 
 
 @pytest.mark.parametrize('bad, says', [('R_x=+20%', 'not a motor parameter'),

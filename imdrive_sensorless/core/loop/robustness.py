@@ -116,8 +116,7 @@ def run_case(case: Case, scenario: Scenario,
     if case.inverter:
         sc = sc.on_inverter(INVERTERS[case.inverter], case.compensation_error)
     if case.plant:
-        sc = dataclasses.replace(scenario, plant_deviations={**scenario.plant_deviations,
-                                                             **dict(case.plant)})
+        sc = dataclasses.replace(sc, plant_deviations={**sc.plant_deviations, **dict(case.plant)})
     r = simulate(sc, kind, 'sensorless', seed=case.seed, estimator_overrides=overrides)
     m = run_metrics(r, sc.windows)
     keep = ('speed_error_mean_rad_s', 'speed_error_max_abs_rad_s', 'speed_error_rms_rad_s',
