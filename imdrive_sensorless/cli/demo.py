@@ -44,7 +44,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--out', type=Path, default=Path('demo_out'))
     ap.add_argument('--timeout', type=float, default=600.0, help='wall-time limit (s)')
     ap.add_argument('--replay', action='append', default=None, metavar='KIND',
-                    help='estimators of the replay (default rdkf, dkf, ekf)')
+                    help='estimators of the replay (default: the live one, rdkf, dkf, ekf)')
     return ap
 
 
@@ -246,8 +246,9 @@ def run(args: argparse.Namespace) -> dict:
     summary = {'scenario': args.scenario, 'estimator': args.estimator, 'samples': n,
                'wall_s': wall, 'realtime_factor': scenario.duration_s / wall,
                'exit_codes': codes, **figures}
-    rdoc, runs = replay_bag(bag, args.out / 'replay', args.replay or ['rdkf', 'dkf', 'ekf'],
-                            scenario=args.scenario)
+    # the live estimator first, then the paper's filter and the baselines
+    names = args.replay or list(dict.fromkeys([args.estimator, 'rdkf', 'dkf', 'ekf']))
+    rdoc, runs = replay_bag(bag, args.out / 'replay', names, scenario=args.scenario)
     summary.update(replay_table=results_table(runs), bag=str(bag), replay=rdoc)
     write_json(args.out / 'ros_demo.json', summary)
     _plot(*curves, args.out / 'ros_demo.png', args.scenario)

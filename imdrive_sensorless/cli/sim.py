@@ -79,8 +79,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     kinds = args.estimator or [DEFAULT_ESTIMATOR]
     scenario = scenario.with_estimator_settings(
         parse_assignments(args.settings, '--set')[''])
-    if args.detuning_grid:
-        return _detuning_grid(args, scenario, kinds)
+    if args.detuning_grid:            # the paper's filter and the DKF (default the RDKF)
+        return _detuning_grid(args, scenario, args.estimator or ['rdkf'])
     plan = [(k, 'sensorless') for k in kinds]
     if args.sensored:
         plan.append(('rdkf', 'sensored'))

@@ -14,8 +14,9 @@ import subprocess
 import sys
 import time
 
-from imdrive_sensorless.config import load_scenario
+from imdrive_sensorless.config import load_scenario, resolve_estimator
 from imdrive_sensorless.core.loop.closed_loop import simulate
+from imdrive_sensorless.core.param_specs import DEFAULT_ESTIMATOR
 import numpy as np
 import pytest
 
@@ -91,7 +92,8 @@ def test_a_client_receives_the_run_live(tmp_path):
     times = np.array([t for t, _ in speed]) * 1e-9
     assert np.allclose(np.diff(times), 12 / 12000, atol=1e-9)
     # the values are the run's: imdrive-sim's own loop, sample by sample
-    ref = simulate(load_scenario(path), 'rdkf', 'sensorless')
+    kind, overrides = resolve_estimator(DEFAULT_ESTIMATOR)          # imdrive-sim's default
+    ref = simulate(load_scenario(path), kind, 'sensorless', estimator_overrides=overrides)
     rows = np.round(times * 12000).astype(int) - 1
     for key, signal in (('reference_rad_s', ref.w_ref), ('true_rad_s', ref.w_mech),
                         ('estimated_rad_s', ref.w_est)):
@@ -124,7 +126,8 @@ def test_a_client_receives_the_composed_stack_live(tmp_path, monkeypatch, new_do
     times = np.array([t for t, _ in speed]) * 1e-9
     assert len(speed) == n // 12 + 1 and np.allclose(np.diff(times), 12 / 12000, atol=1e-9)
     # the composed stack's loop is imdrive-sim's: sample k is its row k - 1
-    ref = simulate(load_scenario(path), 'rdkf', 'sensorless')
+    kind, overrides = resolve_estimator(DEFAULT_ESTIMATOR)          # imdrive-sim's default
+    ref = simulate(load_scenario(path), kind, 'sensorless', estimator_overrides=overrides)
     rows = np.round(times[1:] * 12000).astype(int) - 1
     for key, signal in (('reference_rad_s', ref.w_ref), ('true_rad_s', ref.w_mech),
                         ('estimated_rad_s', ref.w_est), ('encoder_rad_s', ref.w_encoder)):

@@ -122,7 +122,8 @@ def test_bag_option_writes_the_nodes_topics(tmp_path, capsys):
     data = read_bag(bag)
     assert data.complete and not data.warnings
     assert {t: d.count for t, d in data.topics.items()} == dict.fromkeys(
-        ('/plant/phase_currents', '/plant/applied_voltage', '/plant/encoder',
+        ('/plant/phase_currents', '/plant/applied_voltage', '/plant/terminal_voltage',
+         '/plant/encoder',
          '/plant/truth/rotor', '/plant/truth/stator_current', '/plant/truth/rotor_flux',
          '/estimator/speed', '/estimator/rotor_flux', '/estimator/stator_current',
          '/controller/voltage_command'), 12001)

@@ -120,7 +120,7 @@ def test_nan_current_is_rejected(tmp_path):
     probe = Probe('nan_probe', topics=('speed', 'flux'))
     pub_i = probe.node.create_publisher(Vector3Stamped, 'plant/phase_currents', LOOP_QOS)
     pub_u = probe.node.create_publisher(Vector3Stamped, 'plant/applied_voltage', LOOP_QOS)
-    proc = start('estimator_node', log=tmp_path / 'estimator.log')
+    proc = start('estimator_node', '-p', 'kind:=rdkf', log=tmp_path / 'estimator.log')
     n = 7000
     try:
         assert probe.spin_until(lambda: pub_i.get_subscription_count() >= 1

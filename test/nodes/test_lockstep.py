@@ -1,7 +1,8 @@
 """Three node processes in lockstep over real DDS give the numbers of imdrive-sim."""
 
-from imdrive_sensorless.config import load_scenario
+from imdrive_sensorless.config import load_scenario, resolve_estimator
 from imdrive_sensorless.core.loop.closed_loop import simulate
+from imdrive_sensorless.core.param_specs import DEFAULT_ESTIMATOR
 import numpy as np
 import pytest
 
@@ -84,7 +85,9 @@ def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario):
         stop(proc)
         probe.close()
     assert ok and code == 0, (tmp_path / 'stack.log').read_text()
-    ref = simulate(load_scenario(short_scenario), 'rdkf', 'sensorless')
+    kind, overrides = resolve_estimator(DEFAULT_ESTIMATOR)          # the stack's default
+    ref = simulate(load_scenario(short_scenario), kind, 'sensorless',
+                   estimator_overrides=overrides)
     ks = _common(probe, n, probe.speed)
     assert len(ks) > 0.9 * n
     w = np.array([probe.speed[k] for k in ks])

@@ -3,6 +3,7 @@
 from pathlib import Path
 import time
 
+from imdrive_sensorless.core.param_specs import DEFAULT_ESTIMATOR
 import pytest
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
@@ -32,7 +33,7 @@ def test_list_get_describe(estimator):
         assert n in names
     got = call(probe, client.get_parameters(['q_flux', 'kind'])).values
     assert got[0].double_value == pytest.approx(2e-3)            # the paper's default
-    assert got[1].string_value == 'rdkf'
+    assert got[1].string_value == DEFAULT_ESTIMATOR == 'rdkf+rs'     # the RDKF + its R_s law
     desc = call(probe, client.describe_parameters(['tls_mu', 'kind'])).descriptors
     assert desc[0].floating_point_range[0].to_value == pytest.approx(0.99)
     assert 'step' in desc[0].description
