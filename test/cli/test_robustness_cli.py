@@ -75,13 +75,20 @@ def test_bad_scenario_is_one_line_and_exit_2(tmp_path, capsys):
     assert err.startswith('imdrive-robustness: error: unknown scenario') and err.count('\n') == 1
 
 
-def test_plant_deviations_replace_the_cube(tmp_path):
+def _short_study(tmp_path, *args: str):
+    """Run the study of the DKF on the short scenario with ``args``; return its directory."""
     path = tmp_path / 'short.yaml'
     path.write_text(SHORT)
     out = tmp_path / 'out'
-    assert robustness.main(['--no-nominal', '--corner-scenario', str(path), '--plant', 'R_s=+20%',
-                            '--plant', 'R_s=-20%,R_r=+30%', '--estimator', 'dkf',
-                            '--workers', '1', '--no-plot', '--out', str(out)]) == 0
+    argv = [a.replace('SHORT', str(path)) for a in args]
+    assert robustness.main([*argv, '--estimator', 'dkf', '--workers', '1', '--no-plot',
+                            '--out', str(out)]) == 0
+    return out
+
+
+def test_plant_deviations_replace_the_cube(tmp_path):
+    out = _short_study(tmp_path, '--no-nominal', '--corner-scenario', 'SHORT', '--plant',
+                       'R_s=+20%', '--plant', 'R_s=-20%,R_r=+30%')
     records = json.loads((out / 'results.json').read_text())
     assert [r['plant'] for r in records] == [{'R_s': 0.2}, {'R_r': 0.3, 'R_s': -0.2}]
     table = (out / 'table.md').read_text()
@@ -89,12 +96,8 @@ def test_plant_deviations_replace_the_cube(tmp_path):
 
 
 def test_the_inverter_of_every_run_is_chosen_and_said(tmp_path, capsys):
-    path = tmp_path / 'short.yaml'
-    path.write_text(SHORT)
-    out = tmp_path / 'out'
-    assert robustness.main(['--no-corners', '--scenario', str(path), '--estimator', 'dkf',
-                            '--inverter', 'realistic', '--compensation-error', '-0.2',
-                            '--workers', '1', '--no-plot', '--out', str(out)]) == 0
+    out = _short_study(tmp_path, '--no-corners', '--scenario', 'SHORT', '--inverter',
+                       'realistic', '--compensation-error', '-0.2')
     (rec,) = json.loads((out / 'results.json').read_text())
     assert rec['inverter'] == 'realistic' and rec['compensation_error'] == -0.2
     assert "The plant's inverter: realistic, compensation error -20 %." in \
