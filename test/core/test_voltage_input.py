@@ -60,3 +60,13 @@ def test_a_replay_feeds_the_recorded_command_or_the_sensed_voltage(real_inverter
 def test_an_unknown_voltage_input_is_named():
     with pytest.raises(ValueError, match="must be one of \\['command', 'applied'\\], got 'x'"):
         VoltageInput.design('x', REAL)
+
+
+def test_a_recording_is_compensated_as_the_loop_compensates_it():
+    v = VoltageInput.design('command', REAL)
+    nan = complex(float('nan'), 0.0)
+    u, i_prev = [3.0 + 1.0j, -2.0j, 0j], [1.0 - 0.5j, nan, 0.2j]
+    # a NaN current is the last finite one, as EstimatorLoop holds it; zero stays zero
+    assert v.estimate_series(u, i_prev).tolist() == [v.estimate(u[0], i_prev[0]),
+                                                     v.estimate(u[1], i_prev[0]), 0j]
+    assert VoltageInput.design('applied', REAL).estimate_series(u, i_prev).tolist() == u

@@ -61,12 +61,21 @@ class VoltageInput(NamedTuple):
         return compensated_voltage(u, i_prev, self.error_voltage, self.current_band_a)
 
     def estimate_series(self, u: Sequence[complex], i_prev: Sequence[complex]) -> np.ndarray:
-        """:meth:`estimate` of each sample (a recording: ``i_prev[k]`` set period ``k``)."""
+        """
+        :meth:`estimate` of each sample (a recording: ``i_prev[k]`` set period ``k``).
+
+        A non-finite current is replaced by the last finite one before it, as the loop does.
+        """
         u = np.asarray(u, dtype=complex)
         if self.sensed or self.error_voltage == 0.0:
             return u.copy()
-        return np.array([self.estimate(a, b) for a, b in zip(u, np.asarray(i_prev))],
-                        dtype=complex)
+        out = np.empty_like(u)
+        last = 0j
+        for k, (a, b) in enumerate(zip(u, np.asarray(i_prev, dtype=complex))):
+            if math.isfinite(b.real) and math.isfinite(b.imag):
+                last = b
+            out[k] = self.estimate(a, last)
+        return out
 
 
 class EstimatorLoop:
@@ -74,9 +83,8 @@ class EstimatorLoop:
     The estimator's side: pairs currents and voltage, runs the estimator (see the rules).
 
     ``put(k, key, value)`` with key 'i' (A, alpha-beta) or 'u' (V: the input ``voltage`` names)
-    returns ``(k, estimate)``
-    once sample ``k`` is complete (``estimate`` is ``None`` for the initial state, eq. (19),
-    whose flux and current are ``initial()``), else ``None``.
+    returns ``(k, estimate)`` once sample ``k`` is complete (``estimate`` is ``None`` for the
+    initial state, eq. (19), whose flux and current are ``initial()``), else ``None``.
     """
 
     def __init__(self, config: EstimatorConfig,
