@@ -281,6 +281,9 @@ def voltage_input(mode: str, scenario: str) -> VoltageInput:
     The compensation is designed on the scenario's inverter (its ``estimator.compensation``, else
     its plant's inverter); without a scenario, on the ideal inverter the plant node then runs.
     """
+    if mode not in ('', 'command', 'applied'):
+        raise ValueError(f"voltage_input must be 'command' or 'applied' (empty: the scenario's), "
+                         f'got {mode!r}')
     if scenario:
         sc = load_scenario(scenario)
         return VoltageInput.design(mode or sc.estimator_voltage, sc.voltage_compensation())

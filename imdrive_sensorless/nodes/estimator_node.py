@@ -1,5 +1,5 @@
 """
-The ``estimator`` node (executable ``estimator_node``): RDKF + TLS by default.
+The ``estimator`` node (executable ``estimator_node``): RDKF + TLS with its R_s law by default.
 
 Takes ``plant/phase_currents`` and the voltage of the same sample, runs the core estimator
 (``step(u_k, i_{k+1})``) and publishes ``estimator/speed``, ``estimator/rotor_flux``

@@ -77,7 +77,7 @@ def test_params_file_loads_and_bad_file_fails(tmp_path):
         stop(proc)
         probe.close()
     for body, key in (('q_flux: -1.0', 'q_flux'), ('mutual_inductance_h: 1.0', 'L_m'),
-                      ('kind: ukf', 'kind')):
+                      ('kind: ukf', 'kind'), ('voltage_input: sensed', 'voltage_input')):
         bad = tmp_path / 'bad.yaml'
         bad.write_text(f'estimator:\n  ros__parameters:\n    {body}\n')
         log = tmp_path / 'bad.log'
