@@ -36,7 +36,7 @@ from ..wire.topics import (JOINT_STATE, REPLAY_INPUTS, REPLAY_SENSED, REPLAY_TRU
                            VECTOR3_STAMPED)
 
 __all__ = ['ReplayData', 'load_replay', 'EstimatorSpec', 'build_config', 'replay', 'ReplayRun',
-           'sensed_remap', 'drive_remap']
+           'drive_remap']
 
 
 @dataclass
@@ -217,22 +217,20 @@ def drive_remap(namespace: str) -> dict[str, str]:
     return {t: ns + t for t in {**REPLAY_INPUTS, **REPLAY_TRUTH, **REPLAY_SENSED}.values()}
 
 
-def sensed_remap(remap: Mapping[str, str]) -> dict[str, str]:
-    """Return ``remap`` reading the voltage from the sensed terminal voltage (its remap too)."""
-    term = REPLAY_SENSED['terminal']
-    return {**remap, REPLAY_INPUTS['voltage']: remap.get(term, term)}
-
-
 def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None = None,
                 progress: Callable[[int, int], None] | None = None,
-                cache: bool = True) -> ReplayData:
+                cache: bool = True, sensed: bool = False) -> ReplayData:
     """
     Read and align the replay inputs; ``remap`` maps default topic -> the bag's topic.
 
-    With ``cache`` the aligned arrays are kept beside the bag and a later load of the unchanged
-    bag with the same options reads them instead (:mod:`.replay_cache`).
+    ``sensed``: the voltage is read from the terminal voltage (as remapped) instead of the
+    command. With ``cache`` the aligned arrays are kept beside the bag and a later load of the
+    unchanged bag with the same options reads them instead (:mod:`.replay_cache`).
     """
     remap = {resolve_topic(a): resolve_topic(b) for a, b in (remap or {}).items()}
+    if sensed:
+        term = REPLAY_SENSED['terminal']
+        remap[REPLAY_INPUTS['voltage']] = remap.get(term, term)
     name = {role: remap.get(t, t) for role, t in {**REPLAY_INPUTS, **REPLAY_TRUTH}.items()}
     path = Path(path)
     key = None

@@ -29,9 +29,8 @@ import numpy as np
 from . import interruptible
 from ._documents import write_json
 from ._progress import Progress
-from ..bag.reader import resolve_topic
 from ..bag.replay import (drive_remap, EstimatorSpec, load_replay, replay, ReplayData,
-                          ReplayRun, sensed_remap)
+                          ReplayRun)
 from ..config import parse_assignments, resolve_estimator, voltage_input
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS, EstimatorConfig
 from ..core.loop.estimator import VOLTAGE_INPUTS
@@ -203,13 +202,11 @@ def load_inputs(bag: Path, remap_items: list[str], sample_period: float | None,
         if not sep or not a or not b:
             raise ValueError(f'--remap expects DEFAULT=TOPIC, got {item!r}')
         remap[a] = b
-    if sensed:
-        remap = sensed_remap({resolve_topic(a): resolve_topic(b) for a, b in remap.items()})
     files = [bag] if bag.is_file() else list(bag.glob('*.mcap'))
     size = sum(f.stat().st_size for f in files) if bag.exists() else 0
     prog = Progress(max(size, 1), f'read {bag}')
     d = load_replay(bag, remap, sample_period, progress=lambda k, _n: prog.update(k),
-                    cache=cache)
+                    cache=cache, sensed=sensed)
     prog.close()
     return d
 

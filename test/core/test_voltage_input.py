@@ -50,8 +50,7 @@ def test_a_replay_feeds_the_recorded_command_or_the_sensed_voltage(real_inverter
     ref = simulate(sensed, 'dkf')
     bag2 = write_sim_bag(tmp_path / 'bag2', ref, sc.plant_config().T_s,
                          sc.controller_config('sensorless').motor.k_t)
-    from imdrive_sensorless.bag.replay import sensed_remap
-    d2 = load_replay(bag2, remap=sensed_remap({}), cache=False)
+    d2 = load_replay(bag2, sensed=True, cache=False)
     assert np.array_equal(d2.u[1:], ref.u_applied)
     run2 = replay(d2, sc.estimator_config, spec, voltage=sensed.voltage_input())['dkf']
     assert np.max(np.abs(run2.w_mech[1:] - ref.w_est)) < 1e-9
