@@ -54,9 +54,14 @@ class VoltageInput(NamedTuple):
                              f'{list(VOLTAGE_INPUTS)}, got {mode!r}')
         return cls(mode == 'applied', inverter.error_voltage, inverter.current_band_a)
 
+    @property
+    def passes_through(self) -> bool:
+        """Whether the estimator gets the input as it is (sensed, or an ideal inverter)."""
+        return self.sensed or self.error_voltage == 0.0
+
     def estimate(self, u: complex, i_prev: complex) -> complex:
         """Return the voltage the estimator is fed for ``u`` (the input on the wire)."""
-        if self.sensed:
+        if self.passes_through:
             return u
         return compensated_voltage(u, i_prev, self.error_voltage, self.current_band_a)
 
@@ -67,7 +72,7 @@ class VoltageInput(NamedTuple):
         A non-finite current is replaced by the last finite one before it, as the loop does.
         """
         u = np.asarray(u, dtype=complex)
-        if self.sensed or self.error_voltage == 0.0:
+        if self.passes_through:
             return u.copy()
         out = np.empty_like(u)
         last = 0j
