@@ -15,7 +15,7 @@ import yaml
 
 from .core.drive.inverter import InverterConfig
 from .core.drive.plant import PlantConfig
-from .core.loop.estimator import VoltageInput
+from .core.loop.estimator import VOLTAGE_INPUTS, VoltageInput
 from .core.loop.scenario import Scenario
 from .core.params import MotorParams
 from .core.settings import as_setting
@@ -281,9 +281,9 @@ def voltage_input(mode: str, scenario: str) -> VoltageInput:
     The compensation is designed on the scenario's inverter (its ``estimator.compensation``, else
     its plant's inverter); without a scenario, on the ideal inverter the plant node then runs.
     """
-    if mode not in ('', 'command', 'applied'):
-        raise ValueError(f"voltage_input must be 'command' or 'applied' (empty: the scenario's), "
-                         f'got {mode!r}')
+    if mode and mode not in VOLTAGE_INPUTS:
+        raise ValueError(f'voltage_input must be one of {list(VOLTAGE_INPUTS)} (empty: the '
+                         f"scenario's), got {mode!r}")
     if scenario:
         sc = load_scenario(scenario)
         return VoltageInput.design(mode or sc.estimator_voltage, sc.voltage_compensation())

@@ -26,7 +26,7 @@ from ..drive.inverter import InverterConfig, REALISTIC_1KW
 __all__ = ['VARIANTS', 'PAPER_SCENARIOS', 'CORNER_SCENARIOS', 'MISMATCH_CUBE', 'INVERTERS', 'Case',
            'versus', 'cube_corners', 'cases', 'run_case']
 
-# label -> (kind, estimator overrides). 'rdkf' is the shipped default; 'rdkf-paper-data' the
+# label -> (kind, estimator overrides). 'rdkf' is the paper's filter; 'rdkf-paper-data' the
 # paper's data uncertainty (eq. (32), db = dF x^) with the structured bound, 'rdkf-elementwise'
 # the first, element-wise reading of eq. (12) (no valid bound), both with the paper's
 # lambda = 1.5 lambda_l (the default with the R_s law is the preset 'rdkf+rs'); 'rfo'
