@@ -274,6 +274,20 @@ def resolve_estimator(name: str) -> tuple[str, dict[str, Any]]:
     return presets[name]
 
 
+def estimator_config_of(name: str, scenario: str = ''):
+    """
+    Return the ``EstimatorConfig`` of a kind or a shipped preset, on a scenario's design.
+
+    A preset (``config/presets/NAME.yaml``) is its kind with its values over the scenario's (or
+    over the defaults, without a scenario).
+    """
+    from .core.estimation.estimator_config import EstimatorConfig
+    kind, overrides = resolve_estimator(name)
+    if scenario:
+        return load_scenario(scenario).estimator_config(kind, **overrides)
+    return EstimatorConfig(kind=kind).replace(**overrides)
+
+
 def voltage_input(mode: str, scenario: str) -> VoltageInput:
     """
     Return the estimator's voltage input: ``mode`` ('command', 'applied', '' for the scenario's).

@@ -92,6 +92,11 @@ ESTIMATOR = (
     _cfg('rs_adaptation_time_s', 'rs_adaptation_time_s', 'R_s adaptation time constant (s)',
          0.01, 60.0),
     _cfg('tls_mu', 'tls_mu', 'TLS EXIN normalised step per sample (-)', 1e-6, 0.99),
+    _cfg('tls_scale_rad_s', 'tls_scale_rad_s', 'TLS EXIN speed scaling s (el. rad/s): the TLS '
+         'assumes as much noise in s T_s psi as in the flux increment; large s is nearly the '
+         'normalised LS', 1.0, 1e5),
+    _cfg('discretisation', 'discretisation', "Model of rdkf/dkf: 'euler' (the paper's eqs. "
+         "(9)-(10)) or 'second-order' (no steady-state error of first order in the period)"),
     _cfg('rls_forgetting', 'rls_forgetting', 'RLS forgetting factor tau (-)', 0.5, 1.0),
     _cfg('rfo_zeta', 'rfo_zeta', 'Reduced-order observer (rfo): k_1 = (alpha/2 + zeta |w_m|) / '
          '(alpha - j w_m) (-)', 1e-3, 10.0),
@@ -227,12 +232,17 @@ def markdown_table(specs: Iterable[ParamSpec]) -> str:
     return '\n'.join(rows)
 
 
-def documented(node: str) -> list[ParamSpec]:
-    """Return the rows of ``plant``, ``estimator`` or ``controller``: defaults of no scenario."""
+def documented(node: str, base: Any = None) -> list[ParamSpec]:
+    """
+    Return the rows of ``plant``, ``estimator`` or ``controller``: defaults of no scenario.
+
+    ``base``: the configuration the defaults come from (default: the node's config class's own
+    defaults; the estimator node starts from its default preset, ``config.estimator_config_of``).
+    """
     from .control.controller import ControllerConfig
     from .estimation.estimator_config import EstimatorConfig
     from .drive.plant import PlantConfig
     tables = {'plant': (PLANT, PlantConfig), 'estimator': (ESTIMATOR, EstimatorConfig),
               'controller': (CONTROLLER, ControllerConfig)}
     table, config = tables[node]
-    return with_defaults(table, config())
+    return with_defaults(table, config() if base is None else base)

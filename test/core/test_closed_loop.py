@@ -1,5 +1,7 @@
 """Closed loop in one process: paper scenarios, anti-windup, limits, determinism, batch."""
 
+import dataclasses
+
 from imdrive_sensorless.config import load_scenario
 from imdrive_sensorless.core.control.reference import SpeedProfile
 from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
@@ -206,3 +208,41 @@ def test_a_scenario_names_its_voltage_input_and_compensation():
     data['estimator']['compensation'] = {'deadtime': 1e-6}
     with pytest.raises(ValueError, match=r'estimator.compensation: unknown key.*deadtime'):
         Scenario.from_mapping(data)
+
+
+def _high_speed_bias(overrides, noise_std_a):
+    """Mean estimated - true speed and flux-magnitude error at 150 rad/s under 5 N m."""
+    sc = load_scenario('corner-high-speed-load')
+    sc = dataclasses.replace(sc, sensors=CurrentSensorConfig(noise_std_a=noise_std_a, adc_bits=0))
+    r = simulate(sc, 'rdkf', 'sensorless', seed=0,
+                 estimator_overrides={**sc.estimator_overrides, **overrides})
+    m = (r.t_s >= 3.5) & (r.t_s < 6.0)
+    flux = np.abs(r.psi_est[m]).mean() / np.abs(r.psi_r[m]).mean() - 1.0
+    return float((r.w_est - r.w_mech)[m].mean()), float(flux)
+
+
+def test_eulers_model_error_biases_flux_and_speed_at_speed_and_the_second_order_one_does_not():
+    """
+    The nominal plant, no noise: Euler's local error makes a steady-state error (descriptor).
+
+    At 150 rad/s (300 el. rad/s, w T_s = 0.025) Euler's flux comes out about 1.5 % high and
+    the speed 0.1 rad/s high; the second-order model leaves neither.
+    """
+    w_euler, flux_euler = _high_speed_bias({}, 0.0)
+    w_second, flux_second = _high_speed_bias({'discretisation': 'second-order'}, 0.0)
+    assert flux_euler > 0.01 and w_euler > 0.08
+    assert abs(flux_second) < 1e-3 and abs(w_second) < 0.03
+
+
+def test_the_tls_scale_sets_the_noise_bias_of_the_speed_law():
+    """
+    With sensor noise the TLS at 300 el. rad/s over-corrects: the speed comes out high.
+
+    On the second-order model (no discretisation bias) the bias is the speed law's own; at a
+    scale of 3000 the TLS is nearly the normalised LS on the filter's smooth flux.
+    """
+    w_300, _ = _high_speed_bias({'discretisation': 'second-order'}, 0.02)
+    w_3000, _ = _high_speed_bias({'discretisation': 'second-order',
+                                  'tls_scale_rad_s': 3000.0}, 0.02)
+    assert w_300 > 0.1
+    assert abs(w_3000) < 0.05

@@ -24,14 +24,45 @@ def test_matrices_are_the_corrected_reading():
     assert F[2, 0] == pytest.approx(1.8138e-4, rel=2e-3)
 
 
-def test_complex_form_is_the_real_matrix():
-    m = DescriptorModel(SUBSTITUTE_750W, TS)
-    c = m.complex_form()
+@pytest.mark.parametrize('discretisation', ['euler', 'second-order'])
+def test_complex_form_is_the_real_matrix(discretisation):
+    m = DescriptorModel(SUBSTITUTE_750W, TS, discretisation)
     w = 123.0
-    E = np.array([[c['e11'], c['e12']], [0, 1]])
-    F = np.array([[c['f11'], c['e12']], [c['f21'], c['f22'] + 1j * TS * w]])
+    E, F, B = m.complex_matrices(w)
     assert np.allclose(complex_to_real(E), m.E, atol=1e-15)
     assert np.allclose(complex_to_real(F), m.F(w), atol=1e-15)
+    assert np.allclose(complex_to_real(B[:, None]), m.B, atol=1e-15)
+    if discretisation == 'euler':        # eq. (9): F = E~ + T_s F~, B = T_s B~
+        c = m.complex_form()
+        assert np.allclose(F, [[c['e11'] - TS * SUBSTITUTE_750W.R_s, c['e12']],
+                               [c['f21'], c['f22'] + 1j * TS * w]], atol=1e-15)
+        assert np.allclose(B, [TS, 0.0])
+
+
+@pytest.mark.parametrize('w', [0.0, 300.0, -900.0])
+def test_the_second_order_model_is_the_exact_hold_to_second_order(w):
+    """``E^-1 F`` and ``E^-1 B`` against the matrix exponential: Euler O(T^2), this O(T^3)."""
+    from scipy.linalg import expm
+    errors = {}
+    for d in ('euler', 'second-order'):
+        for T in (TS, TS / 2):
+            m = DescriptorModel(SUBSTITUTE_750W, T, d)
+            E = m.E
+            A = np.linalg.solve(E, DescriptorModel(SUBSTITUTE_750W, 1.0).F(w) - E)
+            Bc = np.linalg.solve(E, np.vstack([np.eye(2), np.zeros((2, 2))]))
+            big = expm(np.block([[A, Bc], [np.zeros((2, 6))]]) * T)   # the exact hold
+            errors[d, T] = max(np.abs(np.linalg.solve(E, m.F(w)) - big[:4, :4]).max(),
+                               np.abs(np.linalg.solve(E, m.B) - big[:4, 4:]).max())
+    # halving T_s divides the one-step error by 4 (Euler) and by 8 (second order)
+    assert errors['euler', TS] / errors['euler', TS / 2] == pytest.approx(4.0, rel=0.05)
+    assert errors['second-order', TS] / errors['second-order', TS / 2] == pytest.approx(
+        8.0, rel=0.05)
+    assert errors['second-order', TS] < errors['euler', TS] / 20
+
+
+def test_an_unknown_discretisation_is_refused():
+    with pytest.raises(ValueError, match="discretisation must be one of .*'trapezoid'"):
+        DescriptorModel(SUBSTITUTE_750W, TS, 'trapezoid')
 
 
 def _dF(dev):

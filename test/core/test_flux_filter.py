@@ -14,8 +14,8 @@ TS = 1 / 12000
 Q4 = np.diag([2e-2, 2e-2, 2e-3, 2e-3])
 
 
-def _pair(form, data=True):
-    m = DescriptorModel(SUBSTITUTE_750W, TS)
+def _pair(form, data=True, discretisation='euler'):
+    m = DescriptorModel(SUBSTITUTE_750W, TS, discretisation)
     box = UncertaintyBox(0.0, 0.0, 0.0) if form == 'dkf' else UncertaintyBox()
     bound = uncertainty_bound(SUBSTITUTE_750W, box, TS, 'structured' if form == 'dkf' else form)
     lam = lambda_fixed(bound, 2e-2, 2e-3)
@@ -26,10 +26,12 @@ def _pair(form, data=True):
     return m, ref, FluxFilterConstants.build(m, 2e-2, 2e-3, 1.0, 50.0, bound, lam, weights)
 
 
-@pytest.mark.parametrize('form,data', [('dkf', True), ('elementwise', True),
-                                       ('structured', True), ('structured', False)])
-def test_complex_form_equals_the_general_recursion(form, data):
-    m, ref, c = _pair(form, data)
+@pytest.mark.parametrize('form,data,discretisation', [
+    ('dkf', True, 'euler'), ('elementwise', True, 'euler'), ('structured', True, 'euler'),
+    ('structured', False, 'euler'), ('dkf', True, 'second-order'),
+    ('structured', True, 'second-order'), ('structured', False, 'second-order')])
+def test_complex_form_equals_the_general_recursion(form, data, discretisation):
+    m, ref, c = _pair(form, data, discretisation)
     # notes 4.3: lambda = 1.5 max(1/q) = 750 element-wise; structured 1.5 ||M_f' Q^-1 M_f||
     assert c.lam == pytest.approx({'dkf': 0.0, 'elementwise': 750.0, 'structured': 1500.0}[form])
     rng = np.random.default_rng(7)
@@ -60,8 +62,9 @@ def test_notes_numbers_of_the_robust_weights(form):
     assert c.r == 1.0                                              # M_h = 0: R^ = R
 
 
-def test_zero_measurement_weight_is_the_prediction():
-    m, _, c = _pair('dkf')
+@pytest.mark.parametrize('discretisation', ['euler', 'second-order'])
+def test_zero_measurement_weight_is_the_prediction(discretisation):
+    m, _, c = _pair('dkf', discretisation=discretisation)
     xi, xp, p11, p12, p22 = 0.5 + 0.2j, 0.4 - 0.3j, 0.2, 0.01 + 0.02j, 0.3
     w, u = 150.0, 80 + 20j
     out = flux_filter_step(c, xi, xp, p11, p12, p22, u, 0j, w, zw=0.0)
@@ -85,6 +88,7 @@ def test_impossible_lambda_is_rejected():
 
 
 @pytest.mark.parametrize('settings', [{'kind': 'dkf'}, {'kind': 'rdkf'},
+                                      {'kind': 'rdkf', 'discretisation': 'second-order'},
                                       {'kind': 'rdkf', 'data_uncertainty': True},
                                       {'kind': 'rdkf', 'uncertainty_form': 'elementwise'}])
 def test_packed_constants_unpack_to_the_same_values(settings):

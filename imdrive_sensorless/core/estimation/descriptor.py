@@ -8,6 +8,15 @@ Euler discretisation, eqs. (9)-(10)::
     E x_{k+1} = F_k x_k + B u_k + w_k,     z_k = H x_k + v_k
     E = E~,  F_k = E~ + T_s F~(w_el,k),  B = T_s B~
 
+or (``discretisation='second-order'``, not the paper's) the same descriptor form of the
+second-order Taylor expansion of the exact hold, ``E^-1 F_k = I + A T_s + (A T_s)^2 / 2``::
+
+    F_k = E~ + T_s F~ + T_s^2/2 F~ E~^-1 F~,   B = T_s B~ + T_s^2/2 F~ E~^-1 B~,   A = E~^-1 F~
+
+Euler's local error ``(A T_s)^2 / 2`` makes a steady-state error of first order in ``T_s``: at
+150 rad/s the flux magnitude comes out 1.5 % high and the speed 0.12 rad/s high on the nominal
+plant (docs/findings.md, the slip bound); the second-order form leaves neither.
+
 with (docs/paper.md section 4; ``E~`` holds ``L_m/L_r``, stacked in the extraction)::
 
     E~ = [[sL, 0, k_r, 0], [0, sL, 0, k_r], [0, 0, 1, 0], [0, 0, 0, 1]],  sL = sigma L_s,
@@ -39,7 +48,9 @@ from .uncertainty import UncertaintyBox
 from ..params import detune, MotorParams
 
 __all__ = ['DescriptorModel', 'UncertaintyBound', 'uncertainty_bound', 'UNCERTAINTY_FORMS',
-           'complex_to_real']
+           'complex_to_real', 'DISCRETISATIONS']
+
+DISCRETISATIONS = ('euler', 'second-order')
 
 
 def _E_tilde(p: MotorParams) -> NDArray[np.float64]:
@@ -67,10 +78,20 @@ def complex_to_real(m: NDArray[np.complex128]) -> NDArray[np.float64]:
 
 @dataclass(frozen=True)
 class DescriptorModel:
-    """Discrete descriptor model, eqs. (9)-(10), of nominal motor parameters at period ``T_s``."""
+    """
+    Discrete descriptor model of nominal motor parameters at period ``T_s``.
+
+    ``discretisation``: ``'euler'``, eqs. (9)-(10), or ``'second-order'`` (module docstring).
+    """
 
     params: MotorParams
     T_s: float
+    discretisation: str = 'euler'
+
+    def __post_init__(self) -> None:
+        if self.discretisation not in DISCRETISATIONS:
+            raise ValueError(f'discretisation must be one of {list(DISCRETISATIONS)}, got '
+                             f'{self.discretisation!r}')
 
     @property
     def E(self) -> NDArray[np.float64]:
@@ -78,30 +99,65 @@ class DescriptorModel:
         return _E_tilde(self.params)
 
     def F(self, w_el: float) -> NDArray[np.float64]:
-        """``F_k = E~ + T_s F~(w_el)`` (4x4) at electrical speed ``w_el`` (rad/s)."""
-        return _E_tilde(self.params) + self.T_s * _F_tilde(self.params, w_el)
+        """``F_k`` (4x4) at electrical speed ``w_el`` (rad/s): ``E~ + T_s F~(w_el)`` (Euler)."""
+        E, Ft = _E_tilde(self.params), _F_tilde(self.params, w_el)
+        F = E + self.T_s * Ft
+        if self.discretisation == 'second-order':
+            F = F + 0.5 * self.T_s ** 2 * Ft @ np.linalg.solve(E, Ft)
+        return F
 
     @property
     def B(self) -> NDArray[np.float64]:
-        """``B = T_s B~`` (4x2)."""
-        return self.T_s * np.vstack([np.eye(2), np.zeros((2, 2))])
+        """``B`` (4x2): ``T_s B~`` (Euler)."""
+        Bt = np.vstack([np.eye(2), np.zeros((2, 2))])
+        B = self.T_s * Bt
+        if self.discretisation == 'second-order':
+            Ft = _F_tilde(self.params, 0.0)          # F~ B~-column terms carry no speed
+            B = B + 0.5 * self.T_s ** 2 * Ft @ np.linalg.solve(_E_tilde(self.params), Bt)
+        return B
 
     @property
     def H(self) -> NDArray[np.float64]:
         """``H = [I2 0]`` (2x4)."""
         return np.hstack([np.eye(2), np.zeros((2, 2))])
 
-    def complex_form(self) -> dict[str, complex | float]:
+    def complex_form(self) -> dict[str, float]:
         """
-        Entries of ``E``, ``F(w) = F0 + j T_s w e22`` and ``B`` on ``[i_s, psi_r]``.
+        Real coefficients of ``E``, ``F(w)`` and ``B`` on ``[i_s, psi_r]``.
 
-        ``E = [[e11, e12], [0, 1]]``, ``F = [[f11, e12], [f21, f22 + j T_s w]]``,
-        ``B = [T_s, 0]``, ``H = [1, 0]`` (all real except the speed term).
+        ``E = [[e11, e12], [0, 1]]``, ``B = [b1, b2]``, ``H = [1, 0]``, and::
+
+            F(w) = [[f11,            f12 + j w f12w],
+                    [f21 + j w f21w, f22 + g2 w^2 + j w g1]]
+
+        Euler: ``f12 = e12``, ``g1 = b1 = T_s``, ``f12w = f21w = g2 = b2 = 0``. ``f11_2`` is the
+        part of ``f11`` beyond ``sigma L_s - T_s R_s`` (0 for Euler), which an adapted R_s keeps.
         """
-        p, T_s = self.params, self.T_s
-        k_r = p.L_m / p.L_r
-        return {'e11': p.sigma_L_s, 'e12': k_r, 'f11': p.sigma_L_s - T_s * p.R_s,
-                'f21': T_s * p.L_m / p.T_r, 'f22': 1.0 - T_s / p.T_r, 'b1': T_s}
+        p, T = self.params, self.T_s
+        e11, e12 = p.sigma_L_s, p.L_m / p.L_r
+        a, c0, R = p.L_m / p.T_r, -1.0 / p.T_r, p.R_s
+        out = {'e11': e11, 'e12': e12, 'f11': e11 - T * R, 'f11_2': 0.0, 'f12': e12,
+               'f12w': 0.0, 'f21': T * a, 'f21w': 0.0, 'f22': 1.0 + T * c0, 'g1': T,
+               'g2': 0.0, 'b1': T, 'b2': 0.0}
+        if self.discretisation == 'second-order':
+            # F~ E~^-1 F~ with F~ = [[-R, 0], [a, c0 + j w]], E~^-1 = [[1/e11, -e12/e11], [0, 1]]
+            h, rho = 0.5 * T * T, (R + e12 * a) / e11
+            out.update(f11=e11 - T * R + h * R * rho, f11_2=h * R * rho,
+                       f12=e12 + h * R * e12 / e11 * c0, f12w=h * R * e12 / e11,
+                       f21=T * a + h * a * (c0 - rho), f21w=h * a,
+                       f22=1.0 + T * c0 + h * (c0 * c0 - a * e12 * c0 / e11), g2=-h,
+                       g1=T + h * (2.0 * c0 - a * e12 / e11), b1=T - h * R / e11,
+                       b2=h * a / e11)
+        return out
+
+    def complex_matrices(self, w_el: float) -> tuple[NDArray[np.complex128], ...]:
+        """Return ``(E, F(w_el), B)`` as complex 2x2, 2x2 and 2-vector (:meth:`complex_form`)."""
+        c = self.complex_form()
+        E = np.array([[c['e11'], c['e12']], [0.0, 1.0]], complex)
+        F = np.array([[c['f11'], c['f12'] + 1j * w_el * c['f12w']],
+                      [c['f21'] + 1j * w_el * c['f21w'],
+                       c['f22'] + c['g2'] * w_el * w_el + 1j * w_el * c['g1']]])
+        return E, F, np.array([c['b1'], c['b2']], complex)
 
 
 UNCERTAINTY_FORMS = ('structured', 'elementwise')

@@ -84,7 +84,8 @@ def filter_constants(config: EstimatorConfig) -> FluxFilterConstants:
     """Constants of the complex DKF/RDKF recursion for this configuration (fixed lambda)."""
     bound = design_bound(config)
     lam = lambda_fixed(bound, config.q_current, config.q_flux, config.lambda_factor)
-    return FluxFilterConstants.build(DescriptorModel(config.motor, config.T_s),
+    return FluxFilterConstants.build(DescriptorModel(config.motor, config.T_s,
+                                                     config.discretisation),
                                      config.q_current, config.q_flux, config.r, config.p0,
                                      bound, lam, None if config.data_uncertainty
                                      else np.zeros(len(bound.channels)))
@@ -262,7 +263,7 @@ class SensorlessEstimator(EstimatorBase):
         if config.rs_adaptation and config.kind == 'rdkf' and config.lambda_rule == 'optimal':
             raise ValueError("rs_adaptation runs with lambda_rule 'fixed' only")
         if config.kind == 'rdkf' and config.lambda_rule == 'optimal':
-            model = DescriptorModel(p, config.T_s)
+            model = DescriptorModel(p, config.T_s, config.discretisation)
             M_f, N_e, N_f = design_bound(config).real()
             q = [config.q_current] * 2 + [config.q_flux] * 2
             self._general = DescriptorKF(model.E, model.B, model.H, np.diag(q),

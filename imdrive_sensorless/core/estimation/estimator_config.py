@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import math
 from typing import Any, Mapping
 
-from .descriptor import UNCERTAINTY_FORMS
+from .descriptor import DISCRETISATIONS, UNCERTAINTY_FORMS
 from .uncertainty import UncertaintyBox
 from ..params import CONTROL_PERIOD_S, motor_from, MotorParams, SUBSTITUTE_750W
 from ..validation import dataclass_from
@@ -25,7 +25,8 @@ __all__ = ['EstimatorConfig', 'ESTIMATOR_KINDS', 'SPEED_LAWS']
 ESTIMATOR_KINDS = ('rdkf', 'dkf', 'ekf', 'mras', 'rfo')
 SPEED_LAWS = ('tls', 'rls')
 _CHOICES = {'kind': ESTIMATOR_KINDS, 'speed_law': SPEED_LAWS,
-            'uncertainty_form': UNCERTAINTY_FORMS, 'lambda_rule': ('fixed', 'optimal')}
+            'uncertainty_form': UNCERTAINTY_FORMS, 'lambda_rule': ('fixed', 'optimal'),
+            'discretisation': DISCRETISATIONS}
 # fields that must be > 0 (and finite)
 _POSITIVE = ('T_s', 'q_current', 'q_flux', 'r', 'p0', 'tls_mu', 'tls_scale_rad_s', 'tls_eps',
              'rls_p0', 'psi_min_wb', 'w_max_el_rad_s', 'i_max_a', 'ekf_q_current',
@@ -47,6 +48,8 @@ class EstimatorConfig:
     motor : nominal motor parameters the estimator is designed on.
     q_current, q_flux, r, p0 : ``Q = diag{q_current x2, q_flux x2}``, ``R = r I2``,
         ``P0 = p0 I4`` (the machine is isotropic: one value per 2-vector).
+    discretisation : the rdkf/dkf model, 'euler' (the paper's eqs. (9)-(10)) or
+        'second-order' (:mod:`.descriptor`: no steady-state error of first order in ``T_s``).
     uncertainty, uncertainty_form : the design box and the bound's form: 'structured' (one
         signed channel per parameter, scaled to cover the box) or 'elementwise' (the first
         reading of eq. (12); no valid bound, kept for comparison).
@@ -96,6 +99,7 @@ class EstimatorConfig:
     q_current: float = 2e-2
     q_flux: float = 2e-3
     r: float = 1.0
+    discretisation: str = 'euler'
     p0: float = 50.0
     uncertainty: UncertaintyBox = field(default_factory=UncertaintyBox)
     uncertainty_form: str = 'structured'

@@ -76,6 +76,16 @@ class FluxFilterConstants(NamedTuple):
     bff12: float
     bff22: float
     lam: float
+    # the discretisation's further terms (:meth:`DescriptorModel.complex_form`; Euler: f12 = e12,
+    # g1 = b1 = T_s, the others 0)
+    f11_2: float
+    f12: float
+    f12w: float
+    f21w: float
+    g1: float
+    g2: float
+    b1: float
+    b2: float
 
     @classmethod
     def build(cls, model: DescriptorModel, q_i: float, q_psi: float, r: float, p0: float,
@@ -125,7 +135,9 @@ class FluxFilterConstants(NamedTuple):
                    aff11=aff[0][0], aff12=aff[0][1], aff22=aff[1][1],
                    bef11=bef[0][0], bef12=bef[0][1], bef21=bef[1][0], bef22=bef[1][1],
                    bff11=bff[0][0], bff12=bff[0][1], bff22=bff[1][1],
-                   q_i=q_i, q_psi=q_psi, r=r, p0=p0, lam=lam)
+                   q_i=q_i, q_psi=q_psi, r=r, p0=p0, lam=lam, f11_2=c['f11_2'], f12=c['f12'],
+                   f12w=c['f12w'], f21w=c['f21w'], g1=c['g1'], g2=c['g2'], b1=c['b1'],
+                   b2=c['b2'])
 
     def pack(self) -> NDArray[np.float64]:
         """Return the constants as the float64 array the kernels take."""
@@ -141,7 +153,8 @@ def unpack_constants(a):
     return FluxFilterConstants(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9],
                                a[10], a[11], a[12], a[13], a[14], a[15], a[16], a[17], a[18],
                                a[19], a[20], a[21], a[22], a[23], a[24], a[25], a[26], a[27],
-                               a[28], a[29])
+                               a[28], a[29], a[30], a[31], a[32], a[33], a[34], a[35],
+                               a[36], a[37])
 
 
 @kernel
@@ -176,17 +189,18 @@ def flux_filter_step(c: FluxFilterConstants, xi, xp, p11, p12, p22, u, z, w_el, 
         zw = 1.0 / c.r
     if f11 is None:
         f11 = c.f11
-    f12, f21 = c.e12, c.f21
-    g = c.f22 + 1j * (c.T_s * w_el)
-    gc = g.conjugate()
+    f12 = c.f12 + 1j * (w_el * c.f12w)
+    f21 = c.f21 + 1j * (w_el * c.f21w)
+    g = (c.f22 + c.g2 * (w_el * w_el)) + 1j * (c.g1 * w_el)
+    f12c, f21c, gc = f12.conjugate(), f21.conjugate(), g.conjugate()
     d1, d2 = c.d1, c.d2
     # P^-1
     det = p11 * p22 - (p12 * p12.conjugate()).real
     pi11, pi12, pi22 = p22 / det, -p12 / det, p11 / det
     # K = P^-1 + F' D1^-1 F + lam N_f'N_f
-    K11 = pi11 + d1 * f11 * f11 + d2 * f21 * f21 + c.aff11
-    K12 = pi12 + d1 * f11 * f12 + d2 * f21 * g + c.aff12
-    K22 = pi22 + d1 * f12 * f12 + d2 * (g * gc).real + c.aff22
+    K11 = pi11 + d1 * f11 * f11 + d2 * (f21 * f21c).real + c.aff11
+    K12 = pi12 + d1 * f11 * f12 + d2 * f21c * g + c.aff12
+    K22 = pi22 + d1 * (f12 * f12c).real + d2 * (g * gc).real + c.aff22
     detK = K11 * K22 - (K12 * K12.conjugate()).real
     Ki11, Ki12, Ki22 = K22 / detK, -K12 / detK, K11 / detK
     Ki21 = Ki12.conjugate()
@@ -200,37 +214,37 @@ def flux_filter_step(c: FluxFilterConstants, xi, xp, p11, p12, p22, u, z, w_el, 
     M21 = G21 * Ki11 + G22 * Ki21
     M22 = G21 * Ki12 + G22 * Ki22
     T11 = (M11 * G11 + M12 * G12.conjugate()).real
-    T12 = M11 * G21 + M12 * G22.conjugate()
-    T22 = (M21 * G21 + M22 * G22.conjugate()).real
+    T12 = M11 * G21.conjugate() + M12 * G22.conjugate()
+    T22 = (M21 * G21.conjugate() + M22 * G22.conjugate()).real
     I11 = c.y11 - T11 + zw
     I12 = c.y12 - T12
     I22 = c.y22 - T22
     detI = I11 * I22 - (I12 * I12.conjugate()).real
     n11, n12, n22 = I22 / detI, -I12 / detI, I11 / detI
     # right-hand side
-    v1 = f11 * xi + f12 * xp + c.T_s * u
-    v2 = f21 * xi + g * xp
+    v1 = f11 * xi + f12 * xp + c.b1 * u
+    v2 = f21 * xi + g * xp + c.b2 * u
     a11 = c.e11 * d1 * v1 + c.bef11 * xi + c.bef12 * xp            # + lam N_e' N_b
     a12 = c.e12 * d1 * v1 + d2 * v2 + c.bef21 * xi + c.bef22 * xp
-    a21 = f11 * d1 * v1 + f21 * d2 * v2 + c.bff11 * xi + c.bff12 * xp   # + lam N_f' N_b
-    a22 = f12 * d1 * v1 + gc * d2 * v2 + c.bff12 * xi + c.bff22 * xp
+    a21 = f11 * d1 * v1 + f21c * d2 * v2 + c.bff11 * xi + c.bff12 * xp   # + lam N_f' N_b
+    a22 = f12c * d1 * v1 + gc * d2 * v2 + c.bff12 * xi + c.bff22 * xp
     r1 = a11 - (M11 * a21 + M12 * a22) + z * zw
     r2 = a12 - (M21 * a21 + M22 * a22)
     xi_n = n11 * r1 + n12 * r2
     xp_n = n12.conjugate() * r1 + n22 * r2
-    nu, s = _innovation(c, f11, g, v1, v2, z, p11, p12, p22)
+    nu, s = _innovation(c, f11, f12, f21, g, v1, v2, z, p11, p12, p22)
     return xi_n, xp_n, n11, n12, n22, nu, s
 
 
 @kernel
-def _innovation(c: FluxFilterConstants, f11, g, v1, v2, z, p11, p12, p22):
+def _innovation(c: FluxFilterConstants, f11, f12, f21, g, v1, v2, z, p11, p12, p22):
     """Return the innovation of the nominal one-step prediction and its variance (NIS)."""
     h1 = 1.0 / c.e11                  # h = H E^-1
     h2 = -c.e12 / c.e11
     nu = z - (h1 * v1 + h2 * v2)
-    c1 = h1 * f11 + h2 * c.f21
-    c2 = h1 * c.e12 + h2 * g
-    s = (c1 * c1 * p11 + (c2 * c2.conjugate()).real * p22
+    c1 = h1 * f11 + h2 * f21
+    c2 = h1 * f12 + h2 * g
+    s = ((c1 * c1.conjugate()).real * p11 + (c2 * c2.conjugate()).real * p22
          + 2.0 * (c1 * p12 * c2.conjugate()).real
          + h1 * h1 * c.q_i + h2 * h2 * c.q_psi + c.r)
     return nu, s

@@ -123,7 +123,7 @@ def sensorless_step(C, s, h, u_in, i_in):
     xi0, xp0 = complex(s[S_XI_RE], s[S_XI_IM]), complex(s[S_XP_RE], s[S_XP_IM])
     z = i_in if accepted else 0j
     zw = 1.0 / c.r if accepted else 0.0
-    f11 = c.e11 - c.T_s * s[S_R_S] if k.rs_on != 0.0 else c.f11
+    f11 = c.e11 - c.T_s * s[S_R_S] + c.f11_2 if k.rs_on != 0.0 else c.f11
     xi, xp, p11, p12, p22, nu, var = flux_filter_step(
         c, xi0, xp0, s[S_P11], complex(s[S_P12_RE], s[S_P12_IM]), s[S_P22], u, z, s[S_W_EL],
         zw, f11)
