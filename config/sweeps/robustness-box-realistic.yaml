@@ -13,7 +13,7 @@ description: >
 scenarios: [corner-high-speed-load, corner-low-speed-load]
 estimators:
   rdkf: rdkf
-  rdkf+rs: {kind: rdkf, overrides: {rs_adaptation: true}}
+  rdkf+rs: rdkf+rs
   rdkf+rs-tuned: rdkf+rs-tuned
   rfo+rs-tuned: rfo+rs-tuned
 parameters:

@@ -12,7 +12,7 @@ scenarios: [corner-high-speed-load, corner-low-speed-load]
 estimators:
   rdkf: rdkf
   rdkf-paper-data: {kind: rdkf, overrides: {data_uncertainty: true, lambda_factor: 1.5}}
-  rdkf+rs: {kind: rdkf, overrides: {rs_adaptation: true}}
+  rdkf+rs: rdkf+rs
   dkf: dkf
   ekf-tuned: ekf-tuned
   mras: mras
