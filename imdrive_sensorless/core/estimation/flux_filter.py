@@ -182,8 +182,9 @@ def flux_filter_step(c: FluxFilterConstants, xi, xp, p11, p12, p22, u, z, w_el, 
     its variance ``s`` (per component), so that ``|nu|^2 / s`` is the NIS (2 degrees of freedom).
     ``zw`` is the measurement weight ``1 / r`` (default); ``zw = 0`` drops the measurement
     (prediction only, for a rejected sample; ``z`` must then be finite, e.g. 0). ``f11``
-    replaces ``c.f11 = sigma L_s - T_s R_s`` (an adapted stator resistance; the bound stays
-    the design's).
+    replaces ``c.f11 = sigma L_s - T_s R_s + f11_2`` (an adapted stator resistance; the bound
+    stays the design's). ``F`` and ``B`` are :meth:`DescriptorModel.complex_form`'s, Euler's or
+    the second-order ones.
     """
     if zw is None:
         zw = 1.0 / c.r
