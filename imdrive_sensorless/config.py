@@ -288,6 +288,18 @@ def estimator_config_of(name: str, scenario: str = ''):
     return EstimatorConfig(kind=kind).replace(**overrides)
 
 
+def node_parameters(node: str):
+    """
+    Return the documented parameter rows of ``node`` (``docs/nodes.md``, ``--help``).
+
+    ``core.param_specs.documented`` with the estimator node's defaults those of its default
+    preset (``DEFAULT_ESTIMATOR``), as the node starts without a ``kind``.
+    """
+    from .core.param_specs import DEFAULT_ESTIMATOR, documented
+    return documented(node, estimator_config_of(DEFAULT_ESTIMATOR) if node == 'estimator'
+                      else None)
+
+
 def voltage_input(mode: str, scenario: str) -> VoltageInput:
     """
     Return the estimator's voltage input: ``mode`` ('command', 'applied', '' for the scenario's).

@@ -16,8 +16,8 @@ from pathlib import Path
 import re
 import sys
 
-from ..config import estimator_config_of
-from ..core.param_specs import DEFAULT_ESTIMATOR, documented, markdown_table
+from ..config import node_parameters
+from ..core.param_specs import markdown_table
 
 NODES = ('plant', 'estimator', 'controller')
 _BLOCK = re.compile(r'(<!-- BEGIN parameters (\w+) -->\n)(?:.*?\n)?(<!-- END parameters \2 -->)',
@@ -26,8 +26,7 @@ _BLOCK = re.compile(r'(<!-- BEGIN parameters (\w+) -->\n)(?:.*?\n)?(<!-- END par
 
 def table(node: str) -> str:
     """Return the Markdown table of a node's parameters (defaults of no scenario)."""
-    base = estimator_config_of(DEFAULT_ESTIMATOR) if node == 'estimator' else None
-    return markdown_table(documented(node, base))
+    return markdown_table(node_parameters(node))
 
 
 def render(text: str) -> str:

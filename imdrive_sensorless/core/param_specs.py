@@ -237,7 +237,7 @@ def documented(node: str, base: Any = None) -> list[ParamSpec]:
     Return the rows of ``plant``, ``estimator`` or ``controller``: defaults of no scenario.
 
     ``base``: the configuration the defaults come from (default: the node's config class's own
-    defaults; the estimator node starts from its default preset, ``config.estimator_config_of``).
+    defaults; ``config.node_parameters`` passes the estimator node's default preset).
     """
     from .control.controller import ControllerConfig
     from .estimation.estimator_config import EstimatorConfig

@@ -24,7 +24,7 @@ from .messaging import (diagnostic, log_events, qos_profile, refresh_readers, Sa
                         stamp_of, subscribe_drive_reset, subscribe_values, wall_timer)
 from .params import node_usage
 from .spin import spin_nodes
-from ..config import estimator_config_of, voltage_input
+from ..config import estimator_config_of, node_parameters, voltage_input
 from ..core.drive.motor import electromagnetic_torque
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.estimation.estimator_config import EstimatorConfig
@@ -32,7 +32,7 @@ from ..core.estimation.estimator_params import config_from_values
 from ..core.estimation.flying_start import candidate_speeds
 from ..core.estimation.uncertainty import UncertaintyBox
 from ..core.loop import EstimatorLoop, FlyingStartSettings
-from ..core.param_specs import DEFAULT_ESTIMATOR, documented, ESTIMATOR
+from ..core.param_specs import ESTIMATOR
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
@@ -177,8 +177,7 @@ def main(args=None) -> None:
 
 def usage() -> str:
     """``estimator_node --help``."""
-    return node_usage('estimator_node', __doc__,
-                      documented('estimator', estimator_config_of(DEFAULT_ESTIMATOR)))
+    return node_usage('estimator_node', __doc__, node_parameters('estimator'))
 
 
 if __name__ == '__main__':

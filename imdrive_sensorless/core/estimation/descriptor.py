@@ -136,18 +136,17 @@ class DescriptorModel:
         p, T = self.params, self.T_s
         e11, e12 = p.sigma_L_s, p.L_m / p.L_r
         a, c0, R = p.L_m / p.T_r, -1.0 / p.T_r, p.R_s
-        out = {'e11': e11, 'e12': e12, 'f11': e11 - T * R, 'f11_2': 0.0, 'f12': e12,
-               'f12w': 0.0, 'f21': T * a, 'f21w': 0.0, 'f22': 1.0 + T * c0, 'g1': T,
-               'g2': 0.0, 'b1': T, 'b2': 0.0}
+        out = {'e11': e11, 'e12': e12, 'f11_2': 0.0, 'f12': e12, 'f12w': 0.0, 'f21': T * a,
+               'f21w': 0.0, 'f22': 1.0 + T * c0, 'g1': T, 'g2': 0.0, 'b1': T, 'b2': 0.0}
         if self.discretisation == 'second-order':
             # F~ E~^-1 F~ with F~ = [[-R, 0], [a, c0 + j w]], E~^-1 = [[1/e11, -e12/e11], [0, 1]]
             h, rho = 0.5 * T * T, (R + e12 * a) / e11
-            out.update(f11=e11 - T * R + h * R * rho, f11_2=h * R * rho,
-                       f12=e12 + h * R * e12 / e11 * c0, f12w=h * R * e12 / e11,
-                       f21=T * a + h * a * (c0 - rho), f21w=h * a,
+            out.update(f11_2=h * R * rho, f12=e12 + h * R * e12 / e11 * c0,
+                       f12w=h * R * e12 / e11, f21=T * a + h * a * (c0 - rho), f21w=h * a,
                        f22=1.0 + T * c0 + h * (c0 * c0 - a * e12 * c0 / e11), g2=-h,
                        g1=T + h * (2.0 * c0 - a * e12 / e11), b1=T - h * R / e11,
                        b2=h * a / e11)
+        out['f11'] = e11 - T * R + out['f11_2']
         return out
 
     def complex_matrices(self, w_el: float) -> tuple[NDArray[np.complex128], ...]:
