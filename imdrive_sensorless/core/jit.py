@@ -24,6 +24,7 @@ package's directory, which may be read-only.
 
 from __future__ import annotations
 
+from collections import namedtuple
 import hashlib
 import os
 from pathlib import Path
@@ -33,7 +34,7 @@ import time
 
 import numba
 
-__all__ = ['kernel', 'called', 'parallel_kernel', 'prange', 'cache_dir', 'array_slot',
+__all__ = ['kernel', 'called', 'parallel_kernel', 'prange', 'cache_dir', 'layout', 'array_slot',
            'complex_slot']
 
 prange = numba.prange
@@ -111,6 +112,28 @@ def called(k):
 def parallel_kernel(fn):
     """Compile ``fn`` with numba's parallel loops (``prange``), cached."""
     return numba.njit(cache=True, parallel=True)(fn)
+
+
+def layout(name: str, slots: str) -> tuple[tuple, int]:
+    """
+    Return the slot layout of a kernel's float64 array, and its length.
+
+    ``slots`` names the slots in order, separated by blanks; ``NAME:n`` is a block of ``n``
+    slots. The layout is a named tuple (class ``name``) whose field ``NAME`` is the index of
+    that slot (of a block's first), so a kernel reads ``s[S.NAME]`` compiled (numba takes a
+    global tuple as a constant) and in Python alike, and a slot inserted moves every later one
+    with it.
+    """
+    fields, index, at = [], [], 0
+    for item in slots.split():
+        field, _, width = item.partition(':')
+        n = int(width) if width else 1
+        if n < 0:
+            raise ValueError(f'layout {name}: slot {field} has a negative width {n}')
+        fields.append(field)
+        index.append(at)
+        at += n
+    return namedtuple(name, fields)(*index), at
 
 
 def array_slot(array: str, i: int, doc: str, kind: type = float) -> property:

@@ -6,10 +6,16 @@ import subprocess
 import sys
 
 from imdrive_sensorless.core import jit
+from imdrive_sensorless.core.control import controller
+from imdrive_sensorless.core.control.controller import ControllerConfig, ControllerGains
+from imdrive_sensorless.core.drive import plant_step
+from imdrive_sensorless.core.drive.plant import PlantConfig
 from imdrive_sensorless.core.estimation.batch_estimator import BatchEstimator
 from imdrive_sensorless.core.estimation.estimator import SensorlessEstimator
 from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
+from imdrive_sensorless.core.estimation.estimators import make_estimator
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN = """
@@ -65,3 +71,27 @@ def test_a_batch_stream_is_the_single_estimator_exactly(vf_data):
         one = SensorlessEstimator(cfg).run(u, i, i0=0j)
         for name, a, c in zip(one._fields, one, batch):
             assert np.array_equal(a, c[:, b], equal_nan=True), (b, name)
+
+
+def test_a_layout_numbers_its_slots_in_order_blocks_by_their_width():
+    slots, n = jit.layout('Demo', 'A B:3 C LIMITS:0 D')
+    assert slots == (0, 1, 4, 5, 5) and n == 6
+    assert slots.B == 1 and slots._fields == ('A', 'B', 'C', 'LIMITS', 'D')
+
+
+def test_a_layout_refuses_a_negative_width():
+    with pytest.raises(ValueError, match='B has a negative width'):
+        jit.layout('Demo', 'A B:-1')
+
+
+@pytest.mark.parametrize('kind', ['rdkf', 'ekf', 'mras', 'rfo'])
+def test_each_kernel_packs_exactly_its_layout(kind):
+    est = make_estimator(EstimatorConfig(kind=kind))
+    step = type(est).kernel_step
+    module = sys.modules[getattr(step, 'py_func', step).__module__]
+    assert est._packed.shape == (module.N_PACKED,)
+
+
+def test_the_plant_packs_exactly_its_layout():
+    assert plant_step.pack(PlantConfig()).shape == (plant_step.N_CONSTANTS,)
+    assert ControllerGains.design(ControllerConfig()).pack().shape == (len(controller.G),)

@@ -21,7 +21,7 @@ speed), each overridable:
 * speed, plant ``1 / (J s + f_v)`` from torque: ``Kp = 2 pi f_w J``, ``Ki = Kp 2 pi f_w / 4``.
 
 The step is a kernel (:mod:`..jit`) over the gains as a float64 array (``ControllerGains.pack``,
-slots ``G_*``) and the integrators as another (slots ``C_*``): :class:`PICascade` calls it for
+layout ``G``) and the integrators as another (layout ``C``): :class:`PICascade` calls it for
 one drive, and the compiled closed loop (:mod:`..loop.closed_loop`) inlines it, for one run or
 each run of a batch.
 """
@@ -37,7 +37,7 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from ..jit import kernel
+from ..jit import kernel, layout
 from ..params import CONTROL_PERIOD_S, motor_from, MotorParams, SUBSTITUTE_750W
 from ..validation import dataclass_from
 
@@ -46,12 +46,8 @@ __all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'cascade_step',
 
 FEEDBACKS = ('sensorless', 'sensored')
 
-# slots of the gains array, in the order of the fields of ControllerGains
-(G_KP_I, G_KI_I, G_KP_PSI, G_KI_PSI, G_KP_W, G_KI_W, G_K_AW, G_K_T, G_SIGMA_L_S, G_K_R, G_SLIP,
- G_N_P, G_I_MAX, G_U_MAX, G_PSI_REF, G_T_S, G_DECOUPLING) = range(17)
 # slots of the integrators: flux, speed, d and q current, and the flux frame's unit vector
-C_I_PSI, C_I_W, C_I_D, C_I_Q, C_E_RE, C_E_IM = range(6)
-N_CTRL_STATE = 6
+C, N_CTRL_STATE = layout('CascadeState', 'I_PSI I_W I_D I_Q E_RE E_IM')
 
 
 @dataclass(frozen=True)
@@ -172,8 +168,12 @@ class ControllerGains:
                    decoupling=1.0 if cfg.decoupling else 0.0)
 
     def pack(self) -> NDArray[np.float64]:
-        """Return the gains as the kernel's float64 array (slots ``G_*``)."""
+        """Return the gains as the kernel's float64 array (layout ``G``)."""
         return np.array(dataclasses.astuple(self), dtype=float)
+
+
+# slots of the gains array: the fields of ControllerGains, in their order
+G, _ = layout('GainSlots', ' '.join(f.name for f in dataclasses.fields(ControllerGains)))
 
 
 @kernel
@@ -182,7 +182,7 @@ def cascade_step(g, state, out, w_ref, w_fb, psi_fb, i_meas):
     One control sample from the integrators ``state``; those it implies go to ``out``.
 
     ``g`` holds the gains (``ControllerGains.pack``), ``state`` and ``out`` the integrators
-    (slots ``C_*``; ``out`` may be ``state``). The flux frame's unit vector is the feedback
+    (layout ``C``; ``out`` may be ``state``). The flux frame's unit vector is the feedback
     flux direction, held while the feedback flux is below ``0.1 psi_ref`` (at the start of
     pre-fluxing its angle is noise).
 
@@ -190,43 +190,43 @@ def cascade_step(g, state, out, w_ref, w_fb, psi_fb, i_meas):
     (alpha-beta complex). Returns ``(u_ab, i_d_ref, i_q_ref, limited)``: the voltage command
     (V), the current references (A) and whether the speed loop hit the current limit.
     """
-    I_psi, I_w, I_d, I_q = state[C_I_PSI], state[C_I_W], state[C_I_D], state[C_I_Q]
-    T_s, psi_ref, i_max = g[G_T_S], g[G_PSI_REF], g[G_I_MAX]
+    I_psi, I_w, I_d, I_q = state[C.I_PSI], state[C.I_W], state[C.I_D], state[C.I_Q]
+    T_s, psi_ref, i_max = g[G.T_s], g[G.psi_ref], g[G.i_max]
     psi_abs = abs(psi_fb)
     if psi_abs < 0.1 * psi_ref:                                          # flux direction
-        e = complex(state[C_E_RE], state[C_E_IM])
+        e = complex(state[C.E_RE], state[C.E_IM])
     else:
         e = psi_fb / max(psi_abs, 1e-9)
     i_dq = i_meas * e.conjugate()
     # flux loop -> i_d*, integrator bounded to [0, I_max]
     e_psi = psi_ref - psi_abs
-    I_psi = min(max(I_psi + g[G_KI_PSI] * T_s * e_psi, 0.0), i_max)
-    i_d_ref = min(max(g[G_KP_PSI] * e_psi + I_psi, 0.0), i_max)
+    I_psi = min(max(I_psi + g[G.ki_psi] * T_s * e_psi, 0.0), i_max)
+    i_d_ref = min(max(g[G.kp_psi] * e_psi + I_psi, 0.0), i_max)
     # speed loop -> torque -> i_q*, current limit with d priority, back-calculation anti-windup
     e_w = w_ref - w_fb
-    T_unsat = g[G_KP_W] * e_w + I_w
-    k_psi = g[G_K_T] * max(psi_abs, 0.05)
+    T_unsat = g[G.kp_w] * e_w + I_w
+    k_psi = g[G.k_t] * max(psi_abs, 0.05)
     i_q_unsat = T_unsat / k_psi
     i_q_max = math.sqrt(max(i_max * i_max - i_d_ref * i_d_ref, 0.0))
     i_q_ref = min(max(i_q_unsat, -i_q_max), i_q_max)
     T_sat = i_q_ref * k_psi
-    I_w = I_w + T_s * (g[G_KI_W] * e_w + g[G_K_AW] * (T_sat - T_unsat))
+    I_w = I_w + T_s * (g[G.ki_w] * e_w + g[G.k_aw] * (T_sat - T_unsat))
     limited = abs(i_q_unsat) > i_q_max
     # current loops with decoupling feed-forward in the flux frame
-    sigma_L_s, dec = g[G_SIGMA_L_S], g[G_DECOUPLING]
-    w_s = g[G_N_P] * w_fb + g[G_SLIP] * i_q_ref / max(psi_abs, 0.05)
+    sigma_L_s, dec = g[G.sigma_L_s], g[G.decoupling]
+    w_s = g[G.n_p] * w_fb + g[G.slip_gain] * i_q_ref / max(psi_abs, 0.05)
     e_d = i_d_ref - i_dq.real
     e_q = i_q_ref - i_dq.imag
-    I_d = I_d + g[G_KI_I] * T_s * e_d
-    I_q = I_q + g[G_KI_I] * T_s * e_q
-    u_d = g[G_KP_I] * e_d + I_d - dec * w_s * sigma_L_s * i_dq.imag
-    u_q = g[G_KP_I] * e_q + I_q + dec * w_s * (sigma_L_s * i_dq.real + g[G_K_R] * psi_abs)
+    I_d = I_d + g[G.ki_i] * T_s * e_d
+    I_q = I_q + g[G.ki_i] * T_s * e_q
+    u_d = g[G.kp_i] * e_d + I_d - dec * w_s * sigma_L_s * i_dq.imag
+    u_q = g[G.kp_i] * e_q + I_q + dec * w_s * (sigma_L_s * i_dq.real + g[G.k_r] * psi_abs)
     u_dq = u_d + 1j * u_q
-    u_dq = u_dq * min(1.0, g[G_U_MAX] / max(abs(u_dq), 1e-9))
+    u_dq = u_dq * min(1.0, g[G.u_max] / max(abs(u_dq), 1e-9))
     # to alpha-beta, advanced by half a period (the vector is held over the period)
     u_ab = u_dq * e * cmath.exp(0.5j * T_s * w_s)
-    out[C_I_PSI], out[C_I_W], out[C_I_D], out[C_I_Q] = I_psi, I_w, I_d, I_q
-    out[C_E_RE], out[C_E_IM] = e.real, e.imag
+    out[C.I_PSI], out[C.I_W], out[C.I_D], out[C.I_Q] = I_psi, I_w, I_d, I_q
+    out[C.E_RE], out[C.E_IM] = e.real, e.imag
     return u_ab, i_d_ref, i_q_ref, limited
 
 
@@ -257,7 +257,7 @@ class PICascade:
     def reset(self) -> None:
         """Zero the integrators (a pending step is dropped)."""
         self._s[:] = 0.0
-        self._s[C_E_RE] = 1.0
+        self._s[C.E_RE] = 1.0
         self._has_pending = False
         self.i_d_ref = self.i_q_ref = 0.0
         self.limited = False
@@ -269,8 +269,8 @@ class PICascade:
 
     @staticmethod
     def _as_list(a: NDArray) -> list:
-        return [float(a[C_I_PSI]), float(a[C_I_W]), float(a[C_I_D]), float(a[C_I_Q]),
-                complex(a[C_E_RE], a[C_E_IM])]
+        return [float(a[C.I_PSI]), float(a[C.I_W]), float(a[C.I_D]), float(a[C.I_Q]),
+                complex(a[C.E_RE], a[C.E_IM])]
 
     @property
     def state(self) -> list:

@@ -37,20 +37,20 @@ class BatchSample:
 
     __slots__ = ('_s', '_T_s')
 
-    i_a_meas = _column(P.S_IA, 'Measured phase-a currents (A).')
-    i_b_meas = _column(P.S_IB, 'Measured phase-b currents (A).')
-    i_s_ab_meas = _complex_column(P.S_IAB_RE, 'Measured current vectors (A, alpha-beta).')
-    encoder_count = _column(P.S_COUNT, 'Encoder counts.', np.int64)
-    encoder_angle = _column(P.S_THETA_Q, 'Encoder angles (rad).')
-    encoder_speed = _column(P.S_W_EST, "Encoder PLLs' speeds (rad/s).")
-    i_s = _complex_column(P.S_I_RE, 'True stator currents (A).')
-    psi_r = _complex_column(P.S_PSI_RE, 'True rotor fluxes (Wb).')
-    w_mech = _column(P.S_W, 'True mechanical speeds (rad/s).')
-    theta_mech = _column(P.S_THETA, 'True rotor angles (rad).')
-    T_e = _column(P.S_TE, 'Electromagnetic torques (N m).')
-    T_L = _column(P.S_TL, 'Load torques over the period that led here (N m).')
-    u_applied = _complex_column(P.S_U_RE, 'Voltages applied over that period (V).')
-    tripped = _column(P.S_TRIPPED, 'Over-current trips latched.', bool)
+    i_a_meas = _column(P.S.IA, 'Measured phase-a currents (A).')
+    i_b_meas = _column(P.S.IB, 'Measured phase-b currents (A).')
+    i_s_ab_meas = _complex_column(P.S.IAB_RE, 'Measured current vectors (A, alpha-beta).')
+    encoder_count = _column(P.S.COUNT, 'Encoder counts.', np.int64)
+    encoder_angle = _column(P.S.THETA_Q, 'Encoder angles (rad).')
+    encoder_speed = _column(P.S.W_EST, "Encoder PLLs' speeds (rad/s).")
+    i_s = _complex_column(P.S.I_RE, 'True stator currents (A).')
+    psi_r = _complex_column(P.S.PSI_RE, 'True rotor fluxes (Wb).')
+    w_mech = _column(P.S.W, 'True mechanical speeds (rad/s).')
+    theta_mech = _column(P.S.THETA, 'True rotor angles (rad).')
+    T_e = _column(P.S.TE, 'Electromagnetic torques (N m).')
+    T_L = _column(P.S.TL, 'Load torques over the period that led here (N m).')
+    u_applied = _complex_column(P.S.U_RE, 'Voltages applied over that period (V).')
+    tripped = _column(P.S.TRIPPED, 'Over-current trips latched.', bool)
 
     def __init__(self, state: NDArray, T_s: float) -> None:
         self._s = state
@@ -59,7 +59,7 @@ class BatchSample:
     @property
     def k(self) -> int:
         """Sample index (shared by the drives)."""
-        return int(self._s[0, P.S_K])
+        return int(self._s[0, P.S.K])
 
     @property
     def t_s(self) -> float:
@@ -90,7 +90,7 @@ class BatchPlant:
         self._times = np.array([t for t, _ in tables])
         self._torques = np.array([v for _, v in tables])
         self._s = np.zeros((B, P.N_STATE))
-        self._s[:, P.S_NOISE_K] = NOISE_BLOCK
+        self._s[:, P.S.NOISE_K] = NOISE_BLOCK
         self._noise = np.zeros((B, NOISE_BLOCK, 2))
         self.sample = BatchSample(self._s, T_s)
         self.reset()
@@ -98,11 +98,11 @@ class BatchPlant:
     @property
     def load_scale(self) -> NDArray:
         """Live multipliers on the load profiles (a copy; assign an array to change them)."""
-        return self._c[:, P.K_SCALE].copy()
+        return self._c[:, P.K.SCALE].copy()
 
     @load_scale.setter
     def load_scale(self, value) -> None:
-        self._c[:, P.K_SCALE] = value
+        self._c[:, P.K.SCALE] = value
 
     @property
     def kernel_arrays(self) -> tuple:
@@ -111,9 +111,9 @@ class BatchPlant:
 
     def draw_noise(self) -> int:
         """Draw the next noise blocks if the next measurement needs them; return how many last."""
-        if self._s[0, P.S_NOISE_K] >= NOISE_BLOCK:
+        if self._s[0, P.S.NOISE_K] >= NOISE_BLOCK:
             self._refill()
-        return NOISE_BLOCK - int(self._s[0, P.S_NOISE_K])
+        return NOISE_BLOCK - int(self._s[0, P.S.NOISE_K])
 
     def reset(self) -> BatchSample:
         """All drives at rest, demagnetised, trips cleared, ``k = 0``."""
@@ -144,7 +144,7 @@ class BatchPlant:
     def _refill(self) -> None:
         for b, rng in enumerate(self._rngs):
             self._noise[b] = rng.standard_normal((NOISE_BLOCK, 2))
-        self._s[:, P.S_NOISE_K] = 0.0
+        self._s[:, P.S.NOISE_K] = 0.0
 
     def _measure(self) -> BatchSample:
         self.draw_noise()

@@ -84,21 +84,21 @@ class PlantSample:
 
     __slots__ = ('_s', '_T_s')
 
-    k = array_slot('_s', P.S_K, 'Sample index.', int)
-    i_a_meas = array_slot('_s', P.S_IA, 'Measured phase-a current (A).')
-    i_b_meas = array_slot('_s', P.S_IB, 'Measured phase-b current (A).')
-    i_s_ab_meas = complex_slot('_s', P.S_IAB_RE, 'Measured current vector (A, alpha-beta).')
-    encoder_count = array_slot('_s', P.S_COUNT, 'Encoder count.', int)
-    encoder_angle = array_slot('_s', P.S_THETA_Q, 'Encoder angle (rad).')
-    encoder_speed = array_slot('_s', P.S_W_EST, "Encoder PLL's speed (rad/s).")
-    i_s = complex_slot('_s', P.S_I_RE, 'True stator current (A).')
-    psi_r = complex_slot('_s', P.S_PSI_RE, 'True rotor flux (Wb).')
-    w_mech = array_slot('_s', P.S_W, 'True mechanical speed (rad/s).')
-    theta_mech = array_slot('_s', P.S_THETA, 'True rotor angle (rad).')
-    T_e = array_slot('_s', P.S_TE, 'Electromagnetic torque (N m).')
-    T_L = array_slot('_s', P.S_TL, 'Load torque over the period that led here (N m).')
-    u_applied = complex_slot('_s', P.S_U_RE, 'Voltage applied over that period (V).')
-    tripped = array_slot('_s', P.S_TRIPPED, 'Over-current trip latched.', bool)
+    k = array_slot('_s', P.S.K, 'Sample index.', int)
+    i_a_meas = array_slot('_s', P.S.IA, 'Measured phase-a current (A).')
+    i_b_meas = array_slot('_s', P.S.IB, 'Measured phase-b current (A).')
+    i_s_ab_meas = complex_slot('_s', P.S.IAB_RE, 'Measured current vector (A, alpha-beta).')
+    encoder_count = array_slot('_s', P.S.COUNT, 'Encoder count.', int)
+    encoder_angle = array_slot('_s', P.S.THETA_Q, 'Encoder angle (rad).')
+    encoder_speed = array_slot('_s', P.S.W_EST, "Encoder PLL's speed (rad/s).")
+    i_s = complex_slot('_s', P.S.I_RE, 'True stator current (A).')
+    psi_r = complex_slot('_s', P.S.PSI_RE, 'True rotor flux (Wb).')
+    w_mech = array_slot('_s', P.S.W, 'True mechanical speed (rad/s).')
+    theta_mech = array_slot('_s', P.S.THETA, 'True rotor angle (rad).')
+    T_e = array_slot('_s', P.S.TE, 'Electromagnetic torque (N m).')
+    T_L = array_slot('_s', P.S.TL, 'Load torque over the period that led here (N m).')
+    u_applied = complex_slot('_s', P.S.U_RE, 'Voltage applied over that period (V).')
+    tripped = array_slot('_s', P.S.TRIPPED, 'Over-current trip latched.', bool)
 
     def __init__(self, state: np.ndarray, T_s: float) -> None:
         self._s = state
@@ -123,9 +123,9 @@ class DrivePlant:
 
     """
 
-    load_scale = array_slot('_c', P.K_SCALE, 'Live multiplier on the load profile.')
-    load_offset = array_slot('_c', P.K_OFFSET, 'Live extra load torque (N m).')
-    trip_count = array_slot('_s', P.S_TRIPS, 'Over-current trips since the start.', int)
+    load_scale = array_slot('_c', P.K.SCALE, 'Live multiplier on the load profile.')
+    load_offset = array_slot('_c', P.K.OFFSET, 'Live extra load torque (N m).')
+    trip_count = array_slot('_s', P.S.TRIPS, 'Over-current trips since the start.', int)
 
     def __init__(self, config: PlantConfig, rng: np.random.Generator) -> None:
         self.config = config
@@ -133,7 +133,7 @@ class DrivePlant:
         self._c = P.pack(config)
         self._times, self._torques = P.load_table(config.load)
         self._s = np.zeros(P.N_STATE)
-        self._s[P.S_NOISE_K] = NOISE_BLOCK
+        self._s[P.S.NOISE_K] = NOISE_BLOCK
         self._noise = np.zeros((NOISE_BLOCK, 2))
         self.sample = PlantSample(self._s, config.T_s)
         self._measure()
@@ -148,9 +148,9 @@ class DrivePlant:
 
     def draw_noise(self) -> int:
         """Draw the next noise block if the next measurement needs it; return how many it lasts."""
-        if self._s[P.S_NOISE_K] >= NOISE_BLOCK:
+        if self._s[P.S.NOISE_K] >= NOISE_BLOCK:
             self._refill()
-        return NOISE_BLOCK - int(self._s[P.S_NOISE_K])
+        return NOISE_BLOCK - int(self._s[P.S.NOISE_K])
 
     def set_resistance_scales(self, R_s_scale: float, R_r_scale: float) -> None:
         """Scale the true resistances from the configured ones (drift), between steps."""
@@ -159,12 +159,12 @@ class DrivePlant:
 
     def set_sensor_noise(self, noise_std_a: float) -> None:
         """Change the current-sensor noise between steps (same generator)."""
-        self._c[P.K_NSTD] = noise_std_a
+        self._c[P.K.NSTD] = noise_std_a
 
     @property
     def k(self) -> int:
         """Index of the present sample."""
-        return int(self._s[P.S_K])
+        return int(self._s[P.S.K])
 
     @property
     def t_s(self) -> float:
@@ -174,18 +174,18 @@ class DrivePlant:
     @property
     def tripped(self) -> bool:
         """Whether the over-current trip is latched (the inverter is off)."""
-        return bool(self._s[P.S_TRIPPED])
+        return bool(self._s[P.S.TRIPPED])
 
     def trip(self) -> None:
         """Latch the trip now (a fault injected from outside), counted like an over-current."""
         if not self.tripped:
-            self._s[P.S_TRIPPED] = 1.0
-            self._s[P.S_TRIPS] += 1.0
+            self._s[P.S.TRIPPED] = 1.0
+            self._s[P.S.TRIPS] += 1.0
 
     def clear_trip(self) -> bool:
         """Clear a latched trip (an operator's fault reset); return whether one was latched."""
         was = self.tripped
-        self._s[P.S_TRIPPED] = 0.0
+        self._s[P.S.TRIPPED] = 0.0
         return was
 
     def reset(self, state: MotorState | None = None) -> PlantSample:
@@ -204,7 +204,7 @@ class DrivePlant:
 
     def _refill(self) -> None:
         self._noise[:] = self._rng.standard_normal((NOISE_BLOCK, 2))
-        self._s[P.S_NOISE_K] = 0.0
+        self._s[P.S.NOISE_K] = 0.0
 
     def _measure(self) -> PlantSample:
         self.draw_noise()

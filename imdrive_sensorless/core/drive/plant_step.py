@@ -7,10 +7,10 @@ the plant node. Timing is that of :mod:`.plant`: ``plant_step(u_k)`` applies ``u
 period and measures the sample ``k+1``. The blocks are the kernels of :mod:`.inverter`,
 :mod:`.load`, :mod:`.motor` and :mod:`.sensors`, which their Python classes call too.
 
-A drive is five float64 arrays: the constants (:func:`pack`, slots ``K_*``), the state (slots
-``S_*``), the load profile's step times and torques (:func:`load_table`) and a block of
+A drive is five float64 arrays: the constants (:func:`pack`, layout ``K``), the state (layout
+``S``), the load profile's step times and torques (:func:`load_table`) and a block of
 standard-normal pairs for the current sensors, drawn from the drive's generator
-(:class:`~.sensors.NoiseBlock`); the caller refills the block when ``S_NOISE_K`` reaches its end
+(:class:`~.sensors.NoiseBlock`); the caller refills the block when ``S.NOISE_K`` reaches its end
 (``DrivePlant.draw_noise``), so the draws are those of the Python classes.
 """
 
@@ -26,29 +26,29 @@ from .inverter import inverse_clarke, inverter_voltage
 from .load import load_torque, LoadProfile
 from .motor import advance, coast, drifted_coefficients, electrical_coefficients, wrap_angle
 from .sensors import phase_currents_to_ab, pll_step, sensor_reading
-from ..jit import kernel, parallel_kernel, prange
+from ..jit import kernel, layout, parallel_kernel, prange
 
 if TYPE_CHECKING:
     from .plant import PlantConfig
     from ..params import MotorParams
 
-__all__ = ['GATES_OFF', 'pack', 'set_motor', 'load_table', 'N_CONSTANTS', 'N_STATE', 'plant_reset',
-           'plant_measure', 'plant_step', 'batch_plant_step']
+__all__ = ['GATES_OFF', 'K', 'S', 'pack', 'set_motor', 'load_table', 'N_CONSTANTS', 'N_STATE',
+           'plant_reset', 'plant_measure', 'plant_step', 'batch_plant_step']
 
-# constants: electrical coefficients (b1 = j K_B1), mechanics, drift and saturation, inverter,
+# constants: electrical coefficients (b1 = j K.B1), mechanics, drift and saturation, inverter,
 # sensors, encoder PLL, load
-(K_A, K_B0, K_B1, K_C, K_D0, K_G, K_NP, K_J, K_FV, K_KT, K_TS, K_PASSES,
- K_RS, K_RR, K_LM, K_LSS, K_LSR, K_THERMAL, K_RS_FINAL, K_RR_FINAL, K_RAMP, K_SAT, K_PSI_REF,
- K_SAT_EXP, K_UMAX, K_EDT, K_BAND, K_DELAY, K_TRIP, K_GA, K_GB, K_OA, K_OB, K_NSTD, K_ADC,
- K_LSB, K_FS, K_CSTEP, K_KP, K_KI, K_BRAKE, K_SMOOTH, K_VISC, K_SCALE, K_OFFSET) = range(45)
-N_CONSTANTS = 45
+K, N_CONSTANTS = layout('PlantConstants', """
+    A B0 B1 C D0 G NP J FV KT TS PASSES
+    RS RR LM LSS LSR THERMAL RS_FINAL RR_FINAL RAMP SAT PSI_REF SAT_EXP
+    UMAX EDT BAND DELAY TRIP GA GB OA OB NSTD ADC LSB FS
+    CSTEP KP KI BRAKE SMOOTH VISC SCALE OFFSET""")
 
 # state: the machine, the mechanics' last parabola, the inverter, the PLL, the load, counters
 # and the sample's measurements
-(S_I_RE, S_I_IM, S_PSI_RE, S_PSI_IM, S_W, S_THETA, S_TE, S_ACC0, S_ACC1, S_ACC2, S_HAS_PREV,
- S_PEND_RE, S_PEND_IM, S_TRIPPED, S_TRIPS, S_U_RE, S_U_IM, S_TH_EST, S_W_EST, S_TL, S_K,
- S_EVENT, S_T_SET, S_NOISE_K, S_IA, S_IB, S_IAB_RE, S_IAB_IM, S_COUNT, S_THETA_Q) = range(30)
-N_STATE = 30
+S, N_STATE = layout('PlantState', """
+    I_RE I_IM PSI_RE PSI_IM W THETA TE ACC0 ACC1 ACC2 HAS_PREV
+    PEND_RE PEND_IM TRIPPED TRIPS U_RE U_IM TH_EST W_EST TL K
+    EVENT T_SET NOISE_K IA IB IAB_RE IAB_IM COUNT THETA_Q""")
 
 GATES_OFF = complex(math.nan, math.nan)   # the command that turns the inverter's gates off
 
@@ -57,33 +57,33 @@ def set_motor(c: NDArray, params: MotorParams) -> None:
     """Write the machine's slots of the constants ``c`` from ``params`` (between steps)."""
     a, b0, b1, cc, d0, g = electrical_coefficients(params.R_s, params.L_s, params.L_r,
                                                    params.L_m, params.R_r)
-    c[[K_A, K_B0, K_B1, K_C, K_D0, K_G]] = a, b0, b1.imag, cc, d0, g
-    c[[K_NP, K_J, K_FV, K_KT]] = params.n_p, params.J, params.f_v, params.k_t
-    c[[K_RS, K_RR, K_LM, K_LSS, K_LSR]] = params.R_s, params.R_r, params.L_m, \
+    c[[K.A, K.B0, K.B1, K.C, K.D0, K.G]] = a, b0, b1.imag, cc, d0, g
+    c[[K.NP, K.J, K.FV, K.KT]] = params.n_p, params.J, params.f_v, params.k_t
+    c[[K.RS, K.RR, K.LM, K.LSS, K.LSR]] = params.R_s, params.R_r, params.L_m, \
         params.L_sigma_s, params.L_sigma_r
 
 
 def pack(config: PlantConfig) -> NDArray[np.float64]:
-    """Return the constants of the drive ``config`` (slots ``K_*``), live scale 1, offset 0."""
+    """Return the constants of the drive ``config`` (layout ``K``), live scale 1, offset 0."""
     c = np.zeros(N_CONSTANTS)
     set_motor(c, config.motor)
-    c[K_TS], c[K_PASSES] = config.T_s, config.motor_iterations
+    c[K.TS], c[K.PASSES] = config.T_s, config.motor_iterations
     if config.thermal is not None:
         th = config.thermal
-        c[[K_THERMAL, K_RS_FINAL, K_RR_FINAL, K_RAMP]] = 1.0, th.R_s_scale_final, \
+        c[[K.THERMAL, K.RS_FINAL, K.RR_FINAL, K.RAMP]] = 1.0, th.R_s_scale_final, \
             th.R_r_scale_final, th.ramp_time_s
     if config.saturation is not None:
-        c[[K_SAT, K_PSI_REF, K_SAT_EXP]] = 1.0, config.saturation.psi_ref_wb, \
+        c[[K.SAT, K.PSI_REF, K.SAT_EXP]] = 1.0, config.saturation.psi_ref_wb, \
             config.saturation.exponent
     inv, sen, enc, load = config.inverter, config.sensors, config.encoder, config.load
-    c[[K_UMAX, K_EDT, K_BAND, K_DELAY, K_TRIP]] = inv.u_max, inv.error_voltage, \
+    c[[K.UMAX, K.EDT, K.BAND, K.DELAY, K.TRIP]] = inv.u_max, inv.error_voltage, \
         inv.current_band_a, inv.delay_samples, inv.trip_current_a
-    c[[K_GA, K_GB, K_OA, K_OB, K_NSTD]] = 1.0 + sen.gain_error[0], 1.0 + sen.gain_error[1], \
+    c[[K.GA, K.GB, K.OA, K.OB, K.NSTD]] = 1.0 + sen.gain_error[0], 1.0 + sen.gain_error[1], \
         sen.offset_a[0], sen.offset_a[1], sen.noise_std_a
-    c[[K_ADC, K_LSB, K_FS]] = float(sen.adc_bits > 0), sen.lsb_a, sen.full_scale_a
+    c[[K.ADC, K.LSB, K.FS]] = float(sen.adc_bits > 0), sen.lsb_a, sen.full_scale_a
     w_n = 2.0 * math.pi * enc.pll_bandwidth_hz
-    c[[K_CSTEP, K_KP, K_KI]] = enc.count_step_rad, 2.0 * w_n, w_n * w_n
-    c[[K_BRAKE, K_SMOOTH, K_VISC, K_SCALE, K_OFFSET]] = float(load.mode == 'brake'), \
+    c[[K.CSTEP, K.KP, K.KI]] = enc.count_step_rad, 2.0 * w_n, w_n * w_n
+    c[[K.BRAKE, K.SMOOTH, K.VISC, K.SCALE, K.OFFSET]] = float(load.mode == 'brake'), \
         load.brake_smooth_rad_s, load.viscous_n_m_s, 1.0, 0.0
     return c
 
@@ -100,42 +100,42 @@ def load_table(profile: LoadProfile, width: int = 0) -> tuple[NDArray, NDArray]:
 @kernel
 def plant_reset(s, c, i_s, psi_r, w_mech, theta_mech):
     """Restart at ``k = 0`` from a machine state, trip cleared (the noise block goes on)."""
-    s[S_I_RE], s[S_I_IM], s[S_PSI_RE], s[S_PSI_IM] = i_s.real, i_s.imag, psi_r.real, psi_r.imag
-    s[S_W], s[S_THETA] = w_mech, theta_mech
-    s[S_TE] = c[K_KT] * (psi_r.real * i_s.imag - psi_r.imag * i_s.real)
-    for j in (S_ACC0, S_ACC1, S_ACC2, S_HAS_PREV, S_PEND_RE, S_PEND_IM, S_TRIPPED, S_U_RE,
-              S_U_IM, S_W_EST, S_K, S_EVENT, S_T_SET):
+    s[S.I_RE], s[S.I_IM], s[S.PSI_RE], s[S.PSI_IM] = i_s.real, i_s.imag, psi_r.real, psi_r.imag
+    s[S.W], s[S.THETA] = w_mech, theta_mech
+    s[S.TE] = c[K.KT] * (psi_r.real * i_s.imag - psi_r.imag * i_s.real)
+    for j in (S.ACC0, S.ACC1, S.ACC2, S.HAS_PREV, S.PEND_RE, S.PEND_IM, S.TRIPPED, S.U_RE,
+              S.U_IM, S.W_EST, S.K, S.EVENT, S.T_SET):
         s[j] = 0.0
-    s[S_TH_EST] = math.floor(theta_mech / c[K_CSTEP]) * c[K_CSTEP]
+    s[S.TH_EST] = math.floor(theta_mech / c[K.CSTEP]) * c[K.CSTEP]
 
 
 @kernel
 def plant_measure(s, c, noise):
     """Read the current sensors (next noise pair) and the encoder, advance the PLL."""
-    i_a, i_b, _ = inverse_clarke(complex(s[S_I_RE], s[S_I_IM]))
-    j = int(s[S_NOISE_K])
-    adc = c[K_ADC] > 0.5
-    m_a = sensor_reading(i_a, c[K_GA], c[K_OA], c[K_NSTD], noise[j, 0], adc, c[K_LSB], c[K_FS])
-    m_b = sensor_reading(i_b, c[K_GB], c[K_OB], c[K_NSTD], noise[j, 1], adc, c[K_LSB], c[K_FS])
-    s[S_NOISE_K] = j + 1
+    i_a, i_b, _ = inverse_clarke(complex(s[S.I_RE], s[S.I_IM]))
+    j = int(s[S.NOISE_K])
+    adc = c[K.ADC] > 0.5
+    m_a = sensor_reading(i_a, c[K.GA], c[K.OA], c[K.NSTD], noise[j, 0], adc, c[K.LSB], c[K.FS])
+    m_b = sensor_reading(i_b, c[K.GB], c[K.OB], c[K.NSTD], noise[j, 1], adc, c[K.LSB], c[K.FS])
+    s[S.NOISE_K] = j + 1
     i_ab = phase_currents_to_ab(m_a, m_b)
-    s[S_IA], s[S_IB], s[S_IAB_RE], s[S_IAB_IM] = m_a, m_b, i_ab.real, i_ab.imag
-    count = math.floor(s[S_THETA] / c[K_CSTEP])
-    theta_q = count * c[K_CSTEP]
-    s[S_TH_EST], s[S_W_EST] = pll_step(theta_q, s[S_TH_EST], s[S_W_EST], c[K_TS], c[K_KP],
-                                       c[K_KI])
-    s[S_COUNT], s[S_THETA_Q] = count, theta_q
+    s[S.IA], s[S.IB], s[S.IAB_RE], s[S.IAB_IM] = m_a, m_b, i_ab.real, i_ab.imag
+    count = math.floor(s[S.THETA] / c[K.CSTEP])
+    theta_q = count * c[K.CSTEP]
+    s[S.TH_EST], s[S.W_EST] = pll_step(theta_q, s[S.TH_EST], s[S.W_EST], c[K.TS], c[K.KP],
+                                       c[K.KI])
+    s[S.COUNT], s[S.THETA_Q] = count, theta_q
 
 
 @kernel
 def _set_torque(s, times, torques, t):
     """Return the load profile's set torque at ``t`` (steps taken in time order)."""
-    j = int(s[S_EVENT])
+    j = int(s[S.EVENT])
     while j < times.shape[0] and times[j] <= t:
-        s[S_T_SET] = torques[j]
+        s[S.T_SET] = torques[j]
         j += 1
-    s[S_EVENT] = j
-    return s[S_T_SET]
+    s[S.EVENT] = j
+    return s[S.T_SET]
 
 
 @kernel
@@ -146,13 +146,13 @@ def _inverter(s, c, u_ref):
     The delay line, then the trip latch or a NaN command (:data:`GATES_OFF`) turn the gates
     off; else the limit and the error voltage.
     """
-    if c[K_DELAY] > 0.5:
-        u_ref, pending = complex(s[S_PEND_RE], s[S_PEND_IM]), u_ref
-        s[S_PEND_RE], s[S_PEND_IM] = pending.real, pending.imag
-    off = s[S_TRIPPED] > 0.5 or math.isnan(u_ref.real) or math.isnan(u_ref.imag)
-    u = inverter_voltage(u_ref, complex(s[S_I_RE], s[S_I_IM]), off, c[K_UMAX], c[K_EDT],
-                         c[K_BAND])
-    s[S_U_RE], s[S_U_IM] = u.real, u.imag
+    if c[K.DELAY] > 0.5:
+        u_ref, pending = complex(s[S.PEND_RE], s[S.PEND_IM]), u_ref
+        s[S.PEND_RE], s[S.PEND_IM] = pending.real, pending.imag
+    off = s[S.TRIPPED] > 0.5 or math.isnan(u_ref.real) or math.isnan(u_ref.imag)
+    u = inverter_voltage(u_ref, complex(s[S.I_RE], s[S.I_IM]), off, c[K.UMAX], c[K.EDT],
+                         c[K.BAND])
+    s[S.U_RE], s[S.U_IM] = u.real, u.imag
     return u, off
 
 
@@ -164,38 +164,38 @@ def plant_step(s, c, times, torques, noise, u_ref):
     With the gates off (the trip latched, or ``u_ref`` is :data:`GATES_OFF`) the stator is
     open and the machine coasts (:func:`~.motor.coast`); the applied voltage is zero.
     """
-    t = s[S_K] * c[K_TS]
-    i0, psi0 = complex(s[S_I_RE], s[S_I_IM]), complex(s[S_PSI_RE], s[S_PSI_IM])
+    t = s[S.K] * c[K.TS]
+    i0, psi0 = complex(s[S.I_RE], s[S.I_IM]), complex(s[S.PSI_RE], s[S.PSI_IM])
     u, off = _inverter(s, c, u_ref)
     T_set = _set_torque(s, times, torques, t)
-    brake, smooth, visc, scale, offset = c[K_BRAKE], c[K_SMOOTH], c[K_VISC], c[K_SCALE], \
-        c[K_OFFSET]
-    s[S_TL] = load_torque(T_set, brake, smooth, visc, scale, offset, s[S_W])
-    if c[K_THERMAL] > 0.5 or c[K_SAT] > 0.5:
+    brake, smooth, visc, scale, offset = c[K.BRAKE], c[K.SMOOTH], c[K.VISC], c[K.SCALE], \
+        c[K.OFFSET]
+    s[S.TL] = load_torque(T_set, brake, smooth, visc, scale, offset, s[S.W])
+    if c[K.THERMAL] > 0.5 or c[K.SAT] > 0.5:
         a, b0, b1, c0, d0, g, k_t = drifted_coefficients(
-            c[K_RS], c[K_RR], c[K_LM], c[K_LSS], c[K_LSR], c[K_NP], t, abs(psi0),
-            c[K_THERMAL] > 0.5, c[K_RS_FINAL], c[K_RR_FINAL], c[K_RAMP], c[K_SAT] > 0.5,
-            c[K_PSI_REF], c[K_SAT_EXP])
+            c[K.RS], c[K.RR], c[K.LM], c[K.LSS], c[K.LSR], c[K.NP], t, abs(psi0),
+            c[K.THERMAL] > 0.5, c[K.RS_FINAL], c[K.RR_FINAL], c[K.RAMP], c[K.SAT] > 0.5,
+            c[K.PSI_REF], c[K.SAT_EXP])
     else:
-        a, b0, b1, c0, d0, g, k_t = c[K_A], c[K_B0], complex(0.0, c[K_B1]), c[K_C], c[K_D0], \
-            c[K_G], c[K_KT]
+        a, b0, b1, c0, d0, g, k_t = c[K.A], c[K.B0], complex(0.0, c[K.B1]), c[K.C], c[K.D0], \
+            c[K.G], c[K.KT]
     if off:                             # the stator is open: the machine coasts
-        psi1, w1, dtheta, f0 = coast(d0, c[K_NP], c[K_J], c[K_FV], c[K_TS], psi0, s[S_W],
+        psi1, w1, dtheta, f0 = coast(d0, c[K.NP], c[K.J], c[K.FV], c[K.TS], psi0, s[S.W],
                                      T_set, brake, smooth, visc, scale, offset)
         i1, T_e1, fh, f1 = 0j, 0.0, f0, f0
     else:
         i1, psi1, w1, dtheta, T_e1, f0, fh, f1 = advance(
-            a, b0, b1, c0, d0, g, c[K_NP], c[K_J], c[K_FV], k_t, c[K_TS], i0, psi0, s[S_W], u,
-            T_set, brake, smooth, visc, scale, offset, s[S_ACC0], s[S_ACC1], s[S_ACC2],
-            s[S_HAS_PREV] > 0.5, int(c[K_PASSES]))
-    s[S_I_RE], s[S_I_IM], s[S_PSI_RE], s[S_PSI_IM] = i1.real, i1.imag, psi1.real, psi1.imag
-    s[S_W], s[S_TE], s[S_ACC0], s[S_ACC1], s[S_ACC2] = w1, T_e1, f0, fh, f1
-    s[S_HAS_PREV] = 0.0 if off else 1.0     # the torque jumps when the gates turn on again
-    s[S_THETA] = wrap_angle(s[S_THETA] + dtheta)
-    s[S_K] += 1.0
-    if s[S_TRIPPED] < 0.5 and abs(i1) > c[K_TRIP]:          # the over-current trip latches
-        s[S_TRIPPED] = 1.0
-        s[S_TRIPS] += 1.0
+            a, b0, b1, c0, d0, g, c[K.NP], c[K.J], c[K.FV], k_t, c[K.TS], i0, psi0, s[S.W], u,
+            T_set, brake, smooth, visc, scale, offset, s[S.ACC0], s[S.ACC1], s[S.ACC2],
+            s[S.HAS_PREV] > 0.5, int(c[K.PASSES]))
+    s[S.I_RE], s[S.I_IM], s[S.PSI_RE], s[S.PSI_IM] = i1.real, i1.imag, psi1.real, psi1.imag
+    s[S.W], s[S.TE], s[S.ACC0], s[S.ACC1], s[S.ACC2] = w1, T_e1, f0, fh, f1
+    s[S.HAS_PREV] = 0.0 if off else 1.0     # the torque jumps when the gates turn on again
+    s[S.THETA] = wrap_angle(s[S.THETA] + dtheta)
+    s[S.K] += 1.0
+    if s[S.TRIPPED] < 0.5 and abs(i1) > c[K.TRIP]:          # the over-current trip latches
+        s[S.TRIPPED] = 1.0
+        s[S.TRIPS] += 1.0
     plant_measure(s, c, noise)
 
 

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from . import sensorless_step as kernels
 from .estimator import EstimateSeries, packed_constants
 from .estimator_config import EstimatorConfig
-from .health import H_REJECTED, N_HEALTH
+from .health import H, N_HEALTH
 
 __all__ = ['BatchEstimator']
 
@@ -55,7 +55,7 @@ class BatchEstimator:
     @property
     def rejected_count(self) -> NDArray[np.int64]:
         """Return the rejected samples so far, per stream."""
-        return self.h[:, H_REJECTED].astype(np.int64)
+        return self.h[:, H.REJECTED].astype(np.int64)
 
     def _inputs(self, u, i, shape) -> tuple[NDArray, NDArray]:
         return (np.broadcast_to(np.asarray(u, complex), shape),

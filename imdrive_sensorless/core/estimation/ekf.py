@@ -27,20 +27,18 @@ from numpy.typing import NDArray
 from .descriptor import DescriptorModel
 from .estimator import KernelEstimator
 from .estimator_config import EstimatorConfig
-from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
-                     health_reset, HealthConstants)
-from ..jit import complex_slot, kernel
+from .health import (H, health_gate, health_observe, health_reset, HealthConstants,
+                     N_HEALTH_CONSTANTS, unpack_limits)
+from ..jit import complex_slot, kernel, layout
 
-__all__ = ['SpeedEKF', 'pack', 'ekf_reset', 'ekf_step', 'N_EKF_STATE']
+__all__ = ['SpeedEKF', 'pack', 'ekf_reset', 'ekf_step', 'N_PACKED', 'N_EKF_STATE']
 
 # constants: E^-1, F(0), B (row-major), the diagonal of Q, r, then scalars and health limits
-_EINV, _F0, _B, _Q = 0, 16, 32, 40
-(_R, _N_P, _T_S, _P0_I, _P0_PSI, _P0_W, _ADAPT_K0, _AUTO_RESET) = range(45, 53)
-_LIMITS0 = 53                   # HealthConstants: i_max, psi_min, w_max, ...
+_C, N_PACKED = layout('EkfConstants', f"""
+    EINV:16 F0:16 B:8 Q:5 R N_P T_S P0_I P0_PSI P0_W ADAPT_K0 AUTO_RESET
+    LIMITS:{N_HEALTH_CONSTANTS}""")
 # state: x, P (row-major), the last finite voltage, counters and the held speed
-X_P = 5
-X_U_RE, X_U_IM, X_K, X_ADAPT_K, X_HELD, X_HELD_W = range(30, 36)
-N_EKF_STATE = 36
+X, N_EKF_STATE = layout('EkfState', 'X:5 P:25 U_RE U_IM K ADAPT_K HELD HELD_W')
 
 
 def pack(config: EstimatorConfig) -> NDArray[np.float64]:
@@ -59,10 +57,10 @@ def pack(config: EstimatorConfig) -> NDArray[np.float64]:
 def _p0(C, s):
     """Set ``P`` to the configured initial variances."""
     for j in range(25):
-        s[X_P + j] = 0.0
-    s[X_P + 0] = s[X_P + 6] = C[_P0_I]
-    s[X_P + 12] = s[X_P + 18] = C[_P0_PSI]
-    s[X_P + 24] = C[_P0_W]
+        s[X.P + j] = 0.0
+    s[X.P + 0] = s[X.P + 6] = C[_C.P0_I]
+    s[X.P + 12] = s[X.P + 18] = C[_C.P0_PSI]
+    s[X.P + 24] = C[_C.P0_W]
 
 
 @kernel
@@ -71,7 +69,7 @@ def ekf_reset(C, s, h, i0):
     s[:] = 0.0
     s[0], s[1] = i0.real, i0.imag
     _p0(C, s)
-    s[X_ADAPT_K] = C[_ADAPT_K0]
+    s[X.ADAPT_K] = C[_C.ADAPT_K0]
     health_reset(h)
 
 
@@ -111,10 +109,10 @@ def _positive_definite(P):
 @kernel
 def _predict(C, s, u, w, speed_free):
     """Return the prediction ``x+`` and its covariance ``A P A^T + Q`` (5 and 5x5 arrays)."""
-    T = C[_T_S]
-    Einv = C[_EINV:_EINV + 16].reshape((4, 4))
-    F = C[_F0:_F0 + 16].copy().reshape((4, 4))
-    Bm = C[_B:_B + 8].reshape((4, 2))
+    T = C[_C.T_S]
+    Einv = C[_C.EINV:_C.EINV + 16].reshape((4, 4))
+    F = C[_C.F0:_C.F0 + 16].copy().reshape((4, 4))
+    Bm = C[_C.B:_C.B + 8].reshape((4, 2))
     F[2, 3] = -T * w
     F[3, 2] = T * w
     A = np.zeros((5, 5))
@@ -136,21 +134,21 @@ def _predict(C, s, u, w, speed_free):
             b += Einv[i, m] * (Bm[m, 0] * u.real + Bm[m, 1] * u.imag)
         x[i] = a + b
     x[4] = w
-    P = _mul(_mul(A, s[X_P:X_P + 25].reshape((5, 5)), False), A, True)
+    P = _mul(_mul(A, s[X.P:X.P + 25].reshape((5, 5)), False), A, True)
     for i in range(5):
-        P[i, i] += C[_Q + i]
+        P[i, i] += C[_C.Q + i]
     if not speed_free:                  # speed held (at zero during pre-fluxing)
         for j in range(5):
             P[4, j] = 0.0
             P[j, 4] = 0.0
-        P[4, 4] = C[_P0_W]
+        P[4, 4] = C[_C.P0_W]
     return x, P
 
 
 @kernel
 def _update(C, x, P, i_in):
     """Update with the measured current (Joseph form); return ``(nu, nis)``."""
-    r = C[_R]
+    r = C[_C.R]
     s11, s12, s21, s22 = P[0, 0] + r, P[0, 1], P[1, 0], P[1, 1] + r
     det = s11 * s22 - s12 * s21
     i11, i12, i21, i22 = s22 / det, -s12 / det, -s21 / det, s11 / det
@@ -176,18 +174,18 @@ def _update(C, x, P, i_in):
 @kernel
 def ekf_step(C, s, h, u_in, i_in):
     """Predict with ``u_k``, update with ``i_{k+1}``; return the estimate's fields."""
-    accepted, u = health_gate(h, C[_LIMITS0:], s, X_U_RE, u_in, i_in)
-    s[X_K] += 1.0
-    held = s[X_HELD] != 0.0
-    speed_free = (not held and s[X_K] > s[X_ADAPT_K]
-                  and math.hypot(s[2], s[3]) > C[_LIMITS0 + 1])
-    w = s[4] if speed_free else (s[X_HELD_W] if held else 0.0)
+    accepted, u = health_gate(h, C[_C.LIMITS:], s, X.U_RE, u_in, i_in)
+    lim = unpack_limits(C[_C.LIMITS:])
+    s[X.K] += 1.0
+    held = s[X.HELD] != 0.0
+    speed_free = (not held and s[X.K] > s[X.ADAPT_K]
+                  and math.hypot(s[2], s[3]) > lim.psi_min)
+    w = s[4] if speed_free else (s[X.HELD_W] if held else 0.0)
     x, P = _predict(C, s, u, w, speed_free)
     nu, nis = complex(math.nan, 0.0), math.nan
     if accepted:
         nu, nis = _update(C, x, P, i_in)
-    lim = C[_LIMITS0 + 2]
-    x[4] = min(max(x[4], -lim), lim)
+    x[4] = min(max(x[4], -lim.w_max), lim.w_max)
     ok = True
     for i in range(5):
         ok = ok and math.isfinite(x[i])
@@ -196,20 +194,20 @@ def ekf_step(C, s, h, u_in, i_in):
             ok = ok and math.isfinite(P[i, j])
     if ok and _positive_definite(P):
         s[:5] = x
-        s[X_P:X_P + 25] = P.ravel()
+        s[X.P:X.P + 25] = P.ravel()
     else:                                        # keep x, restart P; flag the divergence
         _p0(C, s)
-        h[H_DIVERGED] = 1.0
+        h[H.DIVERGED] = 1.0
     psi = complex(s[2], s[3])
     w_el = s[4]
-    diverged = health_observe(h, C[_LIMITS0:], abs(psi), w_el, nis, accepted)
-    est = (psi, complex(s[0], s[1]), w_el, w_el / C[_N_P], cmath.phase(psi), nu, nis,
-           not accepted, int(h[H_REJECTED]), diverged, speed_free)
-    if diverged and C[_AUTO_RESET] != 0.0:
-        count = h[H_REJECTED]
-        h[H_RESETS] += 1.0
+    diverged = health_observe(h, C[_C.LIMITS:], abs(psi), w_el, nis, accepted)
+    est = (psi, complex(s[0], s[1]), w_el, w_el / C[_C.N_P], cmath.phase(psi), nu, nis,
+           not accepted, int(h[H.REJECTED]), diverged, speed_free)
+    if diverged and C[_C.AUTO_RESET] != 0.0:
+        count = h[H.REJECTED]
+        h[H.RESETS] += 1.0
         ekf_reset(C, s, h, i_in if accepted else 0j)
-        h[H_REJECTED] = count
+        h[H.REJECTED] = count
     return est
 
 
@@ -221,7 +219,7 @@ class SpeedEKF(KernelEstimator):
     kernel_reset = staticmethod(ekf_reset)
     pack = staticmethod(pack)
     n_state = N_EKF_STATE
-    last_u = complex_slot('s', X_U_RE, 'The last finite voltage (V).')
+    last_u = complex_slot('s', X.U_RE, 'The last finite voltage (V).')
 
     @property
     def x(self) -> NDArray[np.float64]:
@@ -231,12 +229,12 @@ class SpeedEKF(KernelEstimator):
     @property
     def P(self) -> NDArray[np.float64]:
         """Return the state covariance (5x5, a view)."""
-        return self.s[X_P:X_P + 25].reshape(5, 5)
+        return self.s[X.P:X.P + 25].reshape(5, 5)
 
     @property
     def k(self) -> int:
         """Return the number of samples since the last reset."""
-        return int(self.s[X_K])
+        return int(self.s[X.K])
 
     def preset_speed(self, w_el: float, hold: bool = False) -> None:
         """
@@ -246,10 +244,10 @@ class SpeedEKF(KernelEstimator):
         ``release_speed``.
         """
         self.s[4] = w_el
-        self.s[X_ADAPT_K] = self.s[X_K]
-        self.s[X_HELD], self.s[X_HELD_W] = float(hold), w_el
+        self.s[X.ADAPT_K] = self.s[X.K]
+        self.s[X.HELD], self.s[X.HELD_W] = float(hold), w_el
 
     def release_speed(self) -> None:
         """Let the speed state move from the held speed (the flying start's hand-over)."""
-        self.s[X_HELD] = 0.0
-        self.s[X_ADAPT_K] = self.s[X_K]
+        self.s[X.HELD] = 0.0
+        self.s[X.ADAPT_K] = self.s[X.K]

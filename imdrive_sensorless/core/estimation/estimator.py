@@ -30,8 +30,9 @@ from .kalman import DescriptorKF
 from .uncertainty import UncertaintyBox
 from ..jit import array_slot, complex_slot
 
-__all__ = ['Estimate', 'EstimateSeries', 'EstimatorBase', 'EstimatorHealth', 'KernelEstimator',
-           'SensorlessEstimator', 'design_bound', 'filter_constants', 'packed_constants']
+__all__ = ['Estimate', 'E_DIVERGED', 'E_I_S_AB', 'E_PSI_R_AB', 'E_W_MECH', 'EstimateSeries',
+           'EstimatorBase', 'EstimatorHealth', 'KernelEstimator', 'SensorlessEstimator',
+           'design_bound', 'filter_constants', 'packed_constants']
 
 
 class Estimate(NamedTuple):
@@ -48,6 +49,12 @@ class Estimate(NamedTuple):
     rejected_count: int        # rejected samples so far
     diverged: bool             # divergence flagged (latched until reset)
     adapting: bool             # speed adaptation active (flux established)
+
+
+# positions of fields in an estimate as the kernels return it, a plain tuple, which compiled
+# code indexes by constants only
+E_PSI_R_AB, E_I_S_AB, E_W_MECH, E_DIVERGED = (Estimate._fields.index(f) for f in (
+    'psi_r_ab', 'i_s_ab', 'w_mech', 'diverged'))
 
 
 class EstimateSeries(NamedTuple):
@@ -221,18 +228,18 @@ class SensorlessEstimator(EstimatorBase):
 
     KINDS = ('rdkf', 'dkf')
 
-    xi = complex_slot('s', kernels.S_XI_RE, 'Stator-current estimate (A), alpha-beta.')
-    xp = complex_slot('s', kernels.S_XP_RE, 'Rotor-flux estimate (Wb), alpha-beta.')
-    p11 = array_slot('s', kernels.S_P11, 'Covariance: current block.')
-    p12 = complex_slot('s', kernels.S_P12_RE, 'Covariance: current-flux block.')
-    p22 = array_slot('s', kernels.S_P22, 'Covariance: flux block.')
-    w_el = array_slot('s', kernels.S_W_EL, 'Speed estimate (el. rad/s).')
-    theta = array_slot('s', kernels.S_THETA, 'TLS EXIN unknown, the scaled speed.')
-    P_w = array_slot('s', kernels.S_P_W, 'RLS variance of the speed.')
-    last_u = complex_slot('s', kernels.S_U_RE, 'The last finite voltage (V).')
-    k = array_slot('s', kernels.S_K, 'Samples since the last reset.', int)
-    R_s_hat = array_slot('s', kernels.S_R_S, 'Stator resistance the filter uses (ohm).')
-    speed_held = array_slot('s', kernels.S_HELD, 'The speed is held (a flying start).', bool)
+    xi = complex_slot('s', kernels.S.XI_RE, 'Stator-current estimate (A), alpha-beta.')
+    xp = complex_slot('s', kernels.S.XP_RE, 'Rotor-flux estimate (Wb), alpha-beta.')
+    p11 = array_slot('s', kernels.S.P11, 'Covariance: current block.')
+    p12 = complex_slot('s', kernels.S.P12_RE, 'Covariance: current-flux block.')
+    p22 = array_slot('s', kernels.S.P22, 'Covariance: flux block.')
+    w_el = array_slot('s', kernels.S.W_EL, 'Speed estimate (el. rad/s).')
+    theta = array_slot('s', kernels.S.THETA, 'TLS EXIN unknown, the scaled speed.')
+    P_w = array_slot('s', kernels.S.P_W, 'RLS variance of the speed.')
+    last_u = complex_slot('s', kernels.S.U_RE, 'The last finite voltage (V).')
+    k = array_slot('s', kernels.S.K, 'Samples since the last reset.', int)
+    R_s_hat = array_slot('s', kernels.S.R_S, 'Stator resistance the filter uses (ohm).')
+    speed_held = array_slot('s', kernels.S.HELD, 'The speed is held (a flying start).', bool)
 
     def __init__(self, config: EstimatorConfig) -> None:
         self.s = np.zeros(kernels.N_STATE)
@@ -256,7 +263,7 @@ class SensorlessEstimator(EstimatorBase):
         self.c = filter_constants(config)
         self._packed = kernels.pack(self.c, config)
         p = config.motor
-        self.s[kernels.S_ADAPT_K] = kernels.StepConstants.of(config).adapt_k0
+        self.s[kernels.S.ADAPT_K] = kernels.StepConstants.of(config).adapt_k0
         if not config.rs_adaptation:
             self.R_s_hat = p.R_s
         self._general: DescriptorKF | None = None
@@ -288,13 +295,13 @@ class SensorlessEstimator(EstimatorBase):
         With ``hold`` the speed stays at ``w_el`` (no adaptation) until ``release_speed``.
         """
         self.w_el = w_el
-        self.s[kernels.S_ADAPT_K] = self.s[kernels.S_K]
+        self.s[kernels.S.ADAPT_K] = self.s[kernels.S.K]
         self.speed_held = hold
 
     def release_speed(self) -> None:
         """Let the speed adaptation run from the held speed (the flying start's hand-over)."""
         self.speed_held = False
-        self.s[kernels.S_ADAPT_K] = self.s[kernels.S_K]
+        self.s[kernels.S.ADAPT_K] = self.s[kernels.S.K]
 
     def reset(self, i_s_ab: complex = 0j) -> None:
         """Restart: eq. (19) initialisation from the current ``i_s_ab``, speed 0, counters 0."""
@@ -323,7 +330,7 @@ class SensorlessEstimator(EstimatorBase):
                                                       complex(u_s_ab), complex(i_s_ab)))
 
     def _general_sample(self, u_in: complex, i_in: complex) -> Estimate:
-        accepted, u = health_gate(self.health.h, self.health.limits, self.s, kernels.S_U_RE,
+        accepted, u = health_gate(self.health.h, self.health.limits, self.s, kernels.S.U_RE,
                                   u_in, i_in)
         xi0, xp0 = self.xi, self.xp
         resets = self.health.reset_count

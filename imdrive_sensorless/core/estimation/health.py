@@ -4,7 +4,7 @@ Health of an estimator, common to every kind: the input gate, the NIS windows, d
 A sample with a NaN/inf or absurd current (``|i| > i_max_a``) or voltage is rejected and
 counted. Divergence is flagged (latched until reset) on a flux collapse after the flux was
 established, a speed at its bound, or the NIS mean above ``nis_upper`` for ``nis_persist``
-windows of ``nis_window`` samples. The state is a float64 array (slots ``H_*``) so that the
+windows of ``nis_window`` samples. The state is a float64 array (layout ``H``) so that the
 compiled estimators (:mod:`.sensorless_step`) and :class:`EstimatorHealth` run the same kernels.
 """
 
@@ -17,15 +17,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .estimator_config import EstimatorConfig
-from ..jit import array_slot, kernel
+from ..jit import array_slot, kernel, layout
 
 __all__ = ['EstimatorHealth', 'HealthConstants', 'health_accept', 'health_gate', 'health_observe',
-           'health_reset', 'N_HEALTH', 'N_HEALTH_CONSTANTS', 'unpack_limits']
+           'health_reset', 'H', 'N_HEALTH', 'N_HEALTH_CONSTANTS', 'unpack_limits']
 
 # slots of the health state
-H_REJECTED, H_DIVERGED, H_ESTABLISHED, H_RESETS, H_NIS_SUM, H_NIS_N, H_NIS_HIGH, \
-    H_NIS_MEAN = range(8)
-N_HEALTH = 8
+H, N_HEALTH = layout('HealthState', 'REJECTED DIVERGED ESTABLISHED RESETS NIS_SUM NIS_N '
+                                    'NIS_HIGH NIS_MEAN')
 
 
 class HealthConstants(NamedTuple):
@@ -58,9 +57,9 @@ def unpack_limits(a):
 @kernel
 def health_reset(h):
     """Clear the counters and flags except the number of resets."""
-    resets = h[H_RESETS]
+    resets = h[H.RESETS]
     h[:] = 0.0
-    h[H_RESETS] = resets
+    h[H.RESETS] = resets
 
 
 @kernel
@@ -70,7 +69,7 @@ def health_accept(h, limits, u, i):
     ok = (math.isfinite(u.real) and math.isfinite(u.imag) and math.isfinite(i.real)
           and math.isfinite(i.imag) and abs(i) <= hc.i_max)
     if not ok:
-        h[H_REJECTED] += 1.0
+        h[H.REJECTED] += 1.0
     return ok
 
 
@@ -96,22 +95,22 @@ def health_observe(h, limits, psi_abs, w_el, nis, accepted):
     """Update the divergence checks; return the (latched) divergence flag."""
     hc = unpack_limits(limits)
     if psi_abs > hc.psi_min:
-        h[H_ESTABLISHED] = 1.0
-    elif h[H_ESTABLISHED] != 0.0 and psi_abs < 0.2 * hc.psi_min:
-        h[H_DIVERGED] = 1.0                                      # flux collapse
+        h[H.ESTABLISHED] = 1.0
+    elif h[H.ESTABLISHED] != 0.0 and psi_abs < 0.2 * hc.psi_min:
+        h[H.DIVERGED] = 1.0                                      # flux collapse
     if abs(w_el) >= hc.w_max or not math.isfinite(w_el):
-        h[H_DIVERGED] = 1.0                                      # speed at its bound
+        h[H.DIVERGED] = 1.0                                      # speed at its bound
     if accepted and math.isfinite(nis):
-        h[H_NIS_SUM] += nis
-        h[H_NIS_N] += 1.0
-        if h[H_NIS_N] >= hc.nis_window:
-            h[H_NIS_MEAN] = h[H_NIS_SUM] / h[H_NIS_N]
-            h[H_NIS_HIGH] = h[H_NIS_HIGH] + 1.0 if h[H_NIS_MEAN] > hc.nis_upper else 0.0
-            if h[H_NIS_HIGH] >= hc.nis_persist:
-                h[H_DIVERGED] = 1.0                              # NIS persistently high
-            h[H_NIS_SUM] = 0.0
-            h[H_NIS_N] = 0.0
-    return h[H_DIVERGED] != 0.0
+        h[H.NIS_SUM] += nis
+        h[H.NIS_N] += 1.0
+        if h[H.NIS_N] >= hc.nis_window:
+            h[H.NIS_MEAN] = h[H.NIS_SUM] / h[H.NIS_N]
+            h[H.NIS_HIGH] = h[H.NIS_HIGH] + 1.0 if h[H.NIS_MEAN] > hc.nis_upper else 0.0
+            if h[H.NIS_HIGH] >= hc.nis_persist:
+                h[H.DIVERGED] = 1.0                              # NIS persistently high
+            h[H.NIS_SUM] = 0.0
+            h[H.NIS_N] = 0.0
+    return h[H.DIVERGED] != 0.0
 
 
 class EstimatorHealth:
@@ -136,8 +135,8 @@ class EstimatorHealth:
         """Clear counters and flags (the number of resets is kept)."""
         health_reset(self.h)
 
-    rejected_count = array_slot('h', H_REJECTED, 'Rejected samples so far.', int)
-    diverged = array_slot('h', H_DIVERGED, 'Divergence flagged (latched until reset).', bool)
-    established = array_slot('h', H_ESTABLISHED, 'The flux has been established once.', bool)
-    reset_count = array_slot('h', H_RESETS, 'Automatic resets so far.', int)
-    nis_mean = array_slot('h', H_NIS_MEAN, 'The NIS mean of the last full window.', float)
+    rejected_count = array_slot('h', H.REJECTED, 'Rejected samples so far.', int)
+    diverged = array_slot('h', H.DIVERGED, 'Divergence flagged (latched until reset).', bool)
+    established = array_slot('h', H.ESTABLISHED, 'The flux has been established once.', bool)
+    reset_count = array_slot('h', H.RESETS, 'Automatic resets so far.', int)
+    nis_mean = array_slot('h', H.NIS_MEAN, 'The NIS mean of the last full window.', float)

@@ -24,21 +24,21 @@ from numpy.typing import NDArray
 
 from .estimator import KernelEstimator
 from .estimator_config import EstimatorConfig
-from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
-                     health_reset, HealthConstants)
+from .health import (H, health_gate, health_observe, health_reset, HealthConstants,
+                     N_HEALTH_CONSTANTS, unpack_limits)
 from ..control.controller import current_model_step
-from ..jit import array_slot, complex_slot, kernel
+from ..jit import array_slot, complex_slot, kernel, layout
 
-__all__ = ['RotorFluxMRAS', 'pack', 'mras_reset', 'mras_step', 'N_MRAS_STATE']
+__all__ = ['RotorFluxMRAS', 'pack', 'mras_reset', 'mras_step', 'N_PACKED', 'N_MRAS_STATE']
 
 # constants, then the health limits (HealthConstants: i_max, psi_min, w_max, ...)
-(_R_S, _LR_LM, _SIGMA_L_S, _T_S, _WC, _INV_T_R, _LM_T_R, _ADAPT_K0, _KP, _KI, _N_P,
- _AUTO_RESET) = range(12)
-_LIMITS0 = 12
+_C, N_PACKED = layout('MrasConstants', f"""
+    R_S LR_LM SIGMA_L_S T_S WC INV_T_R LM_T_R ADAPT_K0 KP KI N_P AUTO_RESET
+    LIMITS:{N_HEALTH_CONSTANTS}""")
 # state: the voltage model's leaky integral, the low-passes, the current model, the speed PI
-(M_LAM_RE, M_LAM_IM, M_ILP_RE, M_ILP_IM, M_PSI_RE, M_PSI_IM, M_PLP_RE, M_PLP_IM, M_INTEG,
- M_W_EL, M_IPREV_RE, M_IPREV_IM, M_U_RE, M_U_IM, M_K) = range(15)
-N_MRAS_STATE = 15
+M, N_MRAS_STATE = layout('MrasState', """
+    LAM_RE LAM_IM ILP_RE ILP_IM PSI_RE PSI_IM PLP_RE PLP_IM INTEG
+    W_EL IPREV_RE IPREV_IM U_RE U_IM K""")
 
 
 def pack(config: EstimatorConfig) -> NDArray[np.float64]:
@@ -54,55 +54,56 @@ def pack(config: EstimatorConfig) -> NDArray[np.float64]:
 def mras_reset(C, s, h, i0):
     """Restart with both models demagnetised and the speed at zero."""
     s[:] = 0.0
-    s[M_IPREV_RE], s[M_IPREV_IM] = i0.real, i0.imag
+    s[M.IPREV_RE], s[M.IPREV_IM] = i0.real, i0.imag
     health_reset(h)
 
 
 @kernel
 def mras_step(C, s, h, u_in, i_in):
     """Advance both models over period k with ``u_k``, ``i_k``; adapt on ``i_{k+1}``."""
-    accepted, u = health_gate(h, C[_LIMITS0:], s, M_U_RE, u_in, i_in)
-    T, wc = C[_T_S], C[_WC]
-    psi_min, lim = C[_LIMITS0 + 1], C[_LIMITS0 + 2]
-    i0 = complex(s[M_IPREV_RE], s[M_IPREV_IM])
-    lam = complex(s[M_LAM_RE], s[M_LAM_IM])
-    i_lp = complex(s[M_ILP_RE], s[M_ILP_IM])
-    lam += T * (u - C[_R_S] * i0 - wc * lam)
+    accepted, u = health_gate(h, C[_C.LIMITS:], s, M.U_RE, u_in, i_in)
+    T, wc = C[_C.T_S], C[_C.WC]
+    limits = unpack_limits(C[_C.LIMITS:])
+    psi_min, lim = limits.psi_min, limits.w_max
+    i0 = complex(s[M.IPREV_RE], s[M.IPREV_IM])
+    lam = complex(s[M.LAM_RE], s[M.LAM_IM])
+    i_lp = complex(s[M.ILP_RE], s[M.ILP_IM])
+    lam += T * (u - C[_C.R_S] * i0 - wc * lam)
     i_lp += T * wc * (i0 - i_lp)
-    psi_v = C[_LR_LM] * (lam - C[_SIGMA_L_S] * (i0 - i_lp))
-    psi_i = current_model_step(complex(s[M_PSI_RE], s[M_PSI_IM]), i0, s[M_W_EL], T,
-                               C[_INV_T_R], C[_LM_T_R])
-    psi_lp = complex(s[M_PLP_RE], s[M_PLP_IM])
+    psi_v = C[_C.LR_LM] * (lam - C[_C.SIGMA_L_S] * (i0 - i_lp))
+    psi_i = current_model_step(complex(s[M.PSI_RE], s[M.PSI_IM]), i0, s[M.W_EL], T,
+                               C[_C.INV_T_R], C[_C.LM_T_R])
+    psi_lp = complex(s[M.PLP_RE], s[M.PLP_IM])
     psi_lp += T * wc * (psi_i - psi_lp)
     psi_ih = psi_i - psi_lp
-    s[M_K] += 1.0
-    adapting = s[M_K] > C[_ADAPT_K0] and abs(psi_i) > psi_min
+    s[M.K] += 1.0
+    adapting = s[M.K] > C[_C.ADAPT_K0] and abs(psi_i) > psi_min
     if adapting:
         den = max(abs(psi_ih) ** 2, psi_min ** 2)
         eps = (psi_ih.conjugate() * psi_v).imag / den
-        integ = min(max(s[M_INTEG] + T * C[_KI] * eps, -lim), lim)
-        s[M_INTEG] = integ
-        s[M_W_EL] = min(max(C[_KP] * eps + integ, -lim), lim)
-    s[M_LAM_RE], s[M_LAM_IM], s[M_ILP_RE], s[M_ILP_IM] = lam.real, lam.imag, i_lp.real, \
+        integ = min(max(s[M.INTEG] + T * C[_C.KI] * eps, -lim), lim)
+        s[M.INTEG] = integ
+        s[M.W_EL] = min(max(C[_C.KP] * eps + integ, -lim), lim)
+    s[M.LAM_RE], s[M.LAM_IM], s[M.ILP_RE], s[M.ILP_IM] = lam.real, lam.imag, i_lp.real, \
         i_lp.imag
-    s[M_PSI_RE], s[M_PSI_IM], s[M_PLP_RE], s[M_PLP_IM] = psi_i.real, psi_i.imag, psi_lp.real, \
+    s[M.PSI_RE], s[M.PSI_IM], s[M.PLP_RE], s[M.PLP_IM] = psi_i.real, psi_i.imag, psi_lp.real, \
         psi_lp.imag
     if accepted:
-        s[M_IPREV_RE], s[M_IPREV_IM] = i_in.real, i_in.imag
-    if not math.isfinite(abs(psi_i) + s[M_W_EL]):
-        mras_reset(C, s, h, complex(s[M_IPREV_RE], s[M_IPREV_IM]))
-        h[H_DIVERGED] = 1.0
-    psi = complex(s[M_PSI_RE], s[M_PSI_IM])
-    i_prev = complex(s[M_IPREV_RE], s[M_IPREV_IM])
-    w_el = s[M_W_EL]
-    diverged = health_observe(h, C[_LIMITS0:], abs(psi), w_el, math.nan, False)
-    est = (psi, i_prev, w_el, w_el / C[_N_P], cmath.phase(psi), complex(math.nan, 0.0),
-           math.nan, not accepted, int(h[H_REJECTED]), diverged, adapting)
-    if diverged and C[_AUTO_RESET] != 0.0:
-        count = h[H_REJECTED]
-        h[H_RESETS] += 1.0
+        s[M.IPREV_RE], s[M.IPREV_IM] = i_in.real, i_in.imag
+    if not math.isfinite(abs(psi_i) + s[M.W_EL]):
+        mras_reset(C, s, h, complex(s[M.IPREV_RE], s[M.IPREV_IM]))
+        h[H.DIVERGED] = 1.0
+    psi = complex(s[M.PSI_RE], s[M.PSI_IM])
+    i_prev = complex(s[M.IPREV_RE], s[M.IPREV_IM])
+    w_el = s[M.W_EL]
+    diverged = health_observe(h, C[_C.LIMITS:], abs(psi), w_el, math.nan, False)
+    est = (psi, i_prev, w_el, w_el / C[_C.N_P], cmath.phase(psi), complex(math.nan, 0.0),
+           math.nan, not accepted, int(h[H.REJECTED]), diverged, adapting)
+    if diverged and C[_C.AUTO_RESET] != 0.0:
+        count = h[H.REJECTED]
+        h[H.RESETS] += 1.0
         mras_reset(C, s, h, i_prev)
-        h[H_REJECTED] = count
+        h[H.REJECTED] = count
     return est
 
 
@@ -114,11 +115,11 @@ class RotorFluxMRAS(KernelEstimator):
     kernel_reset = staticmethod(mras_reset)   # both models demagnetised, the speed at zero
     pack = staticmethod(pack)
     n_state = N_MRAS_STATE
-    last_u = complex_slot('s', M_U_RE, 'The last finite voltage (V).')
-    psi_i = complex_slot('s', M_PSI_RE, "The current model's rotor flux (Wb).")
-    w_el = array_slot('s', M_W_EL, 'Adapted electrical speed (rad/s).')
-    k = array_slot('s', M_K, 'Samples since the last reset.', int)
+    last_u = complex_slot('s', M.U_RE, 'The last finite voltage (V).')
+    psi_i = complex_slot('s', M.PSI_RE, "The current model's rotor flux (Wb).")
+    w_el = array_slot('s', M.W_EL, 'Adapted electrical speed (rad/s).')
+    k = array_slot('s', M.K, 'Samples since the last reset.', int)
 
     def preset_speed(self, w_el: float) -> None:
         """Start the adaptation at ``w_el`` (rad/s, electrical); used by a flying start."""
-        self.s[M_INTEG] = self.s[M_W_EL] = w_el
+        self.s[M.INTEG] = self.s[M.W_EL] = w_el

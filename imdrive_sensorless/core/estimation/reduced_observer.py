@@ -61,24 +61,24 @@ from numpy.typing import NDArray
 
 from .estimator import KernelEstimator
 from .estimator_config import EstimatorConfig
-from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
-                     health_reset, HealthConstants)
-from ..jit import array_slot, complex_slot, kernel
+from .health import (H, health_gate, health_observe, health_reset, HealthConstants,
+                     N_HEALTH_CONSTANTS, unpack_limits)
+from ..jit import array_slot, complex_slot, kernel, layout
 
-__all__ = ['ReducedOrderObserver', 'pack', 'rfo_reset', 'rfo_step', 'N_RFO_STATE',
+__all__ = ['ReducedOrderObserver', 'pack', 'rfo_reset', 'rfo_step', 'N_PACKED', 'N_RFO_STATE',
            'inverse_gamma', 'hold_equivalent']
 
 # constants, then the health limits (HealthConstants)
-(_R_S, _R_R, _L_SGM, _ALPHA, _W_RB, _N_P, _T_S, _ZETA, _K_W, _ADAPT_K0, _AUTO_RESET, _LR_LM,
- _RS_ON, _RS_TAU, _RS_K0, _RS_IMIN, _RS_WMAX) = range(17)
-_LIMITS0 = 17
+_C, N_PACKED = layout('RfoConstants', f"""
+    R_S R_R L_SGM ALPHA W_RB N_P T_S ZETA K_W ADAPT_K0 AUTO_RESET LR_LM
+    RS_ON RS_TAU RS_K0 RS_IMIN RS_WMAX LIMITS:{N_HEALTH_CONSTANTS}""")
 # state: the stator flux (frame coordinates) and the current model's rotor-flux prediction
 # for the present instant, the frame angle, the speed, the present current (stationary) and
 # whether it was measured, the R_s in use, the flying start's hold, counters, the health
 # gate's last voltage
-(O_PSI_RE, O_PSI_IM, O_PRED_RE, O_PRED_IM, O_THETA, O_W_M, O_I_RE, O_I_IM, O_I_OK, O_STARTED,
- O_RS, O_HELD, O_HELD_W, O_ADAPT_K, O_K, O_U_RE, O_U_IM) = range(17)
-N_RFO_STATE = 17
+O, N_RFO_STATE = layout('RfoState', """
+    PSI_RE PSI_IM PRED_RE PRED_IM THETA W_M I_RE I_IM I_OK STARTED
+    RS HELD HELD_W ADAPT_K K U_RE U_IM""")
 _TWO_PI = 2.0 * math.pi
 
 
@@ -107,9 +107,9 @@ def pack(config: EstimatorConfig) -> NDArray[np.float64]:
 def rfo_reset(C, s, h, i0):
     """Restart demagnetised, at zero speed, with the nominal R_s; ``i0`` the present current."""
     s[:] = 0.0
-    s[O_RS] = C[_R_S]
-    s[O_ADAPT_K] = C[_ADAPT_K0]
-    s[O_I_RE], s[O_I_IM], s[O_I_OK] = i0.real, i0.imag, 1.0
+    s[O.RS] = C[_C.R_S]
+    s[O.ADAPT_K] = C[_C.ADAPT_K0]
+    s[O.I_RE], s[O.I_IM], s[O.I_OK] = i0.real, i0.imag, 1.0
     health_reset(h)
 
 
@@ -126,95 +126,96 @@ def hold_equivalent(T, w):
 def _adapt_rs(C, s, e, i):
     """One step of the optional R_s adaptation (the module docstring)."""
     mag2 = i.real * i.real + i.imag * i.imag
-    if C[_RS_ON] == 0.0 or s[O_K] <= C[_RS_K0] or mag2 < C[_RS_IMIN] * C[_RS_IMIN]:
+    if C[_C.RS_ON] == 0.0 or s[O.K] <= C[_C.RS_K0] or mag2 < C[_C.RS_IMIN] * C[_C.RS_IMIN]:
         return
-    fade = max(0.0, 1.0 - abs(s[O_W_M]) / C[_RS_WMAX])
-    r = s[O_RS] - C[_T_S] * fade * (e * i.conjugate()).real / (C[_RS_TAU] * mag2)
-    s[O_RS] = min(max(r, 0.1 * C[_R_S]), 10.0 * C[_R_S])
+    fade = max(0.0, 1.0 - abs(s[O.W_M]) / C[_C.RS_WMAX])
+    r = s[O.RS] - C[_C.T_S] * fade * (e * i.conjugate()).real / (C[_C.RS_TAU] * mag2)
+    s[O.RS] = min(max(r, 0.1 * C[_C.R_S]), 10.0 * C[_C.R_S])
 
 
 @kernel
 def _speed(C, s, eps, fresh, psi_abs):
     """Step the speed on ``eps``; return whether it adapted (held, frozen or not)."""
-    n_p, lim = C[_N_P], C[_LIMITS0 + 2]
-    if s[O_HELD] != 0.0:
-        s[O_W_M] = s[O_HELD_W] / n_p
+    limits = unpack_limits(C[_C.LIMITS:])
+    n_p, lim = C[_C.N_P], limits.w_max
+    if s[O.HELD] != 0.0:
+        s[O.W_M] = s[O.HELD_W] / n_p
         return False
-    if not (fresh and s[O_K] > s[O_ADAPT_K] and C[_LR_LM] * psi_abs > C[_LIMITS0 + 1]):
+    if not (fresh and s[O.K] > s[O.ADAPT_K] and C[_C.LR_LM] * psi_abs > limits.psi_min):
         return False
-    s[O_W_M] = min(max(s[O_W_M] + C[_T_S] * C[_K_W] * eps, -lim / n_p), lim / n_p)
+    s[O.W_M] = min(max(s[O.W_M] + C[_C.T_S] * C[_C.K_W] * eps, -lim / n_p), lim / n_p)
     return True
 
 
 @kernel
 def _correct_and_predict(C, s, u, i, e, w_m, w_c):
     """Correct the flux with ``e``, predict both models and the frame to the next instant."""
-    T, L, alpha = C[_T_S], C[_L_SGM], C[_ALPHA]
-    psi_s = complex(s[O_PSI_RE], s[O_PSI_IM])
+    T, L, alpha = C[_C.T_S], C[_C.L_SGM], C[_C.ALPHA]
+    psi_s = complex(s[O.PSI_RE], s[O.PSI_IM])
     psi_R = psi_s - L * i
-    k_1 = complex(0.5 * alpha + C[_ZETA] * abs(w_m), 0.0) / complex(alpha, -w_m)
+    k_1 = complex(0.5 * alpha + C[_C.ZETA] * abs(w_m), 0.0) / complex(alpha, -w_m)
     proj = psi_R / psi_R.conjugate() if abs(psi_R) > 0.0 else 0j
     psi_s = psi_s + T * (k_1 * e + k_1 * proj * e.conjugate())
     psi_R = psi_s - L * i
     phi, gam = hold_equivalent(T, w_c)
-    psi_s = phi * (psi_s + T * u) - gam * s[O_RS] * i
+    psi_s = phi * (psi_s + T * u) - gam * s[O.RS] * i
     phi, gam = hold_equivalent(T, w_c - w_m)
-    pred = phi * psi_R + gam * (C[_R_R] * i - alpha * psi_R)
-    theta = s[O_THETA] + T * w_c
+    pred = phi * psi_R + gam * (C[_C.R_R] * i - alpha * psi_R)
+    theta = s[O.THETA] + T * w_c
     if theta > math.pi or theta < -math.pi:
         theta -= _TWO_PI * math.floor((theta + math.pi) / _TWO_PI)
-    s[O_PSI_RE], s[O_PSI_IM], s[O_PRED_RE], s[O_PRED_IM] = psi_s.real, psi_s.imag, \
+    s[O.PSI_RE], s[O.PSI_IM], s[O.PRED_RE], s[O.PRED_IM] = psi_s.real, psi_s.imag, \
         pred.real, pred.imag
-    s[O_THETA] = theta
+    s[O.THETA] = theta
 
 
 @kernel
 def rfo_step(C, s, h, u_in, i_in):
     """Take ``u_k`` (over period k) and ``i_{k+1}``; return the estimate at ``k+1``."""
-    accepted, u_ab = health_gate(h, C[_LIMITS0:], s, O_U_RE, u_in, i_in)
-    T, n_p, L = C[_T_S], C[_N_P], C[_L_SGM]
-    s[O_K] += 1.0
-    rot = cmath.exp(complex(0.0, -s[O_THETA]))
-    i = rot * complex(s[O_I_RE], s[O_I_IM])              # i_k, in the frame at instant k
-    w_m = n_p * s[O_W_M]
-    psi_s = complex(s[O_PSI_RE], s[O_PSI_IM])
+    accepted, u_ab = health_gate(h, C[_C.LIMITS:], s, O.U_RE, u_in, i_in)
+    T, n_p, L = C[_C.T_S], C[_C.N_P], C[_C.L_SGM]
+    s[O.K] += 1.0
+    rot = cmath.exp(complex(0.0, -s[O.THETA]))
+    i = rot * complex(s[O.I_RE], s[O.I_IM])              # i_k, in the frame at instant k
+    w_m = n_p * s[O.W_M]
+    psi_s = complex(s[O.PSI_RE], s[O.PSI_IM])
     psi_R = psi_s - L * i
     prod = psi_s * psi_R.conjugate()
-    w_c = w_m + (C[_W_RB] * prod.imag / prod.real if prod.real > 0.0 else 0.0)
-    fresh = s[O_STARTED] != 0.0 and s[O_I_OK] != 0.0
-    e = (complex(s[O_PRED_RE], s[O_PRED_IM]) - psi_R) / T if fresh else 0j
+    w_c = w_m + (C[_C.W_RB] * prod.imag / prod.real if prod.real > 0.0 else 0.0)
+    fresh = s[O.STARTED] != 0.0 and s[O.I_OK] != 0.0
+    e = (complex(s[O.PRED_RE], s[O.PRED_IM]) - psi_R) / T if fresh else 0j
     psi_abs = abs(psi_R)
     eps = -(e / psi_R).imag / n_p if psi_abs > 0.0 else 0.0
     adapting = _speed(C, s, eps, fresh, psi_abs)
     if fresh:
         _adapt_rs(C, s, e, i)
-    if fresh and s[O_K] <= s[O_ADAPT_K] and s[O_HELD] == 0.0:
+    if fresh and s[O.K] <= s[O.ADAPT_K] and s[O.HELD] == 0.0:
         # the start-up freeze: the current model alone (the module docstring)
-        pred = complex(s[O_PRED_RE], s[O_PRED_IM]) + L * i
-        s[O_PSI_RE], s[O_PSI_IM] = pred.real, pred.imag
+        pred = complex(s[O.PRED_RE], s[O.PRED_IM]) + L * i
+        s[O.PSI_RE], s[O.PSI_IM] = pred.real, pred.imag
         e = 0j
     _correct_and_predict(C, s, rot * u_ab, i, e, w_m, w_c)
-    s[O_STARTED] = 1.0
+    s[O.STARTED] = 1.0
     if accepted:
-        s[O_I_RE], s[O_I_IM], s[O_I_OK] = i_in.real, i_in.imag, 1.0
+        s[O.I_RE], s[O.I_IM], s[O.I_OK] = i_in.real, i_in.imag, 1.0
     else:
-        s[O_I_OK] = 0.0                     # the next step predicts on the last current only
-    if not math.isfinite(s[O_PSI_RE] + s[O_PSI_IM] + s[O_PRED_RE] + s[O_W_M] + s[O_RS]):
-        rfo_reset(C, s, h, complex(s[O_I_RE], s[O_I_IM]))
-        h[H_DIVERGED] = 1.0
-    i_now = complex(s[O_I_RE], s[O_I_IM])
-    psi_r = C[_LR_LM] * (complex(s[O_PSI_RE], s[O_PSI_IM]) * cmath.exp(complex(0.0, s[O_THETA]))
-                         - L * i_now)
-    w_el = n_p * s[O_W_M]
-    diverged = health_observe(h, C[_LIMITS0:], abs(psi_r), w_el, math.nan, False)
+        s[O.I_OK] = 0.0                     # the next step predicts on the last current only
+    if not math.isfinite(s[O.PSI_RE] + s[O.PSI_IM] + s[O.PRED_RE] + s[O.W_M] + s[O.RS]):
+        rfo_reset(C, s, h, complex(s[O.I_RE], s[O.I_IM]))
+        h[H.DIVERGED] = 1.0
+    i_now = complex(s[O.I_RE], s[O.I_IM])
+    psi_s_ab = complex(s[O.PSI_RE], s[O.PSI_IM]) * cmath.exp(complex(0.0, s[O.THETA]))
+    psi_r = C[_C.LR_LM] * (psi_s_ab - L * i_now)
+    w_el = n_p * s[O.W_M]
+    diverged = health_observe(h, C[_C.LIMITS:], abs(psi_r), w_el, math.nan, False)
     nu = (T / L) * e / rot if fresh else complex(math.nan, 0.0)
-    est = (psi_r, i_now, w_el, s[O_W_M], cmath.phase(psi_r), nu, math.nan, not accepted,
-           int(h[H_REJECTED]), diverged, adapting)
-    if diverged and C[_AUTO_RESET] != 0.0:
-        count = h[H_REJECTED]
-        h[H_RESETS] += 1.0
+    est = (psi_r, i_now, w_el, s[O.W_M], cmath.phase(psi_r), nu, math.nan, not accepted,
+           int(h[H.REJECTED]), diverged, adapting)
+    if diverged and C[_C.AUTO_RESET] != 0.0:
+        count = h[H.REJECTED]
+        h[H.RESETS] += 1.0
         rfo_reset(C, s, h, i_now)
-        h[H_REJECTED] = count
+        h[H.REJECTED] = count
     return est
 
 
@@ -226,18 +227,18 @@ class ReducedOrderObserver(KernelEstimator):
     kernel_reset = staticmethod(rfo_reset)    # demagnetised, at zero speed, the nominal R_s
     pack = staticmethod(pack)
     n_state = N_RFO_STATE
-    last_u = complex_slot('s', O_U_RE, 'The last finite voltage (V).')
-    psi_s = complex_slot('s', O_PSI_RE, 'Stator flux, estimated synchronous frame (Wb).')
-    theta_c = array_slot('s', O_THETA, "The frame's angle (rad).")
-    w_mech = array_slot('s', O_W_M, 'Adapted mechanical speed (rad/s).')
-    R_s = array_slot('s', O_RS, 'The stator resistance in use (ohm; adapted or nominal).')
-    k = array_slot('s', O_K, 'Samples since the last reset.', int)
+    last_u = complex_slot('s', O.U_RE, 'The last finite voltage (V).')
+    psi_s = complex_slot('s', O.PSI_RE, 'Stator flux, estimated synchronous frame (Wb).')
+    theta_c = array_slot('s', O.THETA, "The frame's angle (rad).")
+    w_mech = array_slot('s', O.W_M, 'Adapted mechanical speed (rad/s).')
+    R_s = array_slot('s', O.RS, 'The stator resistance in use (ohm; adapted or nominal).')
+    k = array_slot('s', O.K, 'Samples since the last reset.', int)
 
     def state(self, i_s_ab: complex) -> tuple[complex, complex]:
         """Return the present ``(rotor flux, stator current)`` (Wb, A; alpha-beta)."""
         C = self._packed
-        psi_s = complex(self.s[O_PSI_RE], self.s[O_PSI_IM]) * cmath.exp(1j * self.theta_c)
-        return C[_LR_LM] * (psi_s - C[_L_SGM] * complex(i_s_ab)), i_s_ab
+        psi_s = complex(self.s[O.PSI_RE], self.s[O.PSI_IM]) * cmath.exp(1j * self.theta_c)
+        return C[_C.LR_LM] * (psi_s - C[_C.L_SGM] * complex(i_s_ab)), i_s_ab
 
     def preset_speed(self, w_el: float, hold: bool = False) -> None:
         """
@@ -246,11 +247,11 @@ class ReducedOrderObserver(KernelEstimator):
         The start-up freeze is lifted; with ``hold`` the speed stays at ``w_el`` until
         ``release_speed``.
         """
-        self.s[O_W_M] = w_el / self.config.motor.n_p
-        self.s[O_ADAPT_K] = self.s[O_K]
-        self.s[O_HELD], self.s[O_HELD_W] = float(hold), w_el
+        self.s[O.W_M] = w_el / self.config.motor.n_p
+        self.s[O.ADAPT_K] = self.s[O.K]
+        self.s[O.HELD], self.s[O.HELD_W] = float(hold), w_el
 
     def release_speed(self) -> None:
         """Let the speed adapt from the held speed (the flying start's hand-over)."""
-        self.s[O_HELD] = 0.0
-        self.s[O_ADAPT_K] = self.s[O_K]
+        self.s[O.HELD] = 0.0
+        self.s[O.ADAPT_K] = self.s[O.K]

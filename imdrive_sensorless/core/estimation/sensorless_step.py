@@ -7,7 +7,7 @@ so the nodes, the replay and the closed loops. Timing and meaning are those of
 :mod:`.estimator`: ``step(u_k, i_{k+1})`` gives the estimate at ``k+1``.
 
 The kernels take three float64 arrays: the constants (:func:`pack`: the flux filter's, then
-:class:`StepConstants`, then the health limits), the state (slots ``S_*``) and the health state
+:class:`StepConstants`, then the health limits), the state (layout ``S``) and the health state
 (:mod:`.health`). A step returns the fields of :class:`~.estimator.Estimate` as a tuple.
 """
 
@@ -23,18 +23,18 @@ from numpy.typing import NDArray
 from .estimator_config import EstimatorConfig
 from .flux_filter import (flux_filter_init, flux_filter_step, FluxFilterConstants, N_CONSTANTS,
                           unpack_constants)
-from .health import (H_DIVERGED, H_REJECTED, H_RESETS, health_gate, health_observe,
+from .health import (H, health_gate, health_observe,
                      health_reset, HealthConstants, N_HEALTH_CONSTANTS, unpack_limits)
 from .speed import rls_update, tls_exin_update
-from ..jit import kernel, parallel_kernel, prange
+from ..jit import kernel, layout, parallel_kernel, prange
 
-__all__ = ['StepConstants', 'pack', 'N_STATE', 'N_STEP', 'N_PACKED', 'sensorless_reset',
+__all__ = ['StepConstants', 'pack', 'S', 'N_STATE', 'N_STEP', 'N_PACKED', 'sensorless_reset',
            'sensorless_step', 'sensorless_finish', 'batch_step', 'batch_run']
 
 # slots of the state: current and flux estimates, covariance, speed, counters
-S_XI_RE, S_XI_IM, S_XP_RE, S_XP_IM, S_P11, S_P12_RE, S_P12_IM, S_P22, S_W_EL, S_THETA, \
-    S_P_W, S_U_RE, S_U_IM, S_K, S_ADAPT_K, S_R_S, S_HELD, S_GAP = range(18)
-N_STATE = 18
+S, N_STATE = layout('SensorlessState', """
+    XI_RE XI_IM XP_RE XP_IM P11 P12_RE P12_IM P22 W_EL THETA
+    P_W U_RE U_IM K ADAPT_K R_S HELD GAP""")
 
 
 class StepConstants(NamedTuple):
@@ -77,9 +77,9 @@ class StepConstants(NamedTuple):
 
 
 N_STEP = len(StepConstants._fields)
-_STEP0 = N_CONSTANTS
-_LIMITS0 = N_CONSTANTS + N_STEP
-N_PACKED = _LIMITS0 + N_HEALTH_CONSTANTS
+# the packed constants: the flux filter's, the step's, the health limits
+_C, N_PACKED = layout('SensorlessConstants', f'FILTER:{N_CONSTANTS} STEP:{N_STEP} '
+                                             f'LIMITS:{N_HEALTH_CONSTANTS}')
 
 
 def pack(filter_constants: FluxFilterConstants, config: EstimatorConfig) -> NDArray:
@@ -96,38 +96,38 @@ def _step_constants(a):
 
 @kernel
 def _put_filter(s, xi, xp, p11, p12, p22):
-    s[S_XI_RE], s[S_XI_IM], s[S_XP_RE], s[S_XP_IM] = xi.real, xi.imag, xp.real, xp.imag
-    s[S_P11], s[S_P12_RE], s[S_P12_IM], s[S_P22] = p11, p12.real, p12.imag, p22
+    s[S.XI_RE], s[S.XI_IM], s[S.XP_RE], s[S.XP_IM] = xi.real, xi.imag, xp.real, xp.imag
+    s[S.P11], s[S.P12_RE], s[S.P12_IM], s[S.P22] = p11, p12.real, p12.imag, p22
 
 
 @kernel
 def sensorless_reset(C, s, h, i0):
     """Restart: eq. (19) initialisation on the current ``i0``, speed 0, counters 0."""
-    c = unpack_constants(C[:_STEP0])
-    k = _step_constants(C[_STEP0:_LIMITS0])
+    c = unpack_constants(C[_C.FILTER:_C.STEP])
+    k = _step_constants(C[_C.STEP:_C.LIMITS])
     xi, xp, p11, p12, p22 = flux_filter_init(c, i0)
     s[:] = 0.0
     _put_filter(s, xi, xp, p11, p12, p22)
-    s[S_P_W] = k.rls_p0
-    s[S_ADAPT_K] = k.adapt_k0
-    s[S_R_S] = k.R_s
+    s[S.P_W] = k.rls_p0
+    s[S.ADAPT_K] = k.adapt_k0
+    s[S.R_S] = k.R_s
     health_reset(h)
 
 
 @kernel
 def sensorless_step(C, s, h, u_in, i_in):
     """Take ``u_k`` (V) and ``i_{k+1}`` (A), alpha-beta complex; return the estimate."""
-    c = unpack_constants(C[:_STEP0])
-    k = _step_constants(C[_STEP0:_LIMITS0])
-    accepted, u = health_gate(h, C[_LIMITS0:], s, S_U_RE, u_in, i_in)
-    xi0, xp0 = complex(s[S_XI_RE], s[S_XI_IM]), complex(s[S_XP_RE], s[S_XP_IM])
+    c = unpack_constants(C[_C.FILTER:_C.STEP])
+    k = _step_constants(C[_C.STEP:_C.LIMITS])
+    accepted, u = health_gate(h, C[_C.LIMITS:], s, S.U_RE, u_in, i_in)
+    xi0, xp0 = complex(s[S.XI_RE], s[S.XI_IM]), complex(s[S.XP_RE], s[S.XP_IM])
     z = i_in if accepted else 0j
     zw = 1.0 / c.r if accepted else 0.0
-    f11 = c.e11 - c.T_s * s[S_R_S] + c.f11_2 if k.rs_on != 0.0 else c.f11
+    f11 = c.e11 - c.T_s * s[S.R_S] + c.f11_2 if k.rs_on != 0.0 else c.f11
     xi, xp, p11, p12, p22, nu, var = flux_filter_step(
-        c, xi0, xp0, s[S_P11], complex(s[S_P12_RE], s[S_P12_IM]), s[S_P22], u, z, s[S_W_EL],
+        c, xi0, xp0, s[S.P11], complex(s[S.P12_RE], s[S.P12_IM]), s[S.P22], u, z, s[S.W_EL],
         zw, f11)
-    if k.rs_on != 0.0 and accepted and s[S_K] >= k.rs_k:
+    if k.rs_on != 0.0 and accepted and s[S.K] >= k.rs_k:
         _adapt_rs(k, s, nu, xi0)
     return sensorless_finish(C, s, h, accepted, xi0, xp0, xi, xp, p11, p12, p22, nu, var, i_in)
 
@@ -142,11 +142,11 @@ def _adapt_rs(k, s, nu, i_hat):
     ``rs_adaptation_speed_max_rad_s``.
     """
     a2 = i_hat.real * i_hat.real + i_hat.imag * i_hat.imag
-    fade = 1.0 - abs(s[S_W_EL]) / k.rs_w_fade
+    fade = 1.0 - abs(s[S.W_EL]) / k.rs_w_fade
     if a2 < k.rs_min_current ** 2 or fade <= 0.0:
         return
-    r = s[S_R_S] - fade * k.rs_gain * (nu.real * i_hat.real + nu.imag * i_hat.imag) / a2
-    s[S_R_S] = k.rs_lo if r < k.rs_lo else k.rs_hi if r > k.rs_hi else r
+    r = s[S.R_S] - fade * k.rs_gain * (nu.real * i_hat.real + nu.imag * i_hat.imag) / a2
+    s[S.R_S] = k.rs_lo if r < k.rs_lo else k.rs_hi if r > k.rs_hi else r
 
 
 @kernel
@@ -156,50 +156,50 @@ def sensorless_finish(C, s, h, accepted, xi0, xp0, xi, xp, p11, p12, p22, nu, va
 
     ``xi0``, ``xp0`` are the estimates before the filter step, ``xi`` ... ``var`` its result.
     """
-    c = unpack_constants(C[:_STEP0])
-    k = _step_constants(C[_STEP0:_LIMITS0])
-    lim = unpack_limits(C[_LIMITS0:])
+    c = unpack_constants(C[_C.FILTER:_C.STEP])
+    k = _step_constants(C[_C.STEP:_C.LIMITS])
+    lim = unpack_limits(C[_C.LIMITS:])
     if not (p11 > 0.0 and p22 > 0.0 and p11 * p22 - abs(p12) ** 2 > 0.0
             and math.isfinite(abs(xi) + abs(xp))):
         # covariance lost positive definiteness or the state is not finite: restart the
         # covariance, keep the last good state (counted as a divergence)
         xi, xp = xi0, xp0
         p11, p12, p22 = c.p0, 0j, c.p0
-        h[H_DIVERGED] = 1.0
+        h[H.DIVERGED] = 1.0
     _put_filter(s, xi, xp, p11, p12, p22)
-    s[S_K] += 1.0
+    s[S.K] += 1.0
     if not accepted:
-        s[S_GAP] += 1.0
-    elif s[S_GAP] > 0.0:
+        s[S.GAP] += 1.0
+    elif s[S.GAP] > 0.0:
         # after a run of rejected samples (prediction only) the filter re-converges on the
         # measurements first: the speed law waits as many samples (at most 0.1 s), or it
         # adapts on the filter's transient (imdrive-sim --faults: NaN samples)
-        s[S_ADAPT_K] = max(s[S_ADAPT_K], s[S_K] + min(s[S_GAP], k.gap_max))
-        s[S_GAP] = 0.0
-    adapting = (accepted and abs(xp0) > lim.psi_min and s[S_K] > s[S_ADAPT_K]
-                and s[S_HELD] == 0.0)
+        s[S.ADAPT_K] = max(s[S.ADAPT_K], s[S.K] + min(s[S.GAP], k.gap_max))
+        s[S.GAP] = 0.0
+    adapting = (accepted and abs(xp0) > lim.psi_min and s[S.K] > s[S.ADAPT_K]
+                and s[S.HELD] == 0.0)
     if adapting:
         if k.tls != 0.0:
-            theta = tls_exin_update(s[S_W_EL] / k.tls_scale, xp0, xp, xi0, k.w1, k.w2, c.T_s,
+            theta = tls_exin_update(s[S.W_EL] / k.tls_scale, xp0, xp, xi0, k.w1, k.w2, c.T_s,
                                     k.tls_scale, k.tls_mu, k.tls_eps)
-            s[S_THETA] = theta
+            s[S.THETA] = theta
             w = theta * k.tls_scale
         else:
-            w, p_w = rls_update(s[S_W_EL], s[S_P_W], xp0, xp, xi0, k.w1, k.w2, c.T_s,
+            w, p_w = rls_update(s[S.W_EL], s[S.P_W], xp0, xp, xi0, k.w1, k.w2, c.T_s,
                                 k.rls_tau)
-            s[S_P_W] = p_w
-        s[S_W_EL] = lim.w_max if w > lim.w_max else -lim.w_max if w < -lim.w_max else w
+            s[S.P_W] = p_w
+        s[S.W_EL] = lim.w_max if w > lim.w_max else -lim.w_max if w < -lim.w_max else w
     nis = (nu.real * nu.real + nu.imag * nu.imag) / var if accepted else math.nan
-    w_el = s[S_W_EL]
-    diverged = health_observe(h, C[_LIMITS0:], abs(xp), w_el, nis, accepted)
+    w_el = s[S.W_EL]
+    diverged = health_observe(h, C[_C.LIMITS:], abs(xp), w_el, nis, accepted)
     est = (xp, xi, w_el, w_el / k.n_p, cmath.phase(xp),
-           nu if accepted else complex(math.nan, 0.0), nis, not accepted, int(h[H_REJECTED]),
+           nu if accepted else complex(math.nan, 0.0), nis, not accepted, int(h[H.REJECTED]),
            diverged, adapting)
     if diverged and k.auto_reset != 0.0:
-        count = h[H_REJECTED]
-        h[H_RESETS] += 1.0
+        count = h[H.REJECTED]
+        h[H.RESETS] += 1.0
         sensorless_reset(C, s, h, i_in if accepted else 0j)
-        h[H_REJECTED] = count
+        h[H.REJECTED] = count
     return est
 
 
@@ -221,21 +221,21 @@ def _store(out, at, e):
 
 
 @parallel_kernel
-def batch_step(C, S, H, u, i):
-    """One sample for each of the ``B`` streams (rows of ``C``, ``S``, ``H``; ``u``, ``i``)."""
-    B = S.shape[0]
+def batch_step(cs, ss, hs, u, i):
+    """One sample for each of the ``B`` streams (rows of ``cs``, ``ss``, ``hs``; ``u``, ``i``)."""
+    B = ss.shape[0]
     out = _series(B)
     for b in prange(B):
-        _store(out, b, sensorless_step(C[b], S[b], H[b], u[b], i[b]))
+        _store(out, b, sensorless_step(cs[b], ss[b], hs[b], u[b], i[b]))
     return out
 
 
 @parallel_kernel
-def batch_run(C, S, H, u, i):
+def batch_run(cs, ss, hs, u, i):
     """``N`` samples for each stream (``u``, ``i`` shaped ``(N, B)``); arrays ``(N, B)``."""
     n, B = u.shape
     out = _series((n, B))
     for b in prange(B):
         for j in range(n):
-            _store(out, (j, b), sensorless_step(C[b], S[b], H[b], u[j, b], i[j, b]))
+            _store(out, (j, b), sensorless_step(cs[b], ss[b], hs[b], u[j, b], i[j, b]))
     return out

@@ -34,6 +34,7 @@ from ..drive import plant_step as P
 from ..drive.batch_plant import BatchPlant
 from ..drive.inverter import compensated_voltage
 from ..drive.plant import DrivePlant
+from ..estimation.estimator import E_DIVERGED, E_I_S_AB, E_PSI_R_AB, E_W_MECH
 from ..estimation.estimators import make_estimator
 from ..estimation.kernel_kinds import estimator_step, kind_of
 from ..jit import kernel, parallel_kernel, prange
@@ -203,31 +204,32 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
     n_p, T_s, inv_T_r, gain, sensored = model[0], model[1], model[2], model[3], model[4] > 0.5
     w_fb, psi_fb, psi_m = fb[0], complex(fb[1], fb[2]), complex(fb[3], fb[4])
     for k in range(k0, k1):
-        i_k = complex(ps[P.S_IAB_RE], ps[P.S_IAB_IM])
-        enc = ps[P.S_W_EST]
+        i_k = complex(ps[P.S.IAB_RE], ps[P.S.IAB_IM])
+        enc = ps[P.S.W_EST]
         if sensored:
             psi_fb, w_fb = psi_m, enc
         u, i_d_ref, i_q_ref, limited = cascade_step(g, cs, cs, w_ref[k], w_fb, psi_fb, i_k)
         if sensored:
             psi_m = current_model_step(psi_m, i_k, n_p * enc, T_s, inv_T_r, gain)
-        off = ps[P.S_TRIPPED] > 0.5
+        off = ps[P.S.TRIPPED] > 0.5
         P.plant_step(ps, pc, times, torques, noise, u)
-        i_meas = complex(ps[P.S_IAB_RE], ps[P.S_IAB_IM])
-        u_app = complex(ps[P.S_U_RE], ps[P.S_U_IM])
+        i_meas = complex(ps[P.S.IAB_RE], ps[P.S.IAB_IM])
+        u_app = complex(ps[P.S.U_RE], ps[P.S.U_IM])
         u_e = _estimator_voltage(model, u, i_k, u_app, off)
         e = estimator_step(kind, ep, es, eh, u_e, i_meas)
         if not sensored:
-            w_fb, psi_fb = e[3], e[0]
+            w_fb, psi_fb = e[E_W_MECH], e[E_PSI_R_AB]
         if not record:
             continue
-        rf[k, 0], rf[k, 1], rf[k, 2], rf[k, 3], rf[k, 4] = ps[P.S_K] * T_s, w_ref[k], \
-            ps[P.S_W], ps[P.S_W_EST], e[3]
-        rf[k, 5], rf[k, 6], rf[k, 7], rf[k, 8] = ps[P.S_TE], ps[P.S_TL], i_d_ref, i_q_ref
-        rc[k, 0], rc[k, 1], rc[k, 2] = complex(ps[P.S_PSI_RE], ps[P.S_PSI_IM]), e[0], i_meas
-        rc[k, 3], rc[k, 4], rc[k, 5] = e[1], complex(ps[P.S_I_RE], ps[P.S_I_IM]), u
+        rf[k, 0], rf[k, 1], rf[k, 2], rf[k, 3], rf[k, 4] = ps[P.S.K] * T_s, w_ref[k], \
+            ps[P.S.W], ps[P.S.W_EST], e[E_W_MECH]
+        rf[k, 5], rf[k, 6], rf[k, 7], rf[k, 8] = ps[P.S.TE], ps[P.S.TL], i_d_ref, i_q_ref
+        rc[k, 0], rc[k, 1] = complex(ps[P.S.PSI_RE], ps[P.S.PSI_IM]), e[E_PSI_R_AB]
+        rc[k, 2] = i_meas
+        rc[k, 3], rc[k, 4], rc[k, 5] = e[E_I_S_AB], complex(ps[P.S.I_RE], ps[P.S.I_IM]), u
         rc[k, 6], rc[k, 7] = u_app, u_e
-        rb[k, 0], rb[k, 1], rb[k, 2] = limited, e[9], ps[P.S_TRIPPED] > 0.5
-        ang[k, 0], ang[k, 1] = ps[P.S_THETA], ps[P.S_THETA_Q]
+        rb[k, 0], rb[k, 1], rb[k, 2] = limited, e[E_DIVERGED], ps[P.S.TRIPPED] > 0.5
+        ang[k, 0], ang[k, 1] = ps[P.S.THETA], ps[P.S.THETA_Q]
     fb[0], fb[1], fb[2], fb[3], fb[4] = w_fb, psi_fb.real, psi_fb.imag, psi_m.real, psi_m.imag
 
 
