@@ -11,7 +11,7 @@ from imdrive_sensorless.core.drive.openloop import vf_run, VfProfile
 from imdrive_sensorless.core.drive.plant import PlantConfig
 from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
 from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimation.estimators import make_estimator
+from imdrive_sensorless.core.estimation.factory import make_estimator
 import numpy as np
 
 ROWS = [

@@ -22,12 +22,12 @@ from imdrive_sensorless.core.drive.batch_plant import BatchPlant  # noqa: E402
 from imdrive_sensorless.core.drive.openloop import vf_run, VfProfile  # noqa: E402
 from imdrive_sensorless.core.drive.plant import DrivePlant, PlantConfig  # noqa: E402
 from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig  # noqa: E402
-from imdrive_sensorless.core.estimation.batch_estimator import BatchEstimator  # noqa: E402
+from imdrive_sensorless.core.estimation.batch import BatchEstimator  # noqa: E402
 from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig  # noqa: E402
-from imdrive_sensorless.core.estimation.estimators import make_estimator  # noqa: E402
-from imdrive_sensorless.core.loop.closed_loop import Run, simulate, simulate_batch  # noqa: E402
-from imdrive_sensorless.core.loop.scenario import Scenario  # noqa: E402
+from imdrive_sensorless.core.estimation.factory import make_estimator  # noqa: E402
 from imdrive_sensorless.core.params import CONTROL_PERIOD_S  # noqa: E402
+from imdrive_sensorless.core.sim.closed_loop import Run, simulate, simulate_batch  # noqa: E402
+from imdrive_sensorless.core.sim.scenario import Scenario  # noqa: E402
 import numpy as np  # noqa: E402
 
 
@@ -298,7 +298,7 @@ def _runs_per_second(stream) -> float:
 
 def sweep_local_runs_per_second() -> float:
     """``imdrive-sweep``'s local backend: 4 s RDKF + TLS runs per wall second (batches of 64)."""
-    from imdrive_sensorless.sweep.backends import run_local
+    from imdrive_sensorless.sweep_runner.backends import run_local
     spec, batches, scenarios = _sweep()
     return _runs_per_second(run_local(spec, batches, scenarios))
 
@@ -306,7 +306,7 @@ def sweep_local_runs_per_second() -> float:
 def sweep_dask_localcluster_efficiency() -> float:
     """Runs/s on a 2-worker ``distributed.LocalCluster`` over runs/s of the local backend."""
     from distributed import LocalCluster
-    from imdrive_sensorless.sweep.backends import DaskBackend, run_local
+    from imdrive_sensorless.sweep_runner.backends import DaskBackend, run_local
     spec, batches, scenarios = _sweep()
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None, host='127.0.0.1', silence_logs=40) as cluster:

@@ -15,10 +15,10 @@ import yaml
 
 from .core.drive.inverter import InverterConfig
 from .core.drive.plant import PlantConfig
-from .core.loop.estimator import VOLTAGE_INPUTS, VoltageInput
-from .core.loop.scenario import Scenario
 from .core.params import MotorParams
+from .core.protocol.estimator_side import VOLTAGE_INPUTS, VoltageInput
 from .core.settings import as_setting
+from .core.sim.scenario import Scenario
 
 __all__ = ['load_yaml', 'parse_yaml', 'parse_assignments', 'motor_from_yaml', 'plant_from_yaml',
            'package_config_dir', 'load_scenario', 'list_scenarios', 'scenario_from_yaml',
@@ -224,10 +224,10 @@ def estimator_values_from_yaml(path: str | Path, node: str = 'estimator') -> dic
     Return the estimator parameters of a ROS parameter file (``--ros-args --params-file``).
 
     Reads ``<node>: ros__parameters:`` (or ``/**/<node>:``, ``/**:``); returns the tunable
-    values (the names of ``core.estimation.estimator_params.LIVE``). Read-only node settings (kind,
+    values (the names of ``core.estimator_params.LIVE``). Read-only node settings (kind,
     scenario, ...) are left out, an unknown name raises ``ValueError`` naming it.
     """
-    from .core.estimation.estimator_params import LIVE_NAMES, STRUCTURAL_NAMES
+    from .core.estimator_params import LIVE_NAMES, STRUCTURAL_NAMES
     data = load_yaml(path)
     section = None
     if isinstance(data, dict):

@@ -5,7 +5,7 @@ The estimators see exactly what ``estimator_node`` sees: per sample ``k`` (heade
 ``k T_s``) the pair (``plant/applied_voltage`` = the command the inverter took over ``(k-1, k]``
 through the dead-time and device-drop compensation, or ``plant/terminal_voltage`` as sensed;
 ``plant/phase_currents`` at ``k``); the first pair initialises (eq. (19)), every later one is
-``step(u_k, i_k)``. Figures are those of ``imdrive-sim`` (``core.loop.metrics``):
+``step(u_k, i_k)``. Figures are those of ``imdrive-sim`` (``core.sim.metrics``):
 against the encoder always, against the simulation truth when the bag has it.
 """
 
@@ -24,13 +24,13 @@ from .reader import BagData, BagError, read_bag, resolve_topic, TopicData
 from .replay_cache import ARRAYS, cache_key, load_cached, store
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.estimation.estimator_config import EstimatorConfig
-from ..core.estimation.estimator_params import config_from_values
-from ..core.estimation.estimators import make_estimator
+from ..core.estimation.factory import make_estimator
 from ..core.estimation.flying_start import candidate_speeds, run_joined
-from ..core.loop import FlyingStartSettings, VoltageInput
-from ..core.loop.metrics import estimation_errors, PRE_FLUX_S
+from ..core.estimator_params import config_from_values
 from ..core.params import CONTROL_PERIOD_S
+from ..core.protocol import FlyingStartSettings, VoltageInput
 from ..core.settings import apply_settings, deviate, motor_deviations, split_motor
+from ..core.sim.metrics import estimation_errors, PRE_FLUX_S
 from ..wire.stamps import sample_of_ns
 from ..wire.topics import (JOINT_STATE, REPLAY_INPUTS, REPLAY_SENSED, REPLAY_TRUTH,
                            VECTOR3_STAMPED)

@@ -36,7 +36,7 @@ def write_sim_bag(path: str | Path, res, T_s: float, k_t: float,
     """Write ``res`` (a ``SimResult`` with ``sample0``) as a bag of the nodes' topics."""
     if res.sample0 is None:
         raise ValueError('the result carries no sample 0 (run it with '
-                         'core.loop.closed_loop.simulate)')
+                         'core.sim.closed_loop.simulate)')
     n = len(res.t_s)
     k = np.arange(n + 1)
     t_ns = stamp_ns(k, T_s)

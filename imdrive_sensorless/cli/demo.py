@@ -26,9 +26,9 @@ from .executables import executable
 from .replay import replay_bag, results_table
 from ..config import estimator_presets, load_scenario, resolve_estimator
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS
-from ..core.loop.metrics import error_stats, PRE_FLUX_S
 from ..core.param_specs import DEFAULT_ESTIMATOR
 from ..core.params import CONTROL_PERIOD_S
+from ..core.sim.metrics import error_stats, PRE_FLUX_S
 from ..nodes.domain import free_domain_id
 from ..wire import topics as T
 
@@ -198,7 +198,7 @@ def _follow(mon: _Monitor, procs: _Processes, n: int, label: str, timeout: float
 
 def _compare(mon: _Monitor, scenario, estimator: str, n: int) -> tuple[dict, tuple]:
     """Compare the run with ``imdrive-sim`` of the same scenario; the figures, the plot data."""
-    from ..core.loop.closed_loop import simulate
+    from ..core.sim.closed_loop import simulate
     kind, overrides = resolve_estimator(estimator)
     ref = simulate(scenario, kind, 'sensorless', estimator_overrides=overrides)
     # the monitor is not in the loop: it may miss the first samples while DDS matches it

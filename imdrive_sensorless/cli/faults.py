@@ -1,7 +1,7 @@
 """
 ``imdrive-sim --faults FILE``: the nodes' loop rules offline with injected faults.
 
-Runs the scenario twice through :mod:`imdrive_sensorless.core.loop.fault_sim` (fault-free and with
+Runs the scenario twice through :mod:`imdrive_sensorless.core.sim.fault_sim` (fault-free and with
 the faults of FILE), prints one row per fault (the largest speed deviation from the
 fault-free run in its window, and whether the loop held), the events the nodes would have
 logged, and writes ``OUT/faults.json`` and ``OUT/<scenario>-faults.png``.
@@ -15,8 +15,8 @@ from typing import Any
 from ._documents import write_json
 from ._progress import Progress
 from ..config import load_yaml
-from ..core.loop.fault_sim import fault_report, faults_from_data, run_faults
-from ..core.loop.scenario import Scenario
+from ..core.sim.fault_sim import fault_report, faults_from_data, run_faults
+from ..core.sim.scenario import Scenario
 
 
 def load_faults(path: Path):

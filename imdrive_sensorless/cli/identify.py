@@ -31,7 +31,7 @@ from . import interruptible
 from ._documents import write_json
 from ._progress import Progress
 from .replay import add_input_arguments, load_inputs
-from ..core.estimation.estimator_params import motor_values
+from ..core.estimator_params import motor_values
 from ..core.identify import (BETA, DERIVED, IdentificationResult, identify, MAX_NFEV,
                              speed_from_angle)
 from ..core.params import MotorParams, SUBSTITUTE_750W
@@ -68,7 +68,7 @@ def _initial(path: Path | None) -> MotorParams:
         return SUBSTITUTE_750W
     from ..config import estimator_values_from_yaml
     from ..core.estimation.estimator_config import EstimatorConfig
-    from ..core.estimation.estimator_params import config_from_values
+    from ..core.estimator_params import config_from_values
     return config_from_values(EstimatorConfig(), estimator_values_from_yaml(path)).motor
 
 

@@ -33,7 +33,7 @@ from ..bag.replay import (drive_remap, EstimatorSpec, load_replay, replay, Repla
                           ReplayRun)
 from ..config import parse_assignments, resolve_estimator, voltage_input
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS, EstimatorConfig
-from ..core.loop.estimator import VOLTAGE_INPUTS
+from ..core.protocol.estimator_side import VOLTAGE_INPUTS
 
 KINDS = ESTIMATOR_KINDS
 TABLE = [('speed_error_vs_encoder_rms_rad_s', 'rms vs enc'),

@@ -27,10 +27,10 @@ from typing import Any
 from . import interruptible
 from ._progress import Progress
 from ..config import estimator_presets, load_scenario, parse_assignments
-from ..core.loop.robustness import (Case, cases, CORNER_SCENARIOS, INVERTERS, MISMATCH_CUBE,
-                                    PAPER_SCENARIOS, run_case, VARIANTS, versus)
 from ..core.params import SUBSTITUTE_750W
 from ..core.settings import motor_deviations, Relative
+from ..core.sim.robustness import (Case, cases, CORNER_SCENARIOS, INVERTERS, MISMATCH_CUBE,
+                                   PAPER_SCENARIOS, run_case, VARIANTS, versus)
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -23,9 +23,9 @@ from .plots import plot_runs
 from ..config import (estimator_presets, list_scenarios, load_scenario, parse_assignments,
                       resolve_estimator)
 from ..core.estimation.estimator_config import ESTIMATOR_KINDS
-from ..core.loop.closed_loop import Run, simulate, simulate_batch
-from ..core.loop.metrics import run_metrics
 from ..core.param_specs import DEFAULT_ESTIMATOR
+from ..core.sim.closed_loop import Run, simulate, simulate_batch
+from ..core.sim.metrics import run_metrics
 
 
 def _parser() -> argparse.ArgumentParser:

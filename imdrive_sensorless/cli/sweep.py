@@ -98,8 +98,8 @@ def _load(spec_arg: str, max_runs: int = MAX_RUNS):
 
 def _run(args: argparse.Namespace) -> int:
     require('pyarrow')
-    from ..sweep import backends
-    from ..sweep.store import SweepStore
+    from ..sweep_runner import backends
+    from ..sweep_runner.store import SweepStore
     if args.workers < 1:
         raise ValueError(f'--workers: at least 1, got {args.workers}')
     backends.check_backend(args.backend, args.scheduler)
@@ -151,8 +151,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     require('pyarrow')
-    from ..sweep import report
-    from ..sweep.store import read_runs
+    from ..sweep_runner import report
+    from ..sweep_runner.store import read_runs
     table = read_runs(args.dir)
     window = args.window
     print(report.format_summary(report.summary(table, window)), end='')
@@ -181,7 +181,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     reporting = bool(argv) and argv[0] == 'report'
     ap = _report_parser() if reporting else _run_parser()
     args = ap.parse_args(argv[1:] if reporting else argv)
-    from ..sweep.backends import BackendError
+    from ..sweep_runner.backends import BackendError
     try:
         return _report(args) if reporting else _run(args)
     except (ValueError, BackendError) as err:

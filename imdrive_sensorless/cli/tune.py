@@ -109,7 +109,7 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError('--draws: 0 .. 100 and --seeds: 1 .. 100')
     if not (math.isfinite(args.duration) and 1.0 <= args.duration <= 60.0):
         raise ValueError(f'--duration: 1 .. 60 s, got {args.duration}')
-    from ..sweep.backends import check_backend
+    from ..sweep_runner.backends import check_backend
     check_backend(args.backend, args.scheduler)
 
 
@@ -196,7 +196,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     runs = training_runs(load_scenario, args.draws, range(args.seeds), args.duration)
     backend = None
     if args.backend == 'dask':                  # before anything is written: it may not answer
-        from ..sweep.backends import DaskBackend
+        from ..sweep_runner.backends import DaskBackend
         backend = DaskBackend(args.scheduler)
         print(f'imdrive-tune: dask at {args.scheduler} ({backend.n_workers} workers)',
               flush=True)
@@ -256,7 +256,7 @@ def _preset_header(doc: dict[str, Any]) -> str:
 @interruptible('imdrive-tune')
 def main(argv: list[str] | None = None) -> int:
     """Console entry point."""
-    from ..sweep.backends import BackendError
+    from ..sweep_runner.backends import BackendError
     args = _parser().parse_args(argv)
     args.argv = sys.argv[1:] if argv is None else list(argv)       # the command, as given
     try:

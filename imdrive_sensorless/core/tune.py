@@ -25,10 +25,10 @@ from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
-from .loop.closed_loop import Run, simulate_batch
-from .loop.metrics import PRE_FLUX_S, stable
-from .loop.robustness import MISMATCH_CUBE
-from .loop.scenario import Scenario
+from .sim.closed_loop import Run, simulate_batch
+from .sim.metrics import PRE_FLUX_S, stable
+from .sim.robustness import MISMATCH_CUBE
+from .sim.scenario import Scenario
 
 __all__ = ['TunedParameter', 'SPACES', 'UNSTABLE_COST', 'TRAINING_SCENARIOS',
            'HELD_OUT_SCENARIOS', 'space', 'training_runs', 'held_out_runs', 'cost',

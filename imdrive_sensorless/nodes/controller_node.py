@@ -23,8 +23,8 @@ from .spin import spin_nodes
 from ..config import load_scenario
 from ..core.control.controller import ControllerConfig
 from ..core.drive.sensors import phase_currents_to_ab
-from ..core.loop import ControllerLoop
 from ..core.param_specs import apply_values, CONTROLLER, documented
+from ..core.protocol import ControllerLoop
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
@@ -36,7 +36,7 @@ def controller_config(base: ControllerConfig, values: dict) -> ControllerConfig:
 
 class ControllerNode(DriveNode):
     """
-    Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.ControllerLoop`; a managed node.
+    Adapter: messages <-> :class:`~..core.protocol.ControllerLoop`; a managed node.
 
     Inactive, it sends no command (its ``transition_event`` tells the plant, which turns the
     inverter off); ``activate`` starts a fresh cascade that joins the loop as a restarted

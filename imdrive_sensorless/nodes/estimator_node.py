@@ -28,11 +28,11 @@ from ..config import estimator_config_of, node_parameters, voltage_input
 from ..core.drive.motor import electromagnetic_torque
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.estimation.estimator_config import EstimatorConfig
-from ..core.estimation.estimator_params import config_from_values
 from ..core.estimation.flying_start import candidate_speeds
 from ..core.estimation.uncertainty import UncertaintyBox
-from ..core.loop import EstimatorLoop, FlyingStartSettings
+from ..core.estimator_params import config_from_values
 from ..core.param_specs import ESTIMATOR
+from ..core.protocol import EstimatorLoop, FlyingStartSettings
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
@@ -49,7 +49,7 @@ def base_config(name: str, speed_law: str, scenario: str, T_s: float) -> Estimat
 
 class EstimatorNode(DriveNode):
     """
-    Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.EstimatorLoop`; a managed node.
+    Adapter: messages <-> :class:`~imdrive_sensorless.core.protocol.EstimatorLoop`; a managed node.
 
     Inactive, it neither estimates nor publishes; ``activate`` starts a fresh estimator that
     joins the loop as a restarted process would (a flying start mid-run).

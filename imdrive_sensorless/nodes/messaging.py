@@ -220,7 +220,7 @@ def guarded(node: Node, fn: Callable) -> Callable:
 
 
 def log_events(node: Node, log) -> None:
-    """Log the pending state changes of a :class:`~imdrive_sensorless.core.loop.EventLog`."""
+    """Log the pending state changes of a :class:`~imdrive_sensorless.core.protocol.EventLog`."""
     # one call site per severity: rclpy refuses a call site whose severity changes; nothing
     # is logged once the context is shut down (the rosout publisher is gone, and rclpy turns
     # that into an exception the executor reports as fatal)

@@ -30,8 +30,8 @@ from ..config import load_scenario
 from ..core.drive.inverter import inverse_clarke
 from ..core.drive.plant import DrivePlant, PlantConfig
 from ..core.drive.sensors import phase_currents_to_ab
-from ..core.loop import PlantLoop
 from ..core.param_specs import documented, PLANT
+from ..core.protocol import PlantLoop
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
@@ -40,7 +40,7 @@ START_SETTLE_S = 0.2       # how long the start conditions hold before sample 0 
 
 class PlantNode(DriveNode):
     """
-    Adapter: messages <-> :class:`~imdrive_sensorless.core.loop.PlantLoop`; a managed node.
+    Adapter: messages <-> :class:`~imdrive_sensorless.core.protocol.PlantLoop`; a managed node.
 
     Inactive, the simulation pauses (a command that arrives meanwhile is applied at
     ``activate``); active, it runs. A controller that leaves the active state (its

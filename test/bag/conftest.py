@@ -2,7 +2,7 @@
 
 from imdrive_sensorless.bag.sim_bag import write_sim_bag
 from imdrive_sensorless.config import load_scenario
-from imdrive_sensorless.core.loop.closed_loop import simulate
+from imdrive_sensorless.core.sim.closed_loop import simulate
 import pytest
 
 

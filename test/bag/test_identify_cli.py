@@ -7,9 +7,9 @@ import sys
 from imdrive_sensorless.bag.sim_bag import write_sim_bag
 from imdrive_sensorless.config import estimator_values_from_yaml, load_scenario
 from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimation.estimator_params import config_from_values
-from imdrive_sensorless.core.loop.closed_loop import simulate
+from imdrive_sensorless.core.estimator_params import config_from_values
 from imdrive_sensorless.core.params import SUBSTITUTE_750W
+from imdrive_sensorless.core.sim.closed_loop import simulate
 import pytest
 import yaml
 

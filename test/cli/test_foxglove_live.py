@@ -15,8 +15,8 @@ import sys
 import time
 
 from imdrive_sensorless.config import load_scenario, resolve_estimator
-from imdrive_sensorless.core.loop.closed_loop import simulate
 from imdrive_sensorless.core.param_specs import DEFAULT_ESTIMATOR
+from imdrive_sensorless.core.sim.closed_loop import simulate
 import numpy as np
 import pytest
 

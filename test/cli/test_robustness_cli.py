@@ -3,8 +3,8 @@
 import json
 
 from imdrive_sensorless.cli import robustness
-from imdrive_sensorless.core.loop.robustness import (Case, cases, cube_corners, MISMATCH_CUBE,
-                                                     VARIANTS, versus)
+from imdrive_sensorless.core.sim.robustness import (Case, cases, cube_corners, MISMATCH_CUBE,
+                                                    VARIANTS, versus)
 import pytest
 import yaml
 
@@ -107,8 +107,8 @@ def test_the_inverter_of_every_run_is_chosen_and_said(tmp_path, capsys):
 
 
 def test_a_deviated_plant_runs_on_the_chosen_inverter(monkeypatch):
-    import imdrive_sensorless.core.loop.robustness as study
-    from imdrive_sensorless.core.loop.scenario import Scenario
+    import imdrive_sensorless.core.sim.robustness as study
+    from imdrive_sensorless.core.sim.scenario import Scenario
     seen = []
 
     class Stop(Exception):

@@ -5,10 +5,10 @@ import dataclasses
 from imdrive_sensorless.config import load_scenario
 from imdrive_sensorless.core.control.reference import SpeedProfile
 from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
-from imdrive_sensorless.core.loop.closed_loop import Run, simulate, simulate_batch
-from imdrive_sensorless.core.loop.metrics import run_metrics, settling_time
-from imdrive_sensorless.core.loop.robustness import preflux_flux_error, VARIANTS
-from imdrive_sensorless.core.loop.scenario import Scenario
+from imdrive_sensorless.core.sim.closed_loop import Run, simulate, simulate_batch
+from imdrive_sensorless.core.sim.metrics import run_metrics, settling_time
+from imdrive_sensorless.core.sim.robustness import preflux_flux_error, VARIANTS
+from imdrive_sensorless.core.sim.scenario import Scenario
 import numba
 import numpy as np
 import pytest
@@ -114,7 +114,7 @@ def test_determinism_for_a_seed():
 
 
 def test_batched_equals_single():
-    # one kernel per period for both (core/loop/closed_loop.py): equal to the last bit, ADC on
+    # one kernel per period for both (core/sim/closed_loop.py): equal to the last bit, ADC on
     sc = _short(duration_s=0.8, sensors=CurrentSensorConfig(noise_std_a=0.02))
     other = _short(duration_s=0.8, name='other', sensors=CurrentSensorConfig(noise_std_a=0.02),
                    speed_reference=SpeedProfile(((0, 0), (0.5, 0), (0.8, -30))))
@@ -181,7 +181,7 @@ def test_the_estimator_is_fed_the_command_through_the_dead_time_compensation():
     # drop are most of the stator voltage: the estimator must be told what was applied
     import dataclasses
     from imdrive_sensorless.core.drive.inverter import InverterConfig
-    from imdrive_sensorless.core.loop.metrics import stable
+    from imdrive_sensorless.core.sim.metrics import stable
     base = load_scenario('paper-low-speed-load')
     real = InverterConfig(dead_time_s=2e-6, device_drop_v=1.5)
     cases = [dataclasses.replace(base, inverter=real),                      # compensated

@@ -1,9 +1,9 @@
 """Sensorless estimators on plant-core data, run/step/batch identities, bad samples, health."""
 
-from imdrive_sensorless.core.estimation.batch_estimator import BatchEstimator
+from imdrive_sensorless.core.estimation.batch import BatchEstimator
 from imdrive_sensorless.core.estimation.estimator import SensorlessEstimator
 from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimation.estimators import make_estimator
+from imdrive_sensorless.core.estimation.factory import make_estimator
 from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W
 import numpy as np
 import pytest

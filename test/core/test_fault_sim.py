@@ -1,10 +1,10 @@
-"""The nodes' loop rules offline (core.loop.fault_sim): fault-free is imdrive-sim, faults held."""
+"""The nodes' loop rules offline (core.sim.fault_sim): fault-free is imdrive-sim, faults held."""
 
 import re
 
-from imdrive_sensorless.core.loop.closed_loop import simulate
-from imdrive_sensorless.core.loop.fault_sim import Fault, faults_from_data, run_faults
-from imdrive_sensorless.core.loop.scenario import Scenario
+from imdrive_sensorless.core.sim.closed_loop import simulate
+from imdrive_sensorless.core.sim.fault_sim import Fault, faults_from_data, run_faults
+from imdrive_sensorless.core.sim.scenario import Scenario
 import numpy as np
 import pytest
 

@@ -3,9 +3,9 @@
 from imdrive_sensorless.core.control.controller import PICascade
 from imdrive_sensorless.core.drive.plant import DrivePlant
 from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimation.estimators import make_estimator
+from imdrive_sensorless.core.estimation.factory import make_estimator
 from imdrive_sensorless.core.estimation.flying_start import candidate_speeds, FlyingStart
-from imdrive_sensorless.core.loop.scenario import Scenario
+from imdrive_sensorless.core.sim.scenario import Scenario
 import numpy as np
 import pytest
 import yaml

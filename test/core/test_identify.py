@@ -3,8 +3,8 @@
 from imdrive_sensorless.config import load_scenario
 from imdrive_sensorless.core.identify import (derive_t_model, identify, noise_floor,
                                               simulate_currents, speed_from_angle, zoh)
-from imdrive_sensorless.core.loop.closed_loop import simulate
 from imdrive_sensorless.core.params import SUBSTITUTE_750W
+from imdrive_sensorless.core.sim.closed_loop import simulate
 import numpy as np
 import pytest
 import scipy.linalg

@@ -10,10 +10,10 @@ from imdrive_sensorless.core.control import controller
 from imdrive_sensorless.core.control.controller import ControllerConfig, ControllerGains
 from imdrive_sensorless.core.drive import plant_step
 from imdrive_sensorless.core.drive.plant import PlantConfig
-from imdrive_sensorless.core.estimation.batch_estimator import BatchEstimator
+from imdrive_sensorless.core.estimation.batch import BatchEstimator
 from imdrive_sensorless.core.estimation.estimator import SensorlessEstimator
 from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimation.estimators import make_estimator
+from imdrive_sensorless.core.estimation.factory import make_estimator
 import numpy as np
 import pytest
 

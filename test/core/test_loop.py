@@ -1,11 +1,11 @@
-"""The loop's rules (core.loop), offline: stamps, pairing, commands, references, NaN inputs."""
+"""The loop's rules (core.protocol), offline: stamps, pairing, commands, references, NaN inputs."""
 
 import math
 
 from imdrive_sensorless.core.control.controller import ControllerConfig
 from imdrive_sensorless.core.drive.plant import DrivePlant, PlantConfig
-from imdrive_sensorless.core.loop import (CommandGate, ControllerLoop, EventLog, PlantLoop,
-                                          SamplePairing, StampGate)
+from imdrive_sensorless.core.protocol import (CommandGate, ControllerLoop, EventLog, PlantLoop,
+                                              SamplePairing, StampGate)
 import numpy as np
 import pytest
 
@@ -252,8 +252,8 @@ def test_nan_samples_stamped_ahead_wait_for_the_real_ones():
 
 def test_a_burst_of_nan_pairs_at_the_next_samples_does_not_run_the_reader_ahead():
     # NaN currents and voltages for the very next samples, all before the plant's: a slot of
-    # NaNs alone is never taken, so the reader stays with the loop (before, it took them one
-    # after the other as "the next sample", ran ahead of the loop and re-anchored on them)
+    # NaNs alone is never taken, so the reader stays with the loop instead of taking them one
+    # after the other as "the next sample", running ahead and re-anchoring on them
     log = EventLog('t')
     sync = SamplePairing(('i', 'u'), log)
     for k in range(10):

@@ -1,8 +1,8 @@
 """metrics.stable(): a run is under control only when the machine was fluxed as commanded."""
 
-from imdrive_sensorless.core.loop.closed_loop import SimResult
-from imdrive_sensorless.core.loop.metrics import FLUX_BAND, run_metrics, stable
-from imdrive_sensorless.core.loop.robustness import preflux_flux_error
+from imdrive_sensorless.core.sim.closed_loop import SimResult
+from imdrive_sensorless.core.sim.metrics import FLUX_BAND, run_metrics, stable
+from imdrive_sensorless.core.sim.robustness import preflux_flux_error
 import numpy as np
 import pytest
 

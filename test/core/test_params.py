@@ -133,7 +133,7 @@ def test_yaml_numbers_follow_yaml_1_2():
 
 
 def test_a_scenario_of_1e12_s_is_refused():
-    from imdrive_sensorless.core.loop.scenario import Scenario
+    from imdrive_sensorless.core.sim.scenario import Scenario
     with pytest.raises(ValueError, match='duration_s must be in'):
         Scenario.from_mapping({'name': 'x', 'duration_s': 1.0e12,
                                'speed_reference': [[0.0, 0.0]]}, where='x')

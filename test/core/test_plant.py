@@ -154,7 +154,7 @@ def test_config_from_mapping_names_bad_keys():
 
 def test_a_scenario_warms_the_plant_and_names_a_bad_drift():
     from imdrive_sensorless.config import load_scenario
-    from imdrive_sensorless.core.loop.scenario import Scenario
+    from imdrive_sensorless.core.sim.scenario import Scenario
     sc = load_scenario('thermal-low-speed')
     cfg = sc.plant_config()
     assert cfg.thermal.scales(30.0) == pytest.approx((1.3125, 1.3125))

@@ -8,7 +8,7 @@ from imdrive_sensorless.core.drive.load import LoadProfile
 from imdrive_sensorless.core.drive.openloop import vf_run, VfProfile
 from imdrive_sensorless.core.drive.plant import PlantConfig
 from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimation.estimators import make_estimator
+from imdrive_sensorless.core.estimation.factory import make_estimator
 from imdrive_sensorless.core.estimation.reduced_observer import (hold_equivalent, inverse_gamma,
                                                                  ReducedOrderObserver)
 from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W
@@ -109,8 +109,8 @@ def test_the_observer_holds_the_detuned_step_on_the_current_model_during_the_pre
     # estimate drift to 30 rad/s at standstill and over-flux the machine 4x (seeds 1, 2), and a
     # held speed with the correction on ran the machine to -64 rad/s
     from imdrive_sensorless.config import load_scenario
-    from imdrive_sensorless.core.loop.closed_loop import Run, simulate_batch
-    from imdrive_sensorless.core.loop.metrics import PRE_FLUX_S, stable
+    from imdrive_sensorless.core.sim.closed_loop import Run, simulate_batch
+    from imdrive_sensorless.core.sim.metrics import PRE_FLUX_S, stable
     runs = [Run(load_scenario('paper-step-detuned'), 'rfo', 'sensorless', seed)
             for seed in (0, 1, 2)]
     for r in simulate_batch(runs):

@@ -4,10 +4,10 @@ import math
 
 from imdrive_sensorless.config import parse_assignments, scenario_from_yaml
 from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.loop.scenario import Scenario
 from imdrive_sensorless.core.params import detune, SUBSTITUTE_750W
 from imdrive_sensorless.core.settings import (apply_settings, as_setting, deviate,
                                               motor_deviations, Relative)
+from imdrive_sensorless.core.sim.scenario import Scenario
 import pytest
 
 M = SUBSTITUTE_750W

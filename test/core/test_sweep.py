@@ -3,8 +3,8 @@
 import dataclasses
 
 from imdrive_sensorless.config import parse_yaml
-from imdrive_sensorless.core.loop.closed_loop import simulate
-from imdrive_sensorless.core.loop.scenario import Scenario
+from imdrive_sensorless.core.sim.closed_loop import simulate
+from imdrive_sensorless.core.sim.scenario import Scenario
 from imdrive_sensorless.core.sweep.batch import run_batch
 from imdrive_sensorless.core.sweep.spec import apply_parameters, SweepSpec
 import numpy as np

@@ -5,10 +5,10 @@ import dataclasses
 from imdrive_sensorless.bag.replay import EstimatorSpec, load_replay, replay
 from imdrive_sensorless.bag.sim_bag import write_sim_bag
 from imdrive_sensorless.core.drive.inverter import InverterConfig
-from imdrive_sensorless.core.loop import VoltageInput
-from imdrive_sensorless.core.loop.closed_loop import simulate
-from imdrive_sensorless.core.loop.fault_sim import run_faults
-from imdrive_sensorless.core.loop.scenario import Scenario
+from imdrive_sensorless.core.protocol import VoltageInput
+from imdrive_sensorless.core.sim.closed_loop import simulate
+from imdrive_sensorless.core.sim.fault_sim import run_faults
+from imdrive_sensorless.core.sim.scenario import Scenario
 import numpy as np
 import pytest
 import yaml

@@ -8,7 +8,7 @@ from imdrive_sensorless.core.drive.openloop import vf_run, VfProfile
 from imdrive_sensorless.core.drive.plant import PlantConfig
 from imdrive_sensorless.core.drive.sensors import CurrentSensorConfig
 from imdrive_sensorless.core.estimation.estimator_config import EstimatorConfig
-from imdrive_sensorless.core.estimation.estimators import make_estimator
+from imdrive_sensorless.core.estimation.factory import make_estimator
 from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
 import numpy as np
 import pytest

@@ -1,8 +1,8 @@
 """Three node processes in lockstep over real DDS give the numbers of imdrive-sim."""
 
 from imdrive_sensorless.config import load_scenario, resolve_estimator
-from imdrive_sensorless.core.loop.closed_loop import simulate
 from imdrive_sensorless.core.param_specs import DEFAULT_ESTIMATOR
+from imdrive_sensorless.core.sim.closed_loop import simulate
 import numpy as np
 import pytest
 
@@ -12,9 +12,9 @@ pytestmark = pytest.mark.ros
 
 
 # The equality tests check that lockstep numbers do not depend on transport timing. A loop stall
-# longer than the default 1 s command timeout (seen now and then on this 2-core machine, issue
-# #6) would turn the inverter off and change the run, so they give the plant a long timeout: a
-# stall then only delays the run. The timeout itself is tested in test_faults.py.
+# longer than the default 1 s command timeout (a loaded 2-core machine makes one) would turn the
+# inverter off and change the run, so they give the plant a long timeout: a stall then only
+# delays the run. The timeout itself is tested in test_faults.py.
 LONG_TIMEOUT = ('-p', 'command_timeout_s:=30.0')
 
 

@@ -7,7 +7,7 @@ from imdrive_sensorless.bag.reader import read_bag
 from imdrive_sensorless.bag.replay import drive_remap, load_replay
 from imdrive_sensorless.cli.executables import executable
 from imdrive_sensorless.config import load_scenario
-from imdrive_sensorless.core.loop.closed_loop import simulate
+from imdrive_sensorless.core.sim.closed_loop import simulate
 from imdrive_sensorless.wire.codec import vector3_stamped_values
 from imdrive_sensorless.wire.stamps import sample_of_ns
 import numpy as np

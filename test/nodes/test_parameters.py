@@ -118,11 +118,11 @@ def test_identified_parameter_file_loads_into_the_node(tmp_path):
     """An ``imdrive-identify --out`` file, layered over config/estimator.yaml, sets the motor."""
     from imdrive_sensorless.cli.identify import yaml_text
     from imdrive_sensorless.config import load_yaml, package_config_dir
-    from imdrive_sensorless.core.loop.closed_loop import simulate
-    from imdrive_sensorless.core.estimation.estimator_params import motor_values
+    from imdrive_sensorless.core.sim.closed_loop import simulate
+    from imdrive_sensorless.core.estimator_params import motor_values
     from imdrive_sensorless.core.identify import identify, speed_from_angle
     from imdrive_sensorless.core.params import SUBSTITUTE_750W
-    from imdrive_sensorless.core.loop.scenario import Scenario
+    from imdrive_sensorless.core.sim.scenario import Scenario
     import numpy as np
 
     data = load_yaml(package_config_dir() / 'scenarios' / 'identification-hot-rotor.yaml')

@@ -3,9 +3,9 @@
 import math
 
 from geometry_msgs.msg import Vector3Stamped
-from imdrive_sensorless.core.estimation.estimators import make_estimator
-from imdrive_sensorless.core.loop.closed_loop import simulate
-from imdrive_sensorless.core.loop.scenario import Scenario
+from imdrive_sensorless.core.estimation.factory import make_estimator
+from imdrive_sensorless.core.sim.closed_loop import simulate
+from imdrive_sensorless.core.sim.scenario import Scenario
 from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
 import numpy as np
 import pytest

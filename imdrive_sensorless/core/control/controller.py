@@ -22,7 +22,7 @@ speed), each overridable:
 
 The step is a kernel (:mod:`..jit`) over the gains as a float64 array (``ControllerGains.pack``,
 layout ``G``) and the integrators as another (layout ``C``): :class:`PICascade` calls it for
-one drive, and the compiled closed loop (:mod:`..loop.closed_loop`) inlines it, for one run or
+one drive, and the compiled closed loop (:mod:`..sim.closed_loop`) inlines it, for one run or
 each run of a batch.
 """
 

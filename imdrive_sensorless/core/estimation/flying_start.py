@@ -28,7 +28,7 @@ import numpy as np
 
 from .estimator import Estimate, EstimateSeries
 from .estimator_config import EstimatorConfig
-from .estimators import AnyEstimator, make_estimator
+from .factory import AnyEstimator, make_estimator
 
 __all__ = ['FlyingStart', 'candidate_speeds', 'run_joined']
 

@@ -2,7 +2,7 @@
 The DKF/RDKF + TLS/RLS estimator's sample as one compiled kernel: single, over a record, batched.
 
 One implementation (:mod:`..jit`) serves :class:`~.estimator.SensorlessEstimator` (``step``
-and ``run``), :class:`~.batch_estimator.BatchEstimator` (a batch of streams in parallel) and
+and ``run``), :class:`~.batch.BatchEstimator` (a batch of streams in parallel) and
 so the nodes, the replay and the closed loops. Timing and meaning are those of
 :mod:`.estimator`: ``step(u_k, i_{k+1})`` gives the estimate at ``k+1``.
 

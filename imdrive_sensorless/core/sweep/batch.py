@@ -5,7 +5,7 @@ A run's row holds its number, scenario, estimator label and kind, seed, the swep
 (``p:<key>`` columns), the stability verdict and the speed and flux errors per metric window
 (``<window>:<metric>``; the window ``run`` is the whole run after the pre-flux) with the
 window's slip bound (the speed error the design R_r must make there), and the wall
-time of its batch. The figures are those of :mod:`..loop.metrics` (``speed_error = w_est -
+time of its batch. The figures are those of :mod:`..sim.metrics` (``speed_error = w_est -
 w_true``, mechanical rad/s).
 """
 
@@ -17,9 +17,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from .spec import apply_parameters, Batch, SweepSpec
-from ..loop.closed_loop import Run, SimResult, simulate_batch
-from ..loop.metrics import error_stats, FLUX_FROM_S, PRE_FLUX_S, slip_bound, stable
-from ..loop.scenario import Scenario
+from ..sim.closed_loop import Run, SimResult, simulate_batch
+from ..sim.metrics import error_stats, FLUX_FROM_S, PRE_FLUX_S, slip_bound, stable
+from ..sim.scenario import Scenario
 
 __all__ = ['run_batch', 'run_windows', 'METRICS']
 

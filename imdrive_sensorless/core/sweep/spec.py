@@ -21,7 +21,7 @@ The swept parameters (:data:`PARAMETERS`), each a key ``group.name``:
 - ``speed.max_rad_s``, ``load.max_n_m``: the operating point; the speed reference (the load
   steps) scaled so that its largest magnitude is the value;
 - ``compensation.error``: the estimator's dead-time compensation designed on the plant's
-  inverter values times ``1 + error`` (``-0.2``: 20 % low; :meth:`~..loop.scenario.Scenario.
+  inverter values times ``1 + error`` (``-0.2``: 20 % low; :meth:`~..sim.scenario.Scenario.
   on_inverter`).
 
 Runs are numbered in a fixed order (scenario, estimator, parameter point, seed), so a run's
@@ -45,8 +45,8 @@ from ..control.reference import SpeedProfile
 from ..drive.inverter import InverterConfig
 from ..drive.sensors import CurrentSensorConfig, EncoderConfig
 from ..estimation.estimator_config import ESTIMATOR_KINDS, EstimatorConfig
-from ..loop.scenario import Scenario
 from ..settings import MOTOR_KEYS
+from ..sim.scenario import Scenario
 
 __all__ = ['MAX_RUNS', 'PARAMETERS', 'SweepSpec', 'SweepRun', 'Batch', 'Distribution',
            'apply_parameters']
@@ -191,7 +191,7 @@ def apply_parameters(scenario: Scenario, params: Mapping[str, Any]) -> tuple[Sce
     """
     Return ``scenario`` with the swept ``params`` applied, and the estimator overrides among them.
 
-    The estimator's fields travel as overrides of :class:`~..loop.closed_loop.Run` (they join
+    The estimator's fields travel as overrides of :class:`~..sim.closed_loop.Run` (they join
     the estimator label's own); everything else changes the scenario.
     """
     sc = scenario

@@ -7,7 +7,7 @@ voltage of ``k`` and publishes its estimate of ``k``; the controller pairs curre
 voltage and feedback of ``k`` and publishes the command stamped ``k``; the plant applies the
 command of its present sample and steps. Everything that can go wrong between them -- a stamp
 far ahead or behind, a duplicate, a NaN, a missing command, a process restarted, a fault reset
--- is decided here, so that ``imdrive-sim --faults`` (``core.loop.fault_sim``) runs the very
+-- is decided here, so that ``imdrive-sim --faults`` (``core.sim.fault_sim``) runs the very
 rules the nodes run, offline.
 
 Rules
@@ -47,11 +47,11 @@ Every state change is an :class:`Event` (level, sample, text) in ``events``, for
 once; counters keep the totals for the diagnostics.
 """
 
-from .controller import ControllerLoop
-from .estimator import EstimatorLoop, FlyingStartSettings, VoltageInput
+from .controller_side import ControllerLoop
+from .estimator_side import EstimatorLoop, FlyingStartSettings, VoltageInput
 from .events import ERROR, Event, EventLog, INFO, WARN
 from .pairing import finite, SamplePairing, StampGate
-from .plant import CommandGate, PlantLoop
+from .plant_side import CommandGate, PlantLoop
 
 __all__ = ['Event', 'EventLog', 'StampGate', 'SamplePairing', 'CommandGate', 'PlantLoop',
            'EstimatorLoop', 'VoltageInput', 'ControllerLoop', 'FlyingStartSettings', 'finite',

@@ -2,7 +2,7 @@
 The three nodes' loop, offline, with injected faults: ``imdrive-sim --faults FILE``.
 
 The plant, estimator and controller are the same state machines the nodes run
-(:mod:`.loop`); the messages between them travel through an event queue in virtual time (one
+(:mod:`..protocol`); the messages between them travel through an event queue in virtual time (one
 hop costs ``hop_s``; the plant's watchdog ticks every 10 ms), and the faults of a plan act on
 them: drop, delay, duplicate, corrupt the stamp, NaN the values, inject speed references or
 commands, take a node down and start a fresh one, trip the inverter and reset it.
@@ -33,11 +33,11 @@ from typing import Any, Callable, NamedTuple, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from . import ControllerLoop, EstimatorLoop, Event, FlyingStartSettings, PlantLoop
 from .scenario import Scenario
 from ..control.controller import ControllerConfig
 from ..drive.plant import DrivePlant
 from ..estimation.estimator_config import EstimatorConfig
+from ..protocol import ControllerLoop, EstimatorLoop, Event, FlyingStartSettings, PlantLoop
 
 __all__ = ['Fault', 'FaultRun', 'FAULT_KINDS', 'TOPICS', 'faults_from_data', 'run_faults',
            'fault_report']

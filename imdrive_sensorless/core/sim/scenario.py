@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 import math
 from typing import Any, Mapping
 
-from .estimator import VOLTAGE_INPUTS, VoltageInput
 from ..control.controller import ControllerConfig
 from ..control.reference import SpeedProfile
 from ..drive.inverter import InverterConfig
@@ -23,6 +22,7 @@ from ..drive.sensors import CurrentSensorConfig, EncoderConfig
 from ..estimation.estimator_config import EstimatorConfig
 from ..estimation.uncertainty import UncertaintyBox
 from ..params import MotorParams, SUBSTITUTE_750W
+from ..protocol.estimator_side import VOLTAGE_INPUTS, VoltageInput
 from ..settings import (as_setting, defaults, deviate, motor_deviations, MOTOR_KEYS, resolve,
                         split_motor)
 

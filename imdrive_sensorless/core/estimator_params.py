@@ -8,9 +8,9 @@ YAML both load), so a file written by one is read the same way by the others.
 
 from __future__ import annotations
 
-from .estimator_config import EstimatorConfig
-from ..param_specs import apply_values, ESTIMATOR, live, names, structural
-from ..params import MotorParams
+from .estimation.estimator_config import EstimatorConfig
+from .param_specs import apply_values, ESTIMATOR, live, names, structural
+from .params import MotorParams
 
 __all__ = ['LIVE_NAMES', 'MOTOR_PARAMETERS', 'STRUCTURAL_NAMES', 'config_from_values',
            'motor_values']

@@ -12,7 +12,7 @@ from .pairing import finite, SamplePairing
 from ..drive.inverter import compensated_voltage, InverterConfig
 from ..estimation.estimator import Estimate
 from ..estimation.estimator_config import EstimatorConfig
-from ..estimation.estimators import AnyEstimator, make_estimator
+from ..estimation.factory import AnyEstimator, make_estimator
 from ..estimation.flying_start import candidate_speeds, FlyingStart
 
 __all__ = ['FlyingStartSettings', 'VoltageInput', 'VOLTAGE_INPUTS', 'EstimatorLoop']

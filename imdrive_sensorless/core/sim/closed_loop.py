@@ -35,7 +35,7 @@ from ..drive.batch_plant import BatchPlant
 from ..drive.inverter import compensated_voltage
 from ..drive.plant import DrivePlant
 from ..estimation.estimator import E_DIVERGED, E_I_S_AB, E_PSI_R_AB, E_W_MECH
-from ..estimation.estimators import make_estimator
+from ..estimation.factory import make_estimator
 from ..estimation.kernel_kinds import estimator_step, kind_of
 from ..jit import kernel, parallel_kernel, prange
 

@@ -18,7 +18,7 @@ import multiprocessing
 import os
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
-from ..core.loop.scenario import Scenario
+from ..core.sim.scenario import Scenario
 from ..core.sweep.batch import run_batch
 from ..core.sweep.spec import Batch, SweepSpec
 from ..optional import MissingExtra, require
