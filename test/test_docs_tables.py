@@ -1,11 +1,17 @@
-"""docs/nodes.md's parameter tables are the ones ``core.param_specs`` generates."""
+"""The docs' generated tables: nodes.md's parameters (``core.param_specs``), tests.md's files."""
 
+import importlib.util
 from pathlib import Path
 
 from imdrive_sensorless.cli import param_tables
 from imdrive_sensorless.core.param_specs import CONTROLLER, ESTIMATOR, PLANT
 
 DOC = Path(__file__).resolve().parents[1] / 'docs' / 'nodes.md'
+TESTS_DOC = DOC.with_name('tests.md')
+_SPEC = importlib.util.spec_from_file_location('tests_table',
+                                               Path(__file__).with_name('tests_table.py'))
+tests_table = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(tests_table)
 
 
 def test_the_docs_tables_are_the_generated_ones():
@@ -26,3 +32,12 @@ def test_a_changed_table_is_caught(monkeypatch):
         s.name, s.default, s.description, s.lo, 0.5, field=s.field) for s in ps.ESTIMATOR)
     monkeypatch.setattr(ps, 'ESTIMATOR', changed)
     assert param_tables.render(text) != text
+
+
+def test_the_tests_table_is_the_generated_one():
+    text = TESTS_DOC.read_text()
+    assert '<!-- BEGIN tests -->' in text
+    assert tests_table.render(text) == text, (
+        'docs/tests.md differs from the test files: run python test/tests_table.py --write '
+        'docs/tests.md')
+    assert '`test/test_docs_tables.py`' in tests_table.table()

@@ -15,9 +15,9 @@ from imdrive_sensorless.bag import cdr
 from imdrive_sensorless.bag.reader import BagError, read_bag
 from imdrive_sensorless.bag.writer import BagWriter
 from imdrive_sensorless.config import load_yaml, parse_yaml
-from imdrive_sensorless.core.loop import EventLog, SamplePairing
-from imdrive_sensorless.core.loop.fault_sim import faults_from_data
-from imdrive_sensorless.core.loop.scenario import Scenario
+from imdrive_sensorless.core.protocol import EventLog, SamplePairing
+from imdrive_sensorless.core.sim.fault_sim import faults_from_data
+from imdrive_sensorless.core.sim.scenario import Scenario
 from imdrive_sensorless.wire import codec
 from imdrive_sensorless.wire.topics import JOINT_STATE, VECTOR3_STAMPED
 import pytest
@@ -165,7 +165,7 @@ def test_pairing_never_goes_back_and_never_raises(messages):
 
 
 def test_a_sample_stamped_before_the_loop_starts_is_rejected():
-    # found by the property above: a NaN and a value at sample -1 made a sample before 0
+    # the property above's case: a NaN and a value at sample -1 must not make a sample before 0
     sync = SamplePairing(('i', 'u'), EventLog('fuzz'))
     assert sync.put(-1, 'u', math.inf) is None and sync.put(-1, 'i', 0.0) is None
     assert sync.log.counts and sync.last == -1

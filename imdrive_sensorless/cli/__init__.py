@@ -1,4 +1,4 @@
-"""Command-line entry points (simulate, replay, identify, record, bench)."""
+"""Command-line entry points: the console scripts of ``setup.py``, one module each."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """
-Pure physics and algorithms: no ROS, no files, no wall clock.
+Pure physics and algorithms: no ROS, no wall clock, no files but the kernels' cache (:mod:`.jit`).
 
 The method is F. Alonge, F. D'Ippolito, A. Sferlazza, "Sensorless Control of Induction-Motor
 Drive Based on Robust Kalman Filter and Adaptive Speed Estimation", IEEE Transactions on

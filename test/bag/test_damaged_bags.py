@@ -199,7 +199,7 @@ def test_identify_refuses_bad_pole_pairs_and_a_failed_fit(sim_bag, tmp_path):
 
 
 def test_reversed_stamps_and_a_wrong_sample_period_are_refused_at_once(sim_bag, tmp_path):
-    # every current stamped in reverse order: identify fitted it for 120 s before failing
+    # every current stamped in reverse order: refused before the fit, which would take minutes
     _, bag, _ = sim_bag
     cur = read_bag(bag).topics[CURRENTS]
     stamps = [struct.unpack_from('<iI', p, 4) for p in cur.payloads]

@@ -11,8 +11,9 @@ electrical speed ``w_el = n_p w_mech``)::
 For a frozen speed the electrical part is linear, ``d[i, psi]/dt = A(w_el) [i, psi] + b u``, a
 2x2 complex system whose matrix exponential has a closed form (Sylvester's formula over the two
 eigenvalues). The discrete step with the voltage held over the period (zero-order hold) is
-therefore *exact* at the speed used; the speed used is the midpoint prediction of the step and the
-mechanics are integrated with the trapezoidal rule on the torque at both ends (second order).
+therefore *exact* at a frozen speed; the speed changes over a step, so :func:`advance` uses the
+matrix at the step's mean speed plus the fourth-order Magnus term of the speed change, and
+integrates the mechanics' parabolic acceleration by Simpson's rule, predicted and corrected.
 The numerics are kernels (:mod:`..jit`): ``zoh_coefficients`` is written with arithmetic
 operators and numpy's ``exp``/``sqrt`` only, so it serves complex scalars (the plant's step,
 :mod:`.plant_step`) and arrays (the identification's periods); :func:`advance` is the step of

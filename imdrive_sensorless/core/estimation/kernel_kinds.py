@@ -2,7 +2,7 @@
 The estimators' kernels by number, so that one compiled loop runs whichever is asked for.
 
 numba caches a kernel that takes another kernel as an argument for the process that compiled
-it only (each new process compiled the closed loop again, ~3.5 s); a number and a branch cache
+it only, so every new process would compile the closed loop again; a number and a branch cache
 like any kernel. Each estimator class names its ``kernel_step``; :func:`kind_of` gives its
 number.
 """
