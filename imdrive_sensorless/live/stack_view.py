@@ -40,8 +40,8 @@ class StackView:
                'psi_true': abs(complex(sample.psi_r)), 'i': i_meas,
                'tripped': bool(sample.tripped)}
         c = self.controller
-        if c is not None and getattr(c, 'loop', None) is not None:
-            loop = c.loop
+        if c is not None and c.run is not None and c.run.loop is not None:
+            loop = c.run.loop
             row.update(reference=float(loop.reference(max(k - 1, 0) * T_s)),
                        i_d_ref=float(loop.core.i_d_ref), i_q_ref=float(loop.core.i_q_ref),
                        limited=bool(loop.core.limited))

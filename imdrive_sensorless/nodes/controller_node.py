@@ -12,6 +12,9 @@ the plant did not apply that command and its PI step is undone (counted).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Any
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from std_msgs.msg import Float64
 
@@ -25,6 +28,7 @@ from ..core.control.controller import ControllerConfig
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.param_specs import apply_values, CONTROLLER, documented
 from ..core.protocol import ControllerLoop
+from ..core.sim.scenario import Scenario
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
@@ -32,6 +36,24 @@ from ..wire.stamps import sample_of_ns, stamp_ns
 def controller_config(base: ControllerConfig, values: dict) -> ControllerConfig:
     """Core configuration of the parameter values (raises ``ValueError`` naming the field)."""
     return apply_values(base, CONTROLLER, values)
+
+
+@dataclass
+class ControllerRun:
+    """What ``configure`` made of the structural parameters (dropped at ``cleanup``)."""
+
+    T_s: float = 0.0
+    scenario: Scenario | None = None
+    base: ControllerConfig | None = None    # the design the live values change
+    config: ControllerConfig | None = None
+    values: dict = field(default_factory=dict)
+    sensored: bool = False
+    reference_limit: float = 0.0
+    loop: ControllerLoop | None = None
+    period_samples: int = 0                 # samples since the last diagnostics
+    pub_u: SamplePublisher | None = None
+    pub_diag: Any = None
+    reference: NewestValue | None = None    # the speed-reference reader
 
 
 class ControllerNode(DriveNode):
@@ -48,7 +70,6 @@ class ControllerNode(DriveNode):
     def __init__(self) -> None:
         phase_currents_to_ab(0.0, 0.0)        # a kernel: compiled (or loaded) now, not in the loop
         super().__init__('controller')
-        self._reference: NewestValue | None = None
 
     def check_structural(self, v: dict) -> None:
         """Refuse an unknown feedback or scenario."""
@@ -60,28 +81,29 @@ class ControllerNode(DriveNode):
 
     def live_config(self, values: dict) -> tuple[ControllerConfig, dict]:
         """Return the cascade's configuration of the live values (``ValueError`` naming it)."""
-        return controller_config(self._base, values), values
+        return controller_config(self.run.base, values), values
 
     def build(self, v: dict) -> None:
         """Build the cascade's design, parameters, topics, reference reader, timers (configure)."""
-        self.T_s = v['sample_period_s']
-        self.scenario = load_scenario(v['scenario']) if v['scenario'] else None
-        if self.scenario:
-            base = self.scenario.controller_config(v['feedback'])
+        run = self.run = ControllerRun()
+        run.T_s = v['sample_period_s']
+        run.scenario = load_scenario(v['scenario']) if v['scenario'] else None
+        if run.scenario:
+            base = run.scenario.controller_config(v['feedback'])
         else:
             base = ControllerConfig(feedback=v['feedback'])
-        self._base = base.replace(T_s=self.T_s)
-        self.config, self.values = self.declare_live(self._base)
-        self._sensored = v['feedback'] == 'sensored'
-        self._reference_limit = next(s.hi for s in CONTROLLER
-                                     if s.name == 'speed_reference_rad_s')
-        self.loop = self._new_loop()
-        self.pub_u = SamplePublisher(self, T.VOLTAGE_COMMAND)      # sent whoever reads it
-        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
-                                              qos_profile(T.DIAGNOSTICS.qos))
+        run.base = base.replace(T_s=run.T_s)
+        run.config, run.values = self.declare_live(run.base)
+        run.sensored = v['feedback'] == 'sensored'
+        run.reference_limit = next(s.hi for s in CONTROLLER
+                                   if s.name == 'speed_reference_rad_s')
+        run.loop = self._new_loop()
+        run.pub_u = SamplePublisher(self, T.VOLTAGE_COMMAND)      # sent whoever reads it
+        run.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
+                                             qos_profile(T.DIAGNOSTICS.qos))
         subscribe_values(self, T.PHASE_CURRENTS, self._on_current)
         subscribe_values(self, T.APPLIED_VOLTAGE, self._on_applied)
-        if self._sensored:
+        if run.sensored:
             subscribe_values(self, T.ENCODER, self._on_encoder)
         else:
             subscribe_values(self, T.ESTIMATED_SPEED, self._on_speed)
@@ -89,35 +111,35 @@ class ControllerNode(DriveNode):
         # the reference is not part of the loop: read in a DDS participant of its own (a
         # burst of references must not share the loop's transport queue; docs/nodes.md, "the
         # speed reference"), the newest handed to the loop at the next sample
-        self._reference = NewestValue(self, T.SPEED_REFERENCE, Float64,
-                                      lambda msg: float(msg.data))
-        subscribe_drive_reset(self, self.T_s, lambda k: self.loop.request_reset(k))
+        run.reference = NewestValue(self, T.SPEED_REFERENCE, Float64,
+                                    lambda msg: float(msg.data))
+        subscribe_drive_reset(self, run.T_s, lambda k: run.loop.request_reset(k))
         wall_timer(self, 1.0, self._diagnostics)
         self.get_logger().info(f'controller configured: {v["feedback"]}, scenario '
                                f'{v["scenario"] or "(none)"}')
 
     def _new_loop(self) -> ControllerLoop:
-        self._period_samples = 0
-        return ControllerLoop(self.config, self._sensored, self._profile,
-                              reference_limit=self._reference_limit)
+        self.run.period_samples = 0
+        return ControllerLoop(self.run.config, self.run.sensored, self._profile,
+                              reference_limit=self.run.reference_limit)
 
     def activate(self) -> None:
         """Start a fresh cascade (integrators at zero) from the next complete sample."""
-        if self.loop.last_k >= 0:
-            reference = self.loop.topic_reference
-            self.loop = self._new_loop()
-            self.loop.topic_reference = reference            # a reference sent stays in force
+        if self.run.loop.last_k >= 0:
+            reference = self.run.loop.topic_reference
+            self.run.loop = self._new_loop()
+            self.run.loop.topic_reference = reference            # a reference sent stays in force
 
     def release(self) -> None:
         """Stop the reference reader."""
-        if self._reference is not None:
-            self._reference.close()
-            self._reference = None
+        if self.run is not None and self.run.reference is not None:
+            self.run.reference.close()
+            self.run.reference = None
 
     def _profile(self, t: float) -> float:
-        if self.scenario is not None:
-            return self.scenario.speed_reference(t)
-        return self.values['speed_reference_rad_s']
+        if self.run.scenario is not None:
+            return self.run.scenario.speed_reference(t)
+        return self.run.values['speed_reference_rad_s']
 
     def _on_current(self, t_ns: int, i_a: float, i_b: float, _i_c: float) -> None:
         self._put(t_ns, 'i', phase_currents_to_ab(i_a, i_b))
@@ -139,21 +161,21 @@ class ControllerNode(DriveNode):
     def _put(self, t_ns: int, key: str, value) -> None:
         if not self.active:
             return
-        loop = self.loop
+        loop = self.run.loop
         if key == 'i':
             staged = self.params.take()
             if staged is not None:
-                self.config, self.values = staged
-                loop.reconfigure(self.config)
-            ref = self._reference.take()
+                self.run.config, self.run.values = staged
+                loop.reconfigure(self.run.config)
+            ref = self.run.reference.take()
             if ref is not None:
                 loop.set_reference(ref)
-        out = loop.put(sample_of_ns(t_ns, self.T_s), key, value)
+        out = loop.put(sample_of_ns(t_ns, self.run.T_s), key, value)
         if loop.log.events:
             log_events(self, loop.log)
         if out is not None:
             k, u = out
-            self.pub_u.send(stamp_ns(k, self.T_s), u.real, u.imag, 0.0)
+            self.run.pub_u.send(stamp_ns(k, self.run.T_s), u.real, u.imag, 0.0)
 
     def destroy_node(self) -> None:
         """Stop the reference reader, then this node."""
@@ -161,11 +183,11 @@ class ControllerNode(DriveNode):
         super().destroy_node()
 
     def _diagnostics(self) -> None:
-        loop = self.loop
+        loop = self.run.loop
         loop.log.period()
         log_events(self, loop.log)
-        n = loop.samples - self._period_samples
-        self._period_samples = loop.samples
+        n = loop.samples - self.run.period_samples
+        self.run.period_samples = loop.samples
         frac = loop.limited_count / max(n, 1)
         loop.limited_count = 0
         if not self.active:
@@ -178,14 +200,14 @@ class ControllerNode(DriveNode):
             level, msg = DiagnosticStatus.WARN, 'current limit most of the time'
         else:
             level, msg = DiagnosticStatus.OK, 'running' if loop.last_k >= 0 else 'waiting'
-        self.pub_diag.publish(diagnostic(
-            self, stamp_of(max(loop.last_k, 0), self.T_s), level, msg,
+        self.run.pub_diag.publish(diagnostic(
+            self, stamp_of(max(loop.last_k, 0), self.run.T_s), level, msg,
             {'sample': loop.last_k, 'samples': n, 'current_limited_fraction': f'{frac:.4f}',
              'skipped_stale_samples': loop.skipped, 'unapplied_commands': loop.unapplied,
              'held_inputs': loop.held_inputs, 'nonfinite_commands': loop.bad_commands,
              'rejected': ' '.join(f'{r}={c}' for r, c in sorted(loop.log.counts.items()))
              or 'none',
-             'speed_reference_rad_s': f'{loop.reference(max(loop.last_k, 0) * self.T_s):.4f}',
+             'speed_reference_rad_s': f'{loop.reference(max(loop.last_k, 0) * self.run.T_s):.4f}',
              'i_d_ref_a': f'{loop.core.i_d_ref:.3f}', 'i_q_ref_a': f'{loop.core.i_q_ref:.3f}'}))
 
 

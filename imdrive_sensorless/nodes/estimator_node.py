@@ -17,6 +17,9 @@ the terminal voltage (``plant/terminal_voltage``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from .lifecycle import DriveNode
@@ -29,12 +32,13 @@ from ..core.drive.motor import electromagnetic_torque
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.estimation.estimator_config import EstimatorConfig
 from ..core.estimation.flying_start import candidate_speeds
-from ..core.estimation.uncertainty import UncertaintyBox
 from ..core.estimator_params import config_from_values
 from ..core.param_specs import ESTIMATOR
-from ..core.protocol import EstimatorLoop, FlyingStartSettings
+from ..core.protocol import EstimatorLoop, FlyingStartSettings, VoltageInput
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
+
+__all__ = ['EstimatorNode', 'EstimatorRun', 'base_config', 'main', 'usage']
 
 
 def base_config(name: str, speed_law: str, scenario: str, T_s: float) -> EstimatorConfig:
@@ -45,6 +49,23 @@ def base_config(name: str, speed_law: str, scenario: str, T_s: float) -> Estimat
     over the scenario's; the live parameters start from them.
     """
     return estimator_config_of(name, scenario).replace(speed_law=speed_law, T_s=T_s)
+
+
+@dataclass
+class EstimatorRun:
+    """What ``configure`` made of the structural parameters (dropped at ``cleanup``)."""
+
+    T_s: float = 0.0
+    base: EstimatorConfig | None = None     # the design the live values change
+    config: EstimatorConfig | None = None
+    flying: FlyingStartSettings | None = None
+    voltage: VoltageInput | None = None
+    loop: EstimatorLoop | None = None
+    k_t: float = 0.0
+    pub_speed: SamplePublisher | None = None
+    pub_flux: SamplePublisher | None = None
+    pub_cur: SamplePublisher | None = None
+    pub_diag: Any = None
 
 
 class EstimatorNode(DriveNode):
@@ -69,80 +90,83 @@ class EstimatorNode(DriveNode):
 
     def live_config(self, values: dict) -> EstimatorConfig:
         """Return the estimator configuration of the live values (``ValueError`` naming it)."""
-        return config_from_values(self._base, values)
+        return config_from_values(self.run.base, values)
 
     def build(self, v: dict) -> None:
         """Build the estimator design, its parameters, topics and timers (configure)."""
-        self.T_s = v['sample_period_s']
-        self._base = base_config(v['kind'], v['speed_law'], v['scenario'], self.T_s)
-        self.config = self.declare_live(self._base)
-        self.flying = FlyingStartSettings(v['flying_start'], v['flying_start_window'],
-                                          v['flying_start_speed_max'],
-                                          v['flying_start_speed_step'])
-        self.voltage = voltage_input(v['voltage_input'], v['scenario'])
-        self.loop = EstimatorLoop(self.config, self.flying, voltage=self.voltage)
-        self._k_t = self.config.motor.k_t
-        self.pub_speed = SamplePublisher(self, T.ESTIMATED_SPEED)
-        self.pub_flux = SamplePublisher(self, T.ESTIMATED_FLUX)
-        self.pub_cur = SamplePublisher(self, T.ESTIMATED_CURRENT)
-        refresh_readers(self, (self.pub_speed, self.pub_flux, self.pub_cur))
-        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
-                                              qos_profile(T.DIAGNOSTICS.qos))
+        run = self.run = EstimatorRun()
+        run.T_s = v['sample_period_s']
+        run.base = base_config(v['kind'], v['speed_law'], v['scenario'], run.T_s)
+        run.config = self.declare_live(run.base)
+        run.flying = FlyingStartSettings(v['flying_start'], v['flying_start_window'],
+                                         v['flying_start_speed_max'],
+                                         v['flying_start_speed_step'])
+        run.voltage = voltage_input(v['voltage_input'], v['scenario'])
+        run.loop = EstimatorLoop(run.config, run.flying, voltage=run.voltage)
+        run.k_t = run.config.motor.k_t
+        run.pub_speed = SamplePublisher(self, T.ESTIMATED_SPEED)
+        run.pub_flux = SamplePublisher(self, T.ESTIMATED_FLUX)
+        run.pub_cur = SamplePublisher(self, T.ESTIMATED_CURRENT)
+        refresh_readers(self, (run.pub_speed, run.pub_flux, run.pub_cur))
+        run.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
+                                             qos_profile(T.DIAGNOSTICS.qos))
         subscribe_values(self, T.PHASE_CURRENTS, self._on_current)
-        subscribe_values(self, T.TERMINAL_VOLTAGE if self.voltage.sensed else T.APPLIED_VOLTAGE,
+        voltage_topic = T.TERMINAL_VOLTAGE if run.voltage.sensed else T.APPLIED_VOLTAGE
+        subscribe_values(self, voltage_topic,
                          self._on_voltage)
-        subscribe_drive_reset(self, self.T_s, lambda k: self.loop.request_reset(k))
+        subscribe_drive_reset(self, run.T_s, lambda k: run.loop.request_reset(k))
         wall_timer(self, 1.0, self._diagnostics)
-        preset = '' if v['kind'] == self.config.kind else f' (preset {v["kind"]})'
-        fed = 'sensed terminal voltage' if self.voltage.sensed else \
-            f'command, compensated on {self.voltage.error_voltage:g} V per phase'
-        self.get_logger().info(f'estimator configured: {self.config.kind} + '
-                               f'{self.config.speed_law}{preset}; voltage: {fed}')
+        preset = '' if v['kind'] == run.config.kind else f' (preset {v["kind"]})'
+        fed = 'sensed terminal voltage' if run.voltage.sensed else \
+            f'command, compensated on {run.voltage.error_voltage:g} V per phase'
+        self.get_logger().info(f'estimator configured: {run.config.kind} + '
+                               f'{run.config.speed_law}{preset}; voltage: {fed}')
 
     def activate(self) -> None:
         """Start a fresh estimator: its first sample starts it (eq. (19) or a flying start)."""
-        if self.loop.k is not None:
-            self.loop = EstimatorLoop(self.config, self.flying, voltage=self.voltage)
+        if self.run.loop.k is not None:
+            run = self.run
+            run.loop = EstimatorLoop(run.config, run.flying, voltage=run.voltage)
 
     def _on_current(self, t_ns: int, i_a: float, i_b: float, _i_c: float) -> None:
-        self._take(sample_of_ns(t_ns, self.T_s), 'i', phase_currents_to_ab(i_a, i_b))
+        self._take(sample_of_ns(t_ns, self.run.T_s), 'i', phase_currents_to_ab(i_a, i_b))
 
     def _on_voltage(self, t_ns: int, u_a: float, u_b: float, _z: float) -> None:
-        self._take(sample_of_ns(t_ns, self.T_s), 'u', complex(u_a, u_b))
+        self._take(sample_of_ns(t_ns, self.run.T_s), 'u', complex(u_a, u_b))
 
     def _take(self, k: int, key: str, value: complex) -> None:
         if not self.active:
             return
         staged = self.params.take()
         if staged is not None:
-            self.loop.reconfigure(staged)
-            self.config = staged
-        out = self.loop.put(k, key, value)
-        if self.loop.log.events:
-            log_events(self, self.loop.log)
+            self.run.loop.reconfigure(staged)
+            self.run.config = staged
+        out = self.run.loop.put(k, key, value)
+        if self.run.loop.log.events:
+            log_events(self, self.run.loop.log)
         if out is not None:
             self._publish(*out)
 
     def _publish(self, k: int, est) -> None:
-        t = stamp_ns(k, self.T_s)
+        t = stamp_ns(k, self.run.T_s)
         if est is None:                                     # the initial state, eq. (19)
-            psi, i_hat = self.loop.initial(0j)
+            psi, i_hat = self.run.loop.initial(0j)
             w_mech, theta, torque = 0.0, 0.0, 0.0
         else:
             psi, i_hat, w_mech, theta = est.psi_r_ab, est.i_s_ab, est.w_mech, est.theta_psi
-            torque = electromagnetic_torque(self._k_t, i_hat, psi)
-        if self.pub_speed.read:
-            searching = 1.0 if self.loop.searching else 0.0
-            self.pub_speed.send(t, (theta, searching), (w_mech, 0.0), (torque, 0.0))
-        if self.pub_flux.read:
-            self.pub_flux.send(t, psi.real, psi.imag, abs(psi))
-        if self.pub_cur.read:
-            self.pub_cur.send(t, i_hat.real, i_hat.imag, 0.0)
+            torque = electromagnetic_torque(self.run.k_t, i_hat, psi)
+        if self.run.pub_speed.read:
+            searching = 1.0 if self.run.loop.searching else 0.0
+            self.run.pub_speed.send(t, (theta, searching), (w_mech, 0.0), (torque, 0.0))
+        if self.run.pub_flux.read:
+            self.run.pub_flux.send(t, psi.real, psi.imag, abs(psi))
+        if self.run.pub_cur.read:
+            self.run.pub_cur.send(t, i_hat.real, i_hat.imag, 0.0)
         if self.tap is not None:
-            self.tap.estimate(k, w_mech, psi, self.loop.diverged)
+            self.tap.estimate(k, w_mech, psi, self.run.loop.diverged)
 
     def _diagnostics(self) -> None:
-        loop = self.loop
+        loop = self.run.loop
         loop.log.period()
         log_events(self, loop.log)
         e = loop.last
@@ -158,9 +182,10 @@ class EstimatorNode(DriveNode):
         else:
             level, msg = DiagnosticStatus.OK, 'running'
         rejected = loop.log.counts
-        self.pub_diag.publish(diagnostic(
-            self, stamp_of(loop.k or 0, self.T_s), level, msg,
-            {'kind': self.config.kind, 'sample': loop.k, 'nis_window_mean': f'{h.nis_mean:.4g}',
+        self.run.pub_diag.publish(diagnostic(
+            self, stamp_of(loop.k or 0, self.run.T_s), level, msg,
+            {'kind': self.run.config.kind, 'sample': loop.k,
+             'nis_window_mean': f'{h.nis_mean:.4g}',
              'rejected_samples': h.rejected_count, 'diverged': loop.diverged,
              'rejected_stamps': ' '.join(f'{r}={n}' for r, n in sorted(rejected.items()))
              or 'none',
@@ -182,6 +207,3 @@ def usage() -> str:
 
 if __name__ == '__main__':
     main()
-
-
-__all__ = ['EstimatorNode', 'config_from_values', 'base_config', 'UncertaintyBox']

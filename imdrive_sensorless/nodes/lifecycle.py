@@ -58,6 +58,7 @@ class DriveNode(LifecycleNode):
         self.active = False
         self.done = False
         self.tap = None             # an in-process view of the loop (live.stack_view), or None
+        self.run = None             # what build made (the node's dataclass), None unconfigured
         self.params: ParamValidator | None = None
         self._live_names: list[str] = []
         self._before: dict[str, set] = {}
@@ -171,6 +172,7 @@ class DriveNode(LifecycleNode):
                     getattr(self, f'destroy_{kind}')(entity)
             self._before = {}
         self._undeclare_live()
+        self.run = None
         self.configured = False
 
     # -- transitions ------------------------------------------------------------------------
@@ -243,7 +245,7 @@ class DriveNode(LifecycleNode):
         """Raise ``ValueError`` when the structural values cannot make a node."""
 
     def build(self, values: dict[str, Any]) -> None:
-        """Build the core and create the entities (at configure)."""
+        """Build the core and create the entities (at configure); the state goes in ``run``."""
         raise NotImplementedError
 
     def live_config(self, values: dict[str, Any]) -> Any:

@@ -11,8 +11,10 @@ holds the pending sample, and it resumes lockstep when the command for that samp
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import time
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from lifecycle_msgs.msg import State, TransitionEvent
@@ -32,10 +34,40 @@ from ..core.drive.plant import DrivePlant, PlantConfig
 from ..core.drive.sensors import phase_currents_to_ab
 from ..core.param_specs import documented, PLANT
 from ..core.protocol import PlantLoop
+from ..core.sim.scenario import Scenario
 from ..wire import topics as T
 from ..wire.stamps import sample_of_ns, stamp_ns
 
 START_SETTLE_S = 0.2       # how long the start conditions hold before sample 0 (wall s)
+
+
+@dataclass
+class PlantRun:
+    """What ``configure`` made of the structural parameters (dropped at ``cleanup``)."""
+
+    T_s: float = 0.0
+    scenario: Scenario | None = None
+    config: PlantConfig | None = None
+    plant: DrivePlant | None = None
+    n_end: int | None = None                # the last sample, or no end
+    mode: str = 'lockstep'
+    loop: PlantLoop | None = None
+    pub_i: SamplePublisher | None = None     # the loop's samples and the truth
+    pub_u: SamplePublisher | None = None
+    pub_term: SamplePublisher | None = None
+    pub_enc: SamplePublisher | None = None
+    pub_rotor: SamplePublisher | None = None
+    pub_is: SamplePublisher | None = None
+    pub_psi: SamplePublisher | None = None
+    pub_clock: Any = None                   # /clock, on one plant of a graph
+    pub_diag: Any = None
+    pub_reset: Any = None
+    sample_pubs: tuple = ()
+    refresh_readers: Any = None
+    reported_done: bool = False
+    ready_since: float | None = None        # since when the start conditions hold (wall s)
+    paused_cmd: tuple[int, complex] | None = None   # a command that came while paused
+    linger: Any = None                      # the timer that ends the process after the run
 
 
 class PlantNode(DriveNode):
@@ -56,7 +88,6 @@ class PlantNode(DriveNode):
             raise ValueError('plant_node publishes /clock itself and runs on the wall clock: '
                              'use_sim_time:=true would make it wait for its own clock; set '
                              'use_sim_time only on the nodes that consume /clock')
-        self._paused_cmd: tuple[int, complex] | None = None
 
     def check_structural(self, values: dict) -> None:
         """Refuse an unknown mode or scenario."""
@@ -68,74 +99,72 @@ class PlantNode(DriveNode):
 
     def build(self, v: dict) -> None:
         """Build the plant of the scenario, its loop, topics, service and timers (configure)."""
-        self.scenario = load_scenario(v['scenario']) if v['scenario'] else None
-        base = self.scenario.plant_config() if self.scenario else PlantConfig()
+        run = self.run = PlantRun()
+        run.scenario = load_scenario(v['scenario']) if v['scenario'] else None
+        base = run.scenario.plant_config() if run.scenario else PlantConfig()
         live_values = self.declare_live(base)
-        self.T_s = v['sample_period_s']
-        self.config = PlantConfig(motor=base.motor, T_s=self.T_s, inverter=base.inverter,
-                                  sensors=base.sensors, encoder=base.encoder, load=base.load)
-        seed = v['seed'] if v['seed'] >= 0 else (self.scenario.seed if self.scenario else 0)
-        self.plant = DrivePlant(self.config, np.random.default_rng(seed))
+        run.T_s = v['sample_period_s']
+        run.config = PlantConfig(motor=base.motor, T_s=run.T_s, inverter=base.inverter,
+                                 sensors=base.sensors, encoder=base.encoder, load=base.load)
+        seed = v['seed'] if v['seed'] >= 0 else (run.scenario.seed if run.scenario else 0)
+        run.plant = DrivePlant(run.config, np.random.default_rng(seed))
         dur = v['duration_s']
         if dur < 0:
-            dur = self.scenario.duration_s if self.scenario else 0.0
-        self.n_end = int(round(dur / self.T_s)) if dur > 0 else None
-        self.mode = v['mode']
-        self.loop = PlantLoop(self.plant, self.mode, n_end=self.n_end,
-                              before_step=self._take_params)
+            dur = run.scenario.duration_s if run.scenario else 0.0
+        run.n_end = int(round(dur / run.T_s)) if dur > 0 else None
+        run.mode = v['mode']
+        run.loop = PlantLoop(run.plant, run.mode, n_end=run.n_end,
+                             before_step=self._take_params)
         self._apply_live(live_values)
-        self._reported_done = False
-        self._ready_since = None
-        self._paused_cmd = None
-        self.pub_i = SamplePublisher(self, T.PHASE_CURRENTS)
-        self.pub_u = SamplePublisher(self, T.APPLIED_VOLTAGE)
-        self.pub_term = SamplePublisher(self, T.TERMINAL_VOLTAGE)
-        self.pub_enc = SamplePublisher(self, T.ENCODER)
-        self.pub_rotor = SamplePublisher(self, T.TRUTH_ROTOR)
-        self.pub_is = SamplePublisher(self, T.TRUTH_STATOR_CURRENT)
-        self.pub_psi = SamplePublisher(self, T.TRUTH_ROTOR_FLUX)
+        run.pub_i = SamplePublisher(self, T.PHASE_CURRENTS)
+        run.pub_u = SamplePublisher(self, T.APPLIED_VOLTAGE)
+        run.pub_term = SamplePublisher(self, T.TERMINAL_VOLTAGE)
+        run.pub_enc = SamplePublisher(self, T.ENCODER)
+        run.pub_rotor = SamplePublisher(self, T.TRUTH_ROTOR)
+        run.pub_is = SamplePublisher(self, T.TRUTH_STATOR_CURRENT)
+        run.pub_psi = SamplePublisher(self, T.TRUTH_ROTOR_FLUX)
         # one plant of a graph publishes /clock (several drives: publish_clock:=false on the
         # others, docs/nodes.md)
-        self.pub_clock = self.create_publisher(Clock, T.CLOCK.name, qos_profile(T.CLOCK.qos)) \
+        run.pub_clock = self.create_publisher(Clock, T.CLOCK.name, qos_profile(T.CLOCK.qos)) \
             if v['publish_clock'] else None
-        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
-                                              qos_profile(T.DIAGNOSTICS.qos))
-        self.pub_reset = self.create_publisher(Header, T.DRIVE_RESET.name, DRIVE_RESET_QOS)
+        run.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
+                                             qos_profile(T.DIAGNOSTICS.qos))
+        run.pub_reset = self.create_publisher(Header, T.DRIVE_RESET.name, DRIVE_RESET_QOS)
         subscribe_values(self, T.VOLTAGE_COMMAND, self._on_command)
         self.create_subscription(TransitionEvent, T.CONTROLLER_TRANSITIONS.name,
                                  guarded(self, self._on_controller_transition),
                                  qos_profile(T.CONTROLLER_TRANSITIONS.qos))
         self.create_service(Trigger, T.RESET_FAULT, guarded(self, self._on_reset_fault))
-        self._sample_pubs = (self.pub_i, self.pub_u, self.pub_term, self.pub_enc,
-                             self.pub_rotor, self.pub_is, self.pub_psi)
-        self._refresh_readers = refresh_readers(self, self._sample_pubs)
+        run.sample_pubs = (run.pub_i, run.pub_u, run.pub_term, run.pub_enc,
+                           run.pub_rotor, run.pub_is, run.pub_psi)
+        run.refresh_readers = refresh_readers(self, run.sample_pubs)
         wall_timer(self, 0.01, self._watchdog)
         wall_timer(self, 1.0, self._diagnostics)
-        if self.mode == 'free_run':
+        if run.mode == 'free_run':
             wall_timer(self, 0.001, self._free_tick)
         self.get_logger().info(
-            f'plant configured: {self.mode}, scenario {v["scenario"] or "(none)"}, '
-            f'T_s {self.T_s:.3g} s, ' + (f'{self.n_end} samples' if self.n_end else 'no end'))
+            f'plant configured: {run.mode}, scenario {v["scenario"] or "(none)"}, '
+            f'T_s {run.T_s:.3g} s, ' + (f'{run.n_end} samples' if run.n_end else 'no end'))
 
     def activate(self) -> None:
         """Run (again): a paused run goes on from the sample it stopped at."""
-        if self.loop.started:
-            self.loop.resume(time.monotonic())
-            self.get_logger().info(f'resuming at sample {self.plant.k}')
-            if self._paused_cmd is not None:
-                k, u = self._paused_cmd
-                self._paused_cmd = None
-                self._stepped(self.loop.command(k, u, time.monotonic()))
+        if self.run.loop.started:
+            self.run.loop.resume(time.monotonic())
+            self.get_logger().info(f'resuming at sample {self.run.plant.k}')
+            if self.run.paused_cmd is not None:
+                k, u = self.run.paused_cmd
+                self.run.paused_cmd = None
+                self._stepped(self.run.loop.command(k, u, time.monotonic()))
 
     def deactivate(self) -> None:
         """Pause the simulation (the sample in flight stays pending)."""
-        if self.loop.started:
-            self.get_logger().info(f'paused at sample {self.plant.k}')
+        if self.run.loop.started:
+            self.get_logger().info(f'paused at sample {self.run.plant.k}')
 
     def _on_controller_transition(self, msg: TransitionEvent) -> None:
         if self.active and msg.start_state.id == State.PRIMARY_STATE_ACTIVE:
-            self.loop.commands_stopped(f'the controller left the active state '
-                                       f'({msg.goal_state.label})')
+            self.run.loop.commands_stopped(f'the controller left the active state '
+                                           f'({msg.goal_state.label})')
             self._log()
 
     # -- parameters -------------------------------------------------------------------------
@@ -145,23 +174,23 @@ class PlantNode(DriveNode):
             self._apply_live(staged)
 
     def _apply_live(self, values: dict) -> None:
-        self.plant.load_scale = values['load_torque_scale']
-        self.plant.load_offset = values['load_torque_offset_n_m']
-        self.plant.set_resistance_scales(values['stator_resistance_scale'],
-                                         values['rotor_resistance_scale'])
-        self.plant.set_sensor_noise(values['current_noise_std_a'])
-        self.loop.realtime_factor = values['realtime_factor']
-        self.loop.timeout_s = values['command_timeout_s']
+        self.run.plant.load_scale = values['load_torque_scale']
+        self.run.plant.load_offset = values['load_torque_offset_n_m']
+        self.run.plant.set_resistance_scales(values['stator_resistance_scale'],
+                                             values['rotor_resistance_scale'])
+        self.run.plant.set_sensor_noise(values['current_noise_std_a'])
+        self.run.loop.realtime_factor = values['realtime_factor']
+        self.run.loop.timeout_s = values['command_timeout_s']
 
     def _on_reset_fault(self, request: Trigger.Request, response: Trigger.Response):
         # a service callback runs between samples on this node's executor, never mid-step
-        k = self.plant.k
-        if self.loop.reset_fault():
+        k = self.run.plant.k
+        if self.run.loop.reset_fault():
             response.success = True
             response.message = (f'over-current trip cleared at sample {k}; estimator and '
                                 f'controller restart from it (plant/drive_reset)')
-            self.pub_reset.publish(Header(stamp=stamp_of(k, self.T_s),
-                                          frame_id=T.DRIVE_RESET.frame_id))
+            self.run.pub_reset.publish(Header(stamp=stamp_of(k, self.run.T_s),
+                                              frame_id=T.DRIVE_RESET.frame_id))
             self._log()
             self._diagnostics()
         else:
@@ -178,59 +207,59 @@ class PlantNode(DriveNode):
         # shows on a sample topic matched (DDS matches each writer-reader pair on its own: a
         # recorder matched on the currents need not be on the encoder yet)
         need = self.structural['wait_for_subscribers']
-        return (self.pub_i.pub.get_subscription_count() >= need
-                and self.pub_u.pub.get_subscription_count()
-                + self.pub_term.pub.get_subscription_count() >= min(need, 2)
+        return (self.run.pub_i.pub.get_subscription_count() >= need
+                and self.run.pub_u.pub.get_subscription_count()
+                + self.run.pub_term.pub.get_subscription_count() >= min(need, 2)
                 and (need == 0 or self.count_publishers(T.VOLTAGE_COMMAND.name) >= 1)
                 and all(self.count_subscribers(p.pub.topic_name) <= p.pub.get_subscription_count()
-                        for p in self._sample_pubs))
+                        for p in self.run.sample_pubs))
 
     def _publish_sample(self) -> None:
-        s = self.plant.sample
+        s = self.run.plant.sample
         k = s.k
-        t = stamp_ns(k, self.T_s)
-        i_a, i_b, u = float(s.i_a_meas), float(s.i_b_meas), self.loop.u_applied
+        t = stamp_ns(k, self.run.T_s)
+        i_a, i_b, u = float(s.i_a_meas), float(s.i_b_meas), self.run.loop.u_applied
         # (a topic nobody subscribes to is skipped: SamplePublisher.read)
-        if self.pub_i.read:
-            self.pub_i.send(t, i_a, i_b, -i_a - i_b)
-        if self.pub_u.read:
-            self.pub_u.send(t, u.real, u.imag, 0.0)
-        if self.pub_term.read:
-            self.pub_term.send(t, s.u_applied.real, s.u_applied.imag, 0.0)
-        if self.pub_enc.read:
-            self.pub_enc.send(t, (s.encoder_angle,), (s.encoder_speed,), (math.nan,))
+        if self.run.pub_i.read:
+            self.run.pub_i.send(t, i_a, i_b, -i_a - i_b)
+        if self.run.pub_u.read:
+            self.run.pub_u.send(t, u.real, u.imag, 0.0)
+        if self.run.pub_term.read:
+            self.run.pub_term.send(t, s.u_applied.real, s.u_applied.imag, 0.0)
+        if self.run.pub_enc.read:
+            self.run.pub_enc.send(t, (s.encoder_angle,), (s.encoder_speed,), (math.nan,))
         if k % self.structural['truth_every_n'] == 0:
-            if self.pub_rotor.read:
+            if self.run.pub_rotor.read:
                 th, w = s.theta_mech, s.w_mech
-                self.pub_rotor.send(t, (th, th), (w, w), (s.T_e, s.T_L))
-            if self.pub_is.read:
-                self.pub_is.send(t, s.i_s.real, s.i_s.imag, 0.0)
-            if self.pub_psi.read:
-                self.pub_psi.send(t, s.psi_r.real, s.psi_r.imag, abs(s.psi_r))
+                self.run.pub_rotor.send(t, (th, th), (w, w), (s.T_e, s.T_L))
+            if self.run.pub_is.read:
+                self.run.pub_is.send(t, s.i_s.real, s.i_s.imag, 0.0)
+            if self.run.pub_psi.read:
+                self.run.pub_psi.send(t, s.psi_r.real, s.psi_r.imag, abs(s.psi_r))
         if self.tap is not None:
-            self.tap.plant(k, self.T_s, s, phase_currents_to_ab(i_a, i_b))
-        if self.pub_clock is not None and k % self.structural['clock_every_n'] == 0:
-            self.pub_clock.publish(Clock(clock=stamp_of(k, self.T_s)))
-        if self.loop.finished and not self._reported_done:
+            self.tap.plant(k, self.run.T_s, s, phase_currents_to_ab(i_a, i_b))
+        if self.run.pub_clock is not None and k % self.structural['clock_every_n'] == 0:
+            self.run.pub_clock.publish(Clock(clock=stamp_of(k, self.run.T_s)))
+        if self.run.loop.finished and not self.run.reported_done:
             self._finish()
 
     def _stepped(self, n: int) -> None:
         if n:
             self._publish_sample()
-        if self.loop.log.events:
+        if self.run.loop.log.events:
             self._log()
 
     def _log(self) -> None:
-        log_events(self, self.loop.log)
+        log_events(self, self.run.loop.log)
 
     def _finish(self) -> None:
-        self._reported_done = True
+        self.run.reported_done = True
         self._diagnostics()
-        self.get_logger().info(f'scenario complete at sample {self.plant.k} '
-                               f'({self.plant.k * self.T_s:.3f} s)')
+        self.get_logger().info(f'scenario complete at sample {self.run.plant.k} '
+                               f'({self.run.plant.k * self.run.T_s:.3f} s)')
         if self.structural['exit_when_done']:
             # linger a moment so the reliable writers deliver the last samples before exit
-            self._linger = wall_timer(self, 1.0, self._end)
+            self.run.linger = wall_timer(self, 1.0, self._end)
 
     def _end(self) -> None:
         self.done = True
@@ -239,37 +268,37 @@ class PlantNode(DriveNode):
         if not self.context.ok():
             return
         if not self.active:
-            self._paused_cmd = (sample_of_ns(t_ns, self.T_s), complex(x, y))
+            self.run.paused_cmd = (sample_of_ns(t_ns, self.run.T_s), complex(x, y))
             return
-        self._stepped(self.loop.command(sample_of_ns(t_ns, self.T_s), complex(x, y),
-                                        time.monotonic()))
+        self._stepped(self.run.loop.command(sample_of_ns(t_ns, self.run.T_s), complex(x, y),
+                                            time.monotonic()))
 
     def _watchdog(self) -> None:
-        if not self.context.ok() or not self.active or self.loop.finished:
+        if not self.context.ok() or not self.active or self.run.loop.finished:
             return
-        if not self.loop.started:
+        if not self.run.loop.started:
             now = time.monotonic()
             if not self._ready():
-                self._ready_since = None
+                self.run.ready_since = None
                 return
-            if self._ready_since is None:
-                self._ready_since = now
+            if self.run.ready_since is None:
+                self.run.ready_since = now
             # the readers of one participant are discovered one by one: the conditions must
             # hold for START_SETTLE_S before sample 0 goes out
-            if now - self._ready_since >= START_SETTLE_S:
-                self.loop.start(now)
-                self._refresh_readers()
+            if now - self.run.ready_since >= START_SETTLE_S:
+                self.run.loop.start(now)
+                self.run.refresh_readers()
                 self.get_logger().info('subscribers and controller present: starting')
                 self._publish_sample()
             return
-        if self.mode == 'lockstep':
-            self._stepped(self.loop.tick(time.monotonic()))
+        if self.run.mode == 'lockstep':
+            self._stepped(self.run.loop.tick(time.monotonic()))
 
     def _free_tick(self) -> None:
-        if self.context.ok() and self.active and self.loop.started:
+        if self.context.ok() and self.active and self.run.loop.started:
             now = time.monotonic()
             for _ in range(100):                 # each sample is published
-                n = self.loop.tick(now)
+                n = self.run.loop.tick(now)
                 self._stepped(n)
                 if not n:
                     break
@@ -277,18 +306,18 @@ class PlantNode(DriveNode):
     def _diagnostics(self) -> None:
         if not self.context.ok():
             return
-        loop = self.loop
+        loop = self.run.loop
         loop.log.period()
         self._log()
-        s = self.plant.sample
+        s = self.run.plant.sample
         level = {'error': DiagnosticStatus.ERROR, 'warn': DiagnosticStatus.WARN,
                  'info': DiagnosticStatus.OK}[loop.level]
         if level == DiagnosticStatus.OK and loop.log.rejecting:
             level = DiagnosticStatus.WARN
         state = loop.state if self.active else f'paused (inactive) at sample {s.k}'
-        self.pub_diag.publish(diagnostic(
-            self, stamp_of(s.k, self.T_s), level, state,
-            {'sample': s.k, 'sim_time_s': f'{s.t_s:.6f}', 'mode': self.mode,
+        self.run.pub_diag.publish(diagnostic(
+            self, stamp_of(s.k, self.run.T_s), level, state,
+            {'sample': s.k, 'sim_time_s': f'{s.t_s:.6f}', 'mode': self.run.mode,
              'tripped': s.tripped, 'timeouts': loop.timeouts, 'late_commands': loop.late,
              'stale_commands': loop.log.counts.get('stale', 0),
              'rejected_commands': ' '.join(f'{r}={n}' for r, n in
