@@ -1,7 +1,7 @@
 """
 The live loop over real DDS through a hostile participant's input: stamps, NaNs, bursts, faults.
 
-Each test runs the three installed executables on the default estimator at 40 rad/s (the three
+Each test runs the three installed executables on the default RDKF at 40 rad/s (the three
 cases that only inject into a running loop share one), injects from a probe what a broken or
 hostile participant would send, and checks that the loop went on (the plant never timed out),
 that each rejection was logged once with its reason, and that every node stops cleanly (exit
