@@ -37,7 +37,7 @@ from ..drive.plant import DrivePlant
 from ..estimation.estimator import E_DIVERGED, E_I_S_AB, E_PSI_R_AB, E_W_MECH
 from ..estimation.factory import make_estimator
 from ..estimation.kernel_kinds import estimator_step, kind_of
-from ..jit import kernel, parallel_kernel, prange
+from ..jit import kernel, layout, parallel_kernel, prange
 
 __all__ = ['SimResult', 'simulate', 'simulate_batch', 'Run']
 
@@ -137,16 +137,25 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
     return _result(*rec.arrays, wall, feedback, ctrl.config.flux_reference_wb, sample0)
 
 
+# the recorded columns, named as the SimResult fields they become, by the array that holds them
+REAL, _N_REAL = layout('RealColumns', 't_s w_ref w_mech w_encoder w_est T_e T_L i_d_ref i_q_ref')
+CPLX, _N_CPLX = layout('ComplexColumns', 'psi_r psi_est i_meas i_est i_true u_cmd u_applied u_est')
+FLAG, _N_FLAG = layout('FlagColumns', 'limited diverged tripped')
+ANGLE, _N_ANGLE = layout('AngleColumns', 'theta_mech encoder_angle')
+# a run's model row (_models): the controller's current model, then the estimator's voltage
+MODEL, _ = layout('ModelRow', 'n_p T_s inv_T_r gain sensored sensed e_dt band')
+
+
+def _columns(a: NDArray, columns: tuple) -> dict:
+    return {name: a[..., j] for name, j in columns._asdict().items()}
+
+
 def _result(rf: NDArray, rc: NDArray, rb: NDArray, ang: NDArray, wall: float, feedback: str,
             flux_reference_wb: float, sample0: tuple | None = None) -> SimResult:
     """Return the :class:`SimResult` of one run's recorded arrays (:class:`_Record`)."""
-    return SimResult(t_s=rf[:, 0], w_ref=rf[:, 1], w_mech=rf[:, 2], w_encoder=rf[:, 3],
-                     w_est=rf[:, 4], psi_r=rc[:, 0], psi_est=rc[:, 1], i_meas=rc[:, 2],
-                     i_est=rc[:, 3], i_true=rc[:, 4], u_cmd=rc[:, 5], T_e=rf[:, 5],
-                     T_L=rf[:, 6], i_d_ref=rf[:, 7], i_q_ref=rf[:, 8], limited=rb[:, 0],
-                     diverged=rb[:, 1], tripped=rb[:, 2], wall_s=wall, feedback=feedback,
-                     theta_mech=ang[:, 0], encoder_angle=ang[:, 1], sample0=sample0,
-                     flux_reference_wb=flux_reference_wb, u_applied=rc[:, 6], u_est=rc[:, 7])
+    return SimResult(**_columns(rf, REAL), **_columns(rc, CPLX), **_columns(rb, FLAG),
+                     **_columns(ang, ANGLE), wall_s=wall, feedback=feedback, sample0=sample0,
+                     flux_reference_wb=flux_reference_wb)
 
 
 class _Record:
@@ -154,8 +163,8 @@ class _Record:
 
     def __init__(self, n: int, B: int | None = None) -> None:
         head = () if B is None else (B,)
-        self.arrays = (np.zeros(head + (n, 9)), np.zeros(head + (n, 8), complex),
-                       np.zeros(head + (n, 3), bool), np.zeros(head + (n, 2)))
+        self.arrays = (np.zeros(head + (n, _N_REAL)), np.zeros(head + (n, _N_CPLX), complex),
+                       np.zeros(head + (n, _N_FLAG), bool), np.zeros(head + (n, _N_ANGLE)))
 
 
 def _chunks(n: int, progress: ProgressFn | None, plant: DrivePlant | BatchPlant,
@@ -183,9 +192,9 @@ def _estimator_voltage(model, u, i_k, u_applied, off):
     The applied voltage (sensed), or the reference the inverter executed (the command, zero
     with its gates ``off``) through the compensation, as ``estimator_node`` computes it.
     """
-    if model[5] > 0.5:
+    if model[MODEL.sensed] > 0.5:
         return u_applied
-    return compensated_voltage(0j if off else u, i_k, model[6], model[7])
+    return compensated_voltage(0j if off else u, i_k, model[MODEL.e_dt], model[MODEL.band])
 
 
 @kernel
@@ -201,7 +210,8 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
     the feedback carried between chunks. With
     ``record``, rows ``k`` of ``rf, rc, rb, ang`` get sample ``k + 1``.
     """
-    n_p, T_s, inv_T_r, gain, sensored = model[0], model[1], model[2], model[3], model[4] > 0.5
+    n_p, T_s, inv_T_r = model[MODEL.n_p], model[MODEL.T_s], model[MODEL.inv_T_r]
+    gain, sensored = model[MODEL.gain], model[MODEL.sensored] > 0.5
     w_fb, psi_fb, psi_m = fb[0], complex(fb[1], fb[2]), complex(fb[3], fb[4])
     for k in range(k0, k1):
         i_k = complex(ps[P.S.IAB_RE], ps[P.S.IAB_IM])
@@ -221,23 +231,34 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
             w_fb, psi_fb = e[E_W_MECH], e[E_PSI_R_AB]
         if not record:
             continue
-        rf[k, 0], rf[k, 1], rf[k, 2], rf[k, 3], rf[k, 4] = ps[P.S.K] * T_s, w_ref[k], \
-            ps[P.S.W], ps[P.S.W_EST], e[E_W_MECH]
-        rf[k, 5], rf[k, 6], rf[k, 7], rf[k, 8] = ps[P.S.TE], ps[P.S.TL], i_d_ref, i_q_ref
-        rc[k, 0], rc[k, 1] = complex(ps[P.S.PSI_RE], ps[P.S.PSI_IM]), e[E_PSI_R_AB]
-        rc[k, 2] = i_meas
-        rc[k, 3], rc[k, 4], rc[k, 5] = e[E_I_S_AB], complex(ps[P.S.I_RE], ps[P.S.I_IM]), u
-        rc[k, 6], rc[k, 7] = u_app, u_e
-        rb[k, 0], rb[k, 1], rb[k, 2] = limited, e[E_DIVERGED], ps[P.S.TRIPPED] > 0.5
-        ang[k, 0], ang[k, 1] = ps[P.S.THETA], ps[P.S.THETA_Q]
+        rf[k, REAL.t_s], rf[k, REAL.w_ref] = ps[P.S.K] * T_s, w_ref[k]
+        rf[k, REAL.w_mech], rf[k, REAL.w_encoder] = ps[P.S.W], ps[P.S.W_EST]
+        rf[k, REAL.w_est], rf[k, REAL.T_e], rf[k, REAL.T_L] = e[E_W_MECH], ps[P.S.TE], ps[P.S.TL]
+        rf[k, REAL.i_d_ref], rf[k, REAL.i_q_ref] = i_d_ref, i_q_ref
+        rc[k, CPLX.psi_r] = complex(ps[P.S.PSI_RE], ps[P.S.PSI_IM])
+        rc[k, CPLX.psi_est], rc[k, CPLX.i_meas], rc[k, CPLX.i_est] = e[E_PSI_R_AB], i_meas, \
+            e[E_I_S_AB]
+        rc[k, CPLX.i_true] = complex(ps[P.S.I_RE], ps[P.S.I_IM])
+        rc[k, CPLX.u_cmd], rc[k, CPLX.u_applied], rc[k, CPLX.u_est] = u, u_app, u_e
+        rb[k, FLAG.limited], rb[k, FLAG.diverged] = limited, e[E_DIVERGED]
+        rb[k, FLAG.tripped] = ps[P.S.TRIPPED] > 0.5
+        ang[k, ANGLE.theta_mech], ang[k, ANGLE.encoder_angle] = ps[P.S.THETA], ps[P.S.THETA_Q]
     fb[0], fb[1], fb[2], fb[3], fb[4] = w_fb, psi_fb.real, psi_fb.imag, psi_m.real, psi_m.imag
+
+
+def _put(row: NDArray, columns: tuple, **values) -> None:
+    """Write a record row by column name; every column of ``columns`` must be given."""
+    if values.keys() != set(columns._fields):
+        raise ValueError(f'record columns {sorted(set(columns._fields) ^ values.keys())}')
+    for name, value in values.items():
+        row[getattr(columns, name)] = value
 
 
 def _python_loop(plant: DrivePlant, est, ctrl: PICascade, flux_model: CurrentModelFlux,
                  model, fb, w_ref, k0: int, k1: int, rec: _Record) -> None:
     """:func:`_loop` for an estimator that is not a kernel, its period from Python."""
     rf, rc, rb, ang = rec.arrays
-    sensored = model[4] > 0.5
+    sensored = model[MODEL.sensored] > 0.5
     s = plant.sample
     w_fb, psi_fb = fb[0], complex(fb[1], fb[2])
     for k in range(k0, k1):
@@ -254,11 +275,12 @@ def _python_loop(plant: DrivePlant, est, ctrl: PICascade, flux_model: CurrentMod
         e = est.step(u_e, s.i_s_ab_meas)
         if not sensored:
             w_fb, psi_fb = e.w_mech, e.psi_r_ab
-        rf[k] = (s.t_s, w_ref[k], s.w_mech, s.encoder_speed, e.w_mech, s.T_e, s.T_L,
-                 ctrl.i_d_ref, ctrl.i_q_ref)
-        rc[k] = (s.psi_r, e.psi_r_ab, s.i_s_ab_meas, e.i_s_ab, s.i_s, u, s.u_applied, u_e)
-        rb[k] = (ctrl.limited, e.diverged, s.tripped)
-        ang[k] = (s.theta_mech, s.encoder_angle)
+        _put(rf[k], REAL, t_s=s.t_s, w_ref=w_ref[k], w_mech=s.w_mech, w_encoder=s.encoder_speed,
+             w_est=e.w_mech, T_e=s.T_e, T_L=s.T_L, i_d_ref=ctrl.i_d_ref, i_q_ref=ctrl.i_q_ref)
+        _put(rc[k], CPLX, psi_r=s.psi_r, psi_est=e.psi_r_ab, i_meas=s.i_s_ab_meas,
+             i_est=e.i_s_ab, i_true=s.i_s, u_cmd=u, u_applied=s.u_applied, u_est=u_e)
+        _put(rb[k], FLAG, limited=ctrl.limited, diverged=e.diverged, tripped=s.tripped)
+        _put(ang[k], ANGLE, theta_mech=s.theta_mech, encoder_angle=s.encoder_angle)
     fb[0], fb[1], fb[2] = w_fb, psi_fb.real, psi_fb.imag
 
 
@@ -276,8 +298,12 @@ def _models(scenarios: Sequence[Scenario], ctrl_cfgs: Sequence, feedbacks: Seque
     rows = []
     for sc, c, f in zip(scenarios, ctrl_cfgs, feedbacks):
         m, v = CurrentModelFlux(c.motor, T_s), sc.voltage_input()
-        rows.append((m.n_p, T_s, m.inv_T_r, m.L_m_over_T_r, float(f == 'sensored'),
-                     float(v.sensed), v.error_voltage, v.current_band_a))
+        row = np.zeros(len(MODEL))
+        row[[MODEL.n_p, MODEL.T_s, MODEL.inv_T_r, MODEL.gain]] = m.n_p, T_s, m.inv_T_r, \
+            m.L_m_over_T_r
+        row[[MODEL.sensored, MODEL.sensed]] = float(f == 'sensored'), float(v.sensed)
+        row[[MODEL.e_dt, MODEL.band]] = v.error_voltage, v.current_band_a
+        rows.append(row)
     return np.array(rows)
 
 
