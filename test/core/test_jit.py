@@ -95,3 +95,10 @@ def test_each_kernel_packs_exactly_its_layout(kind):
 def test_the_plant_packs_exactly_its_layout():
     assert plant_step.pack(PlantConfig()).shape == (plant_step.N_CONSTANTS,)
     assert ControllerGains.design(ControllerConfig()).pack().shape == (len(controller.G),)
+
+
+def test_an_estimate_series_holds_the_estimate_fields_in_their_order():
+    from imdrive_sensorless.core.estimation.estimator import Estimate, EstimateSeries
+    from imdrive_sensorless.core.estimation.sensorless_step import _series
+    assert EstimateSeries._fields == Estimate._fields
+    assert len(_series(3)) == len(Estimate._fields)
