@@ -247,11 +247,8 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
 
 
 def _put(row: NDArray, columns: tuple, **values) -> None:
-    """Write a record row by column name; every column of ``columns`` must be given."""
-    if values.keys() != set(columns._fields):
-        raise ValueError(f'record columns {sorted(set(columns._fields) ^ values.keys())}')
-    for name, value in values.items():
-        row[getattr(columns, name)] = value
+    """Write a record row by column name (a column not given is a ``KeyError``)."""
+    row[list(columns)] = [values[name] for name in columns._fields]
 
 
 def _python_loop(plant: DrivePlant, est, ctrl: PICascade, flux_model: CurrentModelFlux,
