@@ -135,6 +135,9 @@ class ControllerLoop:
     def _inputs(self, slot: dict) -> tuple[dict, bool]:
         """Return the slot with non-finite values replaced by the last finite ones, and ok."""
         held = self._held
+        if self.pairing.clean:
+            held.update(slot)
+            return slot, True
         out = {}
         ok = True
         for key, v in slot.items():

@@ -10,13 +10,21 @@ from .events import EventLog, WARN
 __all__ = ['finite', 'StampGate', 'SamplePairing']
 
 
+_isfinite = math.isfinite
+
+
 def finite(value: Any) -> bool:
-    """Return whether a float, complex or tuple of them is finite throughout."""
-    if isinstance(value, tuple):
-        return all(finite(v) for v in value)
+    """Return whether a number, complex or tuple of them is finite throughout."""
+    t = type(value)           # once per message: the exact types first, then the subclasses
+    if t is float:
+        return _isfinite(value)
+    if t is complex:
+        return _isfinite(value.real) and _isfinite(value.imag)
+    if t is tuple or isinstance(value, tuple):
+        return all(map(finite, value))
     if isinstance(value, complex):
-        return math.isfinite(value.real) and math.isfinite(value.imag)
-    return math.isfinite(value)
+        return _isfinite(value.real) and _isfinite(value.imag)
+    return _isfinite(value)
 
 
 class StampGate:
@@ -119,8 +127,10 @@ class SamplePairing:
         self.gate = StampGate(*self._gate_args, streams=self.keys)
         self.slots: dict[int, dict] = {}
         self._replaced: set[int] = set()     # samples where a finite value replaced a NaN
+        self._nonfinite: dict[int, int] = {}   # the non-finite values a waiting slot holds
         self.last = -1
         self.dropped = 0
+        self.clean = True                    # the last completed slot was finite throughout
 
     def has(self, k: int, key: str) -> bool:
         """Return whether a finite ``key`` of sample ``k`` is waiting in its slot."""
@@ -138,6 +148,7 @@ class SamplePairing:
                                   f'({self.gate.confirm} successive samples): re-anchored')
             self.slots.clear()
             self._replaced.clear()
+            self._nonfinite.clear()
             self.last = -1
         elif verdict is not None:
             self.log.reject(verdict, k, key)
@@ -155,14 +166,15 @@ class SamplePairing:
             # a finite value replaces a NaN that came first (stamped ahead of the loop): the
             # sample's other real values are on their way too, so it waits for them
             self._replaced.add(k)
+            self._nonfinite[k] -= 1
+        if not ok:
+            self._nonfinite[k] = self._nonfinite.get(k, 0) + 1
         slot[key] = value
         if len(slot) == len(self.keys) and self._due(k, slot):
             return self._complete(k, slot)
         if len(self.slots) > self.limit:
             for old_k in sorted(self.slots)[:len(self.slots) - self.limit]:
-                del self.slots[old_k]
-                self._replaced.discard(old_k)
-                self.dropped += 1
+                self._drop(old_k)
         return None
 
     def _due(self, k: int, slot: dict) -> bool:
@@ -176,19 +188,24 @@ class SamplePairing:
         another participant, must not run the reader past the loop one sample at a time.
         It waits for the real values, which replace the NaNs.
         """
-        flags = [finite(v) for v in slot.values()]
-        if all(flags):
+        bad = self._nonfinite.get(k, 0)
+        if not bad:
             return True
-        return (any(flags) and k not in self._replaced
+        return (bad < len(slot) and k not in self._replaced
                 and (self.last < 0 or k == self.last + 1))
+
+    def _drop(self, k: int) -> None:
+        del self.slots[k]
+        self._replaced.discard(k)
+        self._nonfinite.pop(k, None)
+        self.dropped += 1
 
     def _complete(self, k: int, slot: dict) -> dict:
         self._replaced.discard(k)
+        self.clean = not self._nonfinite.pop(k, 0)
         del self.slots[k]
         self.last = k
         if self.slots:
             for old_k in [j for j in self.slots if j < k]:
-                del self.slots[old_k]
-                self._replaced.discard(old_k)
-                self.dropped += 1
+                self._drop(old_k)
         return slot
