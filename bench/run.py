@@ -148,28 +148,13 @@ def _log_time(text: str, marker: str) -> float:
     raise RuntimeError(f'{marker!r} not in the plant log:\n{text}')
 
 
-def _ros_realtime_factor(composed: bool) -> float:
-    """Lockstep RDKF + TLS loop over DDS: simulated s per wall s (from the plant's log)."""
+def _run_processes(cmds: list[list[str]], log: Path) -> str:
+    """Start ``cmds`` on a private domain, wait for the last, SIGINT the others; the log."""
     import os
     import random
     import subprocess
-    import tempfile
-    tmp = Path(tempfile.mkdtemp())
-    sc = tmp / 'ros-bench.yaml'
-    sc.write_text(_ROS_SCENARIO)
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=str(random.randint(120, 200)))
-    bindir = Path(sys.executable).parent
-    s = f'scenario:={sc}'
-    log = tmp / 'plant.log'
-    if composed:
-        cmds = [[str(bindir / 'imdrive-stack'), '--ros-args', '-p', f'plant:{s}', '-p',
-                 f'estimator:{s}', '-p', f'controller:{s}', '-p', 'plant:exit_when_done:=true']]
-    else:
-        cmds = [[str(bindir / 'estimator_node'), '--ros-args', '-p', s],
-                [str(bindir / 'controller_node'), '--ros-args', '-p', s],
-                [str(bindir / 'plant_node'), '--ros-args', '-p', s, '-p',
-                 'exit_when_done:=true']]
     procs = []
     with open(log, 'w') as fh:
         for c in cmds:
@@ -178,8 +163,41 @@ def _ros_realtime_factor(composed: bool) -> float:
         for p in procs[:-1]:
             p.send_signal(2)
             p.wait(timeout=30)
-    text = log.read_text()
+    return log.read_text()
+
+
+def _ros_realtime_factor(composed: bool, *stack_args: str) -> float:
+    """Lockstep RDKF + TLS loop: simulated s per wall s (from the plant's log)."""
+    import tempfile
+    tmp = Path(tempfile.mkdtemp())
+    sc = tmp / 'ros-bench.yaml'
+    sc.write_text(_ROS_SCENARIO)
+    bindir = Path(sys.executable).parent
+    s = f'scenario:={sc}'
+    if composed:
+        cmds = [[str(bindir / 'imdrive-stack'), *stack_args, '--ros-args', '-p', f'plant:{s}',
+                 '-p', f'estimator:{s}', '-p', f'controller:{s}', '-p',
+                 'plant:exit_when_done:=true']]
+    else:
+        cmds = [[str(bindir / 'estimator_node'), '--ros-args', '-p', s],
+                [str(bindir / 'controller_node'), '--ros-args', '-p', s],
+                [str(bindir / 'plant_node'), '--ros-args', '-p', s, '-p',
+                 'exit_when_done:=true']]
+    text = _run_processes(cmds, tmp / 'plant.log')
     return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
+
+
+def ring_realtime_factor(processes: int) -> float:
+    """Return the bare ring's real-time factor (``bench/ring.py``) in one or three processes."""
+    import tempfile
+    ring = [sys.executable, str(Path(__file__).with_name('ring.py'))]
+    roles = ['all'] if processes == 1 else ['estimator', 'controller', 'plant']
+    text = _run_processes([[*ring, '--role', r] for r in roles],
+                          Path(tempfile.mkdtemp()) / 'ring.log')
+    for line in text.splitlines():
+        if line.startswith('ring rtf '):
+            return float(line.split()[-1])
+    raise RuntimeError(f'the ring printed no rtf:\n{text}')
 
 
 def estimator_node_start_s() -> float:
@@ -330,8 +348,12 @@ FIGURES: dict[str, Callable[[], float]] = {
     'estimator_batch1024_us_per_stream_step': estimator_batch_us_per_stream_step,
     'sim_inprocess_12khz_realtime_factor': sim_realtime_factor,
     'sim_batch_scenario_seconds_per_wall_second': sim_batch_seconds_per_wall_second,
+    'ros_ring_three_process_12khz_realtime_factor': lambda: ring_realtime_factor(3),
     'ros_lockstep_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=False),
+    'ros_ring_one_process_12khz_realtime_factor': lambda: ring_realtime_factor(1),
     'ros_composed_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=True),
+    'ros_composed_dds_loop_12khz_realtime_factor':
+        lambda: _ros_realtime_factor(True, '--dds-loop'),
     'record_messages_per_second': record_messages_per_second,
     'estimator_node_start_warm_s': estimator_node_start_s,
     'replay_12khz_realtime_factor': lambda: replay_realtime_factor(('rdkf',)),
@@ -341,6 +363,12 @@ FIGURES: dict[str, Callable[[], float]] = {
     'sweep_dask_localcluster_efficiency': sweep_dask_localcluster_efficiency,
 }
 
+
+# each ROS figure's bare ring (same run): reported also as the ratio ``..._to_ring``
+RING_OF = {'ros_lockstep_12khz_realtime_factor': 'ros_ring_three_process_12khz_realtime_factor',
+           'ros_composed_12khz_realtime_factor': 'ros_ring_one_process_12khz_realtime_factor',
+           'ros_composed_dds_loop_12khz_realtime_factor':
+               'ros_ring_one_process_12khz_realtime_factor'}
 
 # figures whose first call in a process loads or compiles kernels: one untimed call first
 WARM_UP = {name for name in FIGURES if not name.startswith(('ros_', 'record_'))}
@@ -363,6 +391,10 @@ def main(argv: list[str] | None = None) -> int:
             fn()                # loads the kernels from the cache (or compiles them) first
         results[name] = round(median_of(fn, reps), 4)
         print(f'{name}: {results[name]}', file=sys.stderr)
+    for name, ring in RING_OF.items():
+        if name in results and ring in results:
+            results[name.replace('_realtime_factor', '_to_ring')] = round(
+                results[name] / results[ring], 4)
     text = json.dumps(results, indent=2, sort_keys=True)
     args.out.write_text(text + '\n')
     print(text)
