@@ -19,8 +19,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from std_msgs.msg import Float64
 
 from .lifecycle import DriveNode
-from .messaging import (diagnostic, log_events, NewestValue, qos_profile, SamplePublisher,
-                        stamp_of, subscribe_drive_reset, subscribe_values, wall_timer)
+from .messaging import (diagnostic, log_events, NewestValue, qos_profile, refresh_readers,
+                        SamplePublisher, stamp_of, subscribe_drive_reset, subscribe_values,
+                        wall_timer)
 from .params import node_usage
 from .spin import spin_nodes
 from ..config import load_scenario
@@ -98,7 +99,9 @@ class ControllerNode(DriveNode):
         run.reference_limit = next(s.hi for s in CONTROLLER
                                    if s.name == 'speed_reference_rad_s')
         run.loop = self._new_loop()
-        run.pub_u = SamplePublisher(self, T.VOLTAGE_COMMAND)      # sent whoever reads it
+        run.pub_u = SamplePublisher(self, T.VOLTAGE_COMMAND)
+        if run.pub_u.local:         # in-process: over DDS only while read outside the process
+            refresh_readers(self, (run.pub_u,))
         run.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
                                              qos_profile(T.DIAGNOSTICS.qos))
         subscribe_values(self, T.PHASE_CURRENTS, self._on_current)

@@ -20,6 +20,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 
+from . import local_bus
 from .params import checked, declare_params, ParamValidator
 from ..core.param_specs import live, ParamSpec, structural, with_defaults
 
@@ -165,6 +166,9 @@ class DriveNode(LifecycleNode):
         """Destroy what ``configure`` made (``release``, entities, live parameters)."""
         self.active = False
         self.release()
+        bus = local_bus.bus_of(self.context)
+        if bus is not None:
+            bus.forget(self)
         if self._before:
             now = self._entities()
             for kind, before in self._before.items():

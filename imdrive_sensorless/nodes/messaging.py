@@ -26,6 +26,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
+from . import local_bus
 from ..wire import codec, topics as T
 from ..wire.stamps import join_ns, sample_of_ns, split_ns, stamp_ns
 from ..wire.topics import JOINT_STATE, QosSpec, Topic, VECTOR3_STAMPED
@@ -137,8 +138,14 @@ def subscribe_values(node: Node, topic: Topic, callback: Callable):
     Subscribe to a loop topic (its ``wire.topics`` row) serialized; ``callback(t_ns, *values)``.
 
     A Vector3Stamped gives ``(t_ns, x, y, z)``, a JointState ``(t_ns, position, velocity,
-    effort)`` (tuples). A message that decodes neither way is logged and dropped.
+    effort)`` (tuples). A message that decodes neither way is logged and dropped. In a process
+    that delivers its loop topics in-process (``local_bus``) the callback is the bus's and
+    there is no DDS subscription (``None`` is returned).
     """
+    bus = local_bus.bus_of(node.context)
+    if bus is not None:
+        bus.subscribe(node, node.resolve_topic_name(topic.name), guarded(node, callback))
+        return None
     msg_type = _MSG_TYPES[topic.msgtype]
     fast, slow = _DECODERS[msg_type]
 
@@ -161,28 +168,43 @@ class SamplePublisher:
     """
     The publisher of one loop topic (``wire.topics`` row: name, type, QoS, frame or joints).
 
-    ``send(t_ns, *values)`` encodes with the topic's codec and publishes. ``read`` is
-    refreshed by :func:`refresh_readers` (every 10 ms on a node timer, and at the start of a
-    run); a node skips encoding and publishing a sample nobody would receive
+    ``send(t_ns, *values)`` hands the sample to the subscribers of this process (``local``:
+    the in-process bus's, ``local_bus``) and, when a subscriber outside the process matched
+    (``dds``), encodes it with the topic's codec and publishes it over DDS. ``read`` (anybody
+    reads it) and ``dds`` are refreshed by :func:`refresh_readers` (every 10 ms on a node
+    timer, and at the start of a run); a node skips computing a sample nobody would receive
     (``if p.read: p.send(...)``). A reader that matches later gets samples within 10 ms; with
     volatile QoS it never gets the ones published before it matched anyway.
     """
 
-    __slots__ = ('pub', 'read', 'encode')
+    __slots__ = ('pub', 'read', 'dds', 'encode', 'local', 'bus')
 
     def __init__(self, node: Node, topic: Topic) -> None:
         self.pub = node.create_publisher(_MSG_TYPES[topic.msgtype], topic.name,
                                          qos_profile(topic.qos))
         self.encode = codec_of(topic).encode
-        self.read = True
+        self.read = self.dds = True
+        self.bus = local_bus.bus_of(node.context)
+        self.local: list = []
+        if self.bus is not None:
+            self.local = self.bus.callbacks_of(self.pub.topic_name)
+            self.bus.add_publisher(node, self.pub.topic_name, self)
 
     def send(self, t_ns: int, *values) -> None:
-        """Encode one sample stamped ``t_ns`` and publish it."""
-        self.pub.publish(self.encode(t_ns, *values))
+        """Deliver one sample stamped ``t_ns`` in-process and, if read outside, over DDS."""
+        if self.local:
+            self.bus.post(self.local, (t_ns, *values))
+        if self.dds:
+            self.pub.publish(self.encode(t_ns, *values))
+
+    def readers(self) -> int:
+        """Return the subscribers it reaches: this process's and the matched DDS ones."""
+        return len(self.local) + self.pub.get_subscription_count()
 
     def refresh(self) -> None:
-        """Update ``read`` from the matched subscription count."""
-        self.read = self.pub.get_subscription_count() > 0
+        """Update ``dds`` from the matched subscription count, ``read`` from both."""
+        self.dds = self.pub.get_subscription_count() > 0
+        self.read = self.dds or bool(self.local)
 
 
 def refresh_readers(node: Node, pubs: Sequence[SamplePublisher],

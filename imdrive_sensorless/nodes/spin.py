@@ -13,7 +13,9 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
+from rclpy.utilities import get_default_context
 
+from . import local_bus
 from .params import check_overrides, check_params_files, params_files, user_args
 from ..config import read_config_text
 
@@ -122,11 +124,13 @@ def _spin(ex, nodes: list[Node]) -> None:
 
 def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
                executor: str = 'events', usage: str | None = None,
-               before_spin: Callable[[list[Node]], None] | None = None) -> int:
+               before_spin: Callable[[list[Node]], None] | None = None,
+               in_process: bool = False) -> int:
     """
     Initialise rclpy, build the nodes, spin them on one executor until shutdown.
 
     ``before_spin(nodes)`` runs once the nodes are built (and active), before the spin.
+    ``in_process``: the nodes hand each other the loop topics directly (``local_bus``).
 
     A node may set ``node.done = True`` to end the spin (e.g. the plant at the end of its
     scenario). ``-h``/``--help`` before ``--ros-args`` prints ``usage`` and returns 0. A bad
@@ -159,6 +163,8 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         return 2
     nodes: list[Node] = []
     status = 0
+    if in_process:
+        local_bus.enable(get_default_context())
     try:
         _build(factories, argv, profile, nodes)
         if before_spin is not None:
@@ -181,6 +187,7 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     finally:
         for n in nodes:
             n.destroy_node()
+        local_bus.disable(get_default_context())
         rclpy.try_shutdown()
         signal.signal(signal.SIGINT, signal.SIG_IGN if interrupted else previous)
     return status

@@ -1,0 +1,146 @@
+"""
+In-process delivery of the loop topics between the nodes of one process (``imdrive-stack``).
+
+As rclcpp's intra-process communication does, a sample published by one node of the process
+reaches the subscribers of the same process as its values, with no serialization, no DDS and
+no executor event; DDS carries it only to subscribers outside the process (a recorder, ``ros2
+topic echo``, a Foxglove bridge), which still see every loop topic on the graph through its
+publisher. A process turns it on with :func:`enable` before it builds its nodes; every
+``subscribe_values`` and ``SamplePublisher`` of a node in that context then goes through the
+bus for the topic's resolved name (namespaces and remaps apply). A loop topic delivered in the
+process is not subscribed over DDS: a publisher outside the process is not heard on it.
+
+Delivery is in order, one sample at a time, never nested: a publishing callback runs to its
+end before anyone receives, as over DDS, and its sample queues behind the ones pending. The
+queue is run by a zero-period timer of the executor, for at most ``SLICE_S`` of wall time per
+turn, so timers, services and parameter changes run between slices as they run between DDS
+messages.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import time
+from typing import Any, Callable
+
+from rclpy._rclpy_pybind11 import InvalidHandle
+from rclpy.clock import Clock, ClockType
+
+__all__ = ['LocalBus', 'enable', 'bus_of', 'SLICE_S']
+
+SLICE_S = 0.002         # wall time the bus delivers for before it yields to the executor (s)
+
+_BUSES: dict[int, 'LocalBus'] = {}
+
+
+class LocalBus:
+    """The in-process subscribers of each resolved loop topic, and the queue of samples."""
+
+    def __init__(self) -> None:
+        self.subscribers: dict[str, list[tuple[Any, Callable]]] = {}
+        self.callbacks: dict[str, list[Callable]] = {}
+        self.publishers: dict[str, list[Any]] = {}
+        self.queue: deque = deque()
+        self.draining = False
+        self.scheduled = False              # the resume timer is set
+        self.resume = None                  # the timer that continues a drain
+        self.resume_owner = None            # the node it belongs to (its cleanup destroys it)
+        self.delivered = 0
+
+    def callbacks_of(self, name: str) -> list[Callable]:
+        """Return the (live) list of the callbacks subscribed to ``name``."""
+        return self.callbacks.setdefault(name, [])
+
+    def subscribe(self, node, name: str, callback: Callable) -> None:
+        """Deliver ``name``'s samples to ``callback(t_ns, *values)`` of ``node``."""
+        if self.resume is None:
+            self._make_resume(node)
+        self.subscribers.setdefault(name, []).append((node, callback))
+        self.callbacks_of(name).append(callback)
+
+    def _make_resume(self, node) -> None:
+        # a cancelled zero-period timer, reset to run once (the EventsExecutor takes no guard
+        # conditions)
+        self.resume = node.create_timer(0.0, self._resumed,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.resume.cancel()
+        self.resume_owner = node
+
+    def add_publisher(self, node, name: str, publisher) -> None:
+        """Register ``node``'s publisher of ``name`` (for :meth:`forget`)."""
+        self.publishers.setdefault(name, []).append((node, publisher))
+
+    def local_readers(self, name: str) -> int:
+        """Return how many subscribers of this process take ``name``."""
+        return len(self.callbacks.get(name, ()))
+
+    def local_publishers(self, name: str) -> int:
+        """Return how many publishers of this process send ``name``."""
+        return len(self.publishers.get(name, ()))
+
+    def forget(self, node) -> None:
+        """Drop ``node``'s subscriptions and publishers (its ``cleanup``, its destruction)."""
+        for name, subs in self.subscribers.items():
+            subs[:] = [(n, cb) for n, cb in subs if n is not node]
+            self.callbacks_of(name)[:] = [cb for _, cb in subs]
+        for pubs in self.publishers.values():
+            pubs[:] = [(n, p) for n, p in pubs if n is not node]
+        if node is self.resume_owner:
+            self.resume = self.resume_owner = None
+            left = [n for subs in self.subscribers.values() for n, _ in subs]
+            if left:
+                self._make_resume(left[0])
+                if self.scheduled:
+                    self.resume.reset()
+
+    def post(self, callbacks: list[Callable], values: tuple) -> None:
+        """Queue one sample for ``callbacks``; it is delivered after the present callback."""
+        self.queue.append((tuple(callbacks), values))
+        if not self.draining and not self.scheduled:
+            # as over DDS, the publishing callback runs to its end before anyone receives
+            self.scheduled = True
+            self.resume.reset()
+
+    def _resumed(self) -> None:
+        try:
+            self.resume.cancel()
+        except InvalidHandle:           # its node is being destroyed: the process is ending
+            return
+        self.scheduled = False
+        self.drain()
+
+    def drain(self) -> None:
+        """Deliver the queued samples in order for at most ``SLICE_S``; resume later if more."""
+        if self.draining:
+            return
+        self.draining = True
+        q = self.queue
+        clock = time.perf_counter
+        end = clock() + SLICE_S
+        try:
+            while q:
+                callbacks, values = q.popleft()
+                for cb in callbacks:
+                    cb(*values)
+                self.delivered += 1
+                if q and clock() > end:
+                    self.scheduled = True
+                    self.resume.reset()
+                    return
+        finally:
+            self.draining = False
+
+
+def enable(context) -> LocalBus:
+    """Deliver the loop topics in-process among the nodes of ``context`` (before building)."""
+    return _BUSES.setdefault(id(context), LocalBus())
+
+
+def bus_of(context) -> LocalBus | None:
+    """Return ``context``'s bus, or ``None`` when its loop topics go over DDS."""
+    return _BUSES.get(id(context))
+
+
+def disable(context) -> None:
+    """Forget ``context``'s bus (the process's nodes are gone)."""
+    _BUSES.pop(id(context), None)
