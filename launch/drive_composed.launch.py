@@ -2,7 +2,8 @@
 The drive in one process: ``imdrive-stack`` (plant, estimator and controller on one executor).
 
     ros2 launch imdrive_sensorless drive_composed.launch.py [scenario:=...] [estimator:=...]
-        [feedback:=...] [namespace:=/drive1] [log_level:=info]
+        [feedback:=...] [namespace:=/drive1] [log_level:=info] [mode:=realtime]
+        [realtime_factor:=1.0]
 
 The same nodes, parameters files and arguments as ``drive.launch.py``; the plant runs the
 scenario to its end and the launch ends with it.
@@ -34,6 +35,8 @@ def generate_launch_description() -> LaunchDescription:
                                 '-p', ['scenario:=', arg('scenario')],
                                 '-p', ['estimator:kind:=', arg('estimator')],
                                 '-p', ['controller:feedback:=', arg('feedback')],
+                                '-p', ['plant:mode:=', arg('mode')],
+                                '-p', ['plant:realtime_factor:=', arg('realtime_factor')],
                                 '-p', 'plant:exit_when_done:=true',
                                 '-p', 'plant:wait_for_subscribers:=2'],
                  on_exit=Shutdown(reason='the stack ran the scenario to its end')),

@@ -134,8 +134,9 @@ CONTROLLER = (
 PLANT = (
     _ro('scenario', '', 'Scenario name or path (load profile, plant deviations, duration); '
         'empty: nominal plant, no load, runs until stopped'),
-    _ro('mode', 'lockstep', "'lockstep' (wait for each command) or 'free_run' (paced to the "
-        'wall clock)'),
+    _ro('mode', 'lockstep', "'lockstep' (wait for each command), 'free_run' (paced to the "
+        "wall clock, holding a late command) or 'realtime' (lockstep paced to the wall clock, "
+        'deadline misses counted)'),
     _ro('seed', 0, "Seed of the sensor noise (-1: the scenario's)", -1, 2**31 - 1),
     _ro('sample_period_s', CONTROL_PERIOD_S, 'Control and simulation period (s)', 1e-5, 1e-2),
     _ro('duration_s', -1.0, "Simulated time to run (s); -1: the scenario's, 0: forever", -1.0,
@@ -147,7 +148,8 @@ PLANT = (
     _ro('clock_every_n', 12, 'Publish /clock every n samples', 1, 12000),
     _ro('publish_clock', True, 'Publish /clock: true on one plant of a graph, false on the '
         'others (their nodes then run on the clock of that one, with use_sim_time)'),
-    ParamSpec('realtime_factor', 0.1, 'Free-running pace: simulated s per wall s', 1e-4, 10.0),
+    ParamSpec('realtime_factor', 0.1, 'Pace of free_run and realtime: simulated s per wall s '
+              '(imdrive-stack --realtime: 1.0)', 1e-4, 10.0),
     ParamSpec('command_timeout_s', 1.0, 'Wall time without a command before the inverter is '
               'turned off (s)', 0.01, 600.0),
     ParamSpec('load_torque_scale', 1.0, 'Multiplier on the scenario load profile (-)', 0.0,

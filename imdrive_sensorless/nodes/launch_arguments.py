@@ -23,6 +23,10 @@ DRIVE = (
     ('log_level', 'info', "the nodes' log level"),
 )
 
-# the one-process drive (imdrive-stack): no recorder, and it publishes /clock
+# the one-process drive (imdrive-stack): no recorder, and it publishes /clock; its pace
 COMPOSED = tuple(a for a in DRIVE
-                 if a[0] in ('scenario', 'estimator', 'feedback', 'namespace', 'log_level'))
+                 if a[0] in ('scenario', 'estimator', 'feedback', 'namespace', 'log_level')) + (
+    ('mode', 'lockstep', "the plant's pace: lockstep | realtime (lockstep paced to the wall "
+                         'clock, deadline misses counted) | free_run'),
+    ('realtime_factor', '1.0', 'simulated s per wall s of mode realtime and free_run'),
+)

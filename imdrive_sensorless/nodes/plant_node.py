@@ -41,6 +41,18 @@ from ..wire.stamps import sample_of_ns, stamp_ns
 START_SETTLE_S = 0.2       # how long the start conditions hold before sample 0 (wall s)
 
 
+def wait_until(t: float) -> None:
+    """Return at monotonic time ``t``: sleep to 1 ms before it, then poll the clock."""
+    # a timer wakes the executor up to a few hundred us late, more than the period at 12 kHz;
+    # the last millisecond is spent polling (the process's one loop thread has nothing else to
+    # do before this sample goes out)
+    left = t - time.monotonic()
+    if left > 0.002:
+        time.sleep(left - 0.001)
+    while time.monotonic() < t:
+        pass
+
+
 @dataclass
 class PlantRun:
     """What ``configure`` made of the structural parameters (dropped at ``cleanup``)."""
@@ -91,9 +103,9 @@ class PlantNode(DriveNode):
 
     def check_structural(self, values: dict) -> None:
         """Refuse an unknown mode or scenario."""
-        if values['mode'] not in ('lockstep', 'free_run'):
-            raise ValueError(f"parameter mode must be 'lockstep' or 'free_run', got "
-                             f"{values['mode']!r}")
+        if values['mode'] not in PlantLoop.MODES:
+            raise ValueError(f"parameter mode must be one of {', '.join(PlantLoop.MODES)}, "
+                             f"got {values['mode']!r}")
         if values['scenario']:
             load_scenario(values['scenario'])
 
@@ -207,9 +219,8 @@ class PlantNode(DriveNode):
         # shows on a sample topic matched (DDS matches each writer-reader pair on its own: a
         # recorder matched on the currents need not be on the encoder yet)
         need = self.structural['wait_for_subscribers']
-        return (self.run.pub_i.pub.get_subscription_count() >= need
-                and self.run.pub_u.pub.get_subscription_count()
-                + self.run.pub_term.pub.get_subscription_count() >= min(need, 2)
+        return (self.run.pub_i.readers() >= need
+                and self.run.pub_u.readers() + self.run.pub_term.readers() >= min(need, 2)
                 and (need == 0 or self.count_publishers(T.VOLTAGE_COMMAND.name) >= 1)
                 and all(self.count_subscribers(p.pub.topic_name) <= p.pub.get_subscription_count()
                         for p in self.run.sample_pubs))
@@ -245,6 +256,8 @@ class PlantNode(DriveNode):
 
     def _stepped(self, n: int) -> None:
         if n:
+            if self.run.mode == 'realtime':
+                wait_until(self.run.loop.due)
             self._publish_sample()
         if self.run.loop.log.events:
             self._log()
@@ -257,6 +270,12 @@ class PlantNode(DriveNode):
         self._diagnostics()
         self.get_logger().info(f'scenario complete at sample {self.run.plant.k} '
                                f'({self.run.plant.k * self.run.T_s:.3f} s)')
+        loop = self.run.loop
+        if self.run.mode == 'realtime':
+            self.get_logger().info(
+                f'real time at {loop.realtime_factor:g}x: {loop.deadline_misses} deadline '
+                f'misses in {self.run.plant.k} samples (worst '
+                f'{1e3 * loop.worst_lateness_s:.3f} ms late)')
         if self.structural['exit_when_done']:
             # linger a moment so the reliable writers deliver the last samples before exit
             self.run.linger = wall_timer(self, 1.0, self._end)
@@ -265,8 +284,6 @@ class PlantNode(DriveNode):
         self.done = True
 
     def _on_command(self, t_ns: int, x: float, y: float, _z: float) -> None:
-        if not self.context.ok():
-            return
         if not self.active:
             self.run.paused_cmd = (sample_of_ns(t_ns, self.run.T_s), complex(x, y))
             return
@@ -291,7 +308,7 @@ class PlantNode(DriveNode):
                 self.get_logger().info('subscribers and controller present: starting')
                 self._publish_sample()
             return
-        if self.run.mode == 'lockstep':
+        if self.run.mode != 'free_run':
             self._stepped(self.run.loop.tick(time.monotonic()))
 
     def _free_tick(self) -> None:
@@ -323,6 +340,8 @@ class PlantNode(DriveNode):
              'rejected_commands': ' '.join(f'{r}={n}' for r, n in
                                            sorted(loop.log.counts.items())) or 'none',
              'inverter_off': loop.inverter_off,
+             'deadline_misses': loop.deadline_misses,
+             'worst_lateness_ms': f'{1e3 * loop.worst_lateness_s:.3f}',
              'phase_currents_a': ' '.join(f'{x:.3f}' for x in inverse_clarke(s.i_s))}))
 
 

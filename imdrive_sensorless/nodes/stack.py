@@ -1,11 +1,17 @@
 """
 ``imdrive-stack``: the plant, estimator and controller nodes in one process on one executor.
 
-The same node classes as the three executables, still talking over topics (intra-process DDS),
-for speed when nobody needs them apart; ``--ros-args --params-file`` files keyed by node name
-configure each, as for the separate processes. Both ways give the same numbers.
-``--foxglove [PORT]`` streams the loop to Foxglove while it runs (``live.stack_view``);
-``--foxglove-wait S`` holds the start until a client subscribes (at most S s).
+The same node classes as the three executables, for speed when nobody needs them apart. The
+loop topics pass between them in-process (``local_bus``: no serialization, no DDS), and over DDS
+to whoever subscribes from outside (a recorder, ``ros2 topic echo``, Foxglove);
+``--dds-loop`` sends them over DDS between the three nodes too. ``--ros-args --params-file``
+files keyed by node name configure each, as for the separate processes. Every way gives the
+same numbers.
+``--realtime [FACTOR]`` paces the loop to the wall clock (the plant's ``mode: realtime`` at
+``realtime_factor`` FACTOR, default 1.0: real time) and counts the deadline misses (its log
+at the end, its diagnostics). ``--foxglove [PORT]`` streams the loop to Foxglove while it runs
+(``live.stack_view``); ``--foxglove-wait S`` holds the start until a client subscribes (at most
+S s).
 """
 
 from __future__ import annotations
@@ -26,12 +32,21 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='imdrive-stack', add_help=False)
     ap.add_argument('--foxglove', type=int, nargs='?', const=8765, metavar='PORT')
     ap.add_argument('--foxglove-wait', type=float, default=0.0, metavar='S')
+    ap.add_argument('--dds-loop', action='store_true')
+    ap.add_argument('--realtime', type=float, nargs='?', const=1.0, metavar='FACTOR')
     return ap
+
+
+def realtime_args(argv: list[str], factor: float) -> list[str]:
+    """Return ``argv`` with the plant in ``realtime`` mode at ``factor`` (its ROS arguments)."""
+    ros = [] if '--ros-args' in argv else ['--ros-args']
+    return [*argv, *ros, '-p', 'plant:mode:=realtime', '-p', f'plant:realtime_factor:={factor}']
 
 
 def usage() -> str:
     """``imdrive-stack --help``: this, then each node's parameters (keyed by node name)."""
-    head = (f'usage: imdrive-stack [--foxglove [PORT] [--foxglove-wait S]] '
+    head = (f'usage: imdrive-stack [--realtime [FACTOR]] [--dds-loop] [--foxglove [PORT] '
+            f'[--foxglove-wait S]] '
             f'[--ros-args [--params-file FILE] ...]\n\n{__doc__.strip()}\n')
     parts = [plant_node.usage(), estimator_node.usage(), controller_node.usage()]
     return head + '\n' + '\n\n'.join(p.split('\n\n', 1)[1] for p in parts)
@@ -65,6 +80,8 @@ def main(args: Sequence[str] | None = None) -> None:
         print(f'imdrive-stack: error: unknown argument(s) {" ".join(unknown)} (--help)',
               file=sys.stderr)
         raise SystemExit(2)
+    if opts.realtime is not None:
+        argv = realtime_args(argv, opts.realtime)
     before, view = None, None
     if opts.foxglove is not None:
         try:
@@ -74,7 +91,7 @@ def main(args: Sequence[str] | None = None) -> None:
             raise SystemExit(2)
     try:
         status = spin_nodes([PlantNode, EstimatorNode, ControllerNode], argv, usage=usage(),
-                            before_spin=before)
+                            before_spin=before, in_process=not opts.dds_loop)
     finally:
         if view is not None:
             view.close()

@@ -136,6 +136,46 @@ def test_plant_treats_a_rejected_command_as_missing():
     assert any('nonfinite' in t for t in texts) and any('inverter off' in t for t in texts)
 
 
+def test_realtime_plant_paces_each_sample_and_counts_the_commands_past_their_deadline():
+    T = PlantConfig().T_s
+    loop = PlantLoop(DrivePlant(PlantConfig(), np.random.default_rng(0)), mode='realtime',
+                     realtime_factor=1.0)
+    ref = DrivePlant(PlantConfig(), np.random.default_rng(0))
+    loop.start(100.0)
+    assert loop.due == 100.0                             # sample 0 goes out at the start
+    # the command for k comes 0.5 T after sample k went out: in time, the next one is due
+    # one period after the last
+    for k in range(5):
+        assert loop.command(k, 5.0 + 0j, loop.due + 0.5 * T) == 1
+        assert loop.due == pytest.approx(100.0 + (k + 1) * T, abs=1e-12)
+    assert loop.deadline_misses == 0
+    # the command for 5 comes 3 periods after sample 5 went out: a miss, 2 T late; applied
+    # all the same, and the schedule restarts from it
+    late_at = loop.due + 3 * T
+    assert loop.command(5, 5.0 + 0j, late_at) == 1 and loop.k == 6
+    assert loop.deadline_misses == 1
+    assert loop.worst_lateness_s == pytest.approx(2 * T, rel=1e-9)
+    assert loop.due == late_at
+    assert loop.command(6, 5.0 + 0j, late_at + 0.9 * T) == 1 and loop.deadline_misses == 1
+    assert loop.log.counts['deadline missed'] == 1
+    # the numbers are lockstep's: the same commands give the same plant
+    for _ in range(7):
+        ref.step(5.0 + 0j)
+    assert loop.plant.sample.i_s == ref.sample.i_s
+    # at half real time a period is 2 T of wall time
+    slow = PlantLoop(DrivePlant(PlantConfig(), np.random.default_rng(0)), mode='realtime',
+                     realtime_factor=0.5)
+    slow.start(0.0)
+    slow.command(0, 5.0 + 0j, 1.5 * T)
+    assert slow.deadline_misses == 0 and slow.due == pytest.approx(2 * T)
+    # a pause does not count as misses: resuming restarts the schedule
+    slow.resume(50.0)
+    slow.command(1, 5.0 + 0j, 50.0 + T)
+    assert slow.deadline_misses == 0 and slow.due == pytest.approx(50.0 + 2 * T)
+    with pytest.raises(ValueError, match='realtime'):
+        PlantLoop(ref, mode='real time')
+
+
 def _controller():
     cfg = ControllerConfig()
     return ControllerLoop(cfg, False, lambda t: 50.0)

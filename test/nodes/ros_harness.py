@@ -7,6 +7,7 @@ from pathlib import Path
 import signal
 import subprocess
 import time
+from typing import Sequence
 
 from geometry_msgs.msg import Vector3Stamped
 from imdrive_sensorless.cli.executables import executable
@@ -31,9 +32,10 @@ estimator:
 KEEP_ALL = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL)
 
 
-def start(exe: str, *ros_args: str, log: Path | None = None) -> subprocess.Popen:
-    """Start an installed console script (as a user would) with ``--ros-args``."""
-    cmd = [str(executable(exe))]
+def start(exe: str, *ros_args: str, log: Path | None = None,
+          args: Sequence[str] = ()) -> subprocess.Popen:
+    """Start an installed console script (as a user would): ``args``, then ``--ros-args``."""
+    cmd = [str(executable(exe)), *args]
     if ros_args:
         cmd += ['--ros-args', *ros_args]
     out = open(log, 'w') if log else subprocess.DEVNULL

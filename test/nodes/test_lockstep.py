@@ -68,23 +68,35 @@ def test_three_processes_match_imdrive_sim(tmp_path, short_scenario):
     assert abs(probe.truth[n] - 40.0) < 2.0
 
 
-def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario):
+def _log_s(text, marker):
+    line = next(line for line in text.splitlines() if marker in line)
+    return float(line.split('[')[2].split(']')[0])
+
+
+# in-process delivery (the default), DDS between the three nodes, real time, and ten times
+# real time: a pace no machine here keeps (a sample costs tens of us, the period is 8.3 us)
+@pytest.mark.parametrize('args', [(), ('--dds-loop',), ('--realtime',), ('--realtime', '10')],
+                         ids=['in-process', 'dds-loop', 'realtime', 'realtime-10x'])
+def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario, args):
     probe = Probe(topics=('speed', 'truth', 'currents'))
     sc = f'scenario:={short_scenario}'
     # four readers of the currents: estimator, controller, the probe's and its gate
     proc = start('imdrive-stack', '-p', f'plant:{sc}', '-p', f'estimator:{sc}',
                  '-p', f'controller:{sc}', '-p', 'plant:wait_for_subscribers:=4',
                  '-p', 'plant:exit_when_done:=true', '-p', 'plant:command_timeout_s:=30.0',
-                 log=tmp_path / 'stack.log')
-    n = int(round(load_scenario(short_scenario).duration_s * 12000))
+                 log=tmp_path / 'stack.log', args=args)
+    duration = load_scenario(short_scenario).duration_s
+    n = int(round(duration * 12000))
     try:
         assert probe.gate_when_matched(120.0)
         ok = probe.spin_until(lambda: n in probe.speed and n in probe.truth, 240.0)
+        probe.spin_until(lambda: bool(probe.diag_values('plant')), 10.0)
         code = proc.wait(timeout=30)
     finally:
         stop(proc)
         probe.close()
-    assert ok and code == 0, (tmp_path / 'stack.log').read_text()
+    log = (tmp_path / 'stack.log').read_text()
+    assert ok and code == 0, log
     kind, overrides = resolve_estimator(DEFAULT_ESTIMATOR)          # the stack's default
     ref = simulate(load_scenario(short_scenario), kind, 'sensorless',
                    estimator_overrides=overrides)
@@ -92,6 +104,18 @@ def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario):
     assert len(ks) > 0.9 * n
     w = np.array([probe.speed[k] for k in ks])
     assert np.max(np.abs(w - ref.w_est[ks - 1])) < 1e-9
+    if args[:1] == ('--realtime',):
+        factor = float(args[1]) if len(args) > 1 else 1.0
+        wall = _log_s(log, 'scenario complete') - _log_s(log, 'starting')
+        # paced: never faster than the wall clock at the factor
+        assert wall >= 0.99 * duration / factor, log
+        summary = next(line for line in log.splitlines() if 'deadline misses' in line)
+        misses = int(summary.split('x: ')[1].split()[0])
+        assert f'real time at {factor:g}x' in summary
+        diag = probe.diag_values('plant')
+        assert diag and 'deadline_misses' in diag[-1]
+        if factor == 10:
+            assert misses > 0 and 'rejected command' in log and '(deadline missed)' in log
 
 
 def test_sensored_lockstep_matches_imdrive_sim(tmp_path, short_scenario):

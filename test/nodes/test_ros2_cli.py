@@ -153,18 +153,20 @@ def _clean(text: str, processes: int) -> None:
         assert bad not in text, f'{bad!r} in:\n{text[-4000:]}'
 
 
-@pytest.mark.parametrize('launch_file, processes', [('drive.launch.py', 3),
-                                                    ('drive.launch.xml', 3),
-                                                    ('drive.launch.yaml', 3),
-                                                    ('drive_composed.launch.py', 1)])
-def test_launch_runs_the_scenario_to_its_end(ros, launch_file, processes):
-    run = _Launch(ros, launch_file, f'scenario:={ros[1] / "short.yaml"}', 'estimator:=dkf')
+@pytest.mark.parametrize('launch_file, processes, extra', [
+    ('drive.launch.py', 3, ()), ('drive.launch.xml', 3, ()), ('drive.launch.yaml', 3, ()),
+    ('drive_composed.launch.py', 1, ()), ('drive_composed.launch.py', 1, ('mode:=realtime',))])
+def test_launch_runs_the_scenario_to_its_end(ros, launch_file, processes, extra):
+    run = _Launch(ros, launch_file, f'scenario:={ros[1] / "short.yaml"}', 'estimator:=dkf',
+                  *extra)
     try:
         assert run.wait() == 0, run.text[-4000:]
     finally:
         run.kill()
     assert 'scenario complete at sample 6000' in run.text
     assert 'estimator configured: dkf + tls' in run.text
+    if extra:                                     # paced to the wall clock, misses counted
+        assert 'real time at 1x:' in run.text and 'deadline misses in 6000 samples' in run.text
     _clean(run.text, processes)
 
 

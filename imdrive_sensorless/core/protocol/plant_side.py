@@ -38,15 +38,23 @@ class PlantLoop:
 
     ``command(k, u, now)`` and ``tick(now)`` return how many samples the plant stepped (the
     node publishes the new sample after each). ``now`` is a monotonic time (s) passed in.
-    ``mode`` is 'lockstep' or 'free_run' (``tick`` paces the plant at ``realtime_factor``).
+    ``mode`` is 'lockstep', 'free_run' (``tick`` paces the plant at ``realtime_factor``) or
+    'realtime': lockstep paced to the wall clock at ``realtime_factor`` (1.0: real time).
+    There the present sample is published no earlier than ``due`` (the node waits for it),
+    one period after the last; its command is due one period after that. A command later
+    than that is a deadline miss: counted (``deadline_misses``, ``worst_lateness_s``), a
+    rejection episode in the log, applied all the same (the numbers stay the simulation's),
+    and the next sample is due at once (the schedule restarts from the miss).
     """
+
+    MODES = ('lockstep', 'free_run', 'realtime')
 
     def __init__(self, plant: DrivePlant, mode: str = 'lockstep', timeout_s: float = 1.0,
                  hold_s: float = 0.2, off_step_s: float = 0.01, realtime_factor: float = 0.1,
                  u_limit: float | None = None, n_end: int | None = None,
                  before_step: Callable[[], None] | None = None) -> None:
-        if mode not in ('lockstep', 'free_run'):
-            raise ValueError(f"mode must be 'lockstep' or 'free_run', got {mode!r}")
+        if mode not in self.MODES:
+            raise ValueError(f"mode must be one of {', '.join(self.MODES)}, got {mode!r}")
         self.plant = plant
         self.mode = mode
         self.timeout_s = timeout_s
@@ -71,6 +79,9 @@ class PlantLoop:
         self._cmd: tuple[int, complex] | None = None
         self._cmd_wall = -1e9
         self._free_next = 0.0
+        self.due = 0.0                       # realtime: when the present sample goes out
+        self.deadline_misses = 0
+        self.worst_lateness_s = 0.0
 
     @property
     def k(self) -> int:
@@ -82,12 +93,14 @@ class PlantLoop:
         self.started = True
         self._last_step = now
         self._free_next = now
+        self.due = now
         self._cmd_wall = now              # the first command has timeout_s to come
 
     def resume(self, now: float) -> None:
         """Go on after a pause (the node was inactive): the watchdog and pace restart now."""
         self._last_step = now
         self._free_next = now
+        self.due = now
         self._cmd_wall = now
         self._alive_at = -1e9
 
@@ -151,7 +164,22 @@ class PlantLoop:
         if self.inverter_off:
             self.inverter_off = False
             self.log.add(INFO, k, f'plant: commands are back at sample {k}: inverter on')
+            self.due = now
+        elif self.mode == 'realtime':
+            self._pace(k, now)
         return self._step(u, now)
+
+    def _pace(self, k: int, now: float) -> None:
+        """Check the command for ``k`` against its deadline; set when ``k + 1`` goes out."""
+        deadline = self.due + self.plant.config.T_s / self.realtime_factor
+        late = now - deadline
+        if late > 0.0:
+            self.deadline_misses += 1
+            self.worst_lateness_s = max(self.worst_lateness_s, late)
+            self.log.reject('deadline missed', k, 'command')
+            self.due = now
+        else:
+            self.due = deadline
 
     def tick(self, now: float) -> int:
         """Run the watchdog (lockstep) or the pace (free run); return the samples stepped."""
@@ -174,6 +202,7 @@ class PlantLoop:
             # tick to answer it
             n = self._step(GATES_OFF, now)
             self._last_step = now - self.timeout_s + self.off_step_s
+            self.due = now
             return n
         return 0
 
