@@ -11,6 +11,7 @@ import argparse
 import json
 from pathlib import Path
 import statistics
+import subprocess
 import sys
 import time
 from typing import Callable
@@ -152,7 +153,6 @@ def _run_processes(cmds: list[list[str]], log: Path) -> str:
     """Start ``cmds`` on a private domain, wait for the last, SIGINT the others; the log."""
     import os
     import random
-    import subprocess
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=str(random.randint(120, 200)))
     procs = []
@@ -184,6 +184,39 @@ def _ros_realtime_factor(composed: bool, *stack_args: str) -> float:
                 [str(bindir / 'plant_node'), '--ros-args', '-p', s, '-p',
                  'exit_when_done:=true']]
     text = _run_processes(cmds, tmp / 'plant.log')
+    return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
+
+
+def two_hosts_realtime_factor() -> float:
+    """
+    Return the lockstep's real-time factor with the plant on one host, the rest on another.
+
+    The hosts are the tests' network namespaces (``test/nodes/netns.py``: a veth pair, DDS over
+    UDP); NaN where the machine does not permit them.
+    """
+    import tempfile
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'nodes'))
+    from netns import Lan, Unavailable
+    tmp = Path(tempfile.mkdtemp())
+    sc = tmp / 'ros-bench.yaml'
+    sc.write_text(_ROS_SCENARIO)
+    bindir = Path(sys.executable).parent
+    s = f'scenario:={sc}'
+    try:
+        lan = Lan(2)
+    except Unavailable as err:
+        print(f'two hosts: {err}', file=sys.stderr)
+        return float('nan')
+    with lan, open(tmp / 'plant.log', 'w') as fh:
+        others = [lan.run(1, [str(bindir / exe), '--ros-args', '-p', s],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                  for exe in ('estimator_node', 'controller_node')]
+        lan.run(0, [str(bindir / 'plant_node'), '--ros-args', '-p', s, '-p',
+                    'exit_when_done:=true'], stdout=fh, stderr=subprocess.STDOUT).wait(600)
+        for p in others:
+            p.send_signal(2)
+            p.wait(timeout=30)
+    text = (tmp / 'plant.log').read_text()
     return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
 
 
@@ -350,6 +383,7 @@ FIGURES: dict[str, Callable[[], float]] = {
     'sim_batch_scenario_seconds_per_wall_second': sim_batch_seconds_per_wall_second,
     'ros_ring_three_process_12khz_realtime_factor': lambda: ring_realtime_factor(3),
     'ros_lockstep_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=False),
+    'ros_two_hosts_lockstep_12khz_realtime_factor': two_hosts_realtime_factor,
     'ros_ring_one_process_12khz_realtime_factor': lambda: ring_realtime_factor(1),
     'ros_composed_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=True),
     'ros_composed_dds_loop_12khz_realtime_factor':

@@ -31,6 +31,8 @@ from ..core.params import CONTROL_PERIOD_S
 from ..core.sim.metrics import error_stats, PRE_FLUX_S
 from ..nodes.domain import free_domain_id
 from ..wire import topics as T
+from ..wire.blocks import block_topic, decode_block
+from ..wire.stamps import sample_of_ns
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -56,10 +58,8 @@ class _Monitor:
         from rclpy.experimental import EventsExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rclpy.task import Future
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import String
-        from ..nodes.messaging import qos_profile, sample_of
-        self._k = lambda m: sample_of(m.header.stamp, CONTROL_PERIOD_S)
+        from std_msgs.msg import Float64MultiArray, String
+        from ..nodes.messaging import qos_profile
         self.est: dict[int, float] = {}
         self.truth: dict[int, float] = {}
         self.latest = 0                                  # newest truth sample (progress)
@@ -69,11 +69,13 @@ class _Monitor:
         self.node = rclpy.create_node('demo_monitor', context=self.ctx)
         keep_all = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                               history=HistoryPolicy.KEEP_ALL)
-        k, sub = self._k, self.node.create_subscription
-        # the estimated speed (its writer exists before the plant starts)
-        self.estimates = sub(JointState, T.ESTIMATED_SPEED.name,
-                             lambda m: self.est.__setitem__(k(m), m.velocity[0]), keep_all)
-        sub(JointState, T.TRUTH_ROTOR.name, self._on_truth, keep_all)
+        sub = self.node.create_subscription
+        # the estimated and the true speed in blocks (wire.blocks: off the loop's path; the
+        # estimator's writer exists before the plant starts)
+        self.estimates = sub(Float64MultiArray, block_topic(T.ESTIMATED_SPEED).name,
+                             self._on_estimates, keep_all, raw=True)
+        sub(Float64MultiArray, block_topic(T.TRUTH_ROTOR).name, self._on_truth, keep_all,
+            raw=True)
         sub(String, T.RECORDER_MATCHED.name,
             lambda m: setattr(self, 'recorded', set(m.data.split())),
             qos_profile(T.RECORDER_MATCHED.qos))
@@ -81,10 +83,20 @@ class _Monitor:
         self.ex.add_node(self.node)
         self._never = Future()                           # spun on in slices, never completes
 
-    def _on_truth(self, m) -> None:
-        k = self._k(m)
-        self.truth[k] = m.velocity[0]
-        self.latest = max(self.latest, k)
+    def _speeds(self, topic, data: bytes) -> dict[int, float]:
+        # rows: stamp, positions, velocities (the first joint's speed), efforts
+        rows = decode_block(topic, data)
+        ks = sample_of_ns(rows[:, 0].astype(np.int64), CONTROL_PERIOD_S)
+        return dict(zip(ks.tolist(), rows[:, 1 + len(topic.joints)].tolist()))
+
+    def _on_estimates(self, data: bytes) -> None:
+        self.est.update(self._speeds(T.ESTIMATED_SPEED, data))
+
+    def _on_truth(self, data: bytes) -> None:
+        got = self._speeds(T.TRUTH_ROTOR, data)
+        self.truth.update(got)
+        if got:
+            self.latest = max(self.latest, max(got))
 
     def spin(self, seconds: float = 0.05) -> None:
         """Deliver what arrived, for up to ``seconds``."""
@@ -162,8 +174,9 @@ def _launch(mon: _Monitor, procs: _Processes, estimator: str, bag: Path) -> None
     # the recorder must be matched on every topic before the loop starts (volatile QoS: a
     # writer sends nothing to a reader it has not matched): on the graph, and then pair by
     # pair with the estimator's and controller's writers, which it publishes
-    mon.spin_until(lambda: mon.node.count_subscribers(T.VOLTAGE_COMMAND.name) >= 1
-                   and mon.node.count_subscribers(T.ESTIMATED_SPEED.name) >= 3, 60.0)
+    mon.spin_until(lambda: mon.node.count_subscribers(block_topic(T.VOLTAGE_COMMAND).name) >= 1
+                   and mon.node.count_subscribers(block_topic(T.ESTIMATED_SPEED).name) >= 2,
+                   60.0)
     mon.spin_until(lambda: _RECORDER_NEEDS <= mon.recorded, 60.0)
     mon.spin_until(lambda: mon.estimates.get_publisher_count() > 0, 60.0)
     # the plant starts once estimator, controller and recorder subscribe to its currents

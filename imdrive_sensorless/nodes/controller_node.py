@@ -99,9 +99,9 @@ class ControllerNode(DriveNode):
         run.reference_limit = next(s.hi for s in CONTROLLER
                                    if s.name == 'speed_reference_rad_s')
         run.loop = self._new_loop()
-        run.pub_u = SamplePublisher(self, T.VOLTAGE_COMMAND)
-        if run.pub_u.local:         # in-process: over DDS only while read outside the process
-            refresh_readers(self, (run.pub_u,))
+        # sent whoever reads it (a plant may match at any time), unless in-process
+        run.pub_u = SamplePublisher(self, T.VOLTAGE_COMMAND, always=True)
+        refresh_readers(self, (run.pub_u,))
         run.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS.name,
                                              qos_profile(T.DIAGNOSTICS.qos))
         subscribe_values(self, T.PHASE_CURRENTS, self._on_current)

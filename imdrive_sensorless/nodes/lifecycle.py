@@ -21,6 +21,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.parameter import Parameter
 
 from . import local_bus
+from .messaging import flush_blocks
 from .params import checked, declare_params, ParamValidator
 from ..core.param_specs import live, ParamSpec, structural, with_defaults
 
@@ -156,6 +157,12 @@ class DriveNode(LifecycleNode):
                 self.undeclare_parameter(name)
         self._live_names = []
 
+    def destroy_node(self) -> None:
+        """Send the pending blocks (what a recorder has not had yet), then destroy the node."""
+        if getattr(self, 'run', None) is not None:
+            flush_blocks(self.run)
+        super().destroy_node()
+
     # -- entities ---------------------------------------------------------------------------
     def _entities(self) -> dict[str, set]:
         return {'publisher': set(self.publishers), 'subscription': set(self.subscriptions),
@@ -165,6 +172,8 @@ class DriveNode(LifecycleNode):
     def _teardown(self) -> None:
         """Destroy what ``configure`` made (``release``, entities, live parameters)."""
         self.active = False
+        if self.run is not None:
+            flush_blocks(self.run)
         self.release()
         bus = local_bus.bus_of(self.context)
         if bus is not None:

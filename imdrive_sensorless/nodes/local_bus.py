@@ -12,25 +12,31 @@ process is not subscribed over DDS: a publisher outside the process is not heard
 
 Delivery is in order, one sample at a time, never nested: a publishing callback runs to its
 end before anyone receives, as over DDS, and its sample queues behind the ones pending. The
-queue is run by a zero-period timer of the executor, for at most ``SLICE_S`` of wall time per
-turn, so timers, services and parameter changes run between slices as they run between DDS
-messages.
+queue is run from the executor's own event queue (an empty message to itself on a hidden topic
+wakes it), for at most ``SLICE_S`` of wall time per turn, so timers, services and parameter
+changes run between slices as they run between DDS messages.
 """
 
 from __future__ import annotations
 
 from collections import deque
+import os
 import time
 from typing import Any, Callable
 
 from rclpy._rclpy_pybind11 import InvalidHandle
-from rclpy.clock import Clock, ClockType
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Empty
 
 __all__ = ['LocalBus', 'enable', 'bus_of', 'SLICE_S']
 
 SLICE_S = 0.002         # wall time the bus delivers for before it yields to the executor (s)
 
 _BUSES: dict[int, 'LocalBus'] = {}
+_WAKE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                       depth=10)
+_EMPTY = serialize_message(Empty())
 
 
 class LocalBus:
@@ -42,9 +48,9 @@ class LocalBus:
         self.publishers: dict[str, list[Any]] = {}
         self.queue: deque = deque()
         self.draining = False
-        self.scheduled = False              # the resume timer is set
-        self.resume = None                  # the timer that continues a drain
-        self.resume_owner = None            # the node it belongs to (its cleanup destroys it)
+        self.scheduled = False              # a wake-up is on its way
+        self.resume = None                  # the wake-up's publisher (with its subscription)
+        self.resume_owner = None            # the node they belong to (its cleanup destroys them)
         self.delivered = 0
 
     def callbacks_of(self, name: str) -> list[Callable]:
@@ -59,12 +65,19 @@ class LocalBus:
         self.callbacks_of(name).append(callback)
 
     def _make_resume(self, node) -> None:
-        # a cancelled zero-period timer, reset to run once (the EventsExecutor takes no guard
-        # conditions)
-        self.resume = node.create_timer(0.0, self._resumed,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.resume.cancel()
+        # the queue is run from a callback of the executor's own event queue: an empty message
+        # to itself on a hidden topic of this process (the EventsExecutor takes no guard
+        # conditions, and a zero-period timer re-armed from its own callback starved the
+        # service requests: the timers run before the queue, 16-33 s per lifecycle request in
+        # test_change_state)
+        name = f'/_imdrive_local_bus/p{os.getpid()}_{id(self) % 1000000}'
+        self.resume = node.create_publisher(Empty, name, _WAKE_QOS)
+        node.create_subscription(Empty, name, self._resumed, _WAKE_QOS, raw=True)
         self.resume_owner = node
+
+    def _schedule(self) -> None:
+        self.scheduled = True
+        self.resume.publish(_EMPTY)
 
     def add_publisher(self, node, name: str, publisher) -> None:
         """Register ``node``'s publisher of ``name`` (for :meth:`forget`)."""
@@ -91,23 +104,21 @@ class LocalBus:
             if left:
                 self._make_resume(left[0])
                 if self.scheduled:
-                    self.resume.reset()
+                    self._schedule()
 
     def post(self, callbacks: list[Callable], values: tuple) -> None:
         """Queue one sample for ``callbacks``; it is delivered after the present callback."""
         self.queue.append((tuple(callbacks), values))
         if not self.draining and not self.scheduled:
             # as over DDS, the publishing callback runs to its end before anyone receives
-            self.scheduled = True
-            self.resume.reset()
+            self._schedule()
 
-    def _resumed(self) -> None:
-        try:
-            self.resume.cancel()
-        except InvalidHandle:           # its node is being destroyed: the process is ending
-            return
+    def _resumed(self, _data: bytes) -> None:
         self.scheduled = False
-        self.drain()
+        try:
+            self.drain()
+        except InvalidHandle:          # a node is being destroyed: the process is ending
+            pass
 
     def drain(self) -> None:
         """Deliver the queued samples in order for at most ``SLICE_S``; resume later if more."""
@@ -124,8 +135,7 @@ class LocalBus:
                     cb(*values)
                 self.delivered += 1
                 if q and clock() > end:
-                    self.scheduled = True
-                    self.resume.reset()
+                    self._schedule()
                     return
         finally:
             self.draining = False

@@ -24,16 +24,17 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header
+from std_msgs.msg import Float64MultiArray, Header
 
 from . import local_bus
-from ..wire import codec, topics as T
+from ..wire import blocks, codec, topics as T
 from ..wire.stamps import join_ns, sample_of_ns, split_ns, stamp_ns
 from ..wire.topics import JOINT_STATE, QosSpec, Topic, VECTOR3_STAMPED
 
-__all__ = ['qos_profile', 'LOOP_QOS', 'DRIVE_RESET_QOS', 'stamp_of',
+__all__ = ['qos_profile', 'LOOP_QOS', 'DRIVE_RESET_QOS', 'BLOCK_SAMPLES', 'stamp_of',
            'sample_of', 'codec_of', 'vector3', 'joint', 'diagnostic',
-           'subscribe_values', 'SamplePublisher', 'refresh_readers', 'guarded', 'log_events',
+           'subscribe_values', 'SamplePublisher', 'flush_blocks', 'refresh_readers', 'guarded',
+           'log_events',
            'subscribe_drive_reset', 'wall_timer', 'NewestValue']
 
 
@@ -53,6 +54,9 @@ LOOP_QOS = qos_profile(T.PHASE_CURRENTS.qos)
 # plant/drive_reset: the sample a fault reset restarts the drive at, as a std_msgs/Header whose
 # stamp is that sample's time; transient-local so a node that (re)joins later still hears it
 DRIVE_RESET_QOS = qos_profile(T.DRIVE_RESET.qos)
+# samples per block of a sample topic (``wire.blocks``): 10 ms at 12 kHz; a refresh (every
+# 10 ms of wall time) sends a shorter one
+BLOCK_SAMPLES = 120
 
 
 def stamp_of(k: int, T_s: float) -> Time:
@@ -166,24 +170,36 @@ def subscribe_values(node: Node, topic: Topic, callback: Callable):
 
 class SamplePublisher:
     """
-    The publisher of one loop topic (``wire.topics`` row: name, type, QoS, frame or joints).
+    The publisher of one sample topic (``wire.topics`` row: name, type, QoS, frame or joints).
 
     ``send(t_ns, *values)`` hands the sample to the subscribers of this process (``local``:
-    the in-process bus's, ``local_bus``) and, when a subscriber outside the process matched
-    (``dds``), encodes it with the topic's codec and publishes it over DDS. ``read`` (anybody
-    reads it) and ``dds`` are refreshed by :func:`refresh_readers` (every 10 ms on a node
-    timer, and at the start of a run); a node skips computing a sample nobody would receive
-    (``if p.read: p.send(...)``). A reader that matches later gets samples within 10 ms; with
-    volatile QoS it never gets the ones published before it matched anyway.
+    the in-process bus's, ``local_bus``); when a subscriber outside the process matched
+    (``dds``) it encodes it with the topic's codec and publishes it over DDS; and when a
+    subscriber of the topic's block topic matched (``blocked``: ``wire.blocks``, a recorder
+    or a monitor) it adds the sample to the pending block, which goes out every
+    ``BLOCK_SAMPLES`` samples and at every refresh. ``read`` (anybody reads it), ``dds`` and
+    ``blocked`` are refreshed by :func:`refresh_readers` (every 10 ms on a node timer, and at
+    the start of a run); a node skips computing a sample nobody would receive (``if p.read:
+    p.send(...)``). A reader that matches later gets samples within 10 ms; with volatile QoS
+    it never gets the ones published before it matched anyway. ``always``: over DDS even
+    before a reader matched (the controller's command, which a plant may match at any time),
+    unless delivered in-process.
     """
 
-    __slots__ = ('pub', 'read', 'dds', 'encode', 'local', 'bus')
+    __slots__ = ('topic', 'pub', 'read', 'dds', 'encode', 'local', 'bus', 'always', 'block',
+                 'blocked', 'rows')
 
-    def __init__(self, node: Node, topic: Topic) -> None:
+    def __init__(self, node: Node, topic: Topic, always: bool = False) -> None:
+        self.topic = topic
         self.pub = node.create_publisher(_MSG_TYPES[topic.msgtype], topic.name,
                                          qos_profile(topic.qos))
+        self.block = node.create_publisher(Float64MultiArray, blocks.block_topic(topic).name,
+                                           qos_profile(blocks.BLOCK_QOS))
         self.encode = codec_of(topic).encode
         self.read = self.dds = True
+        self.always = always
+        self.blocked = False
+        self.rows: list = []
         self.bus = local_bus.bus_of(node.context)
         self.local: list = []
         if self.bus is not None:
@@ -191,20 +207,43 @@ class SamplePublisher:
             self.bus.add_publisher(node, self.pub.topic_name, self)
 
     def send(self, t_ns: int, *values) -> None:
-        """Deliver one sample stamped ``t_ns`` in-process and, if read outside, over DDS."""
+        """Deliver one sample stamped ``t_ns`` in-process, over DDS, into its block."""
         if self.local:
             self.bus.post(self.local, (t_ns, *values))
         if self.dds:
             self.pub.publish(self.encode(t_ns, *values))
+        if self.blocked:
+            self.rows.append(blocks.flatten(self.topic, t_ns, values))
+            if len(self.rows) >= BLOCK_SAMPLES:
+                self.flush()
+
+    def flush(self) -> None:
+        """Publish the pending block (if any sample is pending)."""
+        if self.rows:
+            rows, self.rows = self.rows, []
+            self.block.publish(blocks.encode_block(self.topic, rows))
 
     def readers(self) -> int:
-        """Return the subscribers it reaches: this process's and the matched DDS ones."""
-        return len(self.local) + self.pub.get_subscription_count()
+        """Return the subscribers it reaches: this process's, the DDS ones, its blocks'."""
+        return (len(self.local) + self.pub.get_subscription_count()
+                + self.block.get_subscription_count())
 
     def refresh(self) -> None:
-        """Update ``dds`` from the matched subscription count, ``read`` from both."""
-        self.dds = self.pub.get_subscription_count() > 0
-        self.read = self.dds or bool(self.local)
+        """Send the pending block; update ``dds``, ``blocked`` and ``read``."""
+        self.flush()
+        self.dds = self.pub.get_subscription_count() > 0 or (self.always and not self.local)
+        self.blocked = self.block.get_subscription_count() > 0
+        self.read = self.dds or self.blocked or bool(self.local)
+
+
+def flush_blocks(holder: Any) -> None:
+    """Send the pending blocks of every :class:`SamplePublisher` attribute of ``holder``."""
+    for value in vars(holder).values():
+        if isinstance(value, SamplePublisher):
+            try:
+                value.flush()
+            except Exception:  # noqa: B902 - ending: the context may be gone already
+                value.rows = []
 
 
 def refresh_readers(node: Node, pubs: Sequence[SamplePublisher],

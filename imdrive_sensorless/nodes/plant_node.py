@@ -24,8 +24,9 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from .lifecycle import DriveNode
-from .messaging import (diagnostic, DRIVE_RESET_QOS, guarded, log_events, qos_profile,
-                        refresh_readers, SamplePublisher, stamp_of, subscribe_values, wall_timer)
+from .messaging import (diagnostic, DRIVE_RESET_QOS, flush_blocks, guarded, log_events,
+                        qos_profile, refresh_readers, SamplePublisher, stamp_of,
+                        subscribe_values, wall_timer)
 from .params import node_usage
 from .spin import spin_nodes
 from ..config import load_scenario
@@ -222,8 +223,8 @@ class PlantNode(DriveNode):
         return (self.run.pub_i.readers() >= need
                 and self.run.pub_u.readers() + self.run.pub_term.readers() >= min(need, 2)
                 and (need == 0 or self.count_publishers(T.VOLTAGE_COMMAND.name) >= 1)
-                and all(self.count_subscribers(p.pub.topic_name) <= p.pub.get_subscription_count()
-                        for p in self.run.sample_pubs))
+                and all(self.count_subscribers(q.topic_name) <= q.get_subscription_count()
+                        for p in self.run.sample_pubs for q in (p.pub, p.block)))
 
     def _publish_sample(self) -> None:
         s = self.run.plant.sample
@@ -267,6 +268,7 @@ class PlantNode(DriveNode):
 
     def _finish(self) -> None:
         self.run.reported_done = True
+        flush_blocks(self.run)
         self._diagnostics()
         self.get_logger().info(f'scenario complete at sample {self.run.plant.k} '
                                f'({self.run.plant.k * self.run.T_s:.3f} s)')

@@ -1,7 +1,10 @@
 """
 The ``recorder`` node of ``imdrive-record``: raw subscriptions written to a rosbag2 MCAP bag.
 
-Subscriptions are raw (the serialized CDR goes to the file untouched). Every flush period the
+Subscriptions are raw (the serialized CDR goes to the file untouched). A drive's sample topics
+are taken in blocks (``<topic>/block``, ``wire.blocks``: off the loop's critical path) and each
+row is written back as the topic's own message, stamped as it was: the bag holds the same
+per-sample topics as a recording of every message would. Every flush period the
 node writes what the executor has not yet delivered, flushes a chunk, and at the end (SIGINT,
 SIGTERM, ``--duration``) takes every message still queued in its readers before it closes the
 file: a message the middleware has acknowledged is in the bag. Messages the middleware reports
@@ -23,17 +26,20 @@ from typing import Callable
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from std_msgs.msg import String
+from std_msgs.msg import Float64MultiArray, String
 
-from .messaging import qos_profile
+
+from .messaging import codec_of, qos_profile
 from ..bag.writer import BagWriter
 from ..core.params import CONTROL_PERIOD_S
 from ..wire import topics as T
-from ..wire.codec import message_stamp_ns
+from ..wire.blocks import BLOCK_QOS, decode_block, values_of
+from ..wire.codec import CdrError, message_stamp_ns
 from ..wire.stamps import sample_of_ns
-from ..wire.topics import NODE_TOPICS, QosSpec, RECORDED, STAMPED_TYPES
+from ..wire.topics import NODE_TOPICS, QosSpec, RECORDED, SAMPLE_TOPICS, STAMPED_TYPES
 
 _QOS = {t.name: t.qos for t in RECORDED}      # by the name wire.topics gives (relative or not)
+_SAMPLE_TOPICS = {t.name: t for t in SAMPLE_TOPICS}     # recorded from their blocks
 _STATUS_EVERY_S = 5.0
 _DRIVE_NODES = frozenset({'plant', 'estimator', 'controller'})
 _DISCOVER_EVERY_S = 0.2
@@ -81,6 +87,9 @@ class Recorder(Node):
         self._step: dict[str, int] = {}    # a topic's own period in samples (the smallest seen)
         self._subs: dict = {}
         self._writes: dict[str, Callable[[bytes], None]] = {}
+        self._takes: dict[str, Callable[[bytes], None]] = {}   # by subscription topic
+        self._recorded_as: dict[str, str] = {}      # subscription topic -> topic in the bag
+        self.bad_blocks = 0
         self._matched: tuple = ()
         self.done = False
         self.t0 = time.monotonic()
@@ -102,7 +111,7 @@ class Recorder(Node):
                     else 'drives ' + ' '.join(settings.drives))
         else:
             for item in NODE_TOPICS:
-                self._subscribe(item)
+                self._subscribe_drive_topic(item)
             what = f'{len(NODE_TOPICS)} topics'
         self._matched_pub = self.create_publisher(String, T.RECORDER_MATCHED.name,
                                                   qos_profile(T.RECORDER_MATCHED.qos))
@@ -119,7 +128,7 @@ class Recorder(Node):
         n = 0
         for name, typ in NODE_TOPICS.items():
             if not name.startswith('/'):
-                self._subscribe(f'{ns}/{name}:{typ}', _QOS[name])
+                self._subscribe_drive_topic(name, ns)
                 n += 1
         self.get_logger().info(f'recording the drive {ns or "/"} ({n} topics)')
 
@@ -127,6 +136,44 @@ class Recorder(Node):
         for name, ns in self.get_node_names_and_namespaces():
             if name in _DRIVE_NODES:
                 self._add_drive(ns)
+
+    def _subscribe_drive_topic(self, name: str, ns: str = '') -> None:
+        """Record one of the drive's topics: a sample topic in blocks, the others as they are."""
+        topic = _SAMPLE_TOPICS.get(name)
+        if topic is None:
+            self._subscribe(f'{ns}/{name}:{NODE_TOPICS[name]}' if ns else name,
+                            _QOS[name] if ns else None)
+            return
+        full = self.resolve_topic_name(f'{ns}/{name}' if ns else name)
+        self.writer.add_topic(full, topic.msgtype, topic.qos)
+        self.lost[full] = 0
+        self.gaps[full] = 0
+        write = self._writes[full] = self._make_write(full, True)
+        encode = codec_of(topic).encode
+
+        def take(data: bytes) -> None:
+            try:
+                rows = decode_block(topic, data)
+            except CdrError as err:
+                self.bad_blocks += 1
+                self.get_logger().error(f'{full}/block: undecodable block dropped: {err}')
+                return
+            for row in rows:
+                write(encode(*values_of(topic, row)))
+        self._add_subscription(f'{full}/block', Float64MultiArray, BLOCK_QOS, take, full)
+
+    def _add_subscription(self, name: str, msg, spec: QosSpec, take: Callable[[bytes], None],
+                          recorded_as: str) -> None:
+        self._takes[name] = take
+        self._recorded_as[name] = recorded_as
+        ev = SubscriptionEventCallbacks(
+            message_lost=lambda info, t=recorded_as: self._on_lost(t, info))
+        qos = qos_profile(spec)
+        try:
+            sub = self.create_subscription(msg, name, take, qos, raw=True, event_callbacks=ev)
+        except Exception:  # noqa: B902 - message-lost events unsupported: plain
+            sub = self.create_subscription(msg, name, take, qos, raw=True)
+        self._subs[name] = sub
 
     def _subscribe(self, item: str, spec: QosSpec | None = None) -> None:
         name, _, typ = item.partition(':')
@@ -140,13 +187,7 @@ class Recorder(Node):
         self.lost[full] = 0
         self.gaps[full] = 0
         write = self._writes[full] = self._make_write(full, typ in STAMPED_TYPES)
-        ev = SubscriptionEventCallbacks(message_lost=lambda info, t=full: self._on_lost(t, info))
-        msg, qos = _msg_class(typ), qos_profile(spec)
-        try:
-            sub = self.create_subscription(msg, full, write, qos, raw=True, event_callbacks=ev)
-        except Exception:  # noqa: B902 - message-lost events unsupported: plain
-            sub = self.create_subscription(msg, full, write, qos, raw=True)
-        self._subs[full] = sub
+        self._add_subscription(full, _msg_class(typ), spec, write, full)
 
     def _make_write(self, topic: str, stamped: bool) -> Callable[[bytes], None]:
         w = self.writer
@@ -181,7 +222,7 @@ class Recorder(Node):
         """
         n = 0
         for topic, sub in self._subs.items():
-            write = self._writes[topic]
+            write = self._takes[topic]
             while True:
                 with sub.handle:
                     got = sub.handle.take_message(sub.msg_type, True)
@@ -197,7 +238,7 @@ class Recorder(Node):
         # matched: DDS matches each writer-reader pair on its own, and a launcher that starts
         # the loop once its topics are there loses no first samples (imdrive-demo)
         matched = tuple(sorted(
-            t for t, sub in self._subs.items()
+            self._recorded_as[t] for t, sub in self._subs.items()
             if 0 < self.count_publishers(t) <= sub.get_publisher_count()))
         if matched != self._matched:
             self._matched = matched
@@ -229,6 +270,8 @@ class Recorder(Node):
         w = self.writer
         w.custom_data['lost_messages'] = str(sum(self.lost.values()))
         w.custom_data['stamp_gaps'] = str(sum(self.gaps.values()))
+        if self.bad_blocks:
+            w.custom_data['undecodable_blocks'] = str(self.bad_blocks)
         w.close()
 
     def destroy_node(self) -> None:

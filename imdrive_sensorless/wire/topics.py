@@ -16,7 +16,8 @@ __all__ = ['VECTOR3_STAMPED', 'JOINT_STATE', 'CLOCK_TYPE', 'DIAGNOSTICS_TYPE', '
            'TRUTH_ROTOR', 'TRUTH_STATOR_CURRENT', 'TRUTH_ROTOR_FLUX', 'ESTIMATED_SPEED',
            'ESTIMATED_FLUX', 'ESTIMATED_CURRENT', 'VOLTAGE_COMMAND', 'CLOCK', 'DIAGNOSTICS',
            'SPEED_REFERENCE', 'DRIVE_RESET', 'RESET_FAULT', 'CONTROLLER_TRANSITIONS',
-           'RECORDER_MATCHED', 'RECORDED', 'NODE_TOPICS', 'REPLAY_INPUTS', 'REPLAY_TRUTH',
+           'RECORDER_MATCHED', 'SAMPLE_TOPICS',
+           'RECORDED', 'NODE_TOPICS', 'REPLAY_INPUTS', 'REPLAY_TRUTH',
            'REPLAY_SENSED', 'STAMPED_TYPES']
 
 VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
@@ -99,6 +100,10 @@ CONTROLLER_TRANSITIONS = Topic('controller/transition_event',
 RECORDER_MATCHED = Topic('recorder/matched', 'std_msgs/msg/String',
                          qos=QosSpec(durability='transient_local', depth=1))
 
+# one message per sample; each has a block twin, ``wire.blocks`` (what imdrive-record takes)
+SAMPLE_TOPICS = (PHASE_CURRENTS, APPLIED_VOLTAGE, TERMINAL_VOLTAGE, ENCODER, TRUTH_ROTOR,
+                 TRUTH_STATOR_CURRENT, TRUTH_ROTOR_FLUX, ESTIMATED_SPEED, ESTIMATED_FLUX,
+                 ESTIMATED_CURRENT, VOLTAGE_COMMAND)
 # everything the three nodes publish (what imdrive-record records by default)
 RECORDED = (PHASE_CURRENTS, APPLIED_VOLTAGE, TERMINAL_VOLTAGE, ENCODER, TRUTH_ROTOR,
             TRUTH_STATOR_CURRENT, TRUTH_ROTOR_FLUX, ESTIMATED_SPEED, ESTIMATED_FLUX,
