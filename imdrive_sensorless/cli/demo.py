@@ -76,6 +76,12 @@ class _Monitor:
                              self._on_estimates, keep_all, raw=True)
         sub(Float64MultiArray, block_topic(T.TRUTH_ROTOR).name, self._on_truth, keep_all,
             raw=True)
+        # read only to be counted: the plant starts once the monitor is among the readers of
+        # its currents (wait_for_subscribers), so its truth reader, discovered with it, is
+        # matched before sample 0 (a plant that started first sent the first ~1000 samples'
+        # truth blocks before the monitor matched them)
+        sub(Float64MultiArray, block_topic(T.PHASE_CURRENTS).name, lambda _: None, 10,
+            raw=True)
         sub(String, T.RECORDER_MATCHED.name,
             lambda m: setattr(self, 'recorded', set(m.data.split())),
             qos_profile(T.RECORDER_MATCHED.qos))
@@ -179,8 +185,8 @@ def _launch(mon: _Monitor, procs: _Processes, estimator: str, bag: Path) -> None
                    60.0)
     mon.spin_until(lambda: _RECORDER_NEEDS <= mon.recorded, 60.0)
     mon.spin_until(lambda: mon.estimates.get_publisher_count() > 0, 60.0)
-    # the plant starts once estimator, controller and recorder subscribe to its currents
-    procs.node('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=3')
+    # the plant starts once estimator, controller, recorder and monitor read its currents
+    procs.node('plant', '-p', 'exit_when_done:=true', '-p', 'wait_for_subscribers:=4')
 
 
 def _follow(mon: _Monitor, procs: _Processes, n: int, label: str, timeout: float) -> float:
