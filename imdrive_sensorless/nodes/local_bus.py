@@ -45,13 +45,11 @@ class LocalBus:
     def __init__(self) -> None:
         self.subscribers: dict[str, list[tuple[Any, Callable]]] = {}
         self.callbacks: dict[str, list[Callable]] = {}
-        self.publishers: dict[str, list[Any]] = {}
         self.queue: deque = deque()
         self.draining = False
         self.scheduled = False              # a wake-up is on its way
         self.resume = None                  # the wake-up's publisher (with its subscription)
         self.resume_owner = None            # the node they belong to (its cleanup destroys them)
-        self.delivered = 0
 
     def callbacks_of(self, name: str) -> list[Callable]:
         """Return the (live) list of the callbacks subscribed to ``name``."""
@@ -79,25 +77,11 @@ class LocalBus:
         self.scheduled = True
         self.resume.publish(_EMPTY)
 
-    def add_publisher(self, node, name: str, publisher) -> None:
-        """Register ``node``'s publisher of ``name`` (for :meth:`forget`)."""
-        self.publishers.setdefault(name, []).append((node, publisher))
-
-    def local_readers(self, name: str) -> int:
-        """Return how many subscribers of this process take ``name``."""
-        return len(self.callbacks.get(name, ()))
-
-    def local_publishers(self, name: str) -> int:
-        """Return how many publishers of this process send ``name``."""
-        return len(self.publishers.get(name, ()))
-
     def forget(self, node) -> None:
-        """Drop ``node``'s subscriptions and publishers (its ``cleanup``, its destruction)."""
+        """Drop ``node``'s subscriptions (its ``cleanup``, its destruction)."""
         for name, subs in self.subscribers.items():
             subs[:] = [(n, cb) for n, cb in subs if n is not node]
             self.callbacks_of(name)[:] = [cb for _, cb in subs]
-        for pubs in self.publishers.values():
-            pubs[:] = [(n, p) for n, p in pubs if n is not node]
         if node is self.resume_owner:
             self.resume = self.resume_owner = None
             left = [n for subs in self.subscribers.values() for n, _ in subs]
@@ -133,7 +117,6 @@ class LocalBus:
                 callbacks, values = q.popleft()
                 for cb in callbacks:
                     cb(*values)
-                self.delivered += 1
                 if q and clock() > end:
                     self._schedule()
                     return

@@ -204,7 +204,6 @@ class SamplePublisher:
         self.local: list = []
         if self.bus is not None:
             self.local = self.bus.callbacks_of(self.pub.topic_name)
-            self.bus.add_publisher(node, self.pub.topic_name, self)
 
     def send(self, t_ns: int, *values) -> None:
         """Deliver one sample stamped ``t_ns`` in-process, over DDS, into its block."""
