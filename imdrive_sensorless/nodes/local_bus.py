@@ -25,6 +25,7 @@ import time
 from typing import Any, Callable
 
 from rclpy._rclpy_pybind11 import InvalidHandle
+from rclpy.executors import ExternalShutdownException
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Empty
@@ -75,7 +76,13 @@ class LocalBus:
 
     def _schedule(self) -> None:
         self.scheduled = True
-        self.resume.publish(_EMPTY)
+        try:
+            self.resume.publish(_EMPTY)
+        except Exception:  # noqa: B902 - re-raised unless the process is shutting down
+            # a SIGINT shut the context down while the queue ran (rclpy then refuses every
+            # publish): the spin is ending, nothing is left to wake
+            if self.resume_owner.context.ok():
+                raise
 
     def forget(self, node) -> None:
         """Drop ``node``'s subscriptions (its ``cleanup``, its destruction)."""
@@ -101,7 +108,7 @@ class LocalBus:
         self.scheduled = False
         try:
             self.drain()
-        except InvalidHandle:          # a node is being destroyed: the process is ending
+        except (InvalidHandle, ExternalShutdownException):   # the process is ending
             pass
 
     def drain(self) -> None:
