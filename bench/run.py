@@ -149,16 +149,23 @@ def _log_time(text: str, marker: str) -> float:
     raise RuntimeError(f'{marker!r} not in the plant log:\n{text}')
 
 
-def _run_processes(cmds: list[list[str]], log: Path) -> str:
-    """Start ``cmds`` on a private domain, wait for the last, SIGINT the others; the log."""
+def _run_processes(cmds: list[list[str]], log: Path, start: Callable | None = None) -> str:
+    """
+    Start ``cmds``, wait for the last, SIGINT the others; return the log.
+
+    ``start(i, cmd, **popen)`` starts command ``i`` (default: on a private localhost domain).
+    """
     import os
     import random
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=str(random.randint(120, 200)))
+    if start is None:
+        def start(i, cmd, **popen):
+            return subprocess.Popen(cmd, env=env, **popen)
     procs = []
     with open(log, 'w') as fh:
-        for c in cmds:
-            procs.append(subprocess.Popen(c, env=env, stdout=fh, stderr=subprocess.STDOUT))
+        for i, c in enumerate(cmds):
+            procs.append(start(i, c, stdout=fh, stderr=subprocess.STDOUT))
         procs[-1].wait(timeout=600)
         for p in procs[:-1]:
             p.send_signal(2)
@@ -179,12 +186,17 @@ def _ros_realtime_factor(composed: bool, *stack_args: str) -> float:
                  '-p', f'estimator:{s}', '-p', f'controller:{s}', '-p',
                  'plant:exit_when_done:=true']]
     else:
-        cmds = [[str(bindir / 'estimator_node'), '--ros-args', '-p', s],
-                [str(bindir / 'controller_node'), '--ros-args', '-p', s],
-                [str(bindir / 'plant_node'), '--ros-args', '-p', s, '-p',
-                 'exit_when_done:=true']]
+        cmds = _three_processes(s)
     text = _run_processes(cmds, tmp / 'plant.log')
     return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
+
+
+def _three_processes(s: str) -> list[list[str]]:
+    """Return the lockstep's commands on scenario parameter ``s``: estimator, controller, plant."""
+    bindir = Path(sys.executable).parent
+    return [[str(bindir / 'estimator_node'), '--ros-args', '-p', s],
+            [str(bindir / 'controller_node'), '--ros-args', '-p', s],
+            [str(bindir / 'plant_node'), '--ros-args', '-p', s, '-p', 'exit_when_done:=true']]
 
 
 def two_hosts_realtime_factor() -> float:
@@ -200,23 +212,14 @@ def two_hosts_realtime_factor() -> float:
     tmp = Path(tempfile.mkdtemp())
     sc = tmp / 'ros-bench.yaml'
     sc.write_text(_ROS_SCENARIO)
-    bindir = Path(sys.executable).parent
-    s = f'scenario:={sc}'
     try:
         lan = Lan(2)
     except Unavailable as err:
         print(f'two hosts: {err}', file=sys.stderr)
         return float('nan')
-    with lan, open(tmp / 'plant.log', 'w') as fh:
-        others = [lan.run(1, [str(bindir / exe), '--ros-args', '-p', s],
-                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-                  for exe in ('estimator_node', 'controller_node')]
-        lan.run(0, [str(bindir / 'plant_node'), '--ros-args', '-p', s, '-p',
-                    'exit_when_done:=true'], stdout=fh, stderr=subprocess.STDOUT).wait(600)
-        for p in others:
-            p.send_signal(2)
-            p.wait(timeout=30)
-    text = (tmp / 'plant.log').read_text()
+    with lan:            # estimator and controller on host 1, the plant (the last) on host 0
+        text = _run_processes(_three_processes(f'scenario:={sc}'), tmp / 'plant.log',
+                              lambda i, cmd, **popen: lan.run(1 if i < 2 else 0, cmd, **popen))
     return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
 
 

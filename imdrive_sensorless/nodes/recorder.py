@@ -145,10 +145,7 @@ class Recorder(Node):
                             _QOS[name] if ns else None)
             return
         full = self.resolve_topic_name(f'{ns}/{name}' if ns else name)
-        self.writer.add_topic(full, topic.msgtype, topic.qos)
-        self.lost[full] = 0
-        self.gaps[full] = 0
-        write = self._writes[full] = self._make_write(full, True)
+        write = self._add_topic(full, topic.msgtype, topic.qos)
         encode = codec_of(topic).encode
 
         def take(data: bytes) -> None:
@@ -183,11 +180,16 @@ class Recorder(Node):
         full = self.resolve_topic_name(name)
         if spec is None:
             spec = _QOS.get(name, _QOS.get(name.lstrip('/'), QosSpec()))
+        write = self._add_topic(full, typ, spec)
+        self._add_subscription(full, _msg_class(typ), spec, write, full)
+
+    def _add_topic(self, full: str, typ: str, spec: QosSpec) -> Callable[[bytes], None]:
+        """Add ``full`` to the bag and its counts; return the writer of its messages."""
         self.writer.add_topic(full, typ, spec)
         self.lost[full] = 0
         self.gaps[full] = 0
         write = self._writes[full] = self._make_write(full, typ in STAMPED_TYPES)
-        self._add_subscription(full, _msg_class(typ), spec, write, full)
+        return write
 
     def _make_write(self, topic: str, stamped: bool) -> Callable[[bytes], None]:
         w = self.writer
