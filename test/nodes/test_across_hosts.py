@@ -17,6 +17,7 @@ from imdrive_sensorless.cli import sweep
 from imdrive_sensorless.cli.executables import executable
 from imdrive_sensorless.config import load_scenario
 from imdrive_sensorless.core.sim.closed_loop import simulate
+from imdrive_sensorless.wire import topics as T
 from imdrive_sensorless.wire.codec import joint_state_values
 from imdrive_sensorless.wire.stamps import sample_of_ns
 from netns import Lan, Unavailable
@@ -39,12 +40,27 @@ def _log_s(text: str, marker: str) -> float:
     return float(line.split('[')[2].split(']')[0])
 
 
+# what the recorder must have matched before sample 0: the plant waits for its own readers,
+# but the estimator's and controller's writers match the recorder pair by pair (a run that
+# started without this lost the first 2272 samples of /estimator/speed over the link)
+_RECORDER_NEEDS = {'/' + t.name for t in (T.VOLTAGE_COMMAND, T.ESTIMATED_SPEED, T.ESTIMATED_FLUX,
+                                          T.ESTIMATED_CURRENT)}
+
+
+def _recorder_matched(log: Path) -> set:
+    """The topics the recorder's log last said it matched every publisher of."""
+    said = 'matched every publisher of:'
+    lines = [ln for ln in log.read_text().splitlines() if said in ln] if log.is_file() else []
+    return set(lines[-1].split(said)[1].split()) if lines else set()
+
+
 def split_drive(lan: Lan, scenario: Path, out: Path) -> dict:
     """
     Run the plant on host 0 and estimator, controller and recorder on host 1; return the logs.
 
-    Lockstep, RDKF + TLS; the plant waits for its three readers (and a long command timeout:
-    a stall only delays the run). ``out / 'bag'`` is the recording.
+    Lockstep, RDKF + TLS; the plant starts once the recorder has matched the estimator's and
+    controller's writers, and waits for its three readers (and a long command timeout: a stall
+    only delays the run). ``out / 'bag'`` is the recording.
     """
     sc = f'scenario:={scenario}'
     logs = {}
@@ -57,10 +73,16 @@ def split_drive(lan: Lan, scenario: Path, out: Path) -> dict:
     others = [node(1, 'estimator', 'estimator_node', '--ros-args', '-p', sc, '-p', 'kind:=rdkf'),
               node(1, 'controller', 'controller_node', '--ros-args', '-p', sc),
               node(1, 'recorder', 'imdrive-record', '--out', str(out / 'bag'), '--quiet')]
-    plant = node(0, 'plant', 'plant_node', '--ros-args', '-p', sc,
-                 '-p', 'wait_for_subscribers:=3', '-p', 'exit_when_done:=true',
-                 '-p', 'command_timeout_s:=30.0')
     try:
+        end = time.monotonic() + 120.0
+        while time.monotonic() < end and not _RECORDER_NEEDS <= _recorder_matched(
+                logs['recorder']):
+            time.sleep(0.2)
+        assert _RECORDER_NEEDS <= _recorder_matched(logs['recorder']), \
+            logs['recorder'].read_text()
+        plant = node(0, 'plant', 'plant_node', '--ros-args', '-p', sc,
+                     '-p', 'wait_for_subscribers:=3', '-p', 'exit_when_done:=true',
+                     '-p', 'command_timeout_s:=30.0')
         plant_code = plant.wait(timeout=600)
     finally:
         codes = stop(*others)
