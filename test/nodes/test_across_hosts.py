@@ -48,7 +48,7 @@ _RECORDER_NEEDS = {'/' + t.name for t in (T.VOLTAGE_COMMAND, T.ESTIMATED_SPEED, 
 
 
 def _recorder_matched(log: Path) -> set:
-    """The topics the recorder's log last said it matched every publisher of."""
+    """Return the topics the recorder's log last said it matched every publisher of."""
     said = 'matched every publisher of:'
     lines = [ln for ln in log.read_text().splitlines() if said in ln] if log.is_file() else []
     return set(lines[-1].split(said)[1].split()) if lines else set()
