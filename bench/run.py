@@ -223,10 +223,14 @@ def two_hosts_realtime_factor() -> float:
     return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
 
 
-def ring_realtime_factor(processes: int) -> float:
-    """Return the bare ring's real-time factor (``bench/ring.py``) in one or three processes."""
+def ring_realtime_factor(processes: int, contract: str = 'ring') -> float:
+    """
+    Return the bare ring's real-time factor (``bench/ring.py``) in one or three processes.
+
+    ``contract='loop'``: the ring of the drive's own topics (seven deliveries a sample).
+    """
     import tempfile
-    ring = [sys.executable, str(Path(__file__).with_name('ring.py'))]
+    ring = [sys.executable, str(Path(__file__).with_name('ring.py')), '--contract', contract]
     roles = ['all'] if processes == 1 else ['estimator', 'controller', 'plant']
     text = _run_processes([[*ring, '--role', r] for r in roles],
                           Path(tempfile.mkdtemp()) / 'ring.log')
@@ -385,6 +389,8 @@ FIGURES: dict[str, Callable[[], float]] = {
     'sim_inprocess_12khz_realtime_factor': sim_realtime_factor,
     'sim_batch_scenario_seconds_per_wall_second': sim_batch_seconds_per_wall_second,
     'ros_ring_three_process_12khz_realtime_factor': lambda: ring_realtime_factor(3),
+    'ros_ring_loop_contract_three_process_12khz_realtime_factor':
+        lambda: ring_realtime_factor(3, 'loop'),
     'ros_lockstep_12khz_realtime_factor': lambda: _ros_realtime_factor(composed=False),
     'ros_two_hosts_lockstep_12khz_realtime_factor': two_hosts_realtime_factor,
     'ros_ring_one_process_12khz_realtime_factor': lambda: ring_realtime_factor(1),
@@ -401,11 +407,20 @@ FIGURES: dict[str, Callable[[], float]] = {
 }
 
 
-# each ROS figure's bare ring (same run): reported also as the ratio ``..._to_ring``
-RING_OF = {'ros_lockstep_12khz_realtime_factor': 'ros_ring_three_process_12khz_realtime_factor',
-           'ros_composed_12khz_realtime_factor': 'ros_ring_one_process_12khz_realtime_factor',
-           'ros_composed_dds_loop_12khz_realtime_factor':
-               'ros_ring_one_process_12khz_realtime_factor'}
+# the ratios of ROS figures to their bare rings (same run): name -> (figure, ring)
+_RING3, _RING1 = ('ros_ring_three_process_12khz_realtime_factor',
+                  'ros_ring_one_process_12khz_realtime_factor')
+RATIOS = {
+    'ros_lockstep_12khz_to_ring': ('ros_lockstep_12khz_realtime_factor', _RING3),
+    'ros_lockstep_12khz_to_loop_contract_ring': (
+        'ros_lockstep_12khz_realtime_factor',
+        'ros_ring_loop_contract_three_process_12khz_realtime_factor'),
+    'ros_ring_loop_contract_three_process_12khz_to_ring': (
+        'ros_ring_loop_contract_three_process_12khz_realtime_factor', _RING3),
+    'ros_composed_12khz_to_ring': ('ros_composed_12khz_realtime_factor', _RING1),
+    'ros_composed_dds_loop_12khz_to_ring': ('ros_composed_dds_loop_12khz_realtime_factor',
+                                            _RING1),
+}
 
 # figures whose first call in a process loads or compiles kernels: one untimed call first
 WARM_UP = {name for name in FIGURES if not name.startswith(('ros_', 'record_'))}
@@ -428,10 +443,9 @@ def main(argv: list[str] | None = None) -> int:
             fn()                # loads the kernels from the cache (or compiles them) first
         results[name] = round(median_of(fn, reps), 4)
         print(f'{name}: {results[name]}', file=sys.stderr)
-    for name, ring in RING_OF.items():
+    for ratio, (name, ring) in RATIOS.items():
         if name in results and ring in results:
-            results[name.replace('_realtime_factor', '_to_ring')] = round(
-                results[name] / results[ring], 4)
+            results[ratio] = round(results[name] / results[ring], 4)
     text = json.dumps(results, indent=2, sort_keys=True)
     args.out.write_text(text + '\n')
     print(text)
