@@ -132,7 +132,7 @@ def sim_batch_seconds_per_wall_second(B: int = 512, duration_s: float = 0.1) -> 
     return B * duration_s / wall
 
 
-_ROS_SCENARIO = """
+ROS_SCENARIO = """
 name: ros-bench
 description: 40 rad/s step at 0.3 s
 duration_s: 1.0
@@ -178,7 +178,7 @@ def _ros_realtime_factor(composed: bool, *stack_args: str) -> float:
     import tempfile
     tmp = Path(tempfile.mkdtemp())
     sc = tmp / 'ros-bench.yaml'
-    sc.write_text(_ROS_SCENARIO)
+    sc.write_text(ROS_SCENARIO)
     bindir = Path(sys.executable).parent
     s = f'scenario:={sc}'
     if composed:
@@ -186,12 +186,12 @@ def _ros_realtime_factor(composed: bool, *stack_args: str) -> float:
                  '-p', f'estimator:{s}', '-p', f'controller:{s}', '-p',
                  'plant:exit_when_done:=true']]
     else:
-        cmds = _three_processes(s)
+        cmds = three_processes(s)
     text = _run_processes(cmds, tmp / 'plant.log')
     return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
 
 
-def _three_processes(s: str) -> list[list[str]]:
+def three_processes(s: str) -> list[list[str]]:
     """Return the lockstep's commands on scenario parameter ``s``: estimator, controller, plant."""
     bindir = Path(sys.executable).parent
     return [[str(bindir / 'estimator_node'), '--ros-args', '-p', s],
@@ -211,14 +211,14 @@ def two_hosts_realtime_factor() -> float:
     from netns import Lan, Unavailable
     tmp = Path(tempfile.mkdtemp())
     sc = tmp / 'ros-bench.yaml'
-    sc.write_text(_ROS_SCENARIO)
+    sc.write_text(ROS_SCENARIO)
     try:
         lan = Lan(2)
     except Unavailable as err:
         print(f'two hosts: {err}', file=sys.stderr)
         return float('nan')
     with lan:            # estimator and controller on host 1, the plant (the last) on host 0
-        text = _run_processes(_three_processes(f'scenario:={sc}'), tmp / 'plant.log',
+        text = _run_processes(three_processes(f'scenario:={sc}'), tmp / 'plant.log',
                               lambda i, cmd, **popen: lan.run(1 if i < 2 else 0, cmd, **popen))
     return 1.0 / (_log_time(text, 'scenario complete') - _log_time(text, 'starting'))
 
