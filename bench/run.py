@@ -41,27 +41,6 @@ def _plant_config() -> PlantConfig:
     return PlantConfig(sensors=CurrentSensorConfig(noise_std_a=0.02))
 
 
-def plant_step_us(n: int = 12000) -> float:
-    """One 12 kHz plant step, inverter and sensors included, single plant (us)."""
-    plant = DrivePlant(_plant_config(), np.random.default_rng(0))
-    u = [complex(200 * np.cos(0.026 * k), 200 * np.sin(0.026 * k)) for k in range(n)]
-    t0 = time.perf_counter()
-    for x in u:
-        plant.step(x)
-    return (time.perf_counter() - t0) / n * 1e6
-
-
-def plant_batch_us_per_plant_step(B: int = 1024, n: int = 600) -> float:
-    """Batched plants (B at once): wall time per plant and step (us)."""
-    bp = BatchPlant([_plant_config()] * B, [np.random.default_rng(i) for i in range(B)])
-    u = np.full(B, 200 + 0j)
-    bp.step(u)
-    t0 = time.perf_counter()
-    for k in range(n):
-        bp.step(u * np.exp(0.026j * k))
-    return (time.perf_counter() - t0) / (n * B) * 1e6
-
-
 _DATA: dict[str, object] = {}
 
 
@@ -71,6 +50,61 @@ def _vf_data():
         _DATA['vf'] = vf_run(_plant_config(), VfProfile(duration_s=2.0),
                              np.random.default_rng(0))
     return _DATA['vf']
+
+
+def _commands(n: int) -> np.ndarray:
+    """Return the first ``n`` voltages of the V/f run (a start the plant takes without a trip)."""
+    return np.asarray(_vf_data().u_s_ab[:n], dtype=complex)
+
+
+def plant_step_us(n: int = 12000) -> float:
+    """One 12 kHz plant step, inverter and sensors included, single plant (us)."""
+    plant = DrivePlant(_plant_config(), np.random.default_rng(0))
+    u = _commands(n).tolist()
+    t0 = time.perf_counter()
+    for x in u:
+        plant.step(x)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def plant_kernel_ns(model: str = 'average', n: int = 12000) -> float:
+    """
+    One plant period inside the compiled kernel (ns): a compiled loop calls ``plant_step``.
+
+    No Python between the periods (the noise block restarts each period: its draws do not
+    matter here). ``model``: the inverter's, ``average`` or ``switching`` (12 kHz carrier).
+    """
+    import dataclasses
+    from imdrive_sensorless.core.drive import plant_step as P
+    from imdrive_sensorless.core.jit import kernel
+    cfg = _plant_config()
+    cfg = dataclasses.replace(cfg, inverter=dataclasses.replace(cfg.inverter, model=model))
+    s, c, times, torques, noise = DrivePlant(cfg, np.random.default_rng(0)).kernel_arrays
+    u = _commands(n)
+
+    @kernel
+    def run(s, c, times, torques, noise, u):
+        for k in range(u.shape[0]):
+            s[P.S.NOISE_K] = 0.0
+            P.plant_step(s, c, times, torques, noise, u[k])
+
+    run(s.copy(), c, times, torques, noise, u[:2])            # compiled before the clock
+    t0 = time.perf_counter()
+    run(s, c, times, torques, noise, u)
+    wall = time.perf_counter() - t0
+    assert s[P.S.TRIPPED] == 0.0, 'the benchmark tripped the plant'
+    return wall / n * 1e9
+
+
+def plant_batch_us_per_plant_step(B: int = 1024, n: int = 600) -> float:
+    """Batched plants (B at once): wall time per plant and step (us)."""
+    bp = BatchPlant([_plant_config()] * B, [np.random.default_rng(i) for i in range(B)])
+    u = _commands(n + 1)
+    bp.step(np.full(B, u[0]))
+    t0 = time.perf_counter()
+    for k in range(n):
+        bp.step(np.full(B, u[k + 1]))
+    return (time.perf_counter() - t0) / (n * B) * 1e6
 
 
 def _estimator_us_per_step(kind: str, speed_law: str = 'tls', n: int = 12000) -> float:
@@ -379,6 +413,8 @@ def sweep_dask_localcluster_efficiency() -> float:
 
 FIGURES: dict[str, Callable[[], float]] = {
     'plant_step_us': plant_step_us,
+    'plant_kernel_average_ns': plant_kernel_ns,
+    'plant_kernel_switching_ns': lambda: plant_kernel_ns('switching'),
     'plant_batch1024_us_per_plant_step': plant_batch_us_per_plant_step,
     'estimator_dkf_tls_us_per_step': lambda: _estimator_us_per_step('dkf'),
     'estimator_rdkf_tls_us_per_step': lambda: _estimator_us_per_step('rdkf'),
@@ -407,10 +443,11 @@ FIGURES: dict[str, Callable[[], float]] = {
 }
 
 
-# the ratios of ROS figures to their bare rings (same run): name -> (figure, ring)
+# ratios of figures of the same run: name -> (figure, reference); the ROS figures to their rings
 _RING3, _RING1 = ('ros_ring_three_process_12khz_realtime_factor',
                   'ros_ring_one_process_12khz_realtime_factor')
 RATIOS = {
+    'plant_kernel_switching_to_average': ('plant_kernel_switching_ns', 'plant_kernel_average_ns'),
     'ros_lockstep_12khz_to_ring': ('ros_lockstep_12khz_realtime_factor', _RING3),
     'ros_lockstep_12khz_to_loop_contract_ring': (
         'ros_lockstep_12khz_realtime_factor',

@@ -4,12 +4,14 @@ import cmath
 import math
 
 from hypothesis import given, settings, strategies as st
-from imdrive_sensorless.core.drive.inverter import inverse_clarke, inverter_voltage
+from imdrive_sensorless.core.drive.inverter import (inverse_clarke, inverter_voltage,
+                                                    InverterConfig)
 from imdrive_sensorless.core.drive.motor import (electrical_matrix, ElectricalCoefficients,
                                                  zoh_coefficients)
+from imdrive_sensorless.core.drive.plant import DrivePlant, PlantConfig, rated_voltage_vector
 from imdrive_sensorless.core.drive.pwm import (carrier_period, duty_ratios, half_period,
                                                integrate_segments, mean_voltage,
-                                               segment_voltages)
+                                               segment_voltages, switched_half)
 from imdrive_sensorless.core.params import SUBSTITUTE_750W as M
 import numpy as np
 import pytest
@@ -140,3 +142,120 @@ def test_peak_sampled_currents_converge_to_the_average_model_as_the_ripple_vanis
     e6, e12, e24 = (_sampled_error(f) for f in (6000.0, 12000.0, 24000.0))
     assert e12 < 0.01                                        # amperes, over 20 ms
     assert 3.0 < e6 / e12 < 5.0 and 3.0 < e12 / e24 < 5.0
+
+
+def _vf(k, T_s=1 / 12000):
+    frac = min(1.0, k / 1200)
+    u = rated_voltage_vector(50 * frac, k * T_s, 250 * frac + 10)
+    limit = V_DC / math.sqrt(3.0)               # both models limit the command to the circle
+    return u * min(1.0, limit / abs(u))
+
+
+def _period_error_terms(u: complex, w_mech: float, levels: int) -> tuple[float, float]:
+    """
+    Return the derived bound of one period's current difference, switching against average.
+
+    ``x_sw(T) - x_av(T) = int_0^T exp(A (T - t)) b (u(t) - u_cmd) dt``. Expanded about the
+    period's centre: the zeroth moment is the quantisation's volt-seconds ``T (u_mean -
+    u_cmd)``, the first vanishes (the pattern is symmetric about the valley), the second is
+    ``m2 = int (t - T/2)^2 (u(t) - u_mean) dt``: ``|g| T |u_mean - u_cmd| + |A^2 b| |m2| / 2``.
+    Returns that bound and the second-moment term alone.
+    """
+    T = 1 / 12000
+    t, s = carrier_period(duty_ratios(u, V_DC, levels), T)
+    v = segment_voltages(s, V_DC)
+    u_mean = mean_voltage(t, v)
+    e = np.concatenate(([0.0], np.cumsum(t))) - T / 2
+    m2 = np.sum((v - u_mean) * (e[1:] ** 3 - e[:-1] ** 3) / 3)
+    A = electrical_matrix(COEF, M.n_p * w_mech)
+    A2b = abs((A @ A @ np.array([COEF.g, 0.0]))[0])
+    second = 0.5 * A2b * abs(m2)
+    return abs(COEF.g) * T * abs(u_mean - u) + second, second
+
+
+@pytest.mark.parametrize('levels', [0, 4096])
+def test_the_switching_plant_samples_the_average_plant_within_the_derived_error(levels):
+    switching = DrivePlant(PlantConfig(inverter=InverterConfig(model='switching',
+                                                               pwm_levels=levels)),
+                           np.random.default_rng(0))
+    average = DrivePlant(PlantConfig(), np.random.default_rng(0))
+    bound = 0.0
+    for k in range(3600):                                   # 0.3 s: a V/f start to 50 Hz
+        u = _vf(k)
+        term, second = _period_error_terms(u, average.sample.w_mech, levels)
+        bound += term
+        a, b = switching.step(u), average.step(u)
+        diff = abs(a.i_s - b.i_s)
+        if k == 0 and levels == 0:        # one period from the same state: the derived term
+            assert diff == pytest.approx(second, rel=0.05)
+        assert diff <= bound
+        assert abs(a.u_applied - b.u_applied) <= V_DC / max(levels, 1) + 1e-9
+    assert abs(switching.sample.w_mech - average.sample.w_mech) < 1e-3
+    assert not switching.sample.tripped
+
+
+def test_the_switching_model_is_configured_and_refused_with_reasons():
+    with pytest.raises(ValueError, match=r"model must be one of \['average', 'switching'\]"):
+        InverterConfig(model='pwm')
+    with pytest.raises(ValueError, match='whole number of carrier periods'):
+        PlantConfig(inverter=InverterConfig(model='switching', switching_frequency_hz=10000.0))
+    with pytest.raises(ValueError, match='pwm_levels'):
+        InverterConfig(pwm_levels=-1)
+    cfg = PlantConfig.from_mapping({'inverter': {'model': 'switching',
+                                                 'switching_frequency_hz': 24000.0}})
+    assert cfg.inverter.carriers_per_period(cfg.T_s) == 2
+    plant = DrivePlant(cfg, np.random.default_rng(0))
+    for k in range(600):
+        plant.step(_vf(k))
+    assert abs(plant.sample.i_s) > 0.5 and not plant.sample.tripped
+
+
+def test_the_ripples_spectrum_is_the_analytic_one_for_a_fixed_duty():
+    # a fixed duty repeats every carrier period: the ripple's harmonic n is the switched
+    # voltage's, U_n, over j n w_c sigma_L_s; U_n in closed form from the segments, the
+    # ripple's from the current integrated exactly at 64 points a period (the average model's
+    # trajectory subtracted), over 40 periods at standstill
+    T, points, periods = 1 / 12000, 64, 40
+    u_ref = 140 * cmath.exp(0.35j)
+    t, s = carrier_period(duty_ratios(u_ref, V_DC), T)
+    v = segment_voltages(s, V_DC)
+    u_mean = mean_voltage(t, v)
+    edges = np.concatenate(([0.0], np.cumsum(t)))
+    grid = np.arange(points) * T / points
+    i_sw = i_av = 1.5 + 0.5j
+    psi_sw = psi_av = 0.4 + 0.1j
+    ripple = []
+    for _ in range(periods):
+        for k in range(points):
+            lo, hi = grid[k], grid[k] + T / points
+            cuts = np.clip(edges, lo, hi)
+            i_sw, psi_sw = integrate_segments(COEF, M.n_p, i_sw, psi_sw, 0.0, np.diff(cuts), v)
+            i_av, psi_av = integrate_segments(COEF, M.n_p, i_av, psi_av, 0.0, [hi - lo],
+                                              [u_mean])
+            ripple.append(i_sw - i_av)
+    r = np.array(ripple[-points * 20:])                      # the last 20 periods
+    spectrum = np.fft.fft(r - r.mean()) / len(r)
+    w_c = 2 * math.pi / T
+    for n in (1, 2, 3, 5):
+        U_n = sum(x * (np.exp(-1j * n * w_c * b) - np.exp(-1j * n * w_c * a))
+                  for a, b, x in zip(edges[:-1], edges[1:], v)) / (-1j * n * w_c * T)
+        R_n = U_n / (1j * n * w_c * M.sigma_L_s)
+        got = spectrum[20 * n]                   # bin 20 n: harmonic n of 20 periods
+        assert abs(R_n) > 1e-4
+        assert abs(abs(got) / abs(R_n) - 1) < 0.01, n
+
+
+@pytest.mark.parametrize('falling', [True, False])
+def test_the_kernels_half_period_is_the_reference_integration(falling):
+    # switched_half (the plant's path: eigenvalues once a half period) against the segments
+    # integrated one by one with motor.electrical_step, dead time and drop included
+    d, T_half, t_d, drop = duty_ratios(90 * cmath.exp(2.2j), V_DC), 0.5 / 12000, 2e-6, 1.5
+    i0, psi0, w = 2.0 - 1.5j, 0.5 + 0.2j, 120.0
+    i_abc = np.array(inverse_clarke(i0))
+    t, s = half_period(d, T_half, falling, t_d, i_abc)
+    v = segment_voltages(s, V_DC, drop, i_abc)
+    want = integrate_segments(COEF, M.n_p, i0, psi0, w, t, v)
+    i1, psi1, vs = switched_half(COEF.a, COEF.b0, COEF.b1, COEF.c, COEF.d0, COEF.g, M.n_p, i0,
+                                 psi0, w, T_half, falling, *d, t_d, V_DC, drop, *i_abc)
+    assert abs(i1 - want[0]) < 1e-12 and abs(psi1 - want[1]) < 1e-12
+    assert abs(vs - np.dot(t, v)) < 1e-12

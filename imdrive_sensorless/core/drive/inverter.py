@@ -61,6 +61,13 @@ class InverterConfig:
         0: voltage computed at k applied over period k; 1: applied over period k+1.
     trip_current_a : float
         Over-current trip level on the stator-current vector magnitude (A, peak).
+    model : str
+        ``'average'`` (this module: the period's mean voltage) or ``'switching'``
+        (:mod:`.pwm`: the carrier comparison, the legs' edges with dead time and drop, the motor
+        integrated across them; the current sampled at the carrier's peak). The switching
+        model needs a whole number of carrier periods per control period.
+    pwm_levels : int
+        The switching model's PWM counter steps (duty ratios quantised to them; 0: exact).
 
     """
 
@@ -71,6 +78,10 @@ class InverterConfig:
     current_band_a: float = 0.05
     delay_samples: int = 0
     trip_current_a: float = 20.0
+    model: str = 'average'
+    pwm_levels: int = 4096
+
+    MODELS = ('average', 'switching')
 
     def __post_init__(self) -> None:
         require_positive('InverterConfig', V_dc=self.V_dc,
@@ -83,6 +94,12 @@ class InverterConfig:
         if self.dead_time_s * self.switching_frequency_hz >= 0.5:
             raise ValueError(f'InverterConfig.dead_time_s={self.dead_time_s!r} is not small '
                              f'against the PWM period 1/{self.switching_frequency_hz!r} s')
+        if self.model not in self.MODELS:
+            raise ValueError(f'InverterConfig.model must be one of {list(self.MODELS)}, got '
+                             f'{self.model!r}')
+        if not (isinstance(self.pwm_levels, int) and 0 <= self.pwm_levels <= 2 ** 24):
+            raise ValueError(f'InverterConfig.pwm_levels must be an integer in [0, 2**24], got '
+                             f'{self.pwm_levels!r}')
         if self.delay_samples not in (0, 1):
             raise ValueError(f'InverterConfig.delay_samples must be 0 or 1, got '
                              f'{self.delay_samples!r}')
@@ -91,6 +108,16 @@ class InverterConfig:
     def u_max(self) -> float:
         """Largest voltage vector in the linear range, ``V_dc / sqrt(3)`` (V)."""
         return self.V_dc / _SQRT3
+
+    def carriers_per_period(self, T_s: float) -> int:
+        """Return the carrier periods in a control period ``T_s`` (switching model)."""
+        n = round(T_s * self.switching_frequency_hz)
+        if n < 1 or abs(T_s * self.switching_frequency_hz - n) > 1e-6:
+            raise ValueError(f'inverter.model switching needs a whole number of carrier periods '
+                             f'in the control period: T_s={T_s!r} s at '
+                             f'switching_frequency_hz={self.switching_frequency_hz!r} is '
+                             f'{T_s * self.switching_frequency_hz:.6g}')
+        return n
 
     @property
     def error_voltage(self) -> float:

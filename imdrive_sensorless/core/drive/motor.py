@@ -36,6 +36,7 @@ from ..validation import require_positive
 
 __all__ = ['Saturation', 'ThermalDrift', 'ElectricalCoefficients', 'electrical_matrix',
            'zoh_coefficients', 'continuous_rhs', 'torque', 'electromagnetic_torque',
+           'predicted_accelerations', 'corrected_accelerations',
            'MotorState', 'InductionMotor']
 
 
@@ -385,6 +386,32 @@ def wrap_angle(theta):
 
 
 @kernel
+def predicted_accelerations(T_e0, w0, J, f_v, T_set, brake, smooth, visc, scale, offset, pa, pb,
+                            pc, has_prev):
+    """
+    Return the acceleration's start value and its predicted middle and end (rad/s^2).
+
+    The start from the torque ``T_e0`` at ``w0``; the middle and end from the previous step's
+    parabola ``pa, pb, pc`` (``has_prev``), else constant (:func:`advance`).
+    """
+    f0 = (T_e0 - f_v * w0 - load_torque(T_set, brake, smooth, visc, scale, offset, w0)) / J
+    if has_prev:                                      # predictor: last step's parabola
+        fh = f0 + (pa - 3.0 * pb + 3.0 * pc) - pc
+        f1 = f0 + (3.0 * pa - 8.0 * pb + 6.0 * pc) - pc
+    else:                                             # first step: constant acceleration
+        fh = f1 = f0
+    return f0, fh, f1
+
+
+@kernel
+def corrected_accelerations(T_e0, T_eh, T_e1, w_bar, J, f_v, T_set, brake, smooth, visc,
+                            scale, offset):
+    """Return the accelerations at a step's start, middle and end from its torques there."""
+    drag = f_v * w_bar + load_torque(T_set, brake, smooth, visc, scale, offset, w_bar)
+    return (T_e0 - drag) / J, (T_eh - drag) / J, (T_e1 - drag) / J
+
+
+@kernel
 def advance(a0, b0, b1, c0, d0, g, n_p, J, f_v, k_t, T_s, i0, psi0, w0, u, T_set, brake,
             smooth, visc, scale, offset, pa, pb, pc, has_prev, passes):
     """
@@ -402,12 +429,8 @@ def advance(a0, b0, b1, c0, d0, g, n_p, J, f_v, k_t, T_s, i0, psi0, w0, u, T_set
     ``pa, pb, pc`` next step.
     """
     T_e0 = k_t * (psi0.real * i0.imag - psi0.imag * i0.real)
-    f0 = (T_e0 - f_v * w0 - load_torque(T_set, brake, smooth, visc, scale, offset, w0)) / J
-    if has_prev:                                      # predictor: last step's parabola
-        fh = f0 + (pa - 3.0 * pb + 3.0 * pc) - pc
-        f1 = f0 + (3.0 * pa - 8.0 * pb + 6.0 * pc) - pc
-    else:                                             # first step: constant acceleration
-        fh = f1 = f0
+    f0, fh, f1 = predicted_accelerations(T_e0, w0, J, f_v, T_set, brake, smooth, visc, scale,
+                                         offset, pa, pb, pc, has_prev)
     i1, psi1, T_e1 = i0, psi0, T_e0
     for _ in range(passes):
         w_h, w1, wa, wb = speed_profile(w0, f0, fh, f1, T_s)
@@ -423,13 +446,11 @@ def advance(a0, b0, b1, c0, d0, g, n_p, J, f_v, k_t, T_s, i0, psi0, w0, u, T_set
         dpsi1 = c0 * i1 + (d0 + 1j * we1) * psi1
         i_h = 0.5 * (i0 + i1) + 0.125 * T_s * (di0 - di1)
         psi_h = 0.5 * (psi0 + psi1) + 0.125 * T_s * (dpsi0 - dpsi1)
-        T_eh = k_t * (psi_h.real * i_h.imag - psi_h.imag * i_h.real)
         T_e1 = k_t * (psi1.real * i1.imag - psi1.imag * i1.real)
-        w_bar = 0.5 * (wa + wb)
-        drag = f_v * w_bar + load_torque(T_set, brake, smooth, visc, scale, offset, w_bar)
-        f0 = (T_e0 - drag) / J
-        fh = (T_eh - drag) / J
-        f1 = (T_e1 - drag) / J
+        f0, fh, f1 = corrected_accelerations(T_e0, k_t * (psi_h.real * i_h.imag
+                                                          - psi_h.imag * i_h.real), T_e1,
+                                             0.5 * (wa + wb), J, f_v, T_set, brake, smooth,
+                                             visc, scale, offset)
     w_h, w1, wa, wb = speed_profile(w0, f0, fh, f1, T_s)
     return i1, psi1, w1, 0.5 * T_s * (wa + wb), T_e1, f0, fh, f1
 

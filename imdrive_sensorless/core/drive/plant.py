@@ -46,6 +46,8 @@ class PlantConfig:
         if not self.T_s < 0.01:
             raise ValueError(f'PlantConfig.T_s must be < 0.01 s (a control period), got '
                              f'{self.T_s!r}')
+        if self.inverter.model == 'switching':
+            self.inverter.carriers_per_period(self.T_s)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, where: str = 'plant') -> PlantConfig:

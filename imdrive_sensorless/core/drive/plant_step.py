@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from .inverter import inverse_clarke, inverter_voltage
 from .load import load_torque, LoadProfile
 from .motor import advance, coast, drifted_coefficients, electrical_coefficients, wrap_angle
+from .pwm import advance_switched, duty_triple
 from .sensors import phase_currents_to_ab, pll_step, sensor_reading
 from ..jit import kernel, layout, parallel_kernel, prange
 
@@ -40,7 +41,7 @@ __all__ = ['GATES_OFF', 'K', 'S', 'pack', 'set_motor', 'load_table', 'N_CONSTANT
 K, N_CONSTANTS = layout('PlantConstants', """
     A B0 B1 C D0 G NP J FV KT TS PASSES
     RS RR LM LSS LSR THERMAL RS_FINAL RR_FINAL RAMP SAT PSI_REF SAT_EXP
-    UMAX EDT BAND DELAY TRIP GA GB OA OB NSTD ADC LSB FS
+    UMAX EDT BAND DELAY TRIP SW VDC TD DROP NCAR LEVELS GA GB OA OB NSTD ADC LSB FS
     CSTEP KP KI BRAKE SMOOTH VISC SCALE OFFSET""")
 
 # state: the machine, the mechanics' last parabola, the inverter, the PLL, the load, counters
@@ -78,6 +79,9 @@ def pack(config: PlantConfig) -> NDArray[np.float64]:
     inv, sen, enc, load = config.inverter, config.sensors, config.encoder, config.load
     c[[K.UMAX, K.EDT, K.BAND, K.DELAY, K.TRIP]] = inv.u_max, inv.error_voltage, \
         inv.current_band_a, inv.delay_samples, inv.trip_current_a
+    if inv.model == 'switching':
+        c[[K.SW, K.NCAR, K.LEVELS]] = 1.0, inv.carriers_per_period(config.T_s), inv.pwm_levels
+    c[[K.VDC, K.TD, K.DROP]] = inv.V_dc, inv.dead_time_s, inv.device_drop_v
     c[[K.GA, K.GB, K.OA, K.OB, K.NSTD]] = 1.0 + sen.gain_error[0], 1.0 + sen.gain_error[1], \
         sen.offset_a[0], sen.offset_a[1], sen.noise_std_a
     c[[K.ADC, K.LSB, K.FS]] = float(sen.adc_bits > 0), sen.lsb_a, sen.full_scale_a
@@ -144,12 +148,17 @@ def _inverter(s, c, u_ref):
     Return the voltage applied over the period for ``u_ref`` and whether the gates are off.
 
     The delay line, then the trip latch or a NaN command (:data:`GATES_OFF`) turn the gates
-    off; else the limit and the error voltage.
+    off; else the average model's limit and error voltage. The switching model returns the
+    command after the delay line and the same limit (:func:`plant_step` switches it and stores
+    the mean).
     """
     if c[K.DELAY] > 0.5:
         u_ref, pending = complex(s[S.PEND_RE], s[S.PEND_IM]), u_ref
         s[S.PEND_RE], s[S.PEND_IM] = pending.real, pending.imag
     off = s[S.TRIPPED] > 0.5 or math.isnan(u_ref.real) or math.isnan(u_ref.imag)
+    if c[K.SW] > 0.5 and not off:       # limited as the average model is: no overmodulation
+        mag = abs(u_ref)
+        return (u_ref * (c[K.UMAX] / mag) if mag > c[K.UMAX] else u_ref), off
     u = inverter_voltage(u_ref, complex(s[S.I_RE], s[S.I_IM]), off, c[K.UMAX], c[K.EDT],
                          c[K.BAND])
     s[S.U_RE], s[S.U_IM] = u.real, u.imag
@@ -183,6 +192,14 @@ def plant_step(s, c, times, torques, noise, u_ref):
         psi1, w1, dtheta, f0 = coast(d0, c[K.NP], c[K.J], c[K.FV], c[K.TS], psi0, s[S.W],
                                      T_set, brake, smooth, visc, scale, offset)
         i1, T_e1, fh, f1 = 0j, 0.0, f0, f0
+    elif c[K.SW] > 0.5:                 # the switching model: the legs' edges (module pwm)
+        d_a, d_b, d_c = duty_triple(u, c[K.VDC], int(c[K.LEVELS]))
+        i1, psi1, w1, dtheta, T_e1, f0, fh, f1, u_mean = advance_switched(
+            a, b0, b1, c0, d0, g, c[K.NP], c[K.J], c[K.FV], k_t, c[K.TS], i0, psi0, s[S.W], d_a,
+            d_b, d_c, int(c[K.NCAR]), c[K.TD], c[K.VDC], c[K.DROP], T_set, brake, smooth, visc,
+            scale, offset, s[S.ACC0], s[S.ACC1], s[S.ACC2], s[S.HAS_PREV] > 0.5,
+            int(c[K.PASSES]))
+        s[S.U_RE], s[S.U_IM] = u_mean.real, u_mean.imag
     else:
         i1, psi1, w1, dtheta, T_e1, f0, fh, f1 = advance(
             a, b0, b1, c0, d0, g, c[K.NP], c[K.J], c[K.FV], k_t, c[K.TS], i0, psi0, s[S.W], u,
