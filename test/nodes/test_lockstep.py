@@ -74,10 +74,19 @@ def _log_s(text, marker):
 
 
 # in-process delivery (the default), DDS between the three nodes, real time, and ten times
-# real time: a pace no machine here keeps (a sample costs tens of us, the period is 8.3 us)
-@pytest.mark.parametrize('args', [(), ('--dds-loop',), ('--realtime',), ('--realtime', '10')],
-                         ids=['in-process', 'dds-loop', 'realtime', 'realtime-10x'])
+# real time: a pace no machine here keeps (a sample costs tens of us, the period is 8.3 us);
+# and the switching inverter with dead time and drop (the scenario's plant.inverter)
+SWITCHING = '\nplant:\n  inverter: {model: switching, dead_time_s: 2.0e-6, device_drop_v: 1.5}\n'
+
+
+@pytest.mark.parametrize('args', [(), ('--dds-loop',), ('--realtime',), ('--realtime', '10'),
+                                  ('switching',)],
+                         ids=['in-process', 'dds-loop', 'realtime', 'realtime-10x',
+                              'switching-inverter'])
 def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario, args):
+    if args == ('switching',):
+        short_scenario.write_text(short_scenario.read_text() + SWITCHING)
+        args = ()
     probe = Probe(topics=('speed', 'truth', 'currents'))
     sc = f'scenario:={short_scenario}'
     # four readers of the currents: estimator, controller, the probe's and its gate
