@@ -20,8 +20,8 @@ def plot_runs(title: str, runs: Mapping[str, object], path: Path, decimate: int 
     Four panels a drive engineer expects, one line per run.
 
     Reference, true (solid) and estimated (dashed) speed; speed error (estimated - true);
-    true and estimated rotor-flux magnitude; measured current magnitude and q-current
-    reference.
+    true and estimated rotor-flux magnitude and the cascade's flux reference (dotted; it falls
+    above base speed with field weakening); measured current magnitude and q-current reference.
     ``runs`` maps a label to an object with the fields of ``SimResult``.
     """
     plt = _pyplot()
@@ -40,6 +40,9 @@ def plot_runs(title: str, runs: Mapping[str, object], path: Path, decimate: int 
                    label=f'{label} true')
         ax[2].plot(t, np.abs(r.psi_est[::decimate]), color=c, lw=0.7, ls='--',
                    label=f'{label} estimate')
+        if getattr(r, 'psi_ref', None) is not None:
+            ax[2].plot(t, r.psi_ref[::decimate], color=c, lw=0.6, ls=':',
+                       label=f'{label} reference')
         ax[3].plot(t, np.abs(r.i_meas[::decimate]), color=c, lw=0.6, label=f'{label} |i_s|')
         ax[3].plot(t, r.i_q_ref[::decimate], color=c, lw=0.6, ls=':', label=f'{label} i_q*')
     ax[0].set_ylabel('speed (rad/s)')

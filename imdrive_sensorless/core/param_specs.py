@@ -129,6 +129,10 @@ CONTROLLER = (
     _cfg('current_limit_a', 'i_max_a', 'Stator current vector limit (A, peak)', 0.1, 100.0),
     _cfg('anti_windup', 'anti_windup', 'Back-calculation anti-windup on the speed loop'),
     _cfg('decoupling', 'decoupling', 'Decoupling feed-forward of the current loops'),
+    _cfg('field_weakening', 'field_weakening', 'Lower the flux reference above base speed '
+         '(1/w feed-forward and a voltage-feedback integrator)'),
+    _cfg('field_weakening_margin', 'field_weakening_margin', 'Voltage the field weakening '
+         'keeps the current loops under (fraction of u_max)', 0.5, 1.0),
 )
 
 PLANT = (

@@ -16,7 +16,8 @@ def _run(psi_abs, n=24000, T_s=1 / 12000, w_ref=30.0, w_err=0.0):
     f = np.zeros(n, bool)
     return SimResult(t_s=t, w_ref=ref, w_mech=ref, w_encoder=ref, w_est=ref + w_err,
                      psi_r=psi, psi_est=psi, i_meas=psi * 0, i_est=psi * 0, i_true=psi * 0,
-                     u_cmd=psi * 0, T_e=z, T_L=z, i_d_ref=z, i_q_ref=z, limited=f, diverged=f,
+                     u_cmd=psi * 0, T_e=z, T_L=z, i_d_ref=z, i_q_ref=z, psi_ref=z + 0.5,
+                     limited=f, diverged=f,
                      tripped=f, wall_s=1.0, flux_reference_wb=0.5)
 
 

@@ -20,6 +20,25 @@ speed), each overridable:
 * flux, plant ``L_m / (1 + s T_r)``: ``Kp = 2 pi f_psi T_r / L_m``, ``Ki = 2 pi f_psi / L_m``;
 * speed, plant ``1 / (J s + f_v)`` from torque: ``Kp = 2 pi f_w J``, ``Ki = Kp 2 pi f_w / 4``.
 
+**Field weakening** (``field_weakening``, off by default): above base speed the flux reference
+falls so that the current loops keep a voltage margin. Two parts, as in the voltage-feedback
+schemes of Kim and Sul (S.-H. Kim, S.-K. Sul, "Voltage control strategy for maximum torque
+operation of an induction machine in the field-weakening region", IEEE Trans. Ind. Electron.,
+vol. 44, no. 4, pp. 512-518, 1997): the model's ``1/w`` law as a feed-forward, ``psi_ff =
+psi_ref min(1, w_base / |n_p w|)`` with the base speed where the no-load voltage ``w_s psi L_s /
+L_m`` reaches the margin ``m u_max`` (``w_base = m u_max L_m / (psi_ref L_s)``), and an
+integrator on the voltage error ``m u_max - |u_dq|`` (the current loops' unlimited output),
+held in ``[-psi_ref, 0]``, that lowers the reference further when the load's voltage (``R_s`` and
+``sigma L_s`` drops) takes the margin. Its gain puts the loop at ``field_weakening_bandwidth_hz``
+at base speed (the plant from flux to voltage is ``w_s L_s / L_m``), below the flux loop's. The
+reference never goes below ``flux_min_wb``. The current limit with d priority gives the rest
+of ``I_max`` to the torque, as without field weakening. The margin matters at the edge of
+the machine's capability: at 300 rad/s under 3.1 N m (the 2x scenario's brake and friction) the
+substitute motor needs at least about 168 V whatever its flux (near 0.17 Wb; the ``R_s`` and
+``sigma L_s`` drops of the torque current), so a margin of 0.9 (169 V) left the loop no flux that
+met it: it lowered the flux to its floor and lost the torque; 0.95 (178 V, the default) holds it
+at 0.22 Wb.
+
 The step is a kernel (:mod:`..jit`) over the gains as a float64 array (``ControllerGains.pack``,
 layout ``G``) and the integrators as another (layout ``C``): :class:`PICascade` calls it for
 one drive, and the compiled closed loop (:mod:`..sim.closed_loop`) inlines it, for one run or
@@ -46,8 +65,10 @@ __all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'cascade_step',
 
 FEEDBACKS = ('sensorless', 'sensored')
 
-# slots of the integrators: flux, speed, d and q current, and the flux frame's unit vector
-C, N_CTRL_STATE = layout('CascadeState', 'I_PSI I_W I_D I_Q E_RE E_IM')
+# slots of the integrators: flux, speed, d and q current, the flux frame's unit vector and the
+# field weakening's voltage integrator (Wb); then the flux reference of the last step (Wb, an
+# output, not a state)
+C, N_CTRL_STATE = layout('CascadeState', 'I_PSI I_W I_D I_Q E_RE E_IM I_FW PSI_CMD')
 
 
 @dataclass(frozen=True)
@@ -80,10 +101,15 @@ class ControllerConfig:
     anti_windup: bool = True
     anti_windup_tracking_s: float = 1e-3
     feedback: str = 'sensorless'
+    field_weakening: bool = False
+    field_weakening_margin: float = 0.95
+    field_weakening_bandwidth_hz: float = 2.0
+    flux_min_wb: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ('T_s', 'current_bandwidth_hz', 'flux_bandwidth_hz', 'speed_bandwidth_hz',
-                     'flux_reference_wb', 'i_max_a', 'V_dc_v', 'anti_windup_tracking_s'):
+                     'flux_reference_wb', 'i_max_a', 'V_dc_v', 'anti_windup_tracking_s',
+                     'field_weakening_bandwidth_hz', 'flux_min_wb'):
             _positive(f'ControllerConfig.{name}', getattr(self, name))
         for name in ('kp_current', 'ki_current', 'kp_flux', 'ki_flux', 'kp_speed', 'ki_speed',
                      'u_max_v'):
@@ -92,7 +118,13 @@ class ControllerConfig:
         if self.feedback not in FEEDBACKS:
             raise ValueError(f'ControllerConfig.feedback must be one of {FEEDBACKS}, got '
                              f'{self.feedback!r}')
-        for name in ('decoupling', 'anti_windup'):
+        if not 0.5 <= self.field_weakening_margin <= 1.0:
+            raise ValueError(f'ControllerConfig.field_weakening_margin must be in [0.5, 1] (of '
+                             f'u_max), got {self.field_weakening_margin!r}')
+        if not self.flux_min_wb < self.flux_reference_wb:
+            raise ValueError(f'ControllerConfig.flux_min_wb={self.flux_min_wb!r} must be below '
+                             f'flux_reference_wb={self.flux_reference_wb!r}')
+        for name in ('decoupling', 'anti_windup', 'field_weakening'):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f'ControllerConfig.{name} must be true or false, got '
                                  f'{getattr(self, name)!r}')
@@ -145,6 +177,11 @@ class ControllerGains:
     psi_ref: float
     T_s: float
     decoupling: float
+    fw: float               # field weakening on (1) or off (0)
+    fw_u: float             # the voltage it keeps the current loops under (V)
+    fw_w_base: float        # base speed of the 1/w feed-forward (electrical rad/s)
+    fw_ki: float            # the voltage integrator's gain (Wb / (V s))
+    psi_min: float
 
     @classmethod
     def design(cls, cfg: ControllerConfig) -> ControllerGains:
@@ -158,14 +195,19 @@ class ControllerGains:
         ki_psi = cfg.ki_flux or two_pi * cfg.flux_bandwidth_hz / p.L_m
         kp_w = cfg.kp_speed or two_pi * cfg.speed_bandwidth_hz * p.J
         ki_w = cfg.ki_speed or kp_w * two_pi * cfg.speed_bandwidth_hz / 4.0
+        u_max = cfg.u_max_v or cfg.V_dc_v / math.sqrt(3.0)
+        fw_u = cfg.field_weakening_margin * u_max
+        w_base = fw_u * p.L_m / (cfg.flux_reference_wb * p.L_s)
         return cls(kp_i=kp_i, ki_i=ki_i, kp_psi=kp_psi, ki_psi=ki_psi, kp_w=kp_w, ki_w=ki_w,
                    k_aw=(1.0 / cfg.anti_windup_tracking_s) if cfg.anti_windup else 0.0,
                    k_t=p.k_t,
                    sigma_L_s=p.sigma_L_s, k_r=p.L_m / p.L_r, slip_gain=p.L_m / p.T_r,
                    n_p=float(p.n_p), i_max=cfg.i_max_a,
-                   u_max=cfg.u_max_v or cfg.V_dc_v / math.sqrt(3.0),
-                   psi_ref=cfg.flux_reference_wb, T_s=cfg.T_s,
-                   decoupling=1.0 if cfg.decoupling else 0.0)
+                   u_max=u_max, psi_ref=cfg.flux_reference_wb, T_s=cfg.T_s,
+                   decoupling=1.0 if cfg.decoupling else 0.0,
+                   fw=1.0 if cfg.field_weakening else 0.0, fw_u=fw_u, fw_w_base=w_base,
+                   fw_ki=two_pi * cfg.field_weakening_bandwidth_hz * p.L_m / (w_base * p.L_s),
+                   psi_min=cfg.flux_min_wb)
 
     def pack(self) -> NDArray[np.float64]:
         """Return the gains as the kernel's float64 array (layout ``G``)."""
@@ -192,14 +234,21 @@ def cascade_step(g, state, out, w_ref, w_fb, psi_fb, i_meas):
     """
     I_psi, I_w, I_d, I_q = state[C.I_PSI], state[C.I_W], state[C.I_D], state[C.I_Q]
     T_s, psi_ref, i_max = g[G.T_s], g[G.psi_ref], g[G.i_max]
+    I_fw = state[C.I_FW]
     psi_abs = abs(psi_fb)
+    psi_cmd = psi_ref
+    if g[G.fw] > 0.5:           # field weakening: the 1/w feed-forward, the voltage integrator
+        w_el = abs(g[G.n_p] * w_fb)
+        if w_el > g[G.fw_w_base]:
+            psi_cmd = psi_ref * g[G.fw_w_base] / w_el
+        psi_cmd = max(psi_cmd + I_fw, g[G.psi_min])
     if psi_abs < 0.1 * psi_ref:                                          # flux direction
         e = complex(state[C.E_RE], state[C.E_IM])
     else:
         e = psi_fb / max(psi_abs, 1e-9)
     i_dq = i_meas * e.conjugate()
     # flux loop -> i_d*, integrator bounded to [0, I_max]
-    e_psi = psi_ref - psi_abs
+    e_psi = psi_cmd - psi_abs
     I_psi = min(max(I_psi + g[G.ki_psi] * T_s * e_psi, 0.0), i_max)
     i_d_ref = min(max(g[G.kp_psi] * e_psi + I_psi, 0.0), i_max)
     # speed loop -> torque -> i_q*, current limit with d priority, back-calculation anti-windup
@@ -222,11 +271,13 @@ def cascade_step(g, state, out, w_ref, w_fb, psi_fb, i_meas):
     u_d = g[G.kp_i] * e_d + I_d - dec * w_s * sigma_L_s * i_dq.imag
     u_q = g[G.kp_i] * e_q + I_q + dec * w_s * (sigma_L_s * i_dq.real + g[G.k_r] * psi_abs)
     u_dq = u_d + 1j * u_q
+    if g[G.fw] > 0.5:
+        I_fw = min(max(I_fw + g[G.fw_ki] * T_s * (g[G.fw_u] - abs(u_dq)), -psi_ref), 0.0)
     u_dq = u_dq * min(1.0, g[G.u_max] / max(abs(u_dq), 1e-9))
     # to alpha-beta, advanced by half a period (the vector is held over the period)
     u_ab = u_dq * e * cmath.exp(0.5j * T_s * w_s)
     out[C.I_PSI], out[C.I_W], out[C.I_D], out[C.I_Q] = I_psi, I_w, I_d, I_q
-    out[C.E_RE], out[C.E_IM] = e.real, e.imag
+    out[C.E_RE], out[C.E_IM], out[C.I_FW], out[C.PSI_CMD] = e.real, e.imag, I_fw, psi_cmd
     return u_ab, i_d_ref, i_q_ref, limited
 
 
@@ -260,6 +311,7 @@ class PICascade:
         self._s[C.E_RE] = 1.0
         self._has_pending = False
         self.i_d_ref = self.i_q_ref = 0.0
+        self.psi_cmd = self.config.flux_reference_wb
         self.limited = False
 
     @property
@@ -270,11 +322,11 @@ class PICascade:
     @staticmethod
     def _as_list(a: NDArray) -> list:
         return [float(a[C.I_PSI]), float(a[C.I_W]), float(a[C.I_D]), float(a[C.I_Q]),
-                complex(a[C.E_RE], a[C.E_IM])]
+                complex(a[C.E_RE], a[C.E_IM]), float(a[C.I_FW])]       # not PSI_CMD: an output
 
     @property
     def state(self) -> list:
-        """Return the committed integrators ``[I_psi, I_w, I_d, I_q, e]`` (a copy)."""
+        """Return the committed integrators ``[I_psi, I_w, I_d, I_q, e, I_fw]`` (a copy)."""
         return self._as_list(self._s)
 
     @property
@@ -287,6 +339,7 @@ class PICascade:
         u, self.i_d_ref, self.i_q_ref, self.limited = cascade_step(
             self._g, self._s, self._pending, float(w_ref), float(w_fb), complex(psi_fb),
             complex(i_meas))
+        self.psi_cmd = float(self._pending[C.PSI_CMD])
         self._has_pending = True
         return u
 

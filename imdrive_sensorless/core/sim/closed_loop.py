@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .scenario import Scenario
-from ..control.controller import (cascade_step, ControllerGains, current_model_step,
+from ..control.controller import (C, cascade_step, ControllerGains, current_model_step,
                                   CurrentModelFlux, N_CTRL_STATE, PICascade)
 from ..drive import plant_step as P
 from ..drive.batch_plant import BatchPlant
@@ -62,6 +62,7 @@ class SimResult(NamedTuple):
     T_L: NDArray[np.float64]             # load torque (N m)
     i_d_ref: NDArray[np.float64]
     i_q_ref: NDArray[np.float64]
+    psi_ref: NDArray[np.float64]         # the cascade's rotor-flux reference (Wb)
     limited: NDArray[np.bool_]           # speed loop at the current limit
     diverged: NDArray[np.bool_]
     tripped: NDArray[np.bool_]
@@ -70,7 +71,7 @@ class SimResult(NamedTuple):
     theta_mech: NDArray | None = None    # true rotor angle (rad)
     encoder_angle: NDArray | None = None  # encoder angle (rad)
     sample0: tuple | None = None         # sample 0: (i_meas, encoder angle, encoder speed)
-    flux_reference_wb: float = 0.5       # the controller's rotor-flux reference (Wb)
+    flux_reference_wb: float = 0.5       # the controller's rated flux reference (Wb)
     u_applied: NDArray | None = None     # voltage the inverter applied over that period (V)
     u_est: NDArray | None = None         # voltage the estimator was fed for it (V)
 
@@ -138,7 +139,8 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
 
 
 # the recorded columns, named as the SimResult fields they become, by the array that holds them
-REAL, _N_REAL = layout('RealColumns', 't_s w_ref w_mech w_encoder w_est T_e T_L i_d_ref i_q_ref')
+REAL, _N_REAL = layout('RealColumns',
+                       't_s w_ref w_mech w_encoder w_est T_e T_L i_d_ref i_q_ref psi_ref')
 CPLX, _N_CPLX = layout('ComplexColumns', 'psi_r psi_est i_meas i_est i_true u_cmd u_applied u_est')
 FLAG, _N_FLAG = layout('FlagColumns', 'limited diverged tripped')
 ANGLE, _N_ANGLE = layout('AngleColumns', 'theta_mech encoder_angle')
@@ -235,6 +237,7 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
         rf[k, REAL.w_mech], rf[k, REAL.w_encoder] = ps[P.S.W], ps[P.S.W_EST]
         rf[k, REAL.w_est], rf[k, REAL.T_e], rf[k, REAL.T_L] = e[E_W_MECH], ps[P.S.TE], ps[P.S.TL]
         rf[k, REAL.i_d_ref], rf[k, REAL.i_q_ref] = i_d_ref, i_q_ref
+        rf[k, REAL.psi_ref] = cs[C.PSI_CMD]
         rc[k, CPLX.psi_r] = complex(ps[P.S.PSI_RE], ps[P.S.PSI_IM])
         rc[k, CPLX.psi_est], rc[k, CPLX.i_meas], rc[k, CPLX.i_est] = e[E_PSI_R_AB], i_meas, \
             e[E_I_S_AB]
@@ -273,7 +276,8 @@ def _python_loop(plant: DrivePlant, est, ctrl: PICascade, flux_model: CurrentMod
         if not sensored:
             w_fb, psi_fb = e.w_mech, e.psi_r_ab
         _put(rf[k], REAL, t_s=s.t_s, w_ref=w_ref[k], w_mech=s.w_mech, w_encoder=s.encoder_speed,
-             w_est=e.w_mech, T_e=s.T_e, T_L=s.T_L, i_d_ref=ctrl.i_d_ref, i_q_ref=ctrl.i_q_ref)
+             w_est=e.w_mech, T_e=s.T_e, T_L=s.T_L, i_d_ref=ctrl.i_d_ref, i_q_ref=ctrl.i_q_ref,
+             psi_ref=ctrl.psi_cmd)
         _put(rc[k], CPLX, psi_r=s.psi_r, psi_est=e.psi_r_ab, i_meas=s.i_s_ab_meas,
              i_est=e.i_s_ab, i_true=s.i_s, u_cmd=u, u_applied=s.u_applied, u_est=u_e)
         _put(rb[k], FLAG, limited=ctrl.limited, diverged=e.diverged, tripped=s.tripped)

@@ -73,7 +73,8 @@ def stable(r: SimResult) -> bool:
     Whether the run stayed under control.
 
     No trip, finite signals, the machine fluxed (the true rotor flux within
-    ``FLUX_BAND`` times the flux reference from ``FLUX_BAND_FROM_S`` on: a machine that never
+    ``FLUX_BAND`` times the cascade's flux reference, lowered above base speed with field
+    weakening, from ``FLUX_BAND_FROM_S`` on: a machine that never
     fluxed, or that an estimator's low flux reading over-fluxed, is not under control), the
     speed tracking the reference at the end (last 0.2 s) within ``5 + 10 %`` of the largest
     reference; for a sensorless run also no divergence flag and the estimate within
@@ -84,7 +85,8 @@ def stable(r: SimResult) -> bool:
     run = r.t_s >= PRE_FLUX_S
     tail = r.t_s >= r.t_s[-1] - 0.2
     finite = bool(np.all(np.isfinite(r.w_est)) and np.all(np.isfinite(r.w_mech)))
-    flux = np.abs(r.psi_r[r.t_s >= FLUX_BAND_FROM_S]) / r.flux_reference_wb
+    since = r.t_s >= FLUX_BAND_FROM_S
+    flux = np.abs(r.psi_r[since]) / r.psi_ref[since]
     fluxed = bool(flux.size == 0 or (np.all(flux >= FLUX_BAND[0])
                                      and np.all(flux <= FLUX_BAND[1])))
     ok = finite and fluxed and not r.tripped.any() \

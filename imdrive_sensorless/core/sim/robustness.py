@@ -46,7 +46,7 @@ PAPER_SCENARIOS = ('paper-trapezoid', 'paper-load', 'paper-low-speed', 'paper-lo
                    'paper-step-detuned', 'stress-zero-crossing', 'stress-low-speed-regen',
                    'stress-zero-crossing-rs-20', 'stress-zero-crossing-rs+20',
                    'stress-low-speed-regen-rs-20', 'stress-low-speed-regen-rs+20',
-                   'thermal-low-speed')
+                   'thermal-low-speed', 'field-weakening-2x')
 # the plant's inverter of a study: the scenario's own, the ideal one, or a 1 kW IGBT inverter
 INVERTERS = {'ideal': InverterConfig(), 'realistic': REALISTIC_1KW}
 CORNER_SCENARIOS = ('corner-high-speed-load', 'corner-low-speed-load')
