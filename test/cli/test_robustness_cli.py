@@ -4,7 +4,7 @@ import json
 
 from imdrive_sensorless.cli import robustness
 from imdrive_sensorless.core.sim.robustness import (Case, cases, cube_corners, MISMATCH_CUBE,
-                                                    VARIANTS, versus)
+                                                    PAPER_SCENARIOS, VARIANTS, versus)
 import pytest
 import yaml
 
@@ -27,7 +27,8 @@ def test_cube_corners_and_cases():
     for c in corners:
         assert {k: abs(v) for k, v in c.items()} == MISMATCH_CUBE
     todo = cases(['rdkf', 'dkf'], [0, 1])
-    assert len(todo) == 2 * 2 * (12 + 16)           # 12 scenarios, 2 corner ones x 8 plants
+    assert len(todo) == 2 * 2 * (len(PAPER_SCENARIOS) + 16)   # 2 corner scenarios x 8 plants
+    assert len(PAPER_SCENARIOS) == 13 and PAPER_SCENARIOS[-1] == 'field-weakening-2x'
     with pytest.raises(ValueError, match='variant'):
         cases(['rdkf-best'], [0])
 
