@@ -38,7 +38,7 @@ setup(
         'parquet': ['pyarrow'],                 # imdrive-sweep's store
         'dask': ['distributed', 'pyarrow'],     # imdrive-sweep --backend dask
         'live': ['foxglove-sdk'],               # imdrive-sim / imdrive-stack --foxglove
-        'crosscheck': ['motulator; python_version >= "3.12"'],   # imdrive-observer-check
+        'crosscheck': ['motulator; python_version >= "3.12"'],   # imdrive-*-check
         'test': [
             'pyarrow',
             'distributed',
@@ -86,6 +86,7 @@ setup(
             'imdrive-robustness = imdrive_sensorless.cli.robustness:main',
             'imdrive-sweep = imdrive_sensorless.cli.sweep:main',
             'imdrive-observer-check = imdrive_sensorless.cli.observer_check:main',
+            'imdrive-pwm-check = imdrive_sensorless.cli.pwm_check:main',
             'imdrive-tune = imdrive_sensorless.cli.tune:main',
         ],
     },

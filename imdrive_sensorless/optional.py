@@ -20,7 +20,8 @@ EXTRAS: dict[str, tuple[str, str, str]] = {
     'pyarrow': ('parquet', 'pyarrow', "imdrive-sweep's Parquet store"),
     'distributed': ('dask', 'distributed', 'imdrive-sweep --backend dask'),
     'foxglove': ('live', 'foxglove-sdk', 'the live view (--foxglove)'),
-    'motulator': ('crosscheck', 'motulator', 'imdrive-observer-check (Python >= 3.12)'),
+    'motulator': ('crosscheck', 'motulator',
+                  'imdrive-observer-check and imdrive-pwm-check (Python >= 3.12)'),
 }
 
 

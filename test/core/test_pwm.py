@@ -2,6 +2,7 @@
 
 import cmath
 import math
+import sys
 
 from hypothesis import given, settings, strategies as st
 from imdrive_sensorless.core.drive.inverter import (inverse_clarke, inverter_voltage,
@@ -259,3 +260,13 @@ def test_the_kernels_half_period_is_the_reference_integration(falling):
                                  psi0, w, T_half, falling, *d, t_d, V_DC, drop, *i_abc)
     assert abs(i1 - want[0]) < 1e-12 and abs(psi1 - want[1]) < 1e-12
     assert abs(vs - np.dot(t, v)) < 1e-12
+
+
+@pytest.mark.skipif(sys.version_info < (3, 12), reason='motulator needs Python >= 3.12')
+def test_the_ripple_agrees_with_motulator():
+    """imdrive-pwm-check's comparison: one carrier period at a steady operating point."""
+    pytest.importorskip('motulator')
+    from imdrive_sensorless.cli.pwm_check import _motulator, compare, DEFAULT_BOUND
+    r = compare(_motulator())
+    assert max(r['relative_difference'].values()) < 1e-6 < DEFAULT_BOUND
+    assert r['imdrive']['phase_a_peak_to_peak_a'] > 0.05
