@@ -87,6 +87,7 @@ setup(
             'imdrive-sweep = imdrive_sensorless.cli.sweep:main',
             'imdrive-observer-check = imdrive_sensorless.cli.observer_check:main',
             'imdrive-pwm-check = imdrive_sensorless.cli.pwm_check:main',
+            'imdrive-fw-check = imdrive_sensorless.cli.fw_check:main',
             'imdrive-tune = imdrive_sensorless.cli.tune:main',
         ],
     },

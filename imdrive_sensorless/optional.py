@@ -21,7 +21,8 @@ EXTRAS: dict[str, tuple[str, str, str]] = {
     'distributed': ('dask', 'distributed', 'imdrive-sweep --backend dask'),
     'foxglove': ('live', 'foxglove-sdk', 'the live view (--foxglove)'),
     'motulator': ('crosscheck', 'motulator',
-                  'imdrive-observer-check and imdrive-pwm-check (Python >= 3.12)'),
+                  'imdrive-observer-check, imdrive-pwm-check and imdrive-fw-check '
+                  '(Python >= 3.12)'),
 }
 
 

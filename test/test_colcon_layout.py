@@ -28,7 +28,7 @@ def test_installed_layout(workspace):
     prefix = workspace / 'install' / PKG
     for exe in ('plant_node', 'estimator_node', 'controller_node', 'imdrive-stack',
                 'imdrive-sim', 'imdrive-demo', 'imdrive-plant', 'imdrive-tune',
-                'imdrive-observer-check', 'imdrive-pwm-check'):
+                'imdrive-observer-check', 'imdrive-pwm-check', 'imdrive-fw-check'):
         path = prefix / 'lib' / PKG / exe
         assert path.is_file() and os.access(path, os.X_OK), exe
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PKG).is_file()

@@ -104,18 +104,18 @@ def test_the_observer_check_without_motulator_names_the_crosscheck_extra(tmp_pat
                        blocked=['motulator'])
     assert res.returncode == 2, res.stderr
     line, = res.stderr.strip().splitlines()
-    assert ("imdrive-observer-check and imdrive-pwm-check (Python >= 3.12) needs the "
-            "'motulator' package") in line
+    assert ('imdrive-observer-check, imdrive-pwm-check and imdrive-fw-check (Python >= 3.12) '
+            "needs the 'motulator' package") in line
     assert "pip install 'imdrive_sensorless[crosscheck]'" in line
     assert not (tmp_path / 'out').exists()
 
 
-def test_the_pwm_check_without_motulator_names_the_crosscheck_extra(tmp_path):
-    res = _run_blocked(_main('cli.pwm_check', ['--out', str(tmp_path / 'out')]),
-                       blocked=['motulator'])
+@pytest.mark.parametrize('module', ['cli.pwm_check', 'cli.fw_check'])
+def test_the_motulator_checks_without_motulator_name_the_crosscheck_extra(tmp_path, module):
+    res = _run_blocked(_main(module, ['--out', str(tmp_path / 'out')]), blocked=['motulator'])
     assert res.returncode == 2, res.stderr
     line, = res.stderr.strip().splitlines()
-    assert "imdrive-pwm-check (Python >= 3.12) needs the 'motulator' package" in line
+    assert "(Python >= 3.12) needs the 'motulator' package" in line
     assert "pip install 'imdrive_sensorless[crosscheck]'" in line
     assert not (tmp_path / 'out').exists()
 

@@ -1,6 +1,7 @@
 """Field weakening: the 1/w feed-forward, the voltage integrator, the 2x base-speed scenario."""
 
 import math
+import sys
 
 from imdrive_sensorless.config import load_scenario
 from imdrive_sensorless.core.control.controller import (C, cascade_step, ControllerConfig,
@@ -124,3 +125,16 @@ def test_without_field_weakening_the_drive_does_not_reach_twice_base_speed():
     fixed = sc.__class__(**{**sc.__dict__, 'controller_overrides': {}})
     r = simulate(fixed, 'rdkf', 'sensored')
     assert np.max(r.w_mech) < 200.0
+
+
+@pytest.mark.skipif(sys.version_info < (3, 12), reason='motulator needs Python >= 3.12')
+def test_the_steady_states_agree_with_motulators_machine():
+    """imdrive-fw-check's comparison: 1.5 and 2 times base speed, open loop in motulator."""
+    pytest.importorskip('motulator')
+    from imdrive_sensorless.cli.fw_check import compare, DEFAULT_BOUND
+    from imdrive_sensorless.cli.pwm_check import _motulator
+    rows = compare(_motulator())['points']
+    assert [round(r['imdrive']['speed_reference_rad_s']) for r in rows] == [225, 300]
+    for r in rows:
+        assert max(r['relative_difference'].values()) < DEFAULT_BOUND / 5, r
+    assert rows[1]['imdrive']['psi_r_wb'] < rows[0]['imdrive']['psi_r_wb'] < 0.4
