@@ -27,16 +27,12 @@ from typing import Any
 import numpy as np
 
 from . import interruptible
-from ._documents import write_json
-from .observer_check import _version
-from .pwm_check import _motulator
+from ._crosscheck import gamma_machine, run_check
 from ..config import load_scenario
 from ..core.control.reference import SpeedProfile
 from ..core.drive.sensors import CurrentSensorConfig
-from ..core.estimation.reduced_observer import inverse_gamma
 from ..core.params import SUBSTITUTE_750W
 from ..core.sim.closed_loop import simulate
-from ..optional import MissingExtra
 
 DEFAULT_BOUND = 0.01
 SPEEDS = (225.0, 300.0)            # 1.5 and 2 times base speed (rad/s)
@@ -77,11 +73,7 @@ def motulator_steady_state(motulator: dict, point: dict[str, float]) -> dict[str
     """Drive motulator's machine open loop with the point's voltage; return its steady state."""
     from scipy.integrate import solve_ivp
     p = SUBSTITUTE_750W
-    R_R, L_sgm, L_M = inverse_gamma(p.R_s, p.R_r, p.L_s, p.L_r, p.L_m)
-    par = motulator['InductionMachinePars'].from_inv_gamma_pars(
-        motulator['InductionMachineInvGammaPars'](n_p=p.n_p, R_s=p.R_s, R_R=R_R, L_sgm=L_sgm,
-                                                  L_M=L_M))
-    machine = motulator['InductionMachine'](par)
+    machine = gamma_machine(motulator, p)
     u, w_s, w_m = point['u_v'], point['w_s_el_rad_s'], point['w_mech_rad_s']
 
     def rhs(t, y):
@@ -128,20 +120,7 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-@interruptible('imdrive-fw-check')
-def main(argv: list[str] | None = None) -> int:
-    """Console entry point."""
-    args = _parser().parse_args(argv)
-    try:
-        motulator = _motulator()
-    except MissingExtra as err:
-        print(f'imdrive-fw-check: {err}', file=sys.stderr)
-        return 2
-    doc = compare(motulator)
-    doc['bound_relative'] = args.bound
-    doc['motulator_version'] = _version('motulator')
-    args.out.mkdir(parents=True, exist_ok=True)
-    write_json(args.out / 'fw_check.json', doc)
+def _report(doc: dict) -> float:
     worst = 0.0
     for row in doc['points']:
         a, b, d = row['imdrive'], row['motulator'], row['relative_difference']
@@ -152,12 +131,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f'  {label}: imdrive {a[k]:.4f} {unit}, motulator {b[k]:.4f} {unit}, '
                   f'differ by {100 * d[k]:.3f} %')
             worst = max(worst, d[k])
-    print(f'wrote {args.out}/fw_check.json (motulator {doc["motulator_version"]})')
-    if worst > args.bound:
-        print(f'imdrive-fw-check: the steady states differ beyond the bound {args.bound:g}',
-              file=sys.stderr)
-        return 1
-    return 0
+    return worst
+
+
+@interruptible('imdrive-fw-check')
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point."""
+    return run_check('imdrive-fw-check', _parser().parse_args(argv), compare, _report)
 
 
 if __name__ == '__main__':

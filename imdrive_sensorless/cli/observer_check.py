@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from . import interruptible
+from ._crosscheck import version
 from ._documents import write_json
 from ..core.drive.load import LoadProfile
 from ..core.drive.openloop import vf_run, VfProfile
@@ -147,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     figures = {k: v for k, v in result.items() if k not in ('traces', 'bound')}
     figures['bound_relative'] = args.bound
-    figures['motulator_version'] = _version('motulator')
+    figures['motulator_version'] = version('motulator')
     write_json(args.out / 'observer_check.json', figures)
     if not args.no_plot:
         _plot(result, args.out / 'observer_check.png')
@@ -172,14 +173,6 @@ def _motulator_im():
     require('motulator')
     import importlib
     return importlib.import_module('motulator.drive.control.im')
-
-
-def _version(module: str) -> str:
-    from importlib.metadata import PackageNotFoundError, version
-    try:
-        return version(module)
-    except PackageNotFoundError:
-        return 'unknown'
 
 
 if __name__ == '__main__':

@@ -31,16 +31,13 @@ from typing import Any
 import numpy as np
 
 from . import interruptible
-from ._documents import write_json
-from .observer_check import _version
+from ._crosscheck import gamma_machine, run_check
 from ..core.drive.inverter import inverse_clarke
 from ..core.drive.motor import ElectricalCoefficients
 from ..core.drive.pwm import (carrier_period, duty_ratios, integrate_segments, mean_voltage,
                               segment_voltages)
 from ..core.drive.steady_state import steady_state
-from ..core.estimation.reduced_observer import inverse_gamma
 from ..core.params import SUBSTITUTE_750W
-from ..optional import MissingExtra, require
 
 DEFAULT_BOUND = 0.05
 V_DC = 325.0
@@ -89,10 +86,8 @@ def theirs(motulator: dict, op: dict) -> tuple[np.ndarray, np.ndarray]:
     """Return motulator's evaluation times and ripple (A, alpha-beta) over one period."""
     from scipy.integrate import solve_ivp
     p = SUBSTITUTE_750W
-    R_R, L_sgm, L_M = inverse_gamma(p.R_s, p.R_r, p.L_s, p.L_r, p.L_m)
-    par = motulator['InductionMachinePars'].from_inv_gamma_pars(
-        motulator['InductionMachineInvGammaPars'](n_p=p.n_p, R_s=p.R_s, R_R=R_R, L_sgm=L_sgm,
-                                                  L_M=L_M))
+    machine = gamma_machine(motulator, p)
+    par = machine.par
     d = motulator['PWM']().duty_ratios(op['u_ref'], V_DC)
     cmp = motulator['CarrierComparison'](N=LEVELS)
     T_half = 0.5 / F_SW
@@ -105,7 +100,6 @@ def theirs(motulator: dict, op: dict) -> tuple[np.ndarray, np.ndarray]:
     edges = np.concatenate(([0.0], np.cumsum(steps)))
     u_mean = complex(np.dot(steps, volts) / edges[-1])
     grid = _grid(edges)
-    machine = motulator['InductionMachine'](par)
     # the Γ model's states of the same machine: stator flux, and the Γ rotor flux from
     # i_s = psi_s / L_s - (psi_R - psi_s) / L_ell
     i_s = op['i_s']
@@ -153,20 +147,6 @@ def figures(grid_a, ripple_a, grid_b, ripple_b) -> dict[str, Any]:
             'points': [int(len(grid_a)), int(len(grid_b))]}
 
 
-def _motulator() -> dict:
-    require('motulator')
-    import importlib
-    model = importlib.import_module('motulator.drive.model')
-    common = importlib.import_module('motulator.common.model')
-    control = importlib.import_module('motulator.common.control')
-    utils = importlib.import_module('motulator.common.utils')
-    return {'InductionMachine': model.InductionMachine,
-            'InductionMachinePars': model.InductionMachinePars,
-            'InductionMachineInvGammaPars': model.InductionMachineInvGammaPars,
-            'CarrierComparison': common.CarrierComparison, 'PWM': control.PWM,
-            'abc2complex': utils.abc2complex}
-
-
 def compare(motulator: dict) -> dict[str, Any]:
     """Run both over one carrier period at the operating point; return figures and traces."""
     op = operating_point()
@@ -212,38 +192,22 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-@interruptible('imdrive-pwm-check')
-def main(argv: list[str] | None = None) -> int:
-    """Console entry point."""
-    args = _parser().parse_args(argv)
-    try:
-        motulator = _motulator()
-    except MissingExtra as err:
-        print(f'imdrive-pwm-check: {err}', file=sys.stderr)
-        return 2
-    result = compare(motulator)
-    args.out.mkdir(parents=True, exist_ok=True)
-    doc = {k: v for k, v in result.items() if k != 'traces'}
-    doc['bound_relative'] = args.bound
-    doc['motulator_version'] = _version('motulator')
-    write_json(args.out / 'pwm_check.json', doc)
-    if not args.no_plot:
-        _plot(result, args.out / 'pwm_check.png')
+def _report(doc: dict) -> float:
     op = doc['operating_point']
     print(f'operating point: {op["u_ref_v"]:.0f} V, {op["w_mech_rad_s"]:.1f} rad/s, '
-          f'{op["torque_n_m"]:.2f} N m; one {F_SW / 1e3:g} kHz period, motulator '
-          f'{doc["motulator_version"]}')
+          f'{op["torque_n_m"]:.2f} N m; one {F_SW / 1e3:g} kHz carrier period')
     for name, label in (('phase_a_peak_to_peak_a', 'phase-a ripple peak to peak'),
                         ('ripple_rms_a', 'ripple rms')):
         print(f'  {label}: imdrive {doc["imdrive"][name]:.5f} A, motulator '
               f'{doc["motulator"][name]:.5f} A, differ by '
               f'{doc["relative_difference"][name]:.1e} (relative)')
-    print(f'wrote {args.out}/pwm_check.json' + ('' if args.no_plot else ', .png'))
-    if max(doc['relative_difference'].values()) > args.bound:
-        print(f'imdrive-pwm-check: the ripples differ beyond the bound {args.bound:g}',
-              file=sys.stderr)
-        return 1
-    return 0
+    return max(doc['relative_difference'].values())
+
+
+@interruptible('imdrive-pwm-check')
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point."""
+    return run_check('imdrive-pwm-check', _parser().parse_args(argv), compare, _report, _plot)
 
 
 if __name__ == '__main__':

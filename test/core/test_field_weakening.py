@@ -131,9 +131,9 @@ def test_without_field_weakening_the_drive_does_not_reach_twice_base_speed():
 def test_the_steady_states_agree_with_motulators_machine():
     """imdrive-fw-check's comparison: 1.5 and 2 times base speed, open loop in motulator."""
     pytest.importorskip('motulator')
+    from imdrive_sensorless.cli._crosscheck import motulator_parts
     from imdrive_sensorless.cli.fw_check import compare, DEFAULT_BOUND
-    from imdrive_sensorless.cli.pwm_check import _motulator
-    rows = compare(_motulator())['points']
+    rows = compare(motulator_parts())['points']
     assert [round(r['imdrive']['speed_reference_rad_s']) for r in rows] == [225, 300]
     for r in rows:
         assert max(r['relative_difference'].values()) < DEFAULT_BOUND / 5, r

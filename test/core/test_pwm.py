@@ -266,7 +266,8 @@ def test_the_kernels_half_period_is_the_reference_integration(falling):
 def test_the_ripple_agrees_with_motulator():
     """imdrive-pwm-check's comparison: one carrier period at a steady operating point."""
     pytest.importorskip('motulator')
-    from imdrive_sensorless.cli.pwm_check import _motulator, compare, DEFAULT_BOUND
-    r = compare(_motulator())
+    from imdrive_sensorless.cli._crosscheck import motulator_parts
+    from imdrive_sensorless.cli.pwm_check import compare, DEFAULT_BOUND
+    r = compare(motulator_parts())
     assert max(r['relative_difference'].values()) < 1e-6 < DEFAULT_BOUND
     assert r['imdrive']['phase_a_peak_to_peak_a'] > 0.05

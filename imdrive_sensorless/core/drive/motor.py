@@ -404,11 +404,18 @@ def predicted_accelerations(T_e0, w0, J, f_v, T_set, brake, smooth, visc, scale,
 
 
 @kernel
-def corrected_accelerations(T_e0, T_eh, T_e1, w_bar, J, f_v, T_set, brake, smooth, visc,
-                            scale, offset):
-    """Return the accelerations at a step's start, middle and end from its torques there."""
+def corrected_accelerations(T_e0, i_h, psi_h, i1, psi1, k_t, w_bar, J, f_v, T_set, brake,
+                            smooth, visc, scale, offset):
+    """
+    Return the torque at a step's end and the accelerations at its start, middle and end.
+
+    From the start's torque ``T_e0`` and the machine's state at the middle and the end;
+    friction and load at the step's mean speed ``w_bar``. ``(T_e1, f0, fh, f1)``.
+    """
+    T_eh = k_t * (psi_h.real * i_h.imag - psi_h.imag * i_h.real)
+    T_e1 = k_t * (psi1.real * i1.imag - psi1.imag * i1.real)
     drag = f_v * w_bar + load_torque(T_set, brake, smooth, visc, scale, offset, w_bar)
-    return (T_e0 - drag) / J, (T_eh - drag) / J, (T_e1 - drag) / J
+    return T_e1, (T_e0 - drag) / J, (T_eh - drag) / J, (T_e1 - drag) / J
 
 
 @kernel
@@ -446,11 +453,9 @@ def advance(a0, b0, b1, c0, d0, g, n_p, J, f_v, k_t, T_s, i0, psi0, w0, u, T_set
         dpsi1 = c0 * i1 + (d0 + 1j * we1) * psi1
         i_h = 0.5 * (i0 + i1) + 0.125 * T_s * (di0 - di1)
         psi_h = 0.5 * (psi0 + psi1) + 0.125 * T_s * (dpsi0 - dpsi1)
-        T_e1 = k_t * (psi1.real * i1.imag - psi1.imag * i1.real)
-        f0, fh, f1 = corrected_accelerations(T_e0, k_t * (psi_h.real * i_h.imag
-                                                          - psi_h.imag * i_h.real), T_e1,
-                                             0.5 * (wa + wb), J, f_v, T_set, brake, smooth,
-                                             visc, scale, offset)
+        T_e1, f0, fh, f1 = corrected_accelerations(T_e0, i_h, psi_h, i1, psi1, k_t,
+                                                   0.5 * (wa + wb), J, f_v, T_set, brake,
+                                                   smooth, visc, scale, offset)
     w_h, w1, wa, wb = speed_profile(w0, f0, fh, f1, T_s)
     return i1, psi1, w1, 0.5 * T_s * (wa + wb), T_e1, f0, fh, f1
 

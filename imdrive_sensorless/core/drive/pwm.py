@@ -286,11 +286,9 @@ def _advance_switched(a0, b0, b1, c0, d0, g, n_p, J, f_v, k_t, T_s, i0, psi0, w0
         i_h, psi_h, i1, psi1, u_mean = switched_period(
             a0, b0, b1, c0, d0, g, n_p, i0, psi0, wa, wb, T_s, carriers, d_a, d_b, d_c,
             dead_time, V_dc, drop)
-        T_e1 = k_t * (psi1.real * i1.imag - psi1.imag * i1.real)
-        f0, fh, f1 = corrected_accelerations(T_e0, k_t * (psi_h.real * i_h.imag
-                                                          - psi_h.imag * i_h.real), T_e1,
-                                             0.5 * (wa + wb), J, f_v, T_set, brake, smooth,
-                                             visc, scale, offset)
+        T_e1, f0, fh, f1 = corrected_accelerations(T_e0, i_h, psi_h, i1, psi1, k_t,
+                                                   0.5 * (wa + wb), J, f_v, T_set, brake,
+                                                   smooth, visc, scale, offset)
     w_h, w1, wa, wb = speed_profile(w0, f0, fh, f1, T_s)
     return i1, psi1, w1, 0.5 * T_s * (wa + wb), T_e1, f0, fh, f1, u_mean
 
