@@ -20,6 +20,7 @@ are set against this package's. The command prints both and their relative diffe
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 import sys
 from typing import Any
@@ -51,10 +52,9 @@ def our_steady_states() -> list[dict[str, float]]:
         t += HOLD_S
         points.append([t, w])
         ends.append(t)
-    sc = sc.__class__(**{**sc.__dict__, 'name': 'field-weakening-holds',
-                         'duration_s': t, 'windows': {},
-                         'speed_reference': SpeedProfile.from_data(points, where='holds'),
-                         'sensors': CurrentSensorConfig()})
+    sc = dataclasses.replace(sc, name='field-weakening-holds', duration_s=t, windows={},
+                             speed_reference=SpeedProfile.from_data(points, where='holds'),
+                             sensors=CurrentSensorConfig())
     r = simulate(sc, 'rdkf', 'sensored')
     out = []
     for w, end in zip(SPEEDS, ends):

@@ -1,5 +1,6 @@
 """Field weakening: the 1/w feed-forward, the voltage integrator, the 2x base-speed scenario."""
 
+import dataclasses
 import math
 import sys
 
@@ -42,8 +43,7 @@ def test_below_base_speed_it_is_the_fixed_flux_cascade(tmp_path):
     path = tmp_path / 'below-base.yaml'
     path.write_text(BELOW_BASE)
     plain = load_scenario(path)
-    weakening = plain.__class__(**{**plain.__dict__,
-                                   'controller_overrides': {'field_weakening': True}})
+    weakening = dataclasses.replace(plain, controller_overrides={'field_weakening': True})
     a, b = simulate(plain, 'rdkf', 'sensorless'), simulate(weakening, 'rdkf', 'sensorless')
     assert np.max(np.abs(a.u_cmd)) < ControllerGains.design(ON).fw_u
     for name in ('w_mech', 'w_est', 'i_true', 'psi_r', 'u_cmd', 'psi_ref'):
@@ -94,7 +94,8 @@ def test_a_field_weakening_margin_is_refused_outside_its_range():
     with pytest.raises(ValueError, match='field_weakening_margin must be in'):
         ControllerConfig(field_weakening_margin=1.2)
     with pytest.raises(ValueError, match='flux_min_wb=0.6 must be below'):
-        ControllerConfig(flux_min_wb=0.6)
+        ControllerConfig(field_weakening=True, flux_min_wb=0.6)
+    assert ControllerConfig(flux_reference_wb=0.05).flux_min_wb == 0.1   # off: no floor
 
 
 @pytest.mark.slow
@@ -122,7 +123,7 @@ def test_twice_base_speed_under_half_rated_load(feedback):
 def test_without_field_weakening_the_drive_does_not_reach_twice_base_speed():
     # at the rated flux the voltage limit holds the machine near 189 rad/s
     sc = load_scenario('field-weakening-2x')
-    fixed = sc.__class__(**{**sc.__dict__, 'controller_overrides': {}})
+    fixed = dataclasses.replace(sc, controller_overrides={})
     r = simulate(fixed, 'rdkf', 'sensored')
     assert np.max(r.w_mech) < 200.0
 

@@ -121,9 +121,9 @@ class ControllerConfig:
         if not 0.5 <= self.field_weakening_margin <= 1.0:
             raise ValueError(f'ControllerConfig.field_weakening_margin must be in [0.5, 1] (of '
                              f'u_max), got {self.field_weakening_margin!r}')
-        if not self.flux_min_wb < self.flux_reference_wb:
+        if self.field_weakening and not self.flux_min_wb < self.flux_reference_wb:
             raise ValueError(f'ControllerConfig.flux_min_wb={self.flux_min_wb!r} must be below '
-                             f'flux_reference_wb={self.flux_reference_wb!r}')
+                             f'flux_reference_wb={self.flux_reference_wb!r} (field weakening)')
         for name in ('decoupling', 'anti_windup', 'field_weakening'):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f'ControllerConfig.{name} must be true or false, got '
