@@ -98,7 +98,7 @@ def theirs(motulator: dict, op: dict) -> tuple[np.ndarray, np.ndarray]:
         states.extend(q_abc)
     volts = [V_DC * complex(motulator['abc2complex'](np.asarray(q, float))) for q in states]
     edges = np.concatenate(([0.0], np.cumsum(steps)))
-    u_mean = complex(np.dot(steps, volts) / edges[-1])
+    u_mean = mean_voltage(steps, volts)
     grid = _grid(edges)
     # the Γ model's states of the same machine: stator flux, and the Γ rotor flux from
     # i_s = psi_s / L_s - (psi_R - psi_s) / L_ell

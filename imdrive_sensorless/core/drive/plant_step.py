@@ -148,18 +148,16 @@ def _inverter(s, c, u_ref):
     Return the voltage applied over the period for ``u_ref`` and whether the gates are off.
 
     The delay line, then the trip latch or a NaN command (:data:`GATES_OFF`) turn the gates
-    off; else the average model's limit and error voltage. The switching model returns the
-    command after the delay line and the same limit (:func:`plant_step` switches it and stores
-    the mean).
+    off; else the limit and the average model's error voltage. The switching model takes the
+    same limit (no overmodulation) and no error voltage: its error comes from the legs' edges
+    (:func:`plant_step` switches the command and stores the period's mean).
     """
     if c[K.DELAY] > 0.5:
         u_ref, pending = complex(s[S.PEND_RE], s[S.PEND_IM]), u_ref
         s[S.PEND_RE], s[S.PEND_IM] = pending.real, pending.imag
     off = s[S.TRIPPED] > 0.5 or math.isnan(u_ref.real) or math.isnan(u_ref.imag)
-    if c[K.SW] > 0.5 and not off:       # limited as the average model is: no overmodulation
-        mag = abs(u_ref)
-        return (u_ref * (c[K.UMAX] / mag) if mag > c[K.UMAX] else u_ref), off
-    u = inverter_voltage(u_ref, complex(s[S.I_RE], s[S.I_IM]), off, c[K.UMAX], c[K.EDT],
+    e_dt = 0.0 if c[K.SW] > 0.5 else c[K.EDT]
+    u = inverter_voltage(u_ref, complex(s[S.I_RE], s[S.I_IM]), off, c[K.UMAX], e_dt,
                          c[K.BAND])
     s[S.U_RE], s[S.U_IM] = u.real, u.imag
     return u, off
