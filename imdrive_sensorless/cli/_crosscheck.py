@@ -45,6 +45,26 @@ def gamma_machine(motulator: dict, p: MotorParams):
     return motulator['InductionMachine'](par)
 
 
+def output_name(prog: str) -> str:
+    """Return a check's file and directory stem: ``imdrive-pwm-check`` -> ``pwm_check``."""
+    return prog.removeprefix('imdrive-').replace('-', '_')
+
+
+def check_parser(prog: str, doc: str, bound: float, plot: bool = True
+                 ) -> argparse.ArgumentParser:
+    """Return a check's options: ``--out``, ``--bound`` and (with ``plot``) ``--no-plot``."""
+    name = output_name(prog)
+    ap = argparse.ArgumentParser(prog=prog, description=doc.split('\n\n')[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--out', type=Path, default=Path(name),
+                    help=f'output directory (default {name})')
+    ap.add_argument('--bound', type=float, default=bound,
+                    help=f'largest relative difference accepted (default {bound:g})')
+    if plot:
+        ap.add_argument('--no-plot', action='store_true', help='skip the PNG')
+    return ap
+
+
 def run_check(prog: str, args: argparse.Namespace, compare: Callable[[dict], dict],
               report: Callable[[dict], float], plot: Callable | None = None) -> int:
     """
@@ -59,7 +79,7 @@ def run_check(prog: str, args: argparse.Namespace, compare: Callable[[dict], dic
         print(f'{prog}: {err}', file=sys.stderr)
         return 2
     result = compare(motulator)
-    name = prog.removeprefix('imdrive-').replace('-', '_')
+    name = output_name(prog)
     doc: dict[str, Any] = {k: v for k, v in result.items() if k != 'traces'}
     doc['bound_relative'] = args.bound
     doc['motulator_version'] = version('motulator')

@@ -21,14 +21,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from pathlib import Path
 import sys
 from typing import Any
 
 import numpy as np
 
 from . import interruptible
-from ._crosscheck import gamma_machine, run_check
+from ._crosscheck import check_parser, gamma_machine, run_check
 from ..config import load_scenario
 from ..core.control.reference import SpeedProfile
 from ..core.drive.sensors import CurrentSensorConfig
@@ -111,13 +110,7 @@ def compare(motulator: dict) -> dict[str, Any]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog='imdrive-fw-check', description=__doc__.split(
-        '\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--out', type=Path, default=Path('fw_check'),
-                    help='output directory (default fw_check)')
-    ap.add_argument('--bound', type=float, default=DEFAULT_BOUND,
-                    help=f'largest relative difference accepted (default {DEFAULT_BOUND:g})')
-    return ap
+    return check_parser('imdrive-fw-check', __doc__, DEFAULT_BOUND, plot=False)
 
 
 def _report(doc: dict) -> float:

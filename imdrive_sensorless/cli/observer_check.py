@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from . import interruptible
-from ._crosscheck import version
+from ._crosscheck import check_parser, version
 from ._documents import write_json
 from ..core.drive.load import LoadProfile
 from ..core.drive.openloop import vf_run, VfProfile
@@ -123,14 +123,8 @@ def _plot(result: dict[str, Any], path: Path) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog='imdrive-observer-check', description=__doc__.split(
-        '\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--out', type=Path, default=Path('observer_check'),
-                    help='output directory (default observer_check)')
+    ap = check_parser('imdrive-observer-check', __doc__, DEFAULT_BOUND)
     ap.add_argument('--seed', type=int, default=0, help='sensor-noise seed (default 0)')
-    ap.add_argument('--bound', type=float, default=DEFAULT_BOUND,
-                    help=f'largest relative difference accepted (default {DEFAULT_BOUND:g})')
-    ap.add_argument('--no-plot', action='store_true', help='skip the PNG')
     return ap
 
 

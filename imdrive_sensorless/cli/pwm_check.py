@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from . import interruptible
-from ._crosscheck import gamma_machine, run_check
+from ._crosscheck import check_parser, gamma_machine, run_check
 from ..core.drive.inverter import inverse_clarke
 from ..core.drive.motor import ElectricalCoefficients
 from ..core.drive.pwm import (carrier_period, duty_ratios, integrate_segments, mean_voltage,
@@ -182,14 +182,7 @@ def _plot(result: dict[str, Any], path: Path) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog='imdrive-pwm-check', description=__doc__.split(
-        '\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--out', type=Path, default=Path('pwm_check'),
-                    help='output directory (default pwm_check)')
-    ap.add_argument('--bound', type=float, default=DEFAULT_BOUND,
-                    help=f'largest relative difference accepted (default {DEFAULT_BOUND:g})')
-    ap.add_argument('--no-plot', action='store_true', help='skip the PNG')
-    return ap
+    return check_parser('imdrive-pwm-check', __doc__, DEFAULT_BOUND)
 
 
 def _report(doc: dict) -> float:
