@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from imdrive_sensorless.core.params import CONTROL_PERIOD_S  # noqa: E402
 from imdrive_sensorless.nodes import local_bus, stack  # noqa: E402
-from run import ROS_SCENARIO  # noqa: E402
+from run import ros_scenario  # noqa: E402
 
 _spent: dict = defaultdict(float)
 _calls: dict = defaultdict(int)
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--duration', type=float, default=4.0, help='simulated seconds')
     args = ap.parse_args(argv)
     sc = Path(tempfile.mkdtemp()) / 'ros-bench.yaml'
-    sc.write_text(ROS_SCENARIO.replace('duration_s: 1.0', f'duration_s: {args.duration}'))
+    sc.write_text(ros_scenario(args.duration))
     local_bus.LocalBus.subscribe = _timed_subscribe(local_bus.LocalBus.subscribe)
     s = f'scenario:={sc}'
     try:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
@@ -25,7 +24,7 @@ import time
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from imdrive_sensorless.core.params import CONTROL_PERIOD_S  # noqa: E402
-from run import ROS_SCENARIO, three_processes  # noqa: E402
+from run import private_domain, ros_scenario, three_processes  # noqa: E402
 
 
 def _cpu_s(pid: int) -> float:
@@ -36,7 +35,7 @@ def _cpu_s(pid: int) -> float:
 def _commands(what: str, seconds: float) -> list[list[str]]:
     if what == 'lockstep':
         sc = Path(tempfile.mkdtemp()) / 'ros-bench.yaml'
-        sc.write_text(ROS_SCENARIO.replace('duration_s: 1.0', f'duration_s: {seconds}'))
+        sc.write_text(ros_scenario(seconds))
         return three_processes(f'scenario:={sc}')
     ring = [sys.executable, str(Path(__file__).with_name('ring.py')), '--samples',
             str(round(seconds / CONTROL_PERIOD_S)), '--contract',
@@ -50,8 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--what', choices=['lockstep', 'ring', 'loop-ring'], default='lockstep')
     ap.add_argument('--seconds', type=float, default=4.0, help='simulated seconds')
     args = ap.parse_args(argv)
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(random.randint(120, 200)))
+    env = dict(os.environ, **private_domain())
     est_cmd, ctl_cmd, plant_cmd = _commands(args.what, args.seconds)
     quiet = {'env': env, 'stdout': subprocess.DEVNULL, 'stderr': subprocess.DEVNULL}
     others = [subprocess.Popen(est_cmd, **quiet), subprocess.Popen(ctl_cmd, **quiet)]

@@ -10,7 +10,6 @@ prints each run's real-time factor from the plant's log and the medians.
 import argparse
 import os
 from pathlib import Path
-import random
 import statistics
 import subprocess
 import sys
@@ -27,10 +26,9 @@ _CODE = ('import sys; from imdrive_sensorless.nodes.stack import ControllerNode,
 def composed_rtf(executor: str, tmp: Path) -> float:
     """Return one composed run's real-time factor on ``executor`` ('events' or 'single')."""
     sc = tmp / 'ros-bench.yaml'
-    sc.write_text(R._ROS_SCENARIO)
+    sc.write_text(R.ROS_SCENARIO)
     s = f'scenario:={sc}'
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(random.randint(120, 200)))
+    env = dict(os.environ, **R.private_domain())
     log = tmp / f'{executor}.log'
     with open(log, 'w') as fh:
         subprocess.run([sys.executable, '-c', _CODE, executor, '--ros-args', '-p', f'plant:{s}',

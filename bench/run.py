@@ -176,6 +176,18 @@ estimator:
 """
 
 
+def ros_scenario(duration_s: float = 1.0) -> str:
+    """Return the ROS figures' scenario, run for ``duration_s`` (the step stays at 0.3 s)."""
+    return ROS_SCENARIO.replace('duration_s: 1.0', f'duration_s: {duration_s}')
+
+
+def private_domain() -> dict[str, str]:
+    """Return the environment of a bench's DDS processes: localhost, a domain of its own."""
+    import random
+    return {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'ROS_DOMAIN_ID': str(random.randint(120, 200))}
+
+
 def _log_time(text: str, marker: str) -> float:
     for line in text.splitlines():
         if marker in line:
@@ -190,9 +202,7 @@ def _run_processes(cmds: list[list[str]], log: Path, start: Callable | None = No
     ``start(i, cmd, **popen)`` starts command ``i`` (default: on a private localhost domain).
     """
     import os
-    import random
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(random.randint(120, 200)))
+    env = dict(os.environ, **private_domain())
     if start is None:
         def start(i, cmd, **popen):
             return subprocess.Popen(cmd, env=env, **popen)
@@ -277,10 +287,8 @@ def ring_realtime_factor(processes: int, contract: str = 'ring') -> float:
 def estimator_node_start_s() -> float:
     """Start ``estimator_node`` until it logs that it is active (s): rclpy, config, kernels."""
     import os
-    import random
     import subprocess
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(random.randint(120, 200)), PYTHONUNBUFFERED='1')
+    env = dict(os.environ, **private_domain(), PYTHONUNBUFFERED='1')
     t0 = time.perf_counter()
     proc = subprocess.Popen([str(Path(sys.executable).parent / 'estimator_node')], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -332,11 +340,9 @@ def replay_realtime_factor(kinds: tuple[str, ...], cached: bool = False) -> floa
 def record_messages_per_second(n: int = 24000) -> float:
     """Return messages/s imdrive-record (own process) takes in a burst; NaN if any is lost."""
     import os
-    import random
     import subprocess
     import tempfile
-    os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-                      ROS_DOMAIN_ID=str(random.randint(120, 200)))
+    os.environ.update(private_domain())
     from geometry_msgs.msg import Vector3Stamped
     from imdrive_sensorless.bag.reader import read_bag
     from imdrive_sensorless.nodes.messaging import LOOP_QOS, stamp_of, vector3
