@@ -136,10 +136,16 @@ def test_sensored_lockstep_matches_imdrive_sim(tmp_path, short_scenario):
 
 
 def test_free_running_holds_late_commands_and_counts_them(tmp_path, short_scenario):
+    # the long command timeout as in the equality tests: a stall of the estimator or the
+    # controller for over 1 s on a loaded machine (a CI run had one) turned the inverter off
+    # and the machine coasted under its brake (22 rad/s at the end); the timeout is tested in
+    # test_faults.py
     probe, n = _run_three(tmp_path, short_scenario,
-                          extra=('-p', 'mode:=free_run', '-p', 'realtime_factor:=0.05'))
+                          extra=('-p', 'mode:=free_run', '-p', 'realtime_factor:=0.05',
+                                 *LONG_TIMEOUT))
     diags = probe.diag_values('plant')
     assert diags and diags[-1]['mode'] == 'free_run'
-    assert int(diags[-1]['late_commands']) > 0               # counted, not hidden
+    last = diags[-1]
+    assert int(last['late_commands']) > 0, last               # counted, not hidden
     w_true = probe.truth[n]
-    assert abs(w_true - 40.0) < 5.0                          # still under control
+    assert abs(w_true - 40.0) < 5.0, (w_true, last)          # still under control
