@@ -312,5 +312,6 @@ def voltage_input(mode: str, scenario: str) -> VoltageInput:
                          f"scenario's), got {mode!r}")
     if scenario:
         sc = load_scenario(scenario)
-        return VoltageInput.design(mode or sc.estimator_voltage, sc.voltage_compensation())
+        return VoltageInput.design(mode or sc.estimator_voltage, sc.voltage_compensation(),
+                                   bus=sc.dc_link is not None)
     return VoltageInput.design(mode or 'command', InverterConfig())

@@ -32,7 +32,7 @@ from ..core.protocol import FlyingStartSettings, VoltageInput
 from ..core.settings import apply_settings, deviate, motor_deviations, split_motor
 from ..core.sim.metrics import estimation_errors, PRE_FLUX_S
 from ..wire.stamps import sample_of_ns
-from ..wire.topics import (JOINT_STATE, REPLAY_INPUTS, REPLAY_SENSED, REPLAY_TRUTH,
+from ..wire.topics import (JOINT_STATE, REPLAY_BUS, REPLAY_INPUTS, REPLAY_SENSED, REPLAY_TRUTH,
                            VECTOR3_STAMPED)
 
 __all__ = ['ReplayData', 'load_replay', 'EstimatorSpec', 'build_config', 'replay', 'ReplayRun',
@@ -53,6 +53,7 @@ class ReplayData:
     theta_encoder: np.ndarray  # encoder angle (rad), NaN where absent
     w_true: np.ndarray | None  # truth speed, or None
     psi_true: np.ndarray | None
+    u_dc: np.ndarray | None    # measured DC-bus voltage (V) at k (REPLAY_BUS), NaN where absent
     T_s: float
     warnings: list
     bag: BagData               # what was read (no payloads when ``cached``)
@@ -214,7 +215,8 @@ def drive_remap(namespace: str) -> dict[str, str]:
     ns = '/' + namespace.strip('/')
     if ns == '/':
         return {}
-    return {t: ns + t for t in {**REPLAY_INPUTS, **REPLAY_TRUTH, **REPLAY_SENSED}.values()}
+    roles = {**REPLAY_INPUTS, **REPLAY_TRUTH, **REPLAY_SENSED, **REPLAY_BUS}
+    return {t: ns + t for t in roles.values()}
 
 
 def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None = None,
@@ -231,7 +233,8 @@ def load_replay(path, remap: Mapping[str, str] | None = None, T_s: float | None 
     if sensed:
         term = REPLAY_SENSED['terminal']
         remap[REPLAY_INPUTS['voltage']] = remap.get(term, term)
-    name = {role: remap.get(t, t) for role, t in {**REPLAY_INPUTS, **REPLAY_TRUTH}.items()}
+    name = {role: remap.get(t, t)
+            for role, t in {**REPLAY_INPUTS, **REPLAY_TRUTH, **REPLAY_BUS}.items()}
     path = Path(path)
     key = None
     if cache and path.exists():
@@ -271,12 +274,16 @@ def _read_replay(path: Path, name: dict, T_s: float | None,
     u = uv[:, 0] + 1j * uv[:, 1]
     enc_xy = _by_sample(_index(enc, T_s), enc.values[:, :2], keys)
     w_true, psi_true = _truth(bag, name, keys, T_s)
+    u_dc = None
+    if name['bus'] in bag.topics and bag.topics[name['bus']].msgtype == VECTOR3_STAMPED:
+        bus = decode_vector3_stamped(bag.topics[name['bus']].payloads)
+        u_dc = _by_sample(_index(bus, T_s), bus.values, keys)[:, 0]
     if keys[0] > 0:
         warnings.append(f'the recording starts at sample {keys[0]} ({keys[0] * T_s:.3f} s): it '
                         f'joined a running loop, so each estimator (but mras) starts with a '
                         f'flying start, as estimator_node does')
-    return ReplayData(keys, keys * T_s, u, i, enc_xy[:, 1], enc_xy[:, 0], w_true, psi_true, T_s,
-                      warnings, bag)
+    return ReplayData(keys, keys * T_s, u, i, enc_xy[:, 1], enc_xy[:, 0], w_true, psi_true, u_dc,
+                      T_s, warnings, bag)
 
 
 @dataclass
@@ -339,12 +346,12 @@ def replay(d: ReplayData, base: Callable[[str], EstimatorConfig], specs: list[Es
     Run each spec on the data; ``base(kind)`` gives the design the settings apply to.
 
     ``voltage`` says what ``d.u`` is and what the estimators are fed, as ``estimator_node``
-    (the command through the compensation, with the current of the sample before; or the
-    sensed voltage as it is).
+    (the command through the compensation, with the current of the sample before, and the
+    bus measured then when the bag has it; or the sensed voltage as it is).
     """
     out = {}
     n = len(d.k)
-    u = voltage.estimate_series(d.u[1:], d.i[:-1])
+    u = voltage.estimate_series(d.u[1:], d.i[:-1], None if d.u_dc is None else d.u_dc[:-1])
     for j, spec in enumerate(specs):
         cfg = build_config(config_from_values(base(spec.kind).replace(T_s=d.T_s), spec.values),
                            spec.settings)

@@ -27,7 +27,7 @@ FORMAT = 1
 SUFFIX = '.imdrive-replay-cache.npz'
 _TAIL = 64 * 1024
 # the arrays of a ReplayData, in its field order
-ARRAYS = ('k', 't', 'u', 'i', 'w_encoder', 'theta_encoder', 'w_true', 'psi_true')
+ARRAYS = ('k', 't', 'u', 'i', 'w_encoder', 'theta_encoder', 'w_true', 'psi_true', 'u_dc')
 
 
 def cache_path(bag: Path) -> Path:

@@ -40,7 +40,7 @@ def write_sim_bag(path: str | Path, res, T_s: float, k_t: float,
     n = len(res.t_s)
     k = np.arange(n + 1)
     t_ns = stamp_ns(k, T_s)
-    i0, enc_a0, enc_w0 = res.sample0
+    i0, enc_a0, enc_w0, bus_m0, bus0 = res.sample0
     i_meas = np.concatenate([[i0], res.i_meas])
     # the command the inverter took over (k-1, k] (none with the gates off: a trip latched
     # before the period), and the voltage it put on the terminals
@@ -80,6 +80,11 @@ def write_sim_bag(path: str | Path, res, T_s: float, k_t: float,
         T.ESTIMATED_CURRENT: v3(T.ESTIMATED_CURRENT, _ab(i_e)),
         T.VOLTAGE_COMMAND: v3(T.VOLTAGE_COMMAND, _ab(u_next)),
     }
+    if res.dc_link:                     # the plant node's two DC-link topics
+        zero = np.zeros((n + 1, 1))
+        streams[T.DC_BUS] = v3(T.DC_BUS, np.hstack([col(bus_m0, res.u_dc_meas), zero, zero]))
+        streams[T.TRUTH_DC_BUS] = v3(T.TRUTH_DC_BUS, np.hstack(
+            [col(bus0, res.u_dc), col(0.0, res.i_choke), col(0.0, res.i_dc)]))
     with BagWriter(path) as bag:
         bag.custom_data['source'] = 'imdrive-sim'
         for topic in streams:

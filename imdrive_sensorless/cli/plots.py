@@ -21,11 +21,13 @@ def plot_runs(title: str, runs: Mapping[str, object], path: Path, decimate: int 
 
     Reference, true (solid) and estimated (dashed) speed; speed error (estimated - true);
     true and estimated rotor-flux magnitude and the cascade's flux reference (dotted; it falls
-    above base speed with field weakening); measured current magnitude and q-current reference.
-    ``runs`` maps a label to an object with the fields of ``SimResult``.
+    above base speed with field weakening); measured current magnitude and q-current reference;
+    and a fifth when a run had a DC link: the true and measured bus voltage. ``runs`` maps a
+    label to an object with the fields of ``SimResult``.
     """
     plt = _pyplot()
-    fig, ax = plt.subplots(4, 1, figsize=(10, 11), sharex=True)
+    bus = any(getattr(r, 'dc_link', False) for r in runs.values())
+    fig, ax = plt.subplots(5 if bus else 4, 1, figsize=(10, 13.5 if bus else 11), sharex=True)
     first = True
     for n, (label, r) in enumerate(runs.items()):
         t = r.t_s[::decimate]
@@ -45,11 +47,17 @@ def plot_runs(title: str, runs: Mapping[str, object], path: Path, decimate: int 
                        label=f'{label} reference')
         ax[3].plot(t, np.abs(r.i_meas[::decimate]), color=c, lw=0.6, label=f'{label} |i_s|')
         ax[3].plot(t, r.i_q_ref[::decimate], color=c, lw=0.6, ls=':', label=f'{label} i_q*')
+        if bus and getattr(r, 'dc_link', False):
+            ax[4].plot(t, r.u_dc_meas[::decimate], color=c, lw=0.4, alpha=0.5,
+                       label=f'{label} measured')
+            ax[4].plot(t, r.u_dc[::decimate], color=c, lw=0.8, label=f'{label} true')
     ax[0].set_ylabel('speed (rad/s)')
     ax[1].set_ylabel('estimated - true (rad/s)')
     ax[2].set_ylabel('|psi_r| (Wb)')
     ax[3].set_ylabel('current (A)')
-    ax[3].set_xlabel('time (s)')
+    if bus:
+        ax[4].set_ylabel('DC bus (V)')
+    ax[-1].set_xlabel('time (s)')
     for a in ax:
         a.grid(True, alpha=0.3)
         a.legend(fontsize=7, loc='best')

@@ -49,6 +49,7 @@ class ControllerRun:
     config: ControllerConfig | None = None
     values: dict = field(default_factory=dict)
     sensored: bool = False
+    bus: bool = False                       # the plant has a DC link: pair its measured bus
     reference_limit: float = 0.0
     loop: ControllerLoop | None = None
     period_samples: int = 0                 # samples since the last diagnostics
@@ -96,6 +97,7 @@ class ControllerNode(DriveNode):
         run.base = base.replace(T_s=run.T_s)
         run.config, run.values = self.declare_live(run.base)
         run.sensored = v['feedback'] == 'sensored'
+        run.bus = run.scenario is not None and run.scenario.dc_link is not None
         run.reference_limit = next(s.hi for s in CONTROLLER
                                    if s.name == 'speed_reference_rad_s')
         run.loop = self._new_loop()
@@ -106,6 +108,8 @@ class ControllerNode(DriveNode):
                                              qos_profile(T.DIAGNOSTICS.qos))
         subscribe_values(self, T.PHASE_CURRENTS, self._on_current)
         subscribe_values(self, T.APPLIED_VOLTAGE, self._on_applied)
+        if run.bus:
+            subscribe_values(self, T.DC_BUS, self._on_bus)
         if run.sensored:
             subscribe_values(self, T.ENCODER, self._on_encoder)
         else:
@@ -124,7 +128,7 @@ class ControllerNode(DriveNode):
     def _new_loop(self) -> ControllerLoop:
         self.run.period_samples = 0
         return ControllerLoop(self.run.config, self.run.sensored, self._profile,
-                              reference_limit=self.run.reference_limit)
+                              reference_limit=self.run.reference_limit, bus=self.run.bus)
 
     def activate(self) -> None:
         """Start a fresh cascade (integrators at zero) from the next complete sample."""
@@ -149,6 +153,9 @@ class ControllerNode(DriveNode):
 
     def _on_applied(self, t_ns: int, u_a: float, u_b: float, _z: float) -> None:
         self._put(t_ns, 'ua', complex(u_a, u_b))
+
+    def _on_bus(self, t_ns: int, u_dc: float, _y: float, _z: float) -> None:
+        self._put(t_ns, 'dc', u_dc)
 
     def _on_speed(self, t_ns: int, position, velocity, _effort) -> None:
         # the second joint, flying_start, says the estimator's speed search runs

@@ -114,11 +114,14 @@ class EstimatorNode(DriveNode):
         voltage_topic = T.TERMINAL_VOLTAGE if run.voltage.sensed else T.APPLIED_VOLTAGE
         subscribe_values(self, voltage_topic,
                          self._on_voltage)
+        if run.voltage.needs_bus:
+            subscribe_values(self, T.DC_BUS, self._on_bus)
         subscribe_drive_reset(self, run.T_s, lambda k: run.loop.request_reset(k))
         wall_timer(self, 1.0, self._diagnostics)
         preset = '' if v['kind'] == run.config.kind else f' (preset {v["kind"]})'
         fed = 'sensed terminal voltage' if run.voltage.sensed else \
-            f'command, compensated on {run.voltage.error_voltage:g} V per phase'
+            f'command, compensated on {run.voltage.error_voltage:g} V per phase' + \
+            (' scaled by the measured bus' if run.voltage.needs_bus else '')
         self.get_logger().info(f'estimator configured: {run.config.kind} + '
                                f'{run.config.speed_law}{preset}; voltage: {fed}')
 
@@ -133,6 +136,9 @@ class EstimatorNode(DriveNode):
 
     def _on_voltage(self, t_ns: int, u_a: float, u_b: float, _z: float) -> None:
         self._take(sample_of_ns(t_ns, self.run.T_s), 'u', complex(u_a, u_b))
+
+    def _on_bus(self, t_ns: int, u_dc: float, _y: float, _z: float) -> None:
+        self._take(sample_of_ns(t_ns, self.run.T_s), 'dc', u_dc)
 
     def _take(self, k: int, key: str, value: complex) -> None:
         if not self.active:

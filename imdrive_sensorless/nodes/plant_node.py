@@ -72,6 +72,8 @@ class PlantRun:
     pub_rotor: SamplePublisher | None = None
     pub_is: SamplePublisher | None = None
     pub_psi: SamplePublisher | None = None
+    pub_bus: SamplePublisher | None = None   # with a DC link: the measured bus, its truth
+    pub_bus_truth: SamplePublisher | None = None
     pub_clock: Any = None                   # /clock, on one plant of a graph
     pub_diag: Any = None
     pub_reset: Any = None
@@ -118,7 +120,8 @@ class PlantNode(DriveNode):
         live_values = self.declare_live(base)
         run.T_s = v['sample_period_s']
         run.config = PlantConfig(motor=base.motor, T_s=run.T_s, inverter=base.inverter,
-                                 sensors=base.sensors, encoder=base.encoder, load=base.load)
+                                 sensors=base.sensors, encoder=base.encoder, load=base.load,
+                                 dc_link=base.dc_link)
         seed = v['seed'] if v['seed'] >= 0 else (run.scenario.seed if run.scenario else 0)
         run.plant = DrivePlant(run.config, np.random.default_rng(seed))
         dur = v['duration_s']
@@ -150,6 +153,10 @@ class PlantNode(DriveNode):
         self.create_service(Trigger, T.RESET_FAULT, guarded(self, self._on_reset_fault))
         run.sample_pubs = (run.pub_i, run.pub_u, run.pub_term, run.pub_enc,
                            run.pub_rotor, run.pub_is, run.pub_psi)
+        if run.config.dc_link is not None:
+            run.pub_bus = SamplePublisher(self, T.DC_BUS)
+            run.pub_bus_truth = SamplePublisher(self, T.TRUTH_DC_BUS)
+            run.sample_pubs += (run.pub_bus, run.pub_bus_truth)
         run.refresh_readers = refresh_readers(self, run.sample_pubs)
         wall_timer(self, 0.01, self._watchdog)
         wall_timer(self, 1.0, self._diagnostics)
@@ -240,6 +247,8 @@ class PlantNode(DriveNode):
             self.run.pub_term.send(t, s.u_applied.real, s.u_applied.imag, 0.0)
         if self.run.pub_enc.read:
             self.run.pub_enc.send(t, (s.encoder_angle,), (s.encoder_speed,), (math.nan,))
+        if self.run.pub_bus is not None and self.run.pub_bus.read:
+            self.run.pub_bus.send(t, s.u_dc_meas, 0.0, 0.0)
         if k % self.structural['truth_every_n'] == 0:
             if self.run.pub_rotor.read:
                 th, w = s.theta_mech, s.w_mech
@@ -248,6 +257,8 @@ class PlantNode(DriveNode):
                 self.run.pub_is.send(t, s.i_s.real, s.i_s.imag, 0.0)
             if self.run.pub_psi.read:
                 self.run.pub_psi.send(t, s.psi_r.real, s.psi_r.imag, abs(s.psi_r))
+            if self.run.pub_bus_truth is not None and self.run.pub_bus_truth.read:
+                self.run.pub_bus_truth.send(t, s.u_dc, s.i_choke, s.i_dc)
         if self.tap is not None:
             self.tap.plant(k, self.run.T_s, s, phase_currents_to_ab(i_a, i_b))
         if self.run.pub_clock is not None and k % self.structural['clock_every_n'] == 0:

@@ -14,11 +14,12 @@ from dataclasses import dataclass
 __all__ = ['VECTOR3_STAMPED', 'JOINT_STATE', 'CLOCK_TYPE', 'DIAGNOSTICS_TYPE', 'QosSpec',
            'Topic', 'PHASE_CURRENTS', 'APPLIED_VOLTAGE', 'TERMINAL_VOLTAGE', 'ENCODER',
            'TRUTH_ROTOR', 'TRUTH_STATOR_CURRENT', 'TRUTH_ROTOR_FLUX', 'ESTIMATED_SPEED',
-           'ESTIMATED_FLUX', 'ESTIMATED_CURRENT', 'VOLTAGE_COMMAND', 'CLOCK', 'DIAGNOSTICS',
+           'ESTIMATED_FLUX', 'ESTIMATED_CURRENT', 'VOLTAGE_COMMAND', 'DC_BUS', 'TRUTH_DC_BUS',
+           'CLOCK', 'DIAGNOSTICS',
            'SPEED_REFERENCE', 'DRIVE_RESET', 'RESET_FAULT', 'CONTROLLER_TRANSITIONS',
            'RECORDER_MATCHED', 'SAMPLE_TOPICS',
            'RECORDED', 'NODE_TOPICS', 'REPLAY_INPUTS', 'REPLAY_TRUTH',
-           'REPLAY_SENSED', 'STAMPED_TYPES']
+           'REPLAY_SENSED', 'REPLAY_BUS', 'STAMPED_TYPES']
 
 VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
@@ -81,6 +82,10 @@ ESTIMATED_SPEED = _joints('estimator/speed', 'rotor', 'flying_start')
 ESTIMATED_FLUX = _v3('estimator/rotor_flux', 'stator_ab')          # psi_alpha, psi_beta, |psi|
 ESTIMATED_CURRENT = _v3('estimator/stator_current', 'stator_ab')
 VOLTAGE_COMMAND = _v3('controller/voltage_command', 'stator_ab')   # u_alpha, u_beta, 0 (V)
+# a plant with a DC link (plant.dc_link): the bus voltage its sensor measured at the sample (the
+# controller's limit, the estimator's compensation), and the link's truth
+DC_BUS = _v3('plant/dc_bus', 'dc_bus')                             # u_dc measured, 0, 0 (V)
+TRUTH_DC_BUS = _v3('plant/truth/dc_bus', 'dc_bus')                 # u_dc (V), i_choke, i_dc (A)
 CLOCK = Topic('/clock', CLOCK_TYPE, qos=QosSpec(depth=100))
 DIAGNOSTICS = Topic('/diagnostics', DIAGNOSTICS_TYPE, qos=QosSpec(depth=10))
 # not recorded by default: inputs of the loop and its fault protocol. The speed reference is
@@ -103,11 +108,11 @@ RECORDER_MATCHED = Topic('recorder/matched', 'std_msgs/msg/String',
 # one message per sample; each has a block twin, ``wire.blocks`` (what imdrive-record takes)
 SAMPLE_TOPICS = (PHASE_CURRENTS, APPLIED_VOLTAGE, TERMINAL_VOLTAGE, ENCODER, TRUTH_ROTOR,
                  TRUTH_STATOR_CURRENT, TRUTH_ROTOR_FLUX, ESTIMATED_SPEED, ESTIMATED_FLUX,
-                 ESTIMATED_CURRENT, VOLTAGE_COMMAND)
+                 ESTIMATED_CURRENT, VOLTAGE_COMMAND, DC_BUS, TRUTH_DC_BUS)
 # everything the three nodes publish (what imdrive-record records by default)
 RECORDED = (PHASE_CURRENTS, APPLIED_VOLTAGE, TERMINAL_VOLTAGE, ENCODER, TRUTH_ROTOR,
             TRUTH_STATOR_CURRENT, TRUTH_ROTOR_FLUX, ESTIMATED_SPEED, ESTIMATED_FLUX,
-            ESTIMATED_CURRENT, VOLTAGE_COMMAND, CLOCK, DIAGNOSTICS)
+            ESTIMATED_CURRENT, VOLTAGE_COMMAND, DC_BUS, TRUTH_DC_BUS, CLOCK, DIAGNOSTICS)
 NODE_TOPICS = {t.name: t.msgtype for t in RECORDED}
 # what the replay needs (role -> topic as recorded); truth is optional
 REPLAY_INPUTS = {'currents': '/' + PHASE_CURRENTS.name, 'voltage': '/' + APPLIED_VOLTAGE.name,
@@ -115,3 +120,5 @@ REPLAY_INPUTS = {'currents': '/' + PHASE_CURRENTS.name, 'voltage': '/' + APPLIED
 REPLAY_TRUTH = {'rotor': '/' + TRUTH_ROTOR.name, 'flux': '/' + TRUTH_ROTOR_FLUX.name}
 # what the replay reads when told the drive senses its voltage (--voltage applied)
 REPLAY_SENSED = {'terminal': '/' + TERMINAL_VOLTAGE.name}
+# what it reads when the bag has it: the measured bus (a drive with a DC link)
+REPLAY_BUS = {'bus': '/' + DC_BUS.name}

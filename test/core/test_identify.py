@@ -14,7 +14,7 @@ T_S = 1.0 / 12000.0
 
 def _arrays(res):
     """Sample-aligned arrays 0..N of a run, as a bag gives them (u[k] over (k-1, k])."""
-    i0, a0, w0 = res.sample0
+    i0, a0, w0 = res.sample0[:3]
     return (np.concatenate([[0j], res.u_cmd]), np.concatenate([[i0], res.i_meas]),
             np.concatenate([[a0], res.encoder_angle]), np.concatenate([[0.0], res.w_mech]))
 

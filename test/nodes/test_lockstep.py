@@ -1,12 +1,19 @@
 """Three node processes in lockstep over real DDS give the numbers of imdrive-sim."""
 
+import dataclasses
+import json
+import subprocess
+
+from imdrive_sensorless.bag.cdr import decode_vector3_stamped
+from imdrive_sensorless.bag.reader import read_bag
+from imdrive_sensorless.bag.replay import EstimatorSpec, load_replay, replay
 from imdrive_sensorless.config import load_scenario, resolve_estimator
 from imdrive_sensorless.core.param_specs import DEFAULT_ESTIMATOR
 from imdrive_sensorless.core.sim.closed_loop import simulate
 import numpy as np
 import pytest
 
-from ros_harness import Probe, start, stop
+from ros_harness import executable, Probe, start, stop
 
 pytestmark = pytest.mark.ros
 
@@ -78,14 +85,23 @@ def _log_s(text, marker):
 # and the switching inverter with dead time and drop (the scenario's plant.inverter)
 SWITCHING = '\nplant:\n  inverter: {model: switching, dead_time_s: 2.0e-6, device_drop_v: 1.5}\n'
 
+# a DC link on a low grid voltage (113 V at rest: the cascade's limit, 65 V, cuts the step)
+# with dead time (the estimator's compensation scales with the measured bus)
+DC_LINK = """
+plant:
+  inverter: {dead_time_s: 2.0e-6, device_drop_v: 1.5}
+  dc_link: {supply: diode_bridge, grid_voltage_v: 80.0, noise_std_v: 0.5}
+"""
+
 
 @pytest.mark.parametrize('args', [(), ('--dds-loop',), ('--realtime',), ('--realtime', '10'),
-                                  ('switching',)],
+                                  ('switching',), ('dc-link',)],
                          ids=['in-process', 'dds-loop', 'realtime', 'realtime-10x',
-                              'switching-inverter'])
+                              'switching-inverter', 'dc-link'])
 def test_composed_stack_gives_the_same_numbers(tmp_path, short_scenario, args):
-    if args == ('switching',):
-        short_scenario.write_text(short_scenario.read_text() + SWITCHING)
+    if args in (('switching',), ('dc-link',)):
+        extra = SWITCHING if args == ('switching',) else DC_LINK
+        short_scenario.write_text(short_scenario.read_text() + extra)
         args = ()
     probe = Probe(topics=('speed', 'truth', 'currents'))
     sc = f'scenario:={short_scenario}'
@@ -149,3 +165,37 @@ def test_free_running_holds_late_commands_and_counts_them(tmp_path, short_scenar
     assert int(last['late_commands']) > 0, last               # counted, not hidden
     w_true = probe.truth[n]
     assert abs(w_true - 40.0) < 5.0, (w_true, last)          # still under control
+
+
+def test_a_dc_link_drive_through_nodes_bag_and_replay(tmp_path, short_scenario):
+    short_scenario.write_text(short_scenario.read_text() + DC_LINK)
+    sc = load_scenario(short_scenario)
+    ref = simulate(sc, 'rdkf', 'sensorless')
+    n = len(ref.t_s)
+    # the step runs into the limit of the measured bus
+    assert np.max(np.abs(ref.u_cmd)) == pytest.approx(np.max(ref.u_dc_meas) / np.sqrt(3),
+                                                      rel=0.05)
+    demo = subprocess.run([str(executable('imdrive-demo')), '--scenario', str(short_scenario),
+                           '--estimator', 'rdkf', '--out', str(tmp_path / 'demo'),
+                           '--replay', 'rdkf'], capture_output=True, text=True, timeout=600)
+    assert demo.returncode == 0, demo.stdout + demo.stderr
+    doc = json.loads((tmp_path / 'demo' / 'ros_demo.json').read_text())
+    assert doc['max_abs_difference_to_imdrive_sim_rad_s'] < 1e-9
+    # the bag has the measured bus and the link's truth, every sample, as imdrive-sim has them
+    bag_path = tmp_path / 'demo' / 'bag'
+    bag = read_bag(bag_path)
+    bus = decode_vector3_stamped(bag.topics['/plant/dc_bus'].payloads)
+    truth = decode_vector3_stamped(bag.topics['/plant/truth/dc_bus'].payloads)
+    assert len(bus.t) == n + 1
+    assert np.max(np.abs(bus.values[1:, 0] - ref.u_dc_meas)) < 1e-9
+    assert len(truth.t) > 0 and np.all(np.isfinite(truth.values))
+    # the replay feeds the recorded bus to the compensation: the live estimate again; without
+    # it, the compensation's dead-time part is that of 325 V and the estimate differs
+    d = load_replay(bag_path, cache=False)
+    voltage = sc.voltage_input()
+    runs = replay(d, lambda kind: sc.estimator_config(kind), [EstimatorSpec('rdkf', 'rdkf', {})],
+                  voltage=voltage)
+    assert np.max(np.abs(runs['rdkf'].w_mech[1:] - ref.w_est)) < 1e-9
+    blind = replay(dataclasses.replace(d, u_dc=None), lambda kind: sc.estimator_config(kind),
+                   [EstimatorSpec('rdkf', 'rdkf', {})], voltage=voltage)
+    assert np.max(np.abs(blind['rdkf'].w_mech[1:] - ref.w_est)) > 1e-3

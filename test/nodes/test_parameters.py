@@ -130,7 +130,7 @@ def test_identified_parameter_file_loads_into_the_node(tmp_path):
     data['windows'] = {}
     sc = Scenario.from_mapping(data, where='short identification')
     res = simulate(sc, 'rdkf', 'sensorless')
-    i0, a0, _ = res.sample0
+    i0, a0, _ = res.sample0[:3]
     T_s = sc.plant_config().T_s
     r = identify(np.concatenate([[0j], res.u_cmd]), np.concatenate([[i0], res.i_meas]),
                  speed_from_angle(np.concatenate([[a0], res.encoder_angle]), T_s), T_s, 2,

@@ -3,7 +3,8 @@ Rotor-flux-oriented control: the paper's cascade of four PI loops (Section VII).
 
 Two current loops (d, q) in the frame of the feedback rotor flux, a rotor-flux loop giving the
 d-current reference and a speed loop giving the torque (hence q-current) reference. Only the
-speed loop has anti-windup, as in the paper: **back-calculation**, the integrator is fed
+speed loop has anti-windup, as in the paper (``current_anti_windup`` adds it to the current
+loops, off by default: see below): **back-calculation**, the integrator is fed
 ``(T_sat - T_unsat) / T_t`` when the current limit cuts the torque, with a tracking time
 ``T_t`` (default 1 ms) much shorter than the integral time: while saturated the integrator
 settles at ``T_sat - Kp e``, so the output leaves the limit without a wound-up surplus.
@@ -39,6 +40,16 @@ substitute motor needs at least about 168 V whatever its flux (near 0.17 Wb; the
 met it: it lowered the flux to its floor and lost the torque; 0.95 (178 V, the default) holds it
 at 0.22 Wb.
 
+**Current-loop anti-windup** (``current_anti_windup``, off by default as in the paper): when
+the voltage limit cuts the current loops' output, their integrators take the cut (clamped so
+the unlimited output sits on the limit). The paper's drive never reaches the limit in its
+scenarios; on a DC link that sags under load it does: at 150 rad/s under 5 N m the bus sags to
+about 308 V, its limit to 178 V, and the integrators wound up against it held the machine at
+150 rad/s for 1.25 s while the reference ramped down (``dc-link-load``, docs/findings.md).
+
+**A measured bus** (a plant with a DC link): :func:`cascade_bus` scales ``u_max`` and
+``fw_u`` with the bus voltage measured at the sample.
+
 The step is a kernel (:mod:`..jit`) over the gains as a float64 array (``ControllerGains.pack``,
 layout ``G``) and the integrators as another (layout ``C``): :class:`PICascade` calls it for
 one drive, and the compiled closed loop (:mod:`..sim.closed_loop`) inlines it, for one run or
@@ -60,7 +71,7 @@ from ..jit import kernel, layout
 from ..params import CONTROL_PERIOD_S, motor_from, MotorParams, SUBSTITUTE_750W
 from ..validation import dataclass_from
 
-__all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'cascade_step',
+__all__ = ['ControllerConfig', 'ControllerGains', 'PICascade', 'cascade_bus', 'cascade_step',
            'CurrentModelFlux', 'current_model_step', 'FEEDBACKS', 'N_CTRL_STATE']
 
 FEEDBACKS = ('sensorless', 'sensored')
@@ -102,6 +113,7 @@ class ControllerConfig:
     anti_windup_tracking_s: float = 1e-3
     feedback: str = 'sensorless'
     field_weakening: bool = False
+    current_anti_windup: bool = False
     field_weakening_margin: float = 0.95
     field_weakening_bandwidth_hz: float = 2.0
     flux_min_wb: float = 0.1
@@ -124,7 +136,7 @@ class ControllerConfig:
         if self.field_weakening and not self.flux_min_wb < self.flux_reference_wb:
             raise ValueError(f'ControllerConfig.flux_min_wb={self.flux_min_wb!r} must be below '
                              f'flux_reference_wb={self.flux_reference_wb!r} (field weakening)')
-        for name in ('decoupling', 'anti_windup', 'field_weakening'):
+        for name in ('decoupling', 'anti_windup', 'field_weakening', 'current_anti_windup'):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f'ControllerConfig.{name} must be true or false, got '
                                  f'{getattr(self, name)!r}')
@@ -182,6 +194,10 @@ class ControllerGains:
     fw_w_base: float        # base speed of the 1/w feed-forward (electrical rad/s)
     fw_ki: float            # the voltage integrator's gain (Wb / (V s))
     psi_min: float
+    u_max_design: float     # u_max on the design bus V_dc (V); a measured bus scales it
+    V_dc: float             # the design bus (V)
+    fw_margin: float        # fw_u / u_max
+    aw_i: float             # current loops' anti-windup on (1) or off (0)
 
     @classmethod
     def design(cls, cfg: ControllerConfig) -> ControllerGains:
@@ -207,7 +223,9 @@ class ControllerGains:
                    decoupling=1.0 if cfg.decoupling else 0.0,
                    fw=1.0 if cfg.field_weakening else 0.0, fw_u=fw_u, fw_w_base=w_base,
                    fw_ki=two_pi * cfg.field_weakening_bandwidth_hz * p.L_m / (w_base * p.L_s),
-                   psi_min=cfg.flux_min_wb)
+                   psi_min=cfg.flux_min_wb, u_max_design=u_max, V_dc=cfg.V_dc_v,
+                   fw_margin=cfg.field_weakening_margin,
+                   aw_i=1.0 if cfg.current_anti_windup else 0.0)
 
     def pack(self) -> NDArray[np.float64]:
         """Return the gains as the kernel's float64 array (layout ``G``)."""
@@ -216,6 +234,18 @@ class ControllerGains:
 
 # slots of the gains array: the fields of ControllerGains, in their order
 G, _ = layout('GainSlots', ' '.join(f.name for f in dataclasses.fields(ControllerGains)))
+
+
+@kernel
+def cascade_bus(g, u_dc):
+    """
+    Set the voltage limits of the gains ``g`` for a measured bus ``u_dc`` (V), between samples.
+
+    ``u_max`` and field weakening's ``fw_u`` scale with the bus from their design values: a
+    drive with a DC link limits its command to what the bus it measures can modulate.
+    """
+    g[G.u_max] = g[G.u_max_design] * (u_dc / g[G.V_dc])
+    g[G.fw_u] = g[G.fw_margin] * g[G.u_max]
 
 
 @kernel
@@ -273,7 +303,13 @@ def cascade_step(g, state, out, w_ref, w_fb, psi_fb, i_meas):
     u_dq = u_d + 1j * u_q
     if g[G.fw] > 0.5:
         I_fw = min(max(I_fw + g[G.fw_ki] * T_s * (g[G.fw_u] - abs(u_dq)), -psi_ref), 0.0)
-    u_dq = u_dq * min(1.0, g[G.u_max] / max(abs(u_dq), 1e-9))
+    mag = abs(u_dq)
+    if mag > g[G.u_max]:
+        u_lim = u_dq * (g[G.u_max] / mag)
+        if g[G.aw_i] > 0.5:     # the current integrators take the cut: no windup on the limit
+            I_d -= (u_dq - u_lim).real
+            I_q -= (u_dq - u_lim).imag
+        u_dq = u_lim
     # to alpha-beta, advanced by half a period (the vector is held over the period)
     u_ab = u_dq * e * cmath.exp(0.5j * T_s * w_s)
     out[C.I_PSI], out[C.I_W], out[C.I_D], out[C.I_Q] = I_psi, I_w, I_d, I_q
@@ -292,6 +328,7 @@ class PICascade:
     """
 
     def __init__(self, config: ControllerConfig) -> None:
+        self.u_dc: float | None = None          # the measured bus (None: the design bus)
         self._s = np.zeros(N_CTRL_STATE)
         self._pending = np.zeros(N_CTRL_STATE)
         self.reconfigure(config)
@@ -300,10 +337,17 @@ class PICascade:
         cascade_step(self._g, self._s, self._pending.copy(), 0.0, 0.0, 0j, 0j)
 
     def reconfigure(self, config: ControllerConfig) -> None:
-        """Apply new settings between samples (integrators kept)."""
+        """Apply new settings between samples (integrators kept, the measured bus too)."""
         self.config = config
         self.gains = ControllerGains.design(config)
         self._g = self.gains.pack()
+        if self.u_dc is not None:
+            cascade_bus(self._g, self.u_dc)
+
+    def set_bus(self, u_dc: float) -> None:
+        """Limit the coming commands to what the measured bus ``u_dc`` (V) modulates."""
+        self.u_dc = float(u_dc)
+        cascade_bus(self._g, self.u_dc)
 
     def reset(self) -> None:
         """Zero the integrators (a pending step is dropped)."""

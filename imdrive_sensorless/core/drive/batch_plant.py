@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from . import plant_step as P
 from .plant import PlantConfig
-from .sensors import NOISE_BLOCK
+from .sensors import bus_noise_generator, fill_noise, NOISE_BLOCK
 
 __all__ = ['BatchPlant', 'BatchSample']
 
@@ -84,6 +84,8 @@ class BatchPlant:
         self.B = B = len(configs)
         self.T_s = T_s
         self._rngs = list(rngs)
+        self._bus_rngs = [bus_noise_generator(r, c.dc_link is not None)
+                          for r, c in zip(self._rngs, configs)]
         self._c = np.array([P.pack(c) for c in configs])
         width = max(len(c.load.steps) for c in configs)
         tables = [P.load_table(c.load, width) for c in configs]
@@ -91,7 +93,7 @@ class BatchPlant:
         self._torques = np.array([v for _, v in tables])
         self._s = np.zeros((B, P.N_STATE))
         self._s[:, P.S.NOISE_K] = NOISE_BLOCK
-        self._noise = np.zeros((B, NOISE_BLOCK, 2))
+        self._noise = np.zeros((B, NOISE_BLOCK, 3))
         self.sample = BatchSample(self._s, T_s)
         self.reset()
 
@@ -143,7 +145,7 @@ class BatchPlant:
 
     def _refill(self) -> None:
         for b, rng in enumerate(self._rngs):
-            self._noise[b] = rng.standard_normal((NOISE_BLOCK, 2))
+            fill_noise(self._noise[b], rng, self._bus_rngs[b])
         self._s[:, P.S.NOISE_K] = 0.0
 
     def _measure(self) -> BatchSample:

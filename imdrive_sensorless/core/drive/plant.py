@@ -16,10 +16,12 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import plant_step as P
+from .dc_link import DCLinkConfig
 from .inverter import InverterConfig
 from .load import LoadProfile
 from .motor import MotorState, Saturation, ThermalDrift
-from .sensors import CurrentSensorConfig, EncoderConfig, NOISE_BLOCK
+from .sensors import bus_noise_generator, CurrentSensorConfig, EncoderConfig, fill_noise, \
+    NOISE_BLOCK
 from ..jit import array_slot, complex_slot
 from ..params import CONTROL_PERIOD_S, MotorParams, SUBSTITUTE_750W
 from ..validation import dataclass_from, require_positive
@@ -40,6 +42,7 @@ class PlantConfig:
     saturation: Saturation | None = None
     thermal: ThermalDrift | None = None
     motor_iterations: int = 2
+    dc_link: DCLinkConfig | None = None
 
     def __post_init__(self) -> None:
         require_positive('PlantConfig', T_s=self.T_s)
@@ -48,6 +51,8 @@ class PlantConfig:
                              f'{self.T_s!r}')
         if self.inverter.model == 'switching':
             self.inverter.carriers_per_period(self.T_s)
+        if self.dc_link is not None:
+            self.dc_link.chopper_check(self.inverter.V_dc)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, where: str = 'plant') -> PlantConfig:
@@ -55,7 +60,7 @@ class PlantConfig:
         if not isinstance(data, Mapping):
             raise ValueError(f'{where}: expected a mapping, got {type(data).__name__}')
         allowed = {'motor', 'T_s', 'inverter', 'sensors', 'encoder', 'load', 'saturation',
-                   'thermal', 'motor_iterations'}
+                   'thermal', 'motor_iterations', 'dc_link'}
         unknown = sorted(set(data) - allowed)
         if unknown:
             raise ValueError(f'{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}')
@@ -66,7 +71,7 @@ class PlantConfig:
             kwargs['T_s'] = float(data['T_s'])
         for key, typ in (('inverter', InverterConfig), ('sensors', CurrentSensorConfig),
                          ('encoder', EncoderConfig), ('saturation', Saturation),
-                         ('thermal', ThermalDrift)):
+                         ('thermal', ThermalDrift), ('dc_link', DCLinkConfig)):
             if key in data and data[key] is not None:
                 kwargs[key] = dataclass_from(typ, data[key], f'{where}.{key}',
                                              lists_to_tuples=True)
@@ -100,6 +105,10 @@ class PlantSample:
     T_e = array_slot('_s', P.S.TE, 'Electromagnetic torque (N m).')
     T_L = array_slot('_s', P.S.TL, 'Load torque over the period that led here (N m).')
     u_applied = complex_slot('_s', P.S.U_RE, 'Voltage applied over that period (V).')
+    u_dc_meas = array_slot('_s', P.S.UDCM, 'Measured DC-bus voltage (V; the ideal bus: V_dc).')
+    u_dc = array_slot('_s', P.S.UDC, 'True DC-bus voltage (V).')
+    i_dc = array_slot('_s', P.S.IDC, "Inverter's DC current over that period (A).")
+    i_choke = array_slot('_s', P.S.IL, 'DC choke current (A).')
     tripped = array_slot('_s', P.S.TRIPPED, 'Over-current trip latched.', bool)
 
     def __init__(self, state: np.ndarray, T_s: float) -> None:
@@ -132,11 +141,13 @@ class DrivePlant:
     def __init__(self, config: PlantConfig, rng: np.random.Generator) -> None:
         self.config = config
         self._rng = rng
+        self._bus_rng = bus_noise_generator(rng, config.dc_link is not None)
         self._c = P.pack(config)
         self._times, self._torques = P.load_table(config.load)
         self._s = np.zeros(P.N_STATE)
         self._s[P.S.NOISE_K] = NOISE_BLOCK
-        self._noise = np.zeros((NOISE_BLOCK, 2))
+        self._s[[P.S.UDC, P.S.UDCM]] = self._c[P.K.UDC0]          # the bus at rest
+        self._noise = np.zeros((NOISE_BLOCK, 3))
         self.sample = PlantSample(self._s, config.T_s)
         self._measure()
         # load (or compile) the step now, not at the first sample of a running loop
@@ -205,7 +216,7 @@ class DrivePlant:
         return self.sample
 
     def _refill(self) -> None:
-        self._noise[:] = self._rng.standard_normal((NOISE_BLOCK, 2))
+        fill_noise(self._noise, self._rng, self._bus_rng)
         self._s[P.S.NOISE_K] = 0.0
 
     def _measure(self) -> PlantSample:

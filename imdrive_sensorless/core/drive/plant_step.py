@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from .dc_link import bridge_voltage, dc_link_step, inverter_dc_current
 from .inverter import inverse_clarke, inverter_voltage
 from .load import load_torque, LoadProfile
 from .motor import advance, coast, drifted_coefficients, electrical_coefficients, wrap_angle
@@ -42,14 +43,16 @@ K, N_CONSTANTS = layout('PlantConstants', """
     A B0 B1 C D0 G NP J FV KT TS PASSES
     RS RR LM LSS LSR THERMAL RS_FINAL RR_FINAL RAMP SAT PSI_REF SAT_EXP
     UMAX EDT BAND DELAY TRIP SW VDC TD DROP NCAR LEVELS GA GB OA OB NSTD ADC LSB FS
-    CSTEP KP KI BRAKE SMOOTH VISC SCALE OFFSET""")
+    CSTEP KP KI BRAKE SMOOTH VISC SCALE OFFSET
+    DCL BRIDGE CDC LDC RDC UPK WG BUS_NSTD CHOP RCH UDC0 TDF""")
 
 # state: the machine, the mechanics' last parabola, the inverter, the PLL, the load, counters
 # and the sample's measurements
 S, N_STATE = layout('PlantState', """
     I_RE I_IM PSI_RE PSI_IM W THETA TE ACC0 ACC1 ACC2 HAS_PREV
     PEND_RE PEND_IM TRIPPED TRIPS U_RE U_IM TH_EST W_EST TL K
-    EVENT T_SET NOISE_K IA IB IAB_RE IAB_IM COUNT THETA_Q""")
+    EVENT T_SET NOISE_K IA IB IAB_RE IAB_IM COUNT THETA_Q
+    UDC IL THG UDCM IDC""")
 
 GATES_OFF = complex(math.nan, math.nan)   # the command that turns the inverter's gates off
 
@@ -89,6 +92,15 @@ def pack(config: PlantConfig) -> NDArray[np.float64]:
     c[[K.CSTEP, K.KP, K.KI]] = enc.count_step_rad, 2.0 * w_n, w_n * w_n
     c[[K.BRAKE, K.SMOOTH, K.VISC, K.SCALE, K.OFFSET]] = float(load.mode == 'brake'), \
         load.brake_smooth_rad_s, load.viscous_n_m_s, 1.0, 0.0
+    c[K.UDC0], c[K.TDF] = inv.V_dc, inv.dead_time_s * inv.switching_frequency_hz
+    dc = config.dc_link
+    if dc is not None:
+        c[[K.DCL, K.BRIDGE, K.CDC, K.LDC, K.RDC]] = 1.0, float(dc.supply == 'diode_bridge'), \
+            dc.capacitance_f, dc.inductance_h, dc.resistance_ohm
+        c[[K.UPK, K.WG, K.BUS_NSTD]] = math.sqrt(2.0 / 3.0) * dc.grid_voltage_v, \
+            2.0 * math.pi * dc.grid_frequency_hz, dc.noise_std_v
+        c[[K.CHOP, K.RCH, K.UDC0]] = dc.chopper_on_v, dc.chopper_resistance_ohm, \
+            dc.initial_voltage(inv.V_dc)
     return c
 
 
@@ -111,6 +123,7 @@ def plant_reset(s, c, i_s, psi_r, w_mech, theta_mech):
               S.U_IM, S.W_EST, S.K, S.EVENT, S.T_SET):
         s[j] = 0.0
     s[S.TH_EST] = math.floor(theta_mech / c[K.CSTEP]) * c[K.CSTEP]
+    s[S.UDC], s[S.UDCM], s[S.IL], s[S.THG], s[S.IDC] = c[K.UDC0], c[K.UDC0], 0.0, 0.0, 0.0
 
 
 @kernel
@@ -129,6 +142,8 @@ def plant_measure(s, c, noise):
     s[S.TH_EST], s[S.W_EST] = pll_step(theta_q, s[S.TH_EST], s[S.W_EST], c[K.TS], c[K.KP],
                                        c[K.KI])
     s[S.COUNT], s[S.THETA_Q] = count, theta_q
+    if c[K.DCL] > 0.5:                  # the bus-voltage sensor (its own noise column)
+        s[S.UDCM] = s[S.UDC] + c[K.BUS_NSTD] * noise[j, 2]
 
 
 @kernel
@@ -145,22 +160,46 @@ def _set_torque(s, times, torques, t):
 @kernel
 def _inverter(s, c, u_ref):
     """
-    Return the voltage applied over the period for ``u_ref`` and whether the gates are off.
+    Return the voltage over the period for ``u_ref``, whether the gates are off, and the bus.
 
     The delay line, then the trip latch or a NaN command (:data:`GATES_OFF`) turn the gates
     off; else the limit and the average model's error voltage. The switching model takes the
     same limit (no overmodulation) and no error voltage: its error comes from the legs' edges
-    (:func:`plant_step` switches the command and stores the period's mean).
+    (:func:`plant_step` switches the returned command and stores the period's mean). With a DC
+    link (:mod:`.dc_link`) the modulator knows the measured bus: the limit is
+    ``measured / sqrt(3)``, the duty ratios are set on the measured bus and switch the bus there
+    is (the command scaled by their ratio), the dead time's volt-seconds scale with that bus.
+    The bus returned is the one the legs switch.
     """
     if c[K.DELAY] > 0.5:
         u_ref, pending = complex(s[S.PEND_RE], s[S.PEND_IM]), u_ref
         s[S.PEND_RE], s[S.PEND_IM] = pending.real, pending.imag
     off = s[S.TRIPPED] > 0.5 or math.isnan(u_ref.real) or math.isnan(u_ref.imag)
-    e_dt = 0.0 if c[K.SW] > 0.5 else c[K.EDT]
-    u = inverter_voltage(u_ref, complex(s[S.I_RE], s[S.I_IM]), off, c[K.UMAX], e_dt,
-                         c[K.BAND])
+    i_s = complex(s[S.I_RE], s[S.I_IM])
+    if c[K.DCL] > 0.5:
+        v_m, v_dc = s[S.UDCM], s[S.UDC]
+        u = inverter_voltage(u_ref, i_s, off, v_m / math.sqrt(3.0), 0.0, c[K.BAND])
+        if c[K.SW] < 0.5 and not off:
+            u = inverter_voltage(u * (v_dc / v_m), i_s, off, math.inf,
+                                 v_dc * c[K.TDF] + c[K.DROP], c[K.BAND])
+    else:
+        v_m = v_dc = c[K.VDC]
+        e_dt = 0.0 if c[K.SW] > 0.5 else c[K.EDT]
+        u = inverter_voltage(u_ref, i_s, off, c[K.UMAX], e_dt, c[K.BAND])
     s[S.U_RE], s[S.U_IM] = u.real, u.imag
-    return u, off
+    return u, off, v_m, v_dc
+
+
+@kernel
+def _bus_step(s, c, i0, i1, u):
+    """Advance the DC link over the period: the bridge (or source) against the inverter."""
+    i_dc = inverter_dc_current(u, i0, i1, s[S.UDC])
+    th_mid = s[S.THG] + 0.5 * c[K.WG] * c[K.TS]
+    u_s = bridge_voltage(th_mid, c[K.UPK]) if c[K.BRIDGE] > 0.5 else c[K.VDC]
+    s[S.UDC], s[S.IL] = dc_link_step(s[S.UDC], s[S.IL], u_s, i_dc, c[K.TS], c[K.CDC],
+                                     c[K.LDC], c[K.RDC], c[K.CHOP], c[K.RCH])
+    s[S.THG] = wrap_angle(s[S.THG] + c[K.WG] * c[K.TS])
+    s[S.IDC] = i_dc
 
 
 @kernel
@@ -173,7 +212,7 @@ def plant_step(s, c, times, torques, noise, u_ref):
     """
     t = s[S.K] * c[K.TS]
     i0, psi0 = complex(s[S.I_RE], s[S.I_IM]), complex(s[S.PSI_RE], s[S.PSI_IM])
-    u, off = _inverter(s, c, u_ref)
+    u, off, v_m, v_dc = _inverter(s, c, u_ref)
     T_set = _set_torque(s, times, torques, t)
     brake, smooth, visc, scale, offset = c[K.BRAKE], c[K.SMOOTH], c[K.VISC], c[K.SCALE], \
         c[K.OFFSET]
@@ -191,10 +230,10 @@ def plant_step(s, c, times, torques, noise, u_ref):
                                      T_set, brake, smooth, visc, scale, offset)
         i1, T_e1, fh, f1 = 0j, 0.0, f0, f0
     elif c[K.SW] > 0.5:                 # the switching model: the legs' edges (module pwm)
-        d_a, d_b, d_c = duty_triple(u, c[K.VDC], int(c[K.LEVELS]))
+        d_a, d_b, d_c = duty_triple(u, v_m, int(c[K.LEVELS]))
         i1, psi1, w1, dtheta, T_e1, f0, fh, f1, u_mean = advance_switched(
             a, b0, b1, c0, d0, g, c[K.NP], c[K.J], c[K.FV], k_t, c[K.TS], i0, psi0, s[S.W], d_a,
-            d_b, d_c, int(c[K.NCAR]), c[K.TD], c[K.VDC], c[K.DROP], T_set, brake, smooth, visc,
+            d_b, d_c, int(c[K.NCAR]), c[K.TD], v_dc, c[K.DROP], T_set, brake, smooth, visc,
             scale, offset, s[S.ACC0], s[S.ACC1], s[S.ACC2], s[S.HAS_PREV] > 0.5,
             int(c[K.PASSES]))
         s[S.U_RE], s[S.U_IM] = u_mean.real, u_mean.imag
@@ -203,6 +242,8 @@ def plant_step(s, c, times, torques, noise, u_ref):
             a, b0, b1, c0, d0, g, c[K.NP], c[K.J], c[K.FV], k_t, c[K.TS], i0, psi0, s[S.W], u,
             T_set, brake, smooth, visc, scale, offset, s[S.ACC0], s[S.ACC1], s[S.ACC2],
             s[S.HAS_PREV] > 0.5, int(c[K.PASSES]))
+    if c[K.DCL] > 0.5:
+        _bus_step(s, c, i0, i1, complex(s[S.U_RE], s[S.U_IM]))
     s[S.I_RE], s[S.I_IM], s[S.PSI_RE], s[S.PSI_IM] = i1.real, i1.imag, psi1.real, psi1.imag
     s[S.W], s[S.TE], s[S.ACC0], s[S.ACC1], s[S.ACC2] = w1, T_e1, f0, fh, f1
     s[S.HAS_PREV] = 0.0 if off else 1.0     # the torque jumps when the gates turn on again

@@ -25,7 +25,8 @@ from ..jit import kernel
 from ..validation import require_positive
 
 __all__ = ['CurrentSensorConfig', 'CurrentSensors', 'NoiseBlock', 'EncoderConfig', 'Encoder',
-           'quantise', 'sensor_reading', 'pll_step', 'phase_currents_to_ab']
+           'quantise', 'sensor_reading', 'pll_step', 'phase_currents_to_ab',
+           'bus_noise_generator', 'fill_noise']
 
 NOISE_BLOCK = 4096                       # samples drawn per refill (single and batched alike)
 _SQRT3 = math.sqrt(3.0)
@@ -108,6 +109,23 @@ class CurrentSensorConfig:
     def lsb_a(self) -> float:
         """ADC step (A); 0 when quantisation is off."""
         return 2.0 * self.full_scale_a / (1 << self.adc_bits) if self.adc_bits else 0.0
+
+
+def bus_noise_generator(rng: np.random.Generator, enabled: bool) -> np.random.Generator | None:
+    """
+    Return the bus-voltage sensor's generator, spawned from ``rng`` (``None`` if not ``enabled``).
+
+    Its own stream: the current sensors' draws are the same with or without a DC link.
+    """
+    return rng.spawn(1)[0] if enabled else None
+
+
+def fill_noise(block: NDArray[np.float64], rng: np.random.Generator,
+               bus_rng: np.random.Generator | None) -> None:
+    """Fill a plant's noise block: current-sensor pairs, then the bus sensor's column (or 0)."""
+    block[:, :2] = rng.standard_normal((block.shape[0], 2))
+    if bus_rng is not None:
+        block[:, 2] = bus_rng.standard_normal(block.shape[0])
 
 
 class NoiseBlock:

@@ -21,7 +21,9 @@ class ControllerLoop:
     ``put(k, key, value)`` returns ``(k, u)`` (the command to publish) once sample ``k`` is
     complete and still current, else ``None``. Keys: 'i' (measured current), 'ua' (the
     voltage the plant applied over ``(k-1, k]``) and 'w', 'psi' (sensorless feedback) or
-    'enc' (encoder speed, sensored). ``reference`` gives the speed reference at a time (s).
+    'enc' (encoder speed, sensored); with ``bus``, 'dc' (the measured DC-bus voltage: the
+    command is limited to what it modulates, ``PICascade.set_bus``). ``reference`` gives the
+    speed reference at a time (s).
 
     A sensorless 'w' is ``w_mech`` or ``(w_mech, searching)``: ``searching`` true while the
     estimator's flying start runs, whose interim speed is the best candidate so far, not the
@@ -48,13 +50,15 @@ class ControllerLoop:
 
     def __init__(self, config: ControllerConfig, sensored: bool,
                  reference: Callable[[float], float], reference_limit: float = 500.0,
-                 max_gap: int = 24, confirm: int = 24) -> None:
+                 max_gap: int = 24, confirm: int = 24, bus: bool = False) -> None:
         self.config = config
         self.sensored = sensored
         self.reference_fn = reference
         self.reference_limit = reference_limit
         self.log = EventLog('controller')
         keys = ('i', 'ua', 'enc') if sensored else ('i', 'ua', 'w', 'psi')
+        if bus:
+            keys += ('dc',)
         self.pairing = SamplePairing(keys, self.log, max_gap=max_gap, confirm=confirm)
         self.core = PICascade(config)
         self.flux_model = CurrentModelFlux(config.motor, config.T_s)
@@ -69,7 +73,7 @@ class ControllerLoop:
         self.held_for_search = 0
         self._trusted: tuple[int, complex, float] | None = None   # k, u, synchronous rad/s
         self._holding: bool | None = None    # this search holds the command (None: no search)
-        self._held = {'i': 0j, 'ua': 0j, 'w': 0.0, 'psi': 0j, 'enc': 0.0}
+        self._held = {'i': 0j, 'ua': 0j, 'w': 0.0, 'psi': 0j, 'enc': 0.0, 'dc': config.V_dc_v}
         self._sent: tuple[int, complex, list] | None = None
         self._recent: deque[complex] = deque(maxlen=24)   # the last commands sent
         self._u_last = 0j              # the last command and its rotation per sample
@@ -196,6 +200,8 @@ class ControllerLoop:
             self._sent = (k, u)
             self.last_k = k
             return k, u
+        if 'dc' in v:
+            self.core.set_bus(v['dc'])
         i = v['i']
         searching = False
         if self.sensored:

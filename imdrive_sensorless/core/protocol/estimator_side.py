@@ -39,35 +39,53 @@ class VoltageInput(NamedTuple):
     reference the inverter executed (the controller's command, zero with the gates off) through
     the dead-time and device-drop compensation designed on an inverter's error voltage (V per
     phase) and current band (A): :func:`~..drive.inverter.compensated_voltage` with the current
-    measured when the period was set.
+    measured when the period was set. A drive that measures its bus (a DC link) scales the
+    dead time's part of the error with the bus measured then: ``error_voltage + dead_time_ratio
+    (u_dc - V_dc)`` (``dead_time_ratio = t_d f_sw``).
     """
 
     sensed: bool = False
     error_voltage: float = 0.0
     current_band_a: float = 0.05
+    dead_time_ratio: float = 0.0
+    V_dc: float = 325.0
+    bus: bool = False                   # the drive measures its bus (plant/dc_bus)
 
     @classmethod
-    def design(cls, mode: str, inverter: InverterConfig) -> 'VoltageInput':
+    def design(cls, mode: str, inverter: InverterConfig, bus: bool = False) -> 'VoltageInput':
         """Return the input ``mode`` ('command' or 'applied') compensated on ``inverter``."""
         if mode not in VOLTAGE_INPUTS:
             raise ValueError(f'the voltage input of the estimator must be one of '
                              f'{list(VOLTAGE_INPUTS)}, got {mode!r}')
-        return cls(mode == 'applied', inverter.error_voltage, inverter.current_band_a)
+        return cls(mode == 'applied', inverter.error_voltage, inverter.current_band_a,
+                   inverter.dead_time_s * inverter.switching_frequency_hz, inverter.V_dc, bus)
+
+    @property
+    def needs_bus(self) -> bool:
+        """Whether the estimator pairs the measured bus with its samples (key 'dc')."""
+        return self.bus and not self.passes_through
 
     @property
     def passes_through(self) -> bool:
         """Whether the estimator gets the input as it is (sensed, or an ideal inverter)."""
         return self.sensed or self.error_voltage == 0.0
 
-    def estimate(self, u: complex, i_prev: complex) -> complex:
+    def error_at(self, u_dc: float | None) -> float:
+        """Return the compensated error voltage (V per phase) on a measured bus ``u_dc``."""
+        if u_dc is None or not math.isfinite(u_dc):
+            return self.error_voltage
+        return self.error_voltage + self.dead_time_ratio * (u_dc - self.V_dc)
+
+    def estimate(self, u: complex, i_prev: complex, u_dc: float | None = None) -> complex:
         """Return the voltage the estimator is fed for ``u`` (the input on the wire)."""
         if self.passes_through:
             return u
-        return compensated_voltage(u, i_prev, self.error_voltage, self.current_band_a)
+        return compensated_voltage(u, i_prev, self.error_at(u_dc), self.current_band_a)
 
-    def estimate_series(self, u: Sequence[complex], i_prev: Sequence[complex]) -> np.ndarray:
+    def estimate_series(self, u: Sequence[complex], i_prev: Sequence[complex],
+                        u_dc: Sequence[float] | None = None) -> np.ndarray:
         """
-        :meth:`estimate` of each sample (a recording: ``i_prev[k]`` set period ``k``).
+        :meth:`estimate` of each sample (a recording: ``i_prev[k]``, ``u_dc[k]`` set period ``k``).
 
         A non-finite current is replaced by the last finite one before it, as the loop does.
         """
@@ -76,10 +94,11 @@ class VoltageInput(NamedTuple):
             return u.copy()
         out = np.empty_like(u)
         last = 0j
+        bus = [None] * len(u) if u_dc is None else np.asarray(u_dc, dtype=float)
         for k, (a, b) in enumerate(zip(u, np.asarray(i_prev, dtype=complex))):
             if math.isfinite(b.real) and math.isfinite(b.imag):
                 last = b
-            out[k] = self.estimate(a, last)
+            out[k] = self.estimate(a, last, None if bus[k] is None else float(bus[k]))
         return out
 
 
@@ -87,8 +106,9 @@ class EstimatorLoop:
     """
     The estimator's side: pairs currents and voltage, runs the estimator (see the rules).
 
-    ``put(k, key, value)`` with key 'i' (A, alpha-beta) or 'u' (V: the input ``voltage`` names)
-    returns ``(k, estimate)`` once sample ``k`` is complete (``estimate`` is ``None`` for the
+    ``put(k, key, value)`` with key 'i' (A, alpha-beta), 'u' (V: the input ``voltage`` names)
+    or, when the compensation needs the measured bus (``voltage.needs_bus``), 'dc' (V) returns
+    ``(k, estimate)`` once sample ``k`` is complete (``estimate`` is ``None`` for the
     initial state, eq. (19), whose flux and current are ``initial()``), else ``None``.
     """
 
@@ -99,8 +119,10 @@ class EstimatorLoop:
         self.flying = flying
         self.voltage = voltage
         self._i_prev = 0j               # the current measured when the period was set
+        self._bus_prev: float | None = None     # and the bus then
         self.log = EventLog('estimator')
-        self.pairing = SamplePairing(('i', 'u'), self.log, max_gap=max_gap, confirm=confirm)
+        keys = ('i', 'u', 'dc') if voltage.needs_bus else ('i', 'u')
+        self.pairing = SamplePairing(keys, self.log, max_gap=max_gap, confirm=confirm)
         self.core: AnyEstimator = make_estimator(config)
         self.search: FlyingStart | None = None
         self.k: int | None = None
@@ -129,7 +151,11 @@ class EstimatorLoop:
         slot = self.pairing.put(k, key, value)
         if slot is None:
             return None
-        return k, self._estimate(k, slot['i'], slot['u'])
+        est = self._estimate(k, slot['i'], slot['u'])
+        bus = slot.get('dc')
+        if bus is not None and math.isfinite(bus):
+            self._bus_prev = bus
+        return k, est
 
     def initial(self, i: complex) -> tuple[complex, complex]:
         """Flux and current of the initial state (eq. (19))."""
@@ -160,7 +186,7 @@ class EstimatorLoop:
             return None
         self.k = k
         self._hold_while_off(u)
-        u = self.voltage.estimate(u, self._i_prev)
+        u = self.voltage.estimate(u, self._i_prev, self._bus_prev)
         if finite(i):
             self._i_prev = i
         if self.search is not None:

@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .scenario import Scenario
-from ..control.controller import (C, cascade_step, ControllerGains, current_model_step,
-                                  CurrentModelFlux, N_CTRL_STATE, PICascade)
+from ..control.controller import (C, cascade_bus, cascade_step, ControllerGains,
+                                  current_model_step, CurrentModelFlux, N_CTRL_STATE, PICascade)
 from ..drive import plant_step as P
 from ..drive.batch_plant import BatchPlant
 from ..drive.inverter import compensated_voltage
@@ -70,10 +70,16 @@ class SimResult(NamedTuple):
     feedback: str = 'sensorless'         # what closed the loop
     theta_mech: NDArray | None = None    # true rotor angle (rad)
     encoder_angle: NDArray | None = None  # encoder angle (rad)
-    sample0: tuple | None = None         # sample 0: (i_meas, encoder angle, encoder speed)
+    sample0: tuple | None = None         # sample 0: (i_meas, encoder angle, encoder speed,
+    #                                        measured bus, true bus)
     flux_reference_wb: float = 0.5       # the controller's rated flux reference (Wb)
     u_applied: NDArray | None = None     # voltage the inverter applied over that period (V)
     u_est: NDArray | None = None         # voltage the estimator was fed for it (V)
+    u_dc: NDArray | None = None          # true DC-bus voltage (V; the ideal bus: V_dc)
+    u_dc_meas: NDArray | None = None     # measured DC-bus voltage (V)
+    i_choke: NDArray | None = None       # DC choke current (A)
+    i_dc: NDArray | None = None          # inverter's DC current over that period (A)
+    dc_link: bool = False                # the plant had a DC link (plant.dc_link)
 
 
 class Run(NamedTuple):
@@ -116,12 +122,13 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
     s = plant.sample
     est.reset(s.i_s_ab_meas)
     rec = _Record(n)
-    sample0 = (s.i_s_ab_meas, s.encoder_angle, s.encoder_speed)
+    sample0 = (s.i_s_ab_meas, s.encoder_angle, s.encoder_speed, s.u_dc_meas, s.u_dc)
     w_ref = np.array([scenario.speed_reference(k * T_s) for k in range(n)])
     # feedback state: w_fb, psi_fb, the current model's psi (complex as two slots)
     fb = np.zeros(5)
     model = _models([scenario], [ctrl.config], [feedback], T_s)[0]
     compiled = getattr(est, 'kernel_arrays', None)
+    dc = plant_cfg.dc_link is not None
     t0 = time.perf_counter()
     for k0, k1 in _chunks(n, progress, plant, chunk):
         if compiled is not None:
@@ -131,21 +138,22 @@ def simulate(scenario: Scenario, estimator: str = 'rdkf', feedback: str = 'senso
             _python_loop(plant, est, ctrl, flux_model, model, fb, w_ref, k0, k1, rec)
         if on_chunk is not None:
             on_chunk(_result(*rec.arrays, time.perf_counter() - t0, feedback,
-                             ctrl.config.flux_reference_wb, sample0), k0, k1)
+                             ctrl.config.flux_reference_wb, sample0, dc), k0, k1)
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(n, n)
-    return _result(*rec.arrays, wall, feedback, ctrl.config.flux_reference_wb, sample0)
+    return _result(*rec.arrays, wall, feedback, ctrl.config.flux_reference_wb, sample0, dc)
 
 
 # the recorded columns, named as the SimResult fields they become, by the array that holds them
 REAL, _N_REAL = layout('RealColumns',
-                       't_s w_ref w_mech w_encoder w_est T_e T_L i_d_ref i_q_ref psi_ref')
+                       't_s w_ref w_mech w_encoder w_est T_e T_L i_d_ref i_q_ref psi_ref '
+                       'u_dc u_dc_meas i_choke i_dc')
 CPLX, _N_CPLX = layout('ComplexColumns', 'psi_r psi_est i_meas i_est i_true u_cmd u_applied u_est')
 FLAG, _N_FLAG = layout('FlagColumns', 'limited diverged tripped')
 ANGLE, _N_ANGLE = layout('AngleColumns', 'theta_mech encoder_angle')
 # a run's model row (_models): the controller's current model, then the estimator's voltage
-MODEL, _ = layout('ModelRow', 'n_p T_s inv_T_r gain sensored sensed e_dt band')
+MODEL, _ = layout('ModelRow', 'n_p T_s inv_T_r gain sensored sensed e_dt band bus tdf vdc')
 
 
 def _columns(a: NDArray, columns: tuple) -> dict:
@@ -153,11 +161,12 @@ def _columns(a: NDArray, columns: tuple) -> dict:
 
 
 def _result(rf: NDArray, rc: NDArray, rb: NDArray, ang: NDArray, wall: float, feedback: str,
-            flux_reference_wb: float, sample0: tuple | None = None) -> SimResult:
+            flux_reference_wb: float, sample0: tuple | None = None,
+            dc_link: bool = False) -> SimResult:
     """Return the :class:`SimResult` of one run's recorded arrays (:class:`_Record`)."""
     return SimResult(**_columns(rf, REAL), **_columns(rc, CPLX), **_columns(rb, FLAG),
                      **_columns(ang, ANGLE), wall_s=wall, feedback=feedback, sample0=sample0,
-                     flux_reference_wb=flux_reference_wb)
+                     flux_reference_wb=flux_reference_wb, dc_link=dc_link)
 
 
 class _Record:
@@ -187,16 +196,21 @@ def _chunks(n: int, progress: ProgressFn | None, plant: DrivePlant | BatchPlant,
 
 
 @kernel
-def _estimator_voltage(model, u, i_k, u_applied, off):
+def _estimator_voltage(model, u, i_k, u_applied, off, u_dc):
     """
     Return what the estimator is told period ``k`` applied (``model``: :func:`_models`).
 
     The applied voltage (sensed), or the reference the inverter executed (the command, zero
-    with its gates ``off``) through the compensation, as ``estimator_node`` computes it.
+    with its gates ``off``) through the compensation, as ``estimator_node`` computes it; with a
+    DC link its dead-time part scales with the bus ``u_dc`` measured at ``k``
+    (``VoltageInput.error_at``).
     """
     if model[MODEL.sensed] > 0.5:
         return u_applied
-    return compensated_voltage(0j if off else u, i_k, model[MODEL.e_dt], model[MODEL.band])
+    e_dt = model[MODEL.e_dt]
+    if model[MODEL.bus] > 0.5:
+        e_dt += model[MODEL.tdf] * (u_dc - model[MODEL.vdc])
+    return compensated_voltage(0j if off else u, i_k, e_dt, model[MODEL.band])
 
 
 @kernel
@@ -220,6 +234,9 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
         enc = ps[P.S.W_EST]
         if sensored:
             psi_fb, w_fb = psi_m, enc
+        u_dc = ps[P.S.UDCM]
+        if model[MODEL.bus] > 0.5:
+            cascade_bus(g, u_dc)
         u, i_d_ref, i_q_ref, limited = cascade_step(g, cs, cs, w_ref[k], w_fb, psi_fb, i_k)
         if sensored:
             psi_m = current_model_step(psi_m, i_k, n_p * enc, T_s, inv_T_r, gain)
@@ -227,7 +244,7 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
         P.plant_step(ps, pc, times, torques, noise, u)
         i_meas = complex(ps[P.S.IAB_RE], ps[P.S.IAB_IM])
         u_app = complex(ps[P.S.U_RE], ps[P.S.U_IM])
-        u_e = _estimator_voltage(model, u, i_k, u_app, off)
+        u_e = _estimator_voltage(model, u, i_k, u_app, off, u_dc)
         e = estimator_step(kind, ep, es, eh, u_e, i_meas)
         if not sensored:
             w_fb, psi_fb = e[E_W_MECH], e[E_PSI_R_AB]
@@ -238,6 +255,8 @@ def _loop(kind, ps, pc, times, torques, noise, ep, es, eh, g, cs, model, fb, w_r
         rf[k, REAL.w_est], rf[k, REAL.T_e], rf[k, REAL.T_L] = e[E_W_MECH], ps[P.S.TE], ps[P.S.TL]
         rf[k, REAL.i_d_ref], rf[k, REAL.i_q_ref] = i_d_ref, i_q_ref
         rf[k, REAL.psi_ref] = cs[C.PSI_CMD]
+        rf[k, REAL.u_dc], rf[k, REAL.u_dc_meas] = ps[P.S.UDC], ps[P.S.UDCM]
+        rf[k, REAL.i_choke], rf[k, REAL.i_dc] = ps[P.S.IL], ps[P.S.IDC]
         rc[k, CPLX.psi_r] = complex(ps[P.S.PSI_RE], ps[P.S.PSI_IM])
         rc[k, CPLX.psi_est], rc[k, CPLX.i_meas], rc[k, CPLX.i_est] = e[E_PSI_R_AB], i_meas, \
             e[E_I_S_AB]
@@ -266,18 +285,22 @@ def _python_loop(plant: DrivePlant, est, ctrl: PICascade, flux_model: CurrentMod
         if sensored:
             psi_fb = flux_model.psi
             w_fb = s.encoder_speed
+        u_dc = s.u_dc_meas
+        if model[MODEL.bus] > 0.5:
+            ctrl.set_bus(u_dc)
         u = ctrl.step(w_ref[k], w_fb, psi_fb, i_k)
         if sensored:
             flux_model.step(i_k, s.encoder_speed)
         off = s.tripped
         s = plant.step(u)
-        u_e = _estimator_voltage(model, u, i_k, s.u_applied, off)
+        u_e = _estimator_voltage(model, u, i_k, s.u_applied, off, u_dc)
         e = est.step(u_e, s.i_s_ab_meas)
         if not sensored:
             w_fb, psi_fb = e.w_mech, e.psi_r_ab
         _put(rf[k], REAL, t_s=s.t_s, w_ref=w_ref[k], w_mech=s.w_mech, w_encoder=s.encoder_speed,
              w_est=e.w_mech, T_e=s.T_e, T_L=s.T_L, i_d_ref=ctrl.i_d_ref, i_q_ref=ctrl.i_q_ref,
-             psi_ref=ctrl.psi_cmd)
+             psi_ref=ctrl.psi_cmd, u_dc=s.u_dc, u_dc_meas=s.u_dc_meas, i_choke=s.i_choke,
+             i_dc=s.i_dc)
         _put(rc[k], CPLX, psi_r=s.psi_r, psi_est=e.psi_r_ab, i_meas=s.i_s_ab_meas,
              i_est=e.i_s_ab, i_true=s.i_s, u_cmd=u, u_applied=s.u_applied, u_est=u_e)
         _put(rb[k], FLAG, limited=ctrl.limited, diverged=e.diverged, tripped=s.tripped)
@@ -304,6 +327,8 @@ def _models(scenarios: Sequence[Scenario], ctrl_cfgs: Sequence, feedbacks: Seque
             m.L_m_over_T_r
         row[[MODEL.sensored, MODEL.sensed]] = float(f == 'sensored'), float(v.sensed)
         row[[MODEL.e_dt, MODEL.band]] = v.error_voltage, v.current_band_a
+        row[[MODEL.bus, MODEL.tdf, MODEL.vdc]] = float(sc.dc_link is not None), \
+            v.dead_time_ratio, v.V_dc
         rows.append(row)
     return np.array(rows)
 
@@ -389,4 +414,5 @@ def _batch_results(rf: NDArray, rc: NDArray, rb: NDArray, ang: NDArray, wall: fl
     """Split the recorded batch arrays (run, sample, signal) into one result per run."""
     B = len(runs)
     return [_result(rf[j], rc[j], rb[j], ang[j], wall / B, runs[j].feedback,
-                    ctrl_cfgs[j].flux_reference_wb) for j in range(B)]
+                    ctrl_cfgs[j].flux_reference_wb,
+                    dc_link=runs[j].scenario.dc_link is not None) for j in range(B)]

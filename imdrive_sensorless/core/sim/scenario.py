@@ -14,6 +14,7 @@ from typing import Any, Mapping
 
 from ..control.controller import ControllerConfig
 from ..control.reference import SpeedProfile
+from ..drive.dc_link import DCLinkConfig
 from ..drive.inverter import InverterConfig
 from ..drive.load import LoadProfile
 from ..drive.motor import ThermalDrift
@@ -78,6 +79,7 @@ class Scenario:
     inverter: InverterConfig = field(default_factory=InverterConfig)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     thermal: ThermalDrift | None = None     # the plant's resistances drifting with temperature
+    dc_link: DCLinkConfig | None = None     # a finite DC link (None: the ideal bus V_dc)
     estimator_design_deviations: dict[str, float] = field(default_factory=dict)
     estimator_overrides: dict[str, Any] = field(default_factory=dict)
     # what the estimator is told the inverter applied: the controller's command through the
@@ -113,7 +115,7 @@ class Scenario:
         """Return the true drive: motor with the plant deviations, sensors, inverter, load."""
         return PlantConfig(motor=deviate(self.motor, self.plant_deviations),
                            inverter=self.inverter, sensors=self.sensors, encoder=self.encoder,
-                           load=self.load, thermal=self.thermal)
+                           load=self.load, thermal=self.thermal, dc_link=self.dc_link)
 
     def voltage_compensation(self) -> InverterConfig:
         """Return the inverter the estimator's voltage compensation is designed on."""
@@ -211,7 +213,8 @@ class Scenario:
         if isinstance(duration, bool) or not isinstance(duration, (int, float)):
             raise ValueError(f'{where}.duration_s: a number of seconds, got {duration!r}')
         plant = _mapping(data.get('plant'), f'{where}.plant',
-                         {'motor', 'overrides', 'sensors', 'inverter', 'encoder', 'thermal'})
+                         {'motor', 'overrides', 'sensors', 'inverter', 'encoder', 'thermal',
+                          'dc_link'})
         est = _mapping(data.get('estimator'), f'{where}.estimator',
                        {'overrides', 'voltage', 'compensation'})
         kwargs: dict[str, Any] = {
@@ -264,7 +267,8 @@ def _plant_parts(plant: Mapping, where: str) -> dict[str, Any]:
     if 'motor' in plant:
         out['motor'] = MotorParams.from_mapping(plant['motor'], where=f'{where}.plant.motor')
     for key, typ in (('sensors', CurrentSensorConfig), ('inverter', InverterConfig),
-                     ('encoder', EncoderConfig), ('thermal', ThermalDrift)):
+                     ('encoder', EncoderConfig), ('thermal', ThermalDrift),
+                     ('dc_link', DCLinkConfig)):
         if key in plant:
             sub = _mapping(plant[key], f'{where}.plant.{key}',
                            {f.name for f in dataclasses.fields(typ)})
