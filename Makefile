@@ -51,7 +51,7 @@ demo: $(STAMP)
 # the kernels' tests once more as plain Python: the same code runs without numba (core/jit.py)
 JIT_FREE_TESTS := test/core/test_flux_filter.py test/core/test_speed.py test/core/test_estimator.py \
 	test/core/test_motor.py test/core/test_inverter.py test/core/test_sensors.py test/core/test_plant.py \
-	test/core/test_loop.py test/core/test_pwm.py
+	test/core/test_loop.py test/core/test_pwm.py test/core/test_dc_link.py
 
 # Two pytest-xdist workers (this machine has two cores); each DDS test takes a domain of its
 # worker's share, the colcon workspace and the ros2 CLI tests are one group on one worker.

@@ -163,6 +163,8 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         return 2
     nodes: list[Node] = []
     status = 0
+    ex = None
+    stuck = False
     if in_process:
         local_bus.enable(get_default_context())
     try:
@@ -179,8 +181,10 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         if rclpy.ok():
             raise
         # a signal shut the context down while the nodes were being built (the kernels
-        # compile there on a cold cache): the end the user asked for, not a failure
+        # compile there on a cold cache) or the executor's first spin set up: the end the
+        # user asked for, not a failure
         print('[imdrive_sensorless] stopped during start-up', flush=True)
+        stuck = ex is not None
     except (ValueError, ParameterException) as err:
         print(f'[imdrive_sensorless] error: {err}', flush=True)
         status = 2
@@ -190,4 +194,13 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         local_bus.disable(get_default_context())
         rclpy.try_shutdown()
         signal.signal(signal.SIGINT, signal.SIG_IGN if interrupted else previous)
+    if stuck:
+        # a SIGINT that shut the context down as the EventsExecutor's first spin set up (its
+        # wait set: 'the given context is not valid') leaves the executor holding its
+        # entities' callbacks, and its destructor then aborts the process ('Destroying
+        # callback manager with callbacks remaining', exit -6: 3 of 30 SIGINTs sent 0-4 ms
+        # after 'active'); nothing is left to do but the exit the user asked for
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
     return status

@@ -246,3 +246,22 @@ def test_the_tls_scale_sets_the_noise_bias_of_the_speed_law():
                                   'tls_scale_rad_s': 3000.0}, 0.02)
     assert w_300 > 0.1
     assert abs(w_3000) < 0.05
+
+
+def test_on_a_sagging_bus_the_current_loops_need_their_anti_windup():
+    # dc-link-load: 150 rad/s under 5 N m sags the bus to ~308 V and puts the cascade on its
+    # limit; the paper's cascade (no current-loop anti-windup) winds its current integrators up
+    # there and holds the machine near 150 rad/s while the reference ramps down from 6 s
+    sc = load_scenario('dc-link-load')
+    sc = dataclasses.replace(sc, duration_s=7.0, windows={})
+    with_aw = simulate(sc, 'rdkf', 'sensorless')
+    off = dict(sc.controller_overrides, current_anti_windup=False)
+    without = simulate(dataclasses.replace(sc, controller_overrides=off), 'rdkf', 'sensorless')
+    w = (with_aw.t_s > 6.5) & (with_aw.t_s < 7.0)
+    assert np.max(np.abs(with_aw.w_mech[w] - with_aw.w_ref[w])) < 2.0
+    assert np.min(without.w_mech[w] - without.w_ref[w]) > 30.0
+    assert not with_aw.tripped.any()
+    # the bus: sagging under the load, with the bridge's ripple, measured
+    hs = (with_aw.t_s > 3.5) & (with_aw.t_s < 5.5)
+    assert 300.0 < with_aw.u_dc[hs].min() < with_aw.u_dc[hs].max() < 330.0
+    assert np.std(with_aw.u_dc_meas[hs] - with_aw.u_dc[hs]) == pytest.approx(0.5, rel=0.05)

@@ -7,14 +7,12 @@ And the drive's modulation, limit and compensation on the measured bus.
 import dataclasses
 import math
 
-from imdrive_sensorless.config import load_scenario
 from imdrive_sensorless.core.control.controller import ControllerConfig, PICascade
 from imdrive_sensorless.core.drive.dc_link import bridge_voltage, dc_link_step, DCLinkConfig
 from imdrive_sensorless.core.drive.inverter import InverterConfig
 from imdrive_sensorless.core.drive.plant import DrivePlant, PlantConfig
 from imdrive_sensorless.core.drive.sensors import bus_noise_generator, fill_noise
 from imdrive_sensorless.core.protocol.estimator_side import VoltageInput
-from imdrive_sensorless.core.sim.closed_loop import simulate
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -158,23 +156,3 @@ def test_the_compensation_scales_its_dead_time_part_with_the_measured_bus():
     assert v.error_at(300.0) == pytest.approx(
         dataclasses.replace(inv, V_dc=300.0).error_voltage, rel=1e-12)
     assert v.error_at(float('nan')) == inv.error_voltage
-
-
-def test_on_a_sagging_bus_the_current_loops_need_their_anti_windup():
-    # dc-link-load: 150 rad/s under 5 N m sags the bus to ~308 V and puts the cascade on its
-    # limit; the paper's cascade (no current-loop anti-windup) winds its current integrators up
-    # there and holds the machine near 150 rad/s while the reference ramps down from 6 s
-    sc = load_scenario('dc-link-load')
-    sc = dataclasses.replace(sc, duration_s=7.0, windows={})
-    with_aw = simulate(sc, 'rdkf', 'sensorless')
-    off = dict(sc.controller_overrides, current_anti_windup=False)
-    without = simulate(dataclasses.replace(sc, controller_overrides=off), 'rdkf', 'sensorless')
-    w = (with_aw.t_s > 6.5) & (with_aw.t_s < 7.0)
-    assert np.max(np.abs(with_aw.w_mech[w] - with_aw.w_ref[w])) < 2.0
-    assert np.min(without.w_mech[w] - without.w_ref[w]) > 30.0
-    assert not with_aw.tripped.any()
-    # the bus: sagging under the load, with the bridge's ripple, measured
-    hs = (with_aw.t_s > 3.5) & (with_aw.t_s < 5.5)
-    assert 300.0 < with_aw.u_dc[hs].min() < with_aw.u_dc[hs].max() < 3 * math.sqrt(2) * U_G / \
-        math.pi + 20.0
-    assert np.std(with_aw.u_dc_meas[hs] - with_aw.u_dc[hs]) == pytest.approx(0.5, rel=0.05)
