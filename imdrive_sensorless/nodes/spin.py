@@ -198,9 +198,9 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         # a SIGINT that shut the context down as the EventsExecutor's first spin set up (its
         # wait set: 'the given context is not valid') leaves the executor holding its
         # entities' callbacks, and its destructor then aborts the process ('Destroying
-        # callback manager with callbacks remaining', exit -6: 4 of 45 SIGINTs sent 0-4 ms
-        # after 'active'; its shutdown() and remove_node do not clear them); nothing is left
-        # to do but the exit the user asked for
+        # callback manager with callbacks remaining', exit -6, for a SIGINT a few ms after
+        # 'active'; its shutdown() and remove_node do not clear them); nothing is left to do
+        # but the exit the user asked for
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(status)
