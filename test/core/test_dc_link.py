@@ -156,3 +156,14 @@ def test_the_compensation_scales_its_dead_time_part_with_the_measured_bus():
     assert v.error_at(300.0) == pytest.approx(
         dataclasses.replace(inv, V_dc=300.0).error_voltage, rel=1e-12)
     assert v.error_at(float('nan')) == inv.error_voltage
+
+
+def test_an_absurd_bus_reading_is_held_to_a_bound():
+    ctrl = PICascade(ControllerConfig())
+    for u_dc, u_max in ((-1e300, 0.0), (1e300, 2.0 * 325.0 / math.sqrt(3.0))):
+        ctrl.set_bus(u_dc)
+        assert abs(ctrl.output(150.0, 0.0, 0.5 + 0j, -500.0 - 500j)) == pytest.approx(u_max,
+                                                                                      abs=1e-9)
+    v = VoltageInput.design('command', InverterConfig(dead_time_s=2e-6, device_drop_v=1.5))
+    assert v.error_at(-1e300) == pytest.approx(1.5, rel=1e-12)            # the drop alone
+    assert v.error_at(1e300) == pytest.approx(2 * 325.0 * 2e-6 * 12000 + 1.5, rel=1e-12)

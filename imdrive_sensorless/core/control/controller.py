@@ -242,9 +242,10 @@ def cascade_bus(g, u_dc):
     Set the voltage limits of the gains ``g`` for a measured bus ``u_dc`` (V), between samples.
 
     ``u_max`` and field weakening's ``fw_u`` scale with the bus from their design values: a
-    drive with a DC link limits its command to what the bus it measures can modulate.
+    drive with a DC link limits its command to what the bus it measures can modulate. An
+    absurd reading is held to [0, 2] times the design bus.
     """
-    g[G.u_max] = g[G.u_max_design] * (u_dc / g[G.V_dc])
+    g[G.u_max] = g[G.u_max_design] * min(max(u_dc / g[G.V_dc], 0.0), 2.0)
     g[G.fw_u] = g[G.fw_margin] * g[G.u_max]
 
 

@@ -177,7 +177,7 @@ def _inverter(s, c, u_ref):
     off = s[S.TRIPPED] > 0.5 or math.isnan(u_ref.real) or math.isnan(u_ref.imag)
     i_s = complex(s[S.I_RE], s[S.I_IM])
     if c[K.DCL] > 0.5:
-        v_m, v_dc = s[S.UDCM], s[S.UDC]
+        v_m, v_dc = max(s[S.UDCM], 1.0), s[S.UDC]       # (a sensor reading at least 1 V)
         u = inverter_voltage(u_ref, i_s, off, v_m / math.sqrt(3.0), 0.0, c[K.BAND])
         if c[K.SW] < 0.5 and not off:
             u = inverter_voltage(u * (v_dc / v_m), i_s, off, math.inf,

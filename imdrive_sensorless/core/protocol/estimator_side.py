@@ -71,9 +71,14 @@ class VoltageInput(NamedTuple):
         return self.sensed or self.error_voltage == 0.0
 
     def error_at(self, u_dc: float | None) -> float:
-        """Return the compensated error voltage (V per phase) on a measured bus ``u_dc``."""
+        """
+        Return the compensated error voltage (V per phase) on a measured bus ``u_dc``.
+
+        An absurd reading is held to [0, 2] times the design bus (a non-finite one ignored).
+        """
         if u_dc is None or not math.isfinite(u_dc):
             return self.error_voltage
+        u_dc = min(max(u_dc, 0.0), 2.0 * self.V_dc)
         return self.error_voltage + self.dead_time_ratio * (u_dc - self.V_dc)
 
     def estimate(self, u: complex, i_prev: complex, u_dc: float | None = None) -> complex:
