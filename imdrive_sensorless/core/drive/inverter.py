@@ -20,7 +20,7 @@ from ..jit import kernel
 from ..validation import require_positive
 
 __all__ = ['InverterConfig', 'Inverter', 'clarke', 'inverse_clarke', 'inverter_voltage',
-           'compensated_voltage', 'A_PHASOR', 'REALISTIC_1KW']
+           'compensated_voltage', 'bus_error_voltage', 'A_PHASOR', 'REALISTIC_1KW']
 
 A_PHASOR = complex(-0.5, math.sqrt(3.0) / 2.0)       # a = exp(j 2 pi / 3)
 _SQRT3 = math.sqrt(3.0)
@@ -171,6 +171,18 @@ def compensated_voltage(u_ref, i_s, e_dt, band):
     if u_ref == 0j or not (math.isfinite(u_ref.real) and math.isfinite(u_ref.imag)):
         return u_ref
     return inverter_voltage(u_ref, i_s, False, math.inf, e_dt, band)
+
+
+@kernel
+def bus_error_voltage(e_dt, dead_time_ratio, u_dc, V_dc):
+    """
+    Return the error voltage ``e_dt`` (V per phase, on the bus ``V_dc``) on the bus ``u_dc``.
+
+    The dead time's part, ``V_dc t_d f_sw``, scales with the bus (``dead_time_ratio = t_d
+    f_sw``), the device drop does not. An absurd ``u_dc`` is held to [0, 2] times ``V_dc``.
+    """
+    u_dc = min(max(u_dc, 0.0), 2.0 * V_dc)
+    return e_dt + dead_time_ratio * (u_dc - V_dc)
 
 
 class Inverter:

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .dc_link import bridge_voltage, dc_link_step, inverter_dc_current
-from .inverter import inverse_clarke, inverter_voltage
+from .inverter import bus_error_voltage, inverse_clarke, inverter_voltage
 from .load import load_torque, LoadProfile
 from .motor import advance, coast, drifted_coefficients, electrical_coefficients, wrap_angle
 from .pwm import advance_switched, duty_triple
@@ -181,7 +181,8 @@ def _inverter(s, c, u_ref):
         u = inverter_voltage(u_ref, i_s, off, v_m / math.sqrt(3.0), 0.0, c[K.BAND])
         if c[K.SW] < 0.5 and not off:
             u = inverter_voltage(u * (v_dc / v_m), i_s, off, math.inf,
-                                 v_dc * c[K.TDF] + c[K.DROP], c[K.BAND])
+                                 bus_error_voltage(c[K.EDT], c[K.TDF], v_dc, c[K.VDC]),
+                                 c[K.BAND])
     else:
         v_m = v_dc = c[K.VDC]
         e_dt = 0.0 if c[K.SW] > 0.5 else c[K.EDT]

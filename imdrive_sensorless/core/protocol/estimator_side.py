@@ -9,7 +9,7 @@ import numpy as np
 
 from .events import ERROR, EventLog, INFO, WARN
 from .pairing import finite, SamplePairing
-from ..drive.inverter import compensated_voltage, InverterConfig
+from ..drive.inverter import bus_error_voltage, compensated_voltage, InverterConfig
 from ..estimation.estimator import Estimate
 from ..estimation.estimator_config import EstimatorConfig
 from ..estimation.factory import AnyEstimator, make_estimator
@@ -74,12 +74,11 @@ class VoltageInput(NamedTuple):
         """
         Return the compensated error voltage (V per phase) on a measured bus ``u_dc``.
 
-        An absurd reading is held to [0, 2] times the design bus (a non-finite one ignored).
+        :func:`~..drive.inverter.bus_error_voltage`; a non-finite reading is ignored.
         """
         if u_dc is None or not math.isfinite(u_dc):
             return self.error_voltage
-        u_dc = min(max(u_dc, 0.0), 2.0 * self.V_dc)
-        return self.error_voltage + self.dead_time_ratio * (u_dc - self.V_dc)
+        return bus_error_voltage(self.error_voltage, self.dead_time_ratio, u_dc, self.V_dc)
 
     def estimate(self, u: complex, i_prev: complex, u_dc: float | None = None) -> complex:
         """Return the voltage the estimator is fed for ``u`` (the input on the wire)."""

@@ -32,7 +32,7 @@ from ..control.controller import (C, cascade_bus, cascade_step, ControllerGains,
                                   current_model_step, CurrentModelFlux, N_CTRL_STATE, PICascade)
 from ..drive import plant_step as P
 from ..drive.batch_plant import BatchPlant
-from ..drive.inverter import compensated_voltage
+from ..drive.inverter import bus_error_voltage, compensated_voltage
 from ..drive.plant import DrivePlant
 from ..estimation.estimator import E_DIVERGED, E_I_S_AB, E_PSI_R_AB, E_W_MECH
 from ..estimation.factory import make_estimator
@@ -209,7 +209,7 @@ def _estimator_voltage(model, u, i_k, u_applied, off, u_dc):
         return u_applied
     e_dt = model[MODEL.e_dt]
     if model[MODEL.bus] > 0.5:
-        e_dt += model[MODEL.tdf] * (u_dc - model[MODEL.vdc])
+        e_dt = bus_error_voltage(e_dt, model[MODEL.tdf], u_dc, model[MODEL.vdc])
     return compensated_voltage(0j if off else u, i_k, e_dt, model[MODEL.band])
 
 
