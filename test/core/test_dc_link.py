@@ -167,3 +167,19 @@ def test_an_absurd_bus_reading_is_held_to_a_bound():
     v = VoltageInput.design('command', InverterConfig(dead_time_s=2e-6, device_drop_v=1.5))
     assert v.error_at(-1e300) == pytest.approx(1.5, rel=1e-12)            # the drop alone
     assert v.error_at(1e300) == pytest.approx(2 * 325.0 * 2e-6 * 12000 + 1.5, rel=1e-12)
+
+
+def test_an_ideal_rectifier_settles_at_its_source_less_the_choke_drop():
+    # the plant on an ideal rectifier (no ripple) under a constant DC load: a fixed command
+    # into a machine at standstill (an RL load: a steady current, a steady DC current), the bus
+    # settles at V_dc - R i_dc, the choke carries i_dc, and the measured bus is that plus noise
+    cfg = PlantConfig(dc_link=DCLinkConfig(supply='ideal_rectifier', noise_std_v=0.0))
+    p = DrivePlant(cfg, np.random.default_rng(0))
+    assert p.sample.u_dc == 325.0 and p.sample.u_dc_meas == 325.0
+    for _ in range(24000):                                   # 2 s: the LC and the RL settle
+        s = p.step(40.0 + 0j)
+    assert s.w_mech == pytest.approx(0.0, abs=1e-9)          # a DC stator field: no torque
+    assert s.i_dc > 0.5
+    assert s.i_choke == pytest.approx(s.i_dc, rel=1e-6)
+    assert s.u_dc == pytest.approx(325.0 - 0.5 * s.i_dc, rel=1e-9)
+    assert s.u_dc_meas == s.u_dc
