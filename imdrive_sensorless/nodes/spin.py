@@ -161,6 +161,16 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     if not started:
         signal.signal(signal.SIGINT, previous)
         return 2
+    try:
+        return _run(factories, argv, profile, executor, before_spin, in_process)
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN if interrupted else previous)
+
+
+def _run(factories: Sequence[Callable[[], Node]], argv: list[str], profile: str | None,
+         executor: str, before_spin: Callable[[list[Node]], None] | None,
+         in_process: bool) -> int:
+    """Build, spin and destroy the nodes of an initialised rclpy; return the exit status."""
     nodes: list[Node] = []
     status = 0
     ex = None
@@ -193,7 +203,6 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
             n.destroy_node()
         local_bus.disable(get_default_context())
         rclpy.try_shutdown()
-        signal.signal(signal.SIGINT, signal.SIG_IGN if interrupted else previous)
     if stuck:
         # a SIGINT that shut the context down as the EventsExecutor's first spin set up (its
         # wait set: 'the given context is not valid') leaves the executor holding its
