@@ -8,7 +8,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-__all__ = ['require_positive', 'as_float', 'as_int', 'dataclass_from']
+__all__ = ['require_positive', 'require_nonnegative', 'as_float', 'as_int', 'dataclass_from']
 
 
 def require_positive(owner: str, **values: float) -> None:
@@ -18,6 +18,14 @@ def require_positive(owner: str, **values: float) -> None:
             raise ValueError(f'{owner}.{name} must be a number, got {value!r}')
         if not math.isfinite(value) or value <= 0.0:
             raise ValueError(f'{owner}.{name} must be finite and > 0, got {value!r}')
+
+
+def require_nonnegative(owner: str, **values: float) -> None:
+    """Raise ``ValueError`` naming the first value that is not a finite number >= 0 (no bool)."""
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not (math.isfinite(value) and value >= 0.0):
+            raise ValueError(f'{owner}.{name} must be finite and >= 0, got {value!r}')
 
 
 def as_float(value: Any, where: str) -> float:

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import math
 
 from ..jit import kernel
-from ..validation import require_positive
+from ..validation import require_nonnegative, require_positive
 
 __all__ = ['DCLinkConfig', 'SUPPLIES', 'bridge_voltage', 'dc_link_step', 'inverter_dc_current']
 
@@ -97,10 +97,7 @@ class DCLinkConfig:
         if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0.0 <= r < r_max:
             raise ValueError(f'DCLinkConfig.resistance_ohm must be in [0, 2 sqrt(L/C) = '
                              f'{r_max:.4g}) (an underdamped link), got {r!r}')
-        n = self.noise_std_v
-        if not (isinstance(n, (int, float)) and not isinstance(n, bool) and math.isfinite(n)
-                and n >= 0.0):
-            raise ValueError(f'DCLinkConfig.noise_std_v must be finite and >= 0, got {n!r}')
+        require_nonnegative('DCLinkConfig', noise_std_v=self.noise_std_v)
 
     def initial_voltage(self, V_dc: float) -> float:
         """Return the bus voltage at rest (V): the bridge's peak, or the ideal source."""

@@ -18,7 +18,7 @@ from typing import Any, Mapping
 from .descriptor import DISCRETISATIONS, UNCERTAINTY_FORMS
 from .uncertainty import UncertaintyBox
 from ..params import CONTROL_PERIOD_S, motor_from, MotorParams, SUBSTITUTE_750W
-from ..validation import dataclass_from
+from ..validation import dataclass_from, require_nonnegative
 
 __all__ = ['EstimatorConfig', 'ESTIMATOR_KINDS', 'SPEED_LAWS']
 
@@ -156,12 +156,8 @@ class EstimatorConfig:
         if not self.lambda_factor > 1.0 or not math.isfinite(self.lambda_factor):
             raise ValueError(f'EstimatorConfig.lambda_factor must be > 1 (lambda strictly '
                              f'above lambda_l), got {self.lambda_factor!r}')
-        for name in ('adapt_after_s', 'rs_adaptation_after_s'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f'EstimatorConfig.{name} must be finite and >= 0, got '
-                                 f'{value!r}')
+        require_nonnegative('EstimatorConfig', adapt_after_s=self.adapt_after_s,
+                            rs_adaptation_after_s=self.rs_adaptation_after_s)
         if not 0.0 < self.rls_forgetting <= 1.0:
             raise ValueError(f'EstimatorConfig.rls_forgetting must be in (0, 1], got '
                              f'{self.rls_forgetting!r}')
